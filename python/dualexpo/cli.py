@@ -145,6 +145,25 @@ def _depth(args: argparse.Namespace) -> int:
     return 0
 
 
+def _eval(args: argparse.Namespace) -> int:
+    from .data.dataset import parse_size
+    from .evaluation import EvalConfig, run
+
+    changes = {k: v for k, v in (("videos", args.videos), ("frames", args.frames), ("middlebury", args.middlebury),
+                                 ("dr_videos", args.dr_videos), ("seed", args.seed)) if v is not None}
+    if args.size:
+        changes["size"] = parse_size(args.size)
+    cfg = (EvalConfig.quick if args.quick else EvalConfig)(split=args.split, **changes)
+    res = run(args.out, cfg, data_dir=args.data, engine=args.engine, workers=args.workers, progress=not args.no_progress)
+    t1 = res["table1"]
+    for c, v in t1.items():
+        print(f"{c:>11}: MAE {v['mae_px']} px, bad-2 {v['bad2']} %, FPS {v['fps']}"
+              + (f", depth MAE {v['depth_mae_m']} m" if v.get("depth_mae_m") is not None else ""))
+    print("ablation: " + ", ".join(f"{k} {v['mae_px']}" for k, v in res["ablation"].items()))
+    print(f"wrote {args.out}/report.md, results.json, traces.json and figures")
+    return 0
+
+
 def main(argv: Optional[List[str]] = None) -> int:
     ap = argparse.ArgumentParser(prog="dualexpo", description="Dual-exposure stereo: ADEC exposure control and more.")
     ap.add_argument("--version", action="version", version=f"dualexpo {__version__}")
@@ -209,6 +228,23 @@ def main(argv: Optional[List[str]] = None) -> int:
     tr.add_argument("--checkpoint-every", type=int, default=200)
     tr.add_argument("--no-progress", action="store_true")
     tr.set_defaults(func=_train)
+    ev = sub.add_parser("eval", help="the paper's tables and figures: every controller in closed loop, ablations, DR sweep")
+    ev.add_argument("--split", default="test", choices=["test", "train"], help="synthetic split (default: test, seed 1)")
+    ev.add_argument("--out", default="eval_out", help="output folder (report.md, results.json, figures, cache/)")
+    ev.add_argument("--quick", action="store_true", help="a size that finishes in minutes (12 videos of 40 frames at "
+                    "320x96, every 4th pair, 4 Middlebury scenes); default: the full size (200 x 100 frames at 1280x384)")
+    ev.add_argument("--videos", type=int, default=None)
+    ev.add_argument("--frames", type=int, default=None)
+    ev.add_argument("--size", default=None, help="WIDTHxHEIGHT of the synthetic videos")
+    ev.add_argument("--seed", type=int, default=None, help="split seed (default: the split's, 1 for test)")
+    ev.add_argument("--middlebury", type=int, default=None, help="Middlebury-based scenes (0: none; skipped if absent)")
+    ev.add_argument("--dr-videos", type=int, default=None, help="videos in the DR-expansion sweep")
+    ev.add_argument("--data", default=None, help="where the split is rendered (default: OUT/data)")
+    ev.add_argument("--engine", choices=["process", "serial", "ray"], default="process",
+                    help="process pool (default), serial, or a Ray cluster (optional extra)")
+    ev.add_argument("--workers", type=int, default=None, help="parallel videos (default: 2)")
+    ev.add_argument("--no-progress", action="store_true")
+    ev.set_defaults(func=_eval)
     cam = sub.add_parser("camera", help="the live stereo camera loop (GenICam through Aravis, or simulated)")
     csub = cam.add_subparsers(dest="camera_cmd", required=True)
     cl = csub.add_parser("list", help="cameras Aravis discovers")

@@ -5,9 +5,10 @@ next frame with, ``update(img, exposure_ev=None)`` observes that frame and retur
 * ``AverageAE``: drives the mean level to ``target`` of full scale, e <- e + k log2(target / mean).
 * ``GradientAE``: Shim et al. 2018, the exposure that maximises gradient information (method notes).
 * ``FixedDual``: a constant pair of exposures, alternated (the ablation "without ADEC").
-* ``NeuralAE``: Onzon et al. 2021, learned; lands with the evaluation (not yet available).
+* ``NeuralAE``: Onzon et al. 2021, a small network on multi-scale histograms (``dualexpo.neural_ae``;
+  torch, shipped weights).
 
-All run in the Rust core; ``make(name, **params)`` builds one by its evaluation name.
+All but NeuralAE run in the Rust core; ``make(name, **params)`` builds one by its evaluation name.
 """
 
 from __future__ import annotations
@@ -99,25 +100,18 @@ class FixedDual(_Single):
         self._native = _native.FixedDual(e1, e2, **metric)
 
 
-class NeuralAE:
-    """NeuralAE (Onzon et al. 2021) needs weights trained through the stereo loss on the synthetic
-    split; it lands with the evaluation issue, and until then constructing it raises."""
+def NeuralAE(*args: Any, **kwargs: Any):  # noqa: N802 - keeps torch an optional import
+    """NeuralAE (Onzon et al. 2021) with the shipped weights: see ``dualexpo.neural_ae``."""
+    from .neural_ae import NeuralAE as _N
 
-    name = "neural"
-    dual = False
-
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
-        raise NotImplementedError(
-            "NeuralAE is not available yet: it needs the synthetic training split and the stereo "
-            "network to train its weights (evaluation issue)."
-        )
+    return _N(*args, **kwargs)
 
 
 NAMES = {"adec": ADEC, "average": AverageAE, "gradient": GradientAE, "fixed_dual": FixedDual, "neural": NeuralAE}
 
 
 def make(name: str, **params: Any) -> Controller:
-    """A controller by its evaluation name: adec, average, gradient, fixed_dual (neural: not yet)."""
+    """A controller by its evaluation name: adec, average, gradient, fixed_dual, neural."""
     try:
         cls = NAMES[name]
     except KeyError:

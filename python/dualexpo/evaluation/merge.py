@@ -1,0 +1,108 @@
+"""Merging job results into ``results.json`` (pinned keys: ``table1``, ``ablation``; more allowed).
+
+Tables use the per-image mean (the paper's aggregation); each entry also has ``pooled`` (over all
+valid pixels) and ``images``. ``traces`` (per video and controller, per frame) go to their own file.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Dict, List, Sequence
+
+import numpy as np
+
+from .metrics import KEYS, aggregate
+
+__all__ = ["merge", "PAPER", "ABLATION", "EXPOSURE_ABLATION_NAMES"]
+
+# The seed paper's numbers (method notes; the authors' PDF has a later version with other values).
+PAPER = {
+    "table1": {"average": {"mae_px": 2.823, "depth_mae_m": 2.768, "fps": 616.27},
+               "gradient": {"mae_px": 2.948, "depth_mae_m": 2.585, "fps": 42.10},
+               "neural": {"mae_px": 2.778, "depth_mae_m": 1.923, "fps": 0.25},
+               "adec": {"mae_px": 1.355, "depth_mae_m": 1.914, "fps": 124.58}},
+    "ablation": {"no_adec": 6.28, "no_weights": 3.40, "no_motion": 8.37, "full": 2.90},
+    "exposure_ablation": {"gap_2.5": 2.745, "gap_1.5": 2.876, "reduced_rate": 2.763, "unequal_start": 3.252},
+    "dr_expansion_pct": 160,
+}
+ABLATION = {"no_adec": "fixed_dual", "no_weights": "no_weights", "no_motion": "no_motion", "full": "adec"}
+EXPOSURE_ABLATION_NAMES = {"gap_2.5": "adec", "gap_1.5": "adec_gap_1.5", "reduced_rate": "adec_reduced_rate",
+                           "unequal_start": "adec_unequal_start"}
+
+
+def _collect(results: Sequence[Dict], kind: str) -> Dict[str, List[Dict]]:
+    rows: Dict[str, List[Dict]] = {}
+    for r in results:
+        if r["kind"] == kind:
+            for m, rs in r["rows"].items():
+                rows.setdefault(m, []).extend(rs)
+    return rows
+
+
+def _entry(rows: List[Dict]) -> Dict[str, Any]:
+    a = aggregate(rows)
+    e: Dict[str, Any] = {k: a["per_image"].get(k) for k in KEYS}
+    e["pooled"] = {k: a["pooled"].get(k) for k in KEYS}
+    e["images"] = a["images"]
+    return e
+
+
+def merge(results: Sequence[Dict], cfg) -> Dict[str, Any]:
+    """The merged results (``results`` sorted by job id)."""
+    from ..formation import CameraModel
+    from .runner import DR_METHODS, TABLE1
+
+    syn = _collect(results, "synthetic")
+    mb = _collect(results, "middlebury")
+    fps = next((r["fps"] for r in results if r["kind"] == "fps"), {})
+    out: Dict[str, Any] = {"config": cfg.as_dict()}
+    t1: Dict[str, Any] = {}
+    for c in TABLE1:
+        e = _entry(syn.get(c, []))
+        e["fps"] = fps.get(c)
+        if mb.get(c):
+            a = aggregate(mb[c])
+            e["depth_mae_m"] = a["per_image"].get("depth_mae_m")
+            e["middlebury"] = {**{k: a["per_image"].get(k) for k in (*KEYS, "depth_mae_m")}, "images": a["images"]}
+        t1[c] = e
+    out["table1"] = t1
+    out["ablation"] = {v: _entry(syn.get(src, [])) for v, src in ABLATION.items()}
+    out["exposure_ablation"] = {v: _entry(syn.get(src, [])) for v, src in EXPOSURE_ABLATION_NAMES.items()}
+    # DR expansion: per contrast factor, averaged over the DR videos.
+    k_max = CameraModel().max_level
+    native = 20.0 * math.log10(k_max)
+    points = []
+    for k in sorted({r["contrast"] for r in results if r["kind"] == "dr"}):
+        rs = [r for r in results if r["kind"] == "dr" and r["contrast"] == k]
+        gap = float(np.mean([r["adec_gap_ev"] for r in rs]))
+        eff = native + 20.0 * math.log10(2.0 ** gap)
+        rows: Dict[str, List[Dict]] = {}
+        for r in rs:
+            for m, v in r["rows"].items():
+                rows.setdefault(m, []).extend(v)
+        points.append({"contrast": k, "videos": len(rs), "scene_dr_db": round(float(np.mean([r["scene_dr_db"] for r in rs])), 2),
+                       "adec_gap_ev": round(gap, 4), "effective_dr_db": round(eff, 2),
+                       "expansion_pct": round(100.0 * eff / native, 1),
+                       "mae_px": {m: aggregate(rows.get(m, []))["per_image"].get("mae_px") for m in DR_METHODS}})
+    out["dr_expansion"] = {"native_dr_db": round(native, 2), "points": points}
+    out["ordering"] = ordering(out)
+    out["paper"] = PAPER
+    return out
+
+
+def ordering(res: Dict[str, Any]) -> Dict[str, Any]:
+    """Whether the paper's ordering holds: ADEC lowest in table 1; each ablation worse than full."""
+    t1 = {c: v["mae_px"] for c, v in res["table1"].items() if v.get("mae_px") is not None}
+    ab = {c: v["mae_px"] for c, v in res["ablation"].items() if v.get("mae_px") is not None}
+    out: Dict[str, Any] = {}
+    if "adec" in t1:
+        out["adec_lowest_mae"] = all(t1["adec"] < v for c, v in t1.items() if c != "adec")
+        out["best_table1"] = min(t1, key=t1.get)
+    if "full" in ab:
+        out["ablations_worse_than_full"] = {c: bool(v > ab["full"]) for c, v in ab.items() if c != "full"}
+    return out
+
+
+def traces(results: Sequence[Dict]) -> Dict[str, Any]:
+    return {r["id"]: {"labels": r.get("labels"), "base_ev": r.get("base_ev"), "controllers": r["traces"]}
+            for r in results if r["kind"] == "synthetic"}

@@ -1,0 +1,238 @@
+"""``report.md`` and its figures from ``results.json``, ``traces.json`` and the cached panels."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any, Dict, List, Optional
+
+import numpy as np
+
+from .merge import PAPER
+
+__all__ = ["write_report", "figures"]
+
+LABEL = {"average": "AverageAE", "gradient": "GradientAE", "neural": "NeuralAE", "fixed_dual": "Fixed dual exposure",
+         "adec": "ADEC (ours, dual-exposure fusion)", "no_adec": "w/o ADEC (fixed pair)", "no_weights": "w/o weighted fusion",
+         "no_motion": "w/o motion compensation", "full": "full", "gap_2.5": "gap 2.5 (full)", "gap_1.5": "gap 1.5",
+         "reduced_rate": "reduced rate (alpha 0.25)", "unequal_start": "unequal start (b -/+ 1.25)"}
+BRANCH_COLOR = {"diverge": "tab:red", "hold": "tab:orange", "skewness": "tab:blue", None: "tab:gray"}
+
+
+def _f(v: Optional[float], d: int = 3) -> str:
+    return "-" if v is None else f"{v:.{d}f}"
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def figures(out: Path, res: Dict[str, Any], traces: Dict[str, Any], max_traces: int = 3) -> List[str]:
+    plt = _plt()
+    files: List[str] = []
+    # Table 1 as bars.
+    t1 = res["table1"]
+    names = [c for c in t1 if t1[c].get("mae_px") is not None]
+    if names:
+        fig, axes = plt.subplots(1, 2, figsize=(10, 3.4))
+        axes[0].bar([LABEL[c].split(" (")[0] for c in names], [t1[c]["mae_px"] for c in names], color="tab:blue")
+        axes[0].set_ylabel("disparity MAE [px]")
+        axes[0].set_title("synthetic test split")
+        dm = [c for c in names if t1[c].get("depth_mae_m") is not None]
+        if dm:
+            axes[1].bar([LABEL[c].split(" (")[0] for c in dm], [t1[c]["depth_mae_m"] for c in dm], color="tab:green")
+            axes[1].set_ylabel("depth MAE [m]")
+            axes[1].set_title("Middlebury-based scenes")
+        else:
+            axes[1].axis("off")
+        for a in axes:
+            a.tick_params(axis="x", rotation=30)
+        fig.tight_layout()
+        fig.savefig(out / "table1.png", dpi=110)
+        plt.close(fig)
+        files.append("table1.png")
+    # DR expansion.
+    pts = res["dr_expansion"]["points"]
+    if pts:
+        fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+        x = [p["expansion_pct"] for p in pts]
+        y = [p["mae_px"].get("adec") for p in pts]
+        axes[0].plot(x, y, "o-", color="tab:red")
+        for p in pts:
+            axes[0].annotate(f"{p['scene_dr_db']:.0f} dB", (p["expansion_pct"], p["mae_px"].get("adec") or 0),
+                             textcoords="offset points", xytext=(4, 4), fontsize=8)
+        axes[0].set_xlabel(f"DR covered by the two exposures [% of the {res['dr_expansion']['native_dr_db']:.0f} dB native]")
+        axes[0].set_ylabel("disparity MAE [px]")
+        axes[0].set_title("(a) ADEC: accuracy vs DR expansion")
+        for m, col in (("adec", "tab:red"), ("average", "tab:blue"), ("gradient", "tab:purple"), ("neural", "tab:green")):
+            axes[1].plot([p["scene_dr_db"] for p in pts], [p["mae_px"].get(m) for p in pts], "o-", color=col,
+                         label=LABEL[m].split(" (")[0])
+        axes[1].set_xlabel("scene dynamic range [dB]")
+        axes[1].set_ylabel("disparity MAE [px]")
+        axes[1].set_title("(b) every controller vs scene DR")
+        axes[1].legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(out / "dr_expansion.png", dpi=110)
+        plt.close(fig)
+        files.append("dr_expansion.png")
+    # Per-video traces: videos with lighting events first.
+    ids = sorted(traces, key=lambda i: (not (traces[i].get("labels") or {}).get("events"), i))[:max_traces]
+    for vid in ids:
+        tr = traces[vid]
+        fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+        for name, col in (("average", "tab:blue"), ("gradient", "tab:purple"), ("neural", "tab:green"),
+                          ("fixed_dual", "tab:gray")):
+            rows = tr["controllers"].get(name)
+            if rows:
+                axes[0].plot([r["frame"] for r in rows], [r["exposure_ev"] for r in rows], "-", color=col, lw=1,
+                             label=LABEL[name].split(" (")[0])
+        ad = tr["controllers"].get("adec", [])
+        for par, mk in ((0, "o"), (1, "s")):
+            rr = [r for r in ad if r["frame"] % 2 == par]
+            axes[0].plot([r["frame"] for r in rr], [r["exposure_ev"] for r in rr], "k-", lw=0.8)
+            axes[0].scatter([r["frame"] for r in rr], [r["exposure_ev"] for r in rr], c=[BRANCH_COLOR.get(r["branch"], "k") for r in rr],
+                            marker=mk, s=18, zorder=3, label=f"ADEC e{par + 1}")
+        axes[0].set_ylabel("exposure [EV]")
+        axes[0].legend(fontsize=7, ncol=3)
+        axes[0].set_title(f"{vid}: {(tr.get('labels') or {}).get('time_of_day', '')} (ADEC markers: red diverge, "
+                          "orange hold, blue skewness)", fontsize=9)
+        axes[1].plot([r["frame"] for r in ad], [r["L"] for r in ad], "-", color="tab:blue", label="L (dark ratio)")
+        axes[1].plot([r["frame"] for r in ad], [r["H"] for r in ad], "-", color="tab:red", label="H (bright ratio)")
+        axes[1].axhline(0.05, color="k", ls=":", lw=0.8)
+        axes[1].set_ylabel("ADEC L, H")
+        axes[1].legend(fontsize=7)
+        axes[2].plot([r["frame"] for r in ad], [r["S"] for r in ad], "-", color="tab:green")
+        axes[2].axhline(0, color="k", lw=0.5)
+        axes[2].set_ylabel("ADEC S")
+        axes[2].set_xlabel("frame")
+        for ev in (tr.get("labels") or {}).get("events") or []:
+            for a in axes:
+                a.axvline(ev["frame"], color="tab:orange", ls="--", lw=0.8)
+            axes[0].annotate(ev["type"], (ev["frame"], axes[0].get_ylim()[1]), fontsize=7, va="top")
+        fig.tight_layout()
+        fig.savefig(out / f"traces_{vid}.png", dpi=100)
+        plt.close(fig)
+        files.append(f"traces_{vid}.png")
+    # Qualitative panels.
+    for p in sorted((out / "cache").glob("synthetic_*_panel.npz")):
+        z = np.load(p)
+        vid = p.name.replace("_panel.npz", "")
+        preds = [k for k in ("pred_adec", "pred_average", "pred_gradient", "pred_neural", "pred_fixed_dual") if k in z]
+        gt = z["gt"]
+        vmax = float(np.nanpercentile(gt, 99)) if np.isfinite(gt).any() else 1.0
+        fig, axes = plt.subplots(3, 4, figsize=(14, 5.4))
+        ims = [("ADEC frame 1", z["adec_1"]), ("ADEC frame 2", z["adec_2"]), ("AverageAE frame", z["average"]),
+               ("ground truth", gt)]
+        for a, (t, im) in zip(axes[0], ims):
+            a.imshow(im, cmap="magma" if im.ndim == 2 else None, vmin=0 if im.ndim == 2 else None,
+                     vmax=vmax if im.ndim == 2 else None)
+            a.set_title(t, fontsize=9)
+        for a, k in zip(axes[1], preds[:4]):
+            a.imshow(z[k], cmap="magma", vmin=0, vmax=vmax)
+            err = np.nanmean(np.abs(z[k] - gt))
+            a.set_title(f"{LABEL[k[5:]].split(' (')[0]}: MAE {err:.2f} px", fontsize=9)
+        for a, k in zip(axes[2], preds[:4]):
+            a.imshow(np.abs(z[k] - gt), cmap="inferno", vmin=0, vmax=3)
+            a.set_title(f"|error| {LABEL[k[5:]].split(' (')[0]} (0-3 px)", fontsize=9)
+        for a in axes.ravel():
+            a.axis("off")
+        fig.tight_layout()
+        fig.savefig(out / f"panel_{vid}.png", dpi=100)
+        plt.close(fig)
+        files.append(f"panel_{vid}.png")
+    return files
+
+
+def _table(rows: List[List[str]], head: List[str]) -> str:
+    lines = ["| " + " | ".join(head) + " |", "| " + " | ".join("---" for _ in head) + " |"]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def write_report(out: "str | Path", res: Dict[str, Any], run_info: Dict[str, Any]) -> Path:
+    out = Path(out)
+    tr_path = out / "traces.json"
+    traces = json.loads(tr_path.read_text()) if tr_path.exists() else {}
+    files = figures(out, res, traces)
+    c = res["config"]
+    t1 = res["table1"]
+    pt = PAPER["table1"]
+    md = [f"# dualexpo evaluation\n",
+          f"Split `{c['split']}` (seed {c['split_seed']}): {c['videos']} synthetic videos of {c['frames']} frames at "
+          f"{c['size'][0]}x{c['size'][1]}; {c['middlebury']} Middlebury-based videos of {c['middlebury_frames']} frames; "
+          f"stereo model `{c['stereo']}`; every controller starts from the scene's 18% exposure; frame "
+          f"pairs (t, t + 1) at t = {c['warmup']}, {c['warmup'] + 2 * c['pair_stride']}, {c['warmup'] + 4 * c['pair_stride']}, ... Metrics on valid pixels (finite ground truth visible in the right view); the tables "
+          f"give the mean of per-image values, `results.json` also the pooled value over all pixels. "
+          f"Run: engine {run_info['engine']}, {run_info['workers']} workers, {run_info['wall_s']} s wall.\n",
+          "## Table 1: controllers\n"]
+    rows = []
+    for k, v in t1.items():
+        p = pt.get(k, {})
+        rows.append([LABEL[k], _f(v.get("mae_px")), _f(p.get("mae_px")), _f(v.get("bad1"), 2), _f(v.get("bad2"), 2),
+                     _f(v.get("bad3"), 2), _f(v.get("d1"), 2), _f(v.get("depth_mae_m")), _f(p.get("depth_mae_m")),
+                     _f(v.get("fps"), 1), _f(p.get("fps"), 2)])
+    md.append(_table(rows, ["controller", "MAE px (ours)", "MAE px (paper)", "bad-1 %", "bad-2 %", "bad-3 %", "D1 %",
+                            "depth MAE m (ours)", "depth MAE m (paper)", f"FPS {c['fps_size'][0]}x{c['fps_size'][1]} (ours)",
+                            "FPS (paper)"]))
+    md.append("\nEPE equals MAE for a 1-D disparity. Fixed dual exposure is not in the paper's Table 1 (it is its "
+              "ablation \"w/o ADEC\"). FPS: one update of the exposure module on an RGB frame, this machine "
+              "(2 cores); NeuralAE includes its histograms and network on the CPU.\n")
+    md.append("## Table 2: ablations\n")
+    ab = res["ablation"]
+    md.append(_table([[LABEL[k], _f(v.get("mae_px")), _f(PAPER["ablation"].get(k)), _f(v.get("bad3"), 2)]
+                      for k, v in ab.items()], ["variant", "MAE px (ours)", "MAE px (paper)", "bad-3 %"]))
+    md.append("\nExposure-control ablation:\n")
+    ea = res["exposure_ablation"]
+    md.append(_table([[LABEL[k], _f(v.get("mae_px")), _f(PAPER["exposure_ablation"].get(k)), _f(v.get("bad3"), 2)]
+                      for k, v in ea.items()], ["setting", "MAE px (ours)", "MAE px (paper)", "bad-3 %"]))
+    md.append("\n## Dynamic-range expansion\n")
+    dr = res["dr_expansion"]
+    if dr["points"]:
+        md.append(f"Scenes of growing DR: the first {c['dr_videos']} test videos with their log-luminance contrast scaled "
+                  f"by {', '.join(str(p['contrast']) for p in dr['points'])}. Native DR of the 8-bit camera: "
+                  f"20 log10(255) = {dr['native_dr_db']} dB (the paper says 42 dB); the two exposures cover "
+                  f"native + 20 log10(2^gap) dB, gap = ADEC's mean |e1 - e2| over the evaluated pairs.\n")
+        md.append(_table([[str(p["contrast"]), _f(p["scene_dr_db"], 1), _f(p["adec_gap_ev"], 2), _f(p["effective_dr_db"], 1),
+                           _f(p["expansion_pct"], 0)] + [_f(p["mae_px"].get(m)) for m in ("adec", "average", "gradient", "neural")]
+                          for p in dr["points"]],
+                         ["contrast", "scene DR dB", "ADEC gap EV", "covered DR dB", "expansion %", "MAE ADEC",
+                          "MAE AverageAE", "MAE GradientAE", "MAE NeuralAE"]))
+        md.append("\n![DR expansion](dr_expansion.png)\n")
+    md.append("## How this compares with the paper\n")
+    md.extend(_words(res))
+    md.append("\n## Figures\n")
+    md.extend(f"![{f}]({f})\n" for f in files if f != "dr_expansion.png")
+    text = "\n".join(md) + "\n"
+    from ..data.io import atomic_path
+
+    with atomic_path(out / "report.md") as tmp:
+        Path(tmp).write_text(text)
+    return out / "report.md"
+
+
+def _words(res: Dict[str, Any]) -> List[str]:
+    o = res["ordering"]
+    t1, ab = res["table1"], res["ablation"]
+    w = []
+    if "adec_lowest_mae" in o:
+        if o["adec_lowest_mae"]:
+            w.append(f"- The paper's ordering holds in Table 1: ADEC with fusion has the lowest disparity MAE "
+                     f"({_f(t1['adec']['mae_px'])} px).")
+        else:
+            w.append(f"- The paper's ordering does **not** hold in Table 1: {LABEL[o['best_table1']]} has the lowest "
+                     f"disparity MAE ({_f(t1[o['best_table1']]['mae_px'])} px) against ADEC's {_f(t1['adec']['mae_px'])} px.")
+    for k, worse in (o.get("ablations_worse_than_full") or {}).items():
+        w.append(f"- {LABEL[k]}: {_f(ab[k]['mae_px'])} px vs full {_f(ab['full']['mae_px'])} px: "
+                 f"{'worse than the full model, as in the paper' if worse else '**not** worse than the full model (the paper has it worse)'}.")
+    w.append("- Absolute numbers differ from the paper's by construction: our synthetic scenes (ray-cast boxes, "
+             "procedural textures, sizes above) and our compact CPU-trained network are not the paper's CARLA videos "
+             "and RAFT-Stereo trained on GPUs; the depth MAE is on Middlebury-based scenes with a synthetic illumination, "
+             "not the paper's real rig. Compare orderings, not values.")
+    w.append("- FPS: our ADEC and baselines run in the Rust core, so they are orders of magnitude faster than the "
+             "paper's Python implementations; NeuralAE (torch, small network) is far faster than the paper's 0.25 FPS.")
+    return w

@@ -1,0 +1,445 @@
+"""The evaluation: every controller in closed loop on the same videos, the stereo model on what each
+captured, merged into the paper's tables.
+
+The unit of work is one video (a controller carries state from frame to frame). Jobs:
+
+* ``synthetic_NNNNN``: a video of the synthetic split. Every controller runs in closed loop with the
+  image-formation model from the same start, the scene's 18% exposure b (where a camera's auto
+  exposure would have left it): ADEC, AverageAE, GradientAE, NeuralAE, the fixed pair (b -/+ 1.25,
+  the paper's largest gap tau_de = 2.5 around b) and the exposure-control ablations (ADEC with gap
+  1.5, with half the step alpha = 0.25, from the unequal start b -/+ 1.25). Single-exposure
+  controllers feed the single-exposure backbone with frame t; dual controllers feed the
+  dual-exposure model with frames (t, t + 1); the fusion ablations (no weights, no motion
+  compensation) reuse ADEC's captures. Evaluated: the pairs (t, t + 1), t = warmup, warmup + 2 s, ...
+  (s = ``pair_stride``; warmup 0 by default: the controllers' first steps count, as the
+  exposure-control ablations are about them).
+* ``middlebury_NAME``: the same table-1 controllers on a Middlebury-based video (real images and
+  disparities), with depth errors from f B / d.
+* ``dr_NNNNN_kK``: a synthetic video whose log-luminance contrast about its median is scaled by K
+  (Y' = m (Y / m)^K, colours kept): the scene's DR in dB grows by the factor K. ADEC's gap gives the
+  dynamic range its two exposures cover: native + 20 log10(2^gap) dB.
+* ``fps``: each exposure module's update time at 1440x928 on this machine.
+
+Each job's result is written to ``OUT/cache/<id>.json`` (temporary name, then rename) with a key of
+the settings and the weights' hashes; a rerun skips finished jobs, so a killed run resumes. Merging
+sorts by job id, so the result does not depend on the engine or the order jobs finish in.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from ..errors import InvalidValueError
+
+__all__ = ["EvalConfig", "run", "jobs_for", "run_job", "TABLE1", "EXPOSURE_ABLATION"]
+
+TABLE1 = ("average", "gradient", "neural", "fixed_dual", "adec")
+EXPOSURE_ABLATION = ("adec", "adec_gap_1.5", "adec_reduced_rate", "adec_unequal_start")
+DR_METHODS = ("average", "gradient", "neural", "adec")
+DUAL = {"adec", "fixed_dual", "adec_gap_1.5", "adec_reduced_rate", "adec_unequal_start"}
+ENGINES = ("process", "serial", "ray")
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """What to evaluate. The defaults are the full size (the paper's test split: 200 videos of 100
+    frames at 1280x384, all 15 Middlebury scenes); ``EvalConfig.quick()`` finishes in minutes here."""
+
+    split: str = "test"
+    videos: int = 200
+    frames: int = 100
+    size: Tuple[int, int] = (1280, 384)
+    seed: Optional[int] = None
+    warmup: int = 0
+    pair_stride: int = 1
+    middlebury: int = 15
+    middlebury_frames: int = 20
+    dr_videos: int = 20
+    dr_contrasts: Tuple[float, ...] = (0.75, 1.0, 1.5, 2.0, 2.5)
+    panels: int = 2
+    stereo: str = "compact"
+    fixed_half_gap: float = 1.25
+    fps_size: Tuple[int, int] = (1440, 928)
+
+    @classmethod
+    def quick(cls, **changes: Any) -> "EvalConfig":
+        base = dict(videos=12, frames=40, size=(320, 96), pair_stride=4, middlebury=4, middlebury_frames=16, dr_videos=4)
+        base.update(changes)
+        return cls(**base)
+
+    def __post_init__(self) -> None:
+        from ..data.dataset import SPLITS
+
+        if self.split not in SPLITS:
+            raise InvalidValueError(f"split: expected one of {sorted(SPLITS)}, got {self.split!r}")
+        for k in ("videos", "frames", "middlebury_frames", "pair_stride"):
+            if int(getattr(self, k)) < 1:
+                raise InvalidValueError(f"{k}: expected >= 1, got {getattr(self, k)}")
+        for k in ("middlebury", "dr_videos", "panels", "warmup"):
+            if int(getattr(self, k)) < 0:
+                raise InvalidValueError(f"{k}: expected >= 0, got {getattr(self, k)}")
+        if self.frames < self.warmup + 2:
+            raise InvalidValueError(f"frames: expected at least warmup + 2 = {self.warmup + 2} to evaluate a pair, "
+                                    f"got {self.frames}")
+        if any(not (math.isfinite(k) and 0 < k <= 5) for k in self.dr_contrasts):
+            raise InvalidValueError(f"dr_contrasts: expected factors in (0, 5], got {self.dr_contrasts}")
+
+    @property
+    def split_seed(self) -> int:
+        from ..data.dataset import SPLITS
+
+        return SPLITS[self.split]["seed"] if self.seed is None else int(self.seed)
+
+    def as_dict(self) -> Dict[str, Any]:
+        d = asdict(self)
+        d["size"], d["fps_size"], d["dr_contrasts"] = list(self.size), list(self.fps_size), list(self.dr_contrasts)
+        d["split_seed"] = self.split_seed
+        return d
+
+
+def _file_hash(p: Path) -> str:
+    h = hashlib.sha256()
+    with open(p, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()[:16]
+
+
+def settings_key(cfg: EvalConfig) -> str:
+    """Changes when the settings or the shipped weights change (a stale cache is not reused)."""
+    from ..neural_ae import weights_path as neural_weights
+    from ..stereo.api import weights_path
+
+    parts = {"cfg": cfg.as_dict(), "stereo": _file_hash(weights_path(cfg.stereo)), "neural": _file_hash(neural_weights()),
+             "version": 1}
+    return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:20]
+
+
+# --- jobs -----------------------------------------------------------------------------------------
+
+def jobs_for(cfg: EvalConfig, data_dir: "str | Path") -> List[Dict[str, Any]]:
+    """The job list (synthetic videos, Middlebury scenes, DR sweep, FPS), in a fixed order."""
+    root = Path(data_dir) / cfg.split
+    jobs: List[Dict[str, Any]] = [{"id": f"synthetic_{i:05d}", "kind": "synthetic", "path": str(root / f"video_{i:05d}"),
+                                   "index": i} for i in range(cfg.videos)]
+    if cfg.middlebury:
+        from ..data.middlebury import scene_names
+
+        for k, name in enumerate(scene_names()[: cfg.middlebury]):
+            jobs.append({"id": f"middlebury_{name}", "kind": "middlebury", "scene": name, "index": k})
+    for i in range(min(cfg.dr_videos, cfg.videos)):
+        for k in cfg.dr_contrasts:
+            jobs.append({"id": f"dr_{i:05d}_k{k:g}", "kind": "dr", "path": str(root / f"video_{i:05d}"), "index": i,
+                         "contrast": float(k)})
+    jobs.append({"id": "fps", "kind": "fps"})
+    return jobs
+
+
+_MODELS: Dict[str, Any] = {}
+
+
+def _models(name: str):
+    if name not in _MODELS:
+        from ..stereo import DualExposureStereo
+
+        m = DualExposureStereo.from_pretrained(name)
+        _MODELS[name] = {"full": m, "no_weights": m.with_variant(weighted=False), "no_motion": m.with_variant(motion=False)}
+    return _MODELS[name]
+
+
+def _controllers(b: float, half: float) -> Dict[str, Callable[[], Any]]:
+    from .. import control
+
+    return {
+        "adec": lambda: control.ADEC(e1=b, e2=b),
+        "fixed_dual": lambda: control.FixedDual(e1=b - half, e2=b + half),
+        "average": lambda: control.AverageAE(exposure_ev=b),
+        "gradient": lambda: control.GradientAE(exposure_ev=b),
+        "neural": lambda: control.NeuralAE(exposure_ev=b),
+        "adec_gap_1.5": lambda: control.ADEC(e1=b, e2=b, gap=1.5),
+        "adec_reduced_rate": lambda: control.ADEC(e1=b, e2=b, alpha=0.25),
+        "adec_unequal_start": lambda: control.ADEC(e1=b - half, e2=b + half),
+    }
+
+
+def _job_seed(job_id: str) -> int:
+    return int(hashlib.sha256(job_id.encode()).hexdigest()[:8], 16)
+
+
+class _Contrast:
+    """A video whose luminance contrast about ``median`` is raised to the power ``k``."""
+
+    def __init__(self, video, k: float, median: float) -> None:
+        self.video, self.k, self.m = video, k, median
+
+    def __len__(self) -> int:
+        return len(self.video)
+
+    def _map(self, rad: np.ndarray) -> np.ndarray:
+        from ..scenes import luminance
+
+        y = np.maximum(luminance(rad), 1e-12)
+        return (rad * ((y / self.m) ** (self.k - 1.0))[..., None]).astype(np.float32)
+
+    def __getitem__(self, i):
+        f = self.video[i]
+        return replace(f, radiance_left=self._map(f.radiance_left), radiance_right=self._map(f.radiance_right))
+
+
+def _eval_frames(cfg: EvalConfig, n: int) -> List[int]:
+    """First frames of the evaluated pairs: every ``pair_stride``-th pair (2k, 2k + 1) from ``warmup``."""
+    return list(range(cfg.warmup + cfg.warmup % 2, n - 1, 2 * cfg.pair_stride))
+
+
+def _closed_loop(video, names: Sequence[str], cfg: EvalConfig, seed: int, models, calib=None,
+                 panel: bool = False, ablations: bool = False) -> Dict[str, Any]:
+    from .. import capture
+    from ..formation import CameraModel
+    from ..scenes import base_ev
+    from .metrics import image_row
+
+    cam = CameraModel()
+    b = base_ev(video[0].radiance_left, cam)
+    ctl = _controllers(b, cfg.fixed_half_gap)
+    caps = {n: capture.run(video, ctl[n](), cam, seed=seed) for n in names}
+    rows: Dict[str, List[Dict]] = {}
+    preds_first: Dict[str, np.ndarray] = {}
+    frames = _eval_frames(cfg, len(video))
+    gaps = []
+    fb = dict(focal_px=calib.focal_px, baseline_m=calib.baseline_m) if calib is not None else {}
+    for t in frames:
+        f = video[t]
+        valid = f.valid_left()
+        gt = np.where(np.isfinite(f.disparity_left), f.disparity_left, np.nan)
+
+        def add(method, pred):
+            rows.setdefault(method, []).append(image_row(pred, gt, valid, **fb))
+            if t == frames[0]:
+                preds_first[method] = pred
+
+        for n in names:
+            c = caps[n]
+            if n in DUAL:
+                args = (c.left[t], c.right[t], c.left[t + 1], c.right[t + 1])
+                kw = dict(ev1=c.exposure_ev[t], ev2=c.exposure_ev[t + 1])
+                add(n, models["full"](*args, **kw))
+                if n == "adec":
+                    gaps.append(abs(c.exposure_ev[t + 1] - c.exposure_ev[t]))
+                    if ablations:
+                        add("no_weights", models["no_weights"](*args, **kw))
+                        add("no_motion", models["no_motion"](*args, **kw))
+            else:
+                add(n, models["full"](c.left[t], c.right[t]))
+    out: Dict[str, Any] = {"rows": rows, "base_ev": b, "adec_gap_ev": float(np.mean(gaps)) if gaps else None,
+                           "frames_evaluated": frames,
+                           "traces": {n: [{"frame": r["frame"], "exposure_ev": round(r["exposure_ev"], 4),
+                                           "branch": r["branch"], "S": round(r["S"], 4), "L": round(r["L"], 4),
+                                           "H": round(r["H"], 4)} for r in caps[n].table()]
+                                      for n in names if n in TABLE1}}
+    if panel:
+        t = frames[0]
+        f = video[t]
+        out["_panel"] = {"adec_1": caps["adec"].left[t], "adec_2": caps["adec"].left[t + 1],
+                         "average": caps["average"].left[t], "gt": np.where(f.valid_left(), f.disparity_left, np.nan),
+                         **{f"pred_{k}": v for k, v in preds_first.items()}}
+    return out
+
+
+def _fps(cfg: EvalConfig) -> Dict[str, float]:
+    """Updates per second of each exposure module on one RGB frame of ``fps_size`` (median of runs)."""
+    from ..formation import CameraModel, capture
+    from ..scenes import base_ev, generated
+
+    w, h = cfg.fps_size
+    cam = CameraModel()
+    rad = generated(height=h, width=w)
+    img = capture(rad, base_ev(rad, cam), cam, seed=0)
+    out = {}
+    for name, make in _controllers(0.0, cfg.fixed_half_gap).items():
+        if name not in TABLE1:
+            continue
+        c = make()
+        for _ in range(3):
+            c.update(img)
+        n, t0 = 0, time.perf_counter()
+        while n < 20 or time.perf_counter() - t0 < 1.0:
+            c.update(img)
+            n += 1
+        out[name] = round(n / (time.perf_counter() - t0), 2)
+    return out
+
+
+def run_job(job: Dict[str, Any], cfg_dict: Dict[str, Any], cache_dir: str, key: str) -> Dict[str, Any]:
+    """Runs one job (or reads its cached result). Public so that any engine can call it."""
+    import torch
+
+    from ..data.io import atomic_path
+
+    path = Path(cache_dir) / f"{job['id']}.json"
+    if path.exists():
+        try:
+            cached = json.loads(path.read_text())
+            if cached.get("key") == key:
+                return cached
+        except (OSError, json.JSONDecodeError):
+            pass  # a damaged cache entry is recomputed
+    cfg = EvalConfig(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in cfg_dict.items() if k != "split_seed"})
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # one thread per job: results do not depend on the engine
+    t0 = time.perf_counter()
+    try:
+        res = _compute(job, cfg)
+    finally:
+        torch.set_num_threads(threads)
+    panel = res.pop("_panel", None)
+    res.update(id=job["id"], kind=job["kind"], key=key, seconds=round(time.perf_counter() - t0, 2))
+    if panel is not None:
+        with atomic_path(Path(cache_dir) / f"{job['id']}_panel.npz") as tmp:
+            with open(tmp, "wb") as f:
+                np.savez_compressed(f, **panel)
+    with atomic_path(path) as tmp:
+        Path(tmp).write_text(json.dumps(res))
+    return res
+
+
+def _compute(job: Dict[str, Any], cfg: EvalConfig) -> Dict[str, Any]:
+    seed = _job_seed(job["id"])
+    if job["kind"] == "fps":
+        return {"fps": _fps(cfg)}
+    models = _models(cfg.stereo)
+    if job["kind"] == "synthetic":
+        from ..data import Video
+
+        video = Video.open(job["path"])
+        names = tuple(_controllers(0, 0))
+        res = _closed_loop(video, names, cfg, seed, models, panel=job["index"] < cfg.panels, ablations=True)
+        res["labels"] = {k: video.labels.get(k) for k in ("time_of_day", "events", "dr_db")}
+        return res
+    if job["kind"] == "middlebury":
+        from ..data import middlebury_videos
+
+        vids = middlebury_videos(frames=cfg.middlebury_frames, seed=job["index"], scenes=[job["scene"]])
+        if not vids:
+            raise InvalidValueError(f"middlebury: scene {job['scene']!r} is not in shared/data")
+        v = vids[0]
+        return _closed_loop(v, TABLE1, cfg, seed, models, calib=v.calib)
+    if job["kind"] == "dr":
+        from ..data import Video
+        from ..data.videogen import dynamic_range_db
+        from ..scenes import luminance
+
+        base = Video.open(job["path"])
+        m = float(np.median(luminance(base[0].radiance_left)))
+        video = _Contrast(base, job["contrast"], max(m, 1e-9))
+        res = _closed_loop(video, DR_METHODS, cfg, seed, models)
+        res["scene_dr_db"] = float(np.mean([dynamic_range_db(video[t].radiance_left) for t in res["frames_evaluated"]]))
+        res["contrast"] = job["contrast"]
+        res.pop("traces")
+        return res
+    raise InvalidValueError(f"job: unknown kind {job['kind']!r}")
+
+
+# --- engines --------------------------------------------------------------------------------------
+
+def _init_worker() -> None:
+    import torch
+
+    torch.set_num_threads(1)
+
+
+def _execute(jobs: List[Dict], cfg: EvalConfig, cache_dir: Path, key: str, engine: str, workers: int,
+             progress: bool) -> Dict[str, Dict]:
+    from .._progress import track
+
+    cd = dict(cfg.as_dict())
+    results: Dict[str, Dict] = {}
+    bar = track(range(len(jobs)), progress, desc="evaluate", unit="video")
+    it = iter(bar)
+    if engine == "serial" or workers == 1 and engine != "ray":
+        for j in jobs:
+            results[j["id"]] = run_job(j, cd, str(cache_dir), key)
+            next(it, None)
+    elif engine == "process":
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_init_worker) as ex:
+            futs = {ex.submit(run_job, j, cd, str(cache_dir), key): j["id"] for j in jobs}
+            for fu in as_completed(futs):
+                results[futs[fu]] = fu.result()
+                next(it, None)
+    elif engine == "ray":
+        try:
+            import ray
+        except ImportError:
+            raise InvalidValueError("engine: 'ray' needs the optional Ray extra (pip install 'dualexpo[ray]')") from None
+        started = not ray.is_initialized()
+        if started:
+            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+        try:
+            remote = ray.remote(num_cpus=1)(run_job)
+            pending = {remote.remote(j, cd, str(cache_dir), key): j["id"] for j in jobs}
+            while pending:
+                done, _ = ray.wait(list(pending), num_returns=1)
+                for r in done:
+                    results[pending.pop(r)] = ray.get(r)
+                    next(it, None)
+        finally:
+            if started:
+                ray.shutdown()
+    else:
+        raise InvalidValueError(f"engine: expected one of {list(ENGINES)}, got {engine!r}")
+    if hasattr(bar, "close"):
+        bar.close()
+    return results
+
+
+def run(out: "str | Path", cfg: Optional[EvalConfig] = None, data_dir: "str | Path | None" = None,
+        engine: str = "process", workers: Optional[int] = None, progress: bool = True,
+        report: bool = True) -> Dict[str, Any]:
+    """Generates the split if needed, runs every job (resuming from ``out/cache``), merges them into
+    ``out/results.json`` and writes ``out/report.md`` with its figures. Returns the results."""
+    from ..data import generate
+    from ..data.io import atomic_path
+    from .merge import merge, traces
+
+    cfg = cfg or EvalConfig()
+    if engine not in ENGINES:
+        raise InvalidValueError(f"engine: expected one of {list(ENGINES)}, got {engine!r}")
+    workers = int(workers or min(2, os.cpu_count() or 1))
+    if workers < 1:
+        raise InvalidValueError(f"workers: expected >= 1, got {workers}")
+    out = Path(out)
+    cache = out / "cache"
+    cache.mkdir(parents=True, exist_ok=True)
+    data_dir = Path(data_dir) if data_dir else out / "data"
+    t0 = time.perf_counter()
+    generate(data_dir, cfg.split, videos=cfg.videos, frames=cfg.frames, size=cfg.size, seed=cfg.split_seed,
+             workers=workers, progress=progress)
+    key = settings_key(cfg)
+    jobs = jobs_for(cfg, data_dir)
+    res = _execute(jobs, cfg, cache, key, engine, workers, progress)
+    ordered = [res[j["id"]] for j in sorted(jobs, key=lambda j: j["id"])]
+    results = merge(ordered, cfg)
+    with atomic_path(out / "results.json") as tmp:
+        Path(tmp).write_text(json.dumps(results, indent=1) + "\n")
+    with atomic_path(out / "traces.json") as tmp:
+        Path(tmp).write_text(json.dumps(traces(ordered)) + "\n")
+    run_info = {"engine": engine, "workers": workers, "wall_s": round(time.perf_counter() - t0, 1),
+                "job_seconds": round(sum(r.get("seconds", 0.0) for r in res.values()), 1), "jobs": len(jobs)}
+    with atomic_path(out / "run.json") as tmp:
+        Path(tmp).write_text(json.dumps(run_info, indent=1) + "\n")
+    if report:
+        from .report import write_report
+
+        write_report(out, results, run_info)
+    return results
