@@ -11,7 +11,7 @@ from dualexpo.formation import CameraModel, capture
 from test_adec import closed_loop, texture
 
 
-@pytest.mark.parametrize("name", ["adec", "average", "gradient", "fixed_dual"])
+@pytest.mark.parametrize("name", ["adec", "average", "gradient", "fixed_dual", "neural"])
 def test_every_controller_has_the_same_shape(name):
     ctl = control.make(name)
     assert ctl.name == name and isinstance(ctl.dual, bool)
@@ -22,11 +22,9 @@ def test_every_controller_has_the_same_shape(name):
     assert math.isfinite(ctl.exposure_for_next_frame())
 
 
-def test_make_rejects_unknown_names_and_neural_is_not_there_yet():
+def test_make_rejects_unknown_names():
     with pytest.raises(InvalidValueError, match="name"):
         control.make("magic")
-    with pytest.raises(NotImplementedError, match="NeuralAE"):
-        control.make("neural")
 
 
 def test_average_ae_drives_the_mean_to_its_target():

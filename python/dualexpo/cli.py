@@ -151,6 +151,8 @@ def _eval(args: argparse.Namespace) -> int:
 
     changes = {k: v for k, v in (("videos", args.videos), ("frames", args.frames), ("middlebury", args.middlebury),
                                  ("dr_videos", args.dr_videos), ("seed", args.seed)) if v is not None}
+    if args.fps_seconds is not None:
+        changes["fps_seconds"] = args.fps_seconds
     if args.size:
         changes["size"] = parse_size(args.size)
     cfg = (EvalConfig.quick if args.quick else EvalConfig)(split=args.split, **changes)
@@ -240,6 +242,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     ev.add_argument("--middlebury", type=int, default=None, help="Middlebury-based scenes (0: none; skipped if absent)")
     ev.add_argument("--dr-videos", type=int, default=None, help="videos in the DR-expansion sweep")
     ev.add_argument("--data", default=None, help="where the split is rendered (default: OUT/data)")
+    ev.add_argument("--fps-seconds", type=float, default=None, help="time per controller in the FPS measurement (default 1)")
     ev.add_argument("--engine", choices=["process", "serial", "ray"], default="process",
                     help="process pool (default), serial, or a Ray cluster (optional extra)")
     ev.add_argument("--workers", type=int, default=None, help="parallel videos (default: 2)")

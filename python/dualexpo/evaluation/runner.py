@@ -69,6 +69,7 @@ class EvalConfig:
     stereo: str = "compact"
     fixed_half_gap: float = 1.25
     fps_size: Tuple[int, int] = (1440, 928)
+    fps_seconds: float = 1.0
 
     @classmethod
     def quick(cls, **changes: Any) -> "EvalConfig":
@@ -255,7 +256,8 @@ def _closed_loop(video, names: Sequence[str], cfg: EvalConfig, seed: int, models
 
 
 def _fps(cfg: EvalConfig) -> Dict[str, float]:
-    """Updates per second of each exposure module on one RGB frame of ``fps_size`` (median of runs)."""
+    """Updates per second of each exposure module on one RGB frame of ``fps_size`` (at least 5
+    updates and ``fps_seconds`` of them, after 3 untimed ones)."""
     from ..formation import CameraModel, capture
     from ..scenes import base_ev, generated
 
@@ -271,7 +273,7 @@ def _fps(cfg: EvalConfig) -> Dict[str, float]:
         for _ in range(3):
             c.update(img)
         n, t0 = 0, time.perf_counter()
-        while n < 20 or time.perf_counter() - t0 < 1.0:
+        while n < 5 or time.perf_counter() - t0 < cfg.fps_seconds:
             c.update(img)
             n += 1
         out[name] = round(n / (time.perf_counter() - t0), 2)

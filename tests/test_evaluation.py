@@ -1,0 +1,177 @@
+"""The evaluation: metrics on hand cases, the runner end to end on a tiny split, resume after a
+kill, and the same results from every engine."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dualexpo.errors import InvalidValueError, ShapeError
+from dualexpo.evaluation import EvalConfig, aggregate, image_row
+from dualexpo.evaluation.merge import ordering
+
+
+def test_metrics_by_hand():
+    gt = np.array([[10.0, 10.0, 10.0, 100.0, np.nan]])
+    pred = np.array([[10.0, 11.5, 12.5, 104.0, 3.0]])
+    r = image_row(pred, gt)
+    assert r["n"] == 4 and r["sum_abs"] == pytest.approx(0 + 1.5 + 2.5 + 4.0)
+    a = aggregate([r])["per_image"]
+    assert a["mae_px"] == a["epe_px"] == pytest.approx(2.0)
+    assert a["bad1"] == 75.0 and a["bad2"] == 50.0 and a["bad3"] == 25.0
+    # D1: > 3 px and > 5% of the truth: 4 px off 100 px is under 5%.
+    assert a["d1"] == 0.0
+    r2 = image_row(np.array([[10.0, 20.0]]), np.array([[10.0, 10.0]]), valid=np.array([[True, True]]))
+    assert aggregate([r2])["per_image"]["d1"] == 50.0
+
+
+def test_depth_by_hand_and_the_clamp():
+    gt = np.array([[10.0, 20.0, 0.0]])
+    pred = np.array([[20.0, 0.0, 5.0]])
+    r = image_row(pred, gt, focal_px=100.0, baseline_m=0.5)  # fB = 50
+    # |50/20 - 50/10| = 2.5; prediction 0 clamps to 1 px: |50 - 2.5| = 47.5; gt 0 is left out.
+    assert r["n_depth"] == 2 and r["sum_abs_depth"] == pytest.approx(2.5 + 47.5)
+    assert aggregate([r])["per_image"]["depth_mae_m"] == pytest.approx(25.0)
+
+
+def test_per_image_and_pooled_differ_as_defined():
+    a = image_row(np.ones((1, 1)), np.zeros((1, 1)))           # one pixel, error 1
+    b = image_row(np.zeros((1, 3)), np.zeros((1, 3)))          # three pixels, error 0
+    g = aggregate([a, b, {}])
+    assert g["images"] == 2
+    assert g["per_image"]["mae_px"] == pytest.approx(0.5) and g["pooled"]["mae_px"] == pytest.approx(0.25)
+
+
+def test_valid_mask_and_bad_inputs():
+    gt = np.array([[1.0, 2.0]])
+    assert image_row(np.array([[9.0, 2.0]]), gt, valid=np.array([[False, True]]))["sum_abs"] == 0.0
+    assert image_row(gt, gt, valid=np.zeros((1, 2), bool)) == {}
+    with pytest.raises(ShapeError, match="pred"):
+        image_row(np.zeros((2, 2)), gt)
+    with pytest.raises(ShapeError, match="valid"):
+        image_row(gt, gt, valid=np.ones((2, 1), bool))
+    with pytest.raises(InvalidValueError, match="finite"):
+        image_row(np.array([[np.nan, 2.0]]), gt)
+
+
+def test_config_errors_name_the_argument():
+    with pytest.raises(InvalidValueError, match="split"):
+        EvalConfig(split="val")
+    with pytest.raises(InvalidValueError, match="frames"):
+        EvalConfig(frames=1)
+    with pytest.raises(InvalidValueError, match="dr_contrasts"):
+        EvalConfig(dr_contrasts=(0.0,))
+    with pytest.raises(InvalidValueError, match="pair_stride"):
+        EvalConfig(pair_stride=0)
+
+
+def test_ordering_is_computed_not_assumed():
+    res = {"table1": {"average": {"mae_px": 1.0}, "adec": {"mae_px": 2.0}},
+           "ablation": {"no_weights": {"mae_px": 3.0}, "no_motion": {"mae_px": 1.5}, "full": {"mae_px": 2.0}}}
+    o = ordering(res)
+    assert o["adec_lowest_mae"] is False and o["best_table1"] == "average"
+    assert o["ablations_worse_than_full"] == {"no_weights": True, "no_motion": False}
+
+
+TINY = ["--videos", "2", "--frames", "4", "--size", "96x48", "--middlebury", "0", "--dr-videos", "1", "--fps-seconds", "0.2"]
+
+
+def _cli(out, data, *extra):
+    return [sys.executable, "-m", "dualexpo.cli", "eval", "--quick", *TINY, "--out", str(out), "--data", str(data),
+            "--no-progress", *extra]
+
+
+def _strip_timing(res):
+    res = json.loads(json.dumps(res))
+    for v in res["table1"].values():
+        v.pop("fps")
+    return res
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """One uninterrupted serial run of the tiny evaluation."""
+    root = tmp_path_factory.mktemp("eval")
+    r = subprocess.run(_cli(root / "ref", root / "data", "--engine", "serial"), capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return root
+
+
+def test_eval_writes_the_pinned_results_report_and_figures(reference):
+    out = reference / "ref"
+    res = json.loads((out / "results.json").read_text())
+    assert set(res["table1"]) == {"average", "gradient", "neural", "fixed_dual", "adec"}
+    for c, v in res["table1"].items():
+        for k in ("mae_px", "epe_px", "bad1", "bad2", "bad3", "d1"):
+            assert np.isfinite(v[k]), (c, k)
+        assert v["fps"] > 0 and v["images"] == 2  # 2 videos x the pair at t = 0 (quick: every 4th pair)
+    assert set(res["ablation"]) == {"no_adec", "no_weights", "no_motion", "full"}
+    assert res["ablation"]["full"] == {k: v for k, v in res["table1"]["adec"].items() if k != "fps"}
+    assert res["ablation"]["no_adec"]["mae_px"] == res["table1"]["fixed_dual"]["mae_px"]
+    assert set(res["exposure_ablation"]) == {"gap_2.5", "gap_1.5", "reduced_rate", "unequal_start"}
+    pts = res["dr_expansion"]["points"]
+    assert [p["contrast"] for p in pts] == [0.75, 1.0, 1.5, 2.0, 2.5]
+    # Raising the contrast raises the scene's DR (by the factor, in dB).
+    dr = [p["scene_dr_db"] for p in pts]
+    assert dr == sorted(dr) and dr[-1] / dr[1] == pytest.approx(2.5, rel=0.05)
+    assert res["ordering"]["best_table1"] in res["table1"]
+    report = (out / "report.md").read_text()
+    assert "Table 1" in report and "paper" in report and "2.823" in report
+    for f in ("table1.png", "dr_expansion.png", "panel_synthetic_00000.png", "traces_synthetic_00000.png"):
+        assert (out / f).stat().st_size > 10_000, f
+        assert f in report
+    traces = json.loads((out / "traces.json").read_text())
+    assert len(traces["synthetic_00000"]["controllers"]["adec"]) == 4
+    assert not list(out.rglob("*.tmp*")), "temporary files left behind"
+
+
+def test_killed_eval_resumes_to_the_same_result(reference):
+    out, data = reference / "killed", reference / "data"
+    p = subprocess.Popen(_cli(out, data, "--engine", "process", "--workers", "2"), stdout=subprocess.DEVNULL,
+                         stderr=subprocess.PIPE, start_new_session=True)
+    deadline = time.time() + 300
+    while time.time() < deadline and p.poll() is None:
+        if (out / "cache").is_dir() and list((out / "cache").glob("synthetic_*.json")):
+            break
+        time.sleep(0.1)
+    os.killpg(p.pid, signal.SIGKILL)
+    p.wait()
+    done = sorted(x.name for x in (out / "cache").glob("*.json"))
+    assert done and not (out / "results.json").exists(), done
+    r = subprocess.run(_cli(out, data, "--engine", "process", "--workers", "2"), capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    a = json.loads((reference / "ref" / "results.json").read_text())
+    b = json.loads((out / "results.json").read_text())
+    assert _strip_timing(a) == _strip_timing(b)
+    assert not list(out.rglob("*.tmp*"))
+
+
+def test_ray_engine_gives_the_same_result(reference):
+    pytest.importorskip("ray")
+    out = reference / "ray"
+    r = subprocess.run(_cli(out, reference / "data", "--engine", "ray", "--workers", "2"), capture_output=True,
+                       text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    a = json.loads((reference / "ref" / "results.json").read_text())
+    b = json.loads((out / "results.json").read_text())
+    assert _strip_timing(a) == _strip_timing(b)
+
+
+def test_stale_cache_is_not_reused(reference, tmp_path):
+    from dualexpo.evaluation.runner import run_job
+
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    (cache / "fps.json").write_text(json.dumps({"key": "old", "fps": {"adec": -1.0}}))
+    cfg = EvalConfig.quick(fps_size=(64, 32), fps_seconds=0.01)
+    res = run_job({"id": "fps", "kind": "fps"}, cfg.as_dict(), str(cache), "new")
+    assert res["key"] == "new" and res["fps"]["adec"] > 0
+    (cache / "fps.json").write_text("{truncated")
+    assert run_job({"id": "fps", "kind": "fps"}, cfg.as_dict(), str(cache), "new")["fps"]["adec"] > 0
