@@ -32,13 +32,20 @@ def shared_data_dir() -> Optional[Path]:
 
 def load_radiance(path: "str | os.PathLike") -> np.ndarray:
     """A radiance map as float32 RGB: Radiance ``.hdr`` (through OpenCV; a header that does not start
-    with the ``#?`` magic, as in Debevec's files, is accepted), ``.pfm`` or ``.npy``."""
+    with the ``#?`` magic, as in Debevec's files, is accepted), OpenEXR ``.exr`` (the OpenEXR
+    package), ``.pfm`` or ``.npy``."""
     p = Path(path)
     if not p.is_file():
         raise InvalidValueError(f"path: expected an existing radiance file, got {str(p)!r}")
     suffix = p.suffix.lower()
     if suffix == ".npy":
-        img = np.load(p, allow_pickle=False)
+        from .data.io import read_npy
+
+        img = read_npy(p)
+    elif suffix == ".exr":
+        from .data.io import read_exr
+
+        img = read_exr(p)
     elif suffix in (".hdr", ".pic", ".pfm"):
         import cv2
 
@@ -52,7 +59,7 @@ def load_radiance(path: "str | os.PathLike") -> np.ndarray:
         if img.ndim == 3:
             img = img[..., ::-1]  # BGR -> RGB
     else:
-        raise InvalidValueError(f"path: expected a .hdr, .pfm or .npy radiance map, got {p.suffix!r}")
+        raise InvalidValueError(f"path: expected a .hdr, .exr, .pfm or .npy radiance map, got {p.suffix!r}")
     img = np.ascontiguousarray(img, dtype=np.float32)
     if img.ndim == 2:
         img = np.repeat(img[..., None], 3, axis=2)

@@ -30,7 +30,8 @@ import numpy as np
 from ..errors import DualExpoError, InvalidValueError, ShapeError
 
 __all__ = ["DataFormatError", "write_pfm", "read_pfm", "write_json", "read_json", "write_npy", "read_npy",
-           "write_mask", "read_mask", "atomic_path"]
+           "write_mask", "read_mask", "atomic_path",
+           "read_exr", "write_exr", "MAX_ELEMENTS"]
 
 
 class DataFormatError(DualExpoError, ValueError):
@@ -119,14 +120,86 @@ def write_npy(path: "str | os.PathLike", a: np.ndarray) -> None:
             np.save(f, a, allow_pickle=False)
 
 
+# The largest array a reader will allocate for one file (elements); a header that claims more is
+# refused before any allocation.
+MAX_ELEMENTS = 1 << 30
+
+
 def read_npy(path: "str | os.PathLike") -> np.ndarray:
+    """A .npy array (no pickles); the header's shape is checked against the file's size and
+    ``MAX_ELEMENTS`` before the data is read."""
     p = Path(path)
     try:
+        with open(p, "rb") as f:
+            version = np.lib.format.read_magic(f)
+            if version == (1, 0):
+                shape, fortran, dtype = np.lib.format.read_array_header_1_0(f)
+            elif version in ((2, 0), (3, 0)):  # 3.0 differs only in utf-8 field names
+                shape, fortran, dtype = np.lib.format.read_array_header_2_0(f)
+            else:
+                raise DataFormatError(f"{p}: unknown .npy format version {version}")
+            if dtype.hasobject:
+                raise DataFormatError(f"{p}: .npy holds Python objects (refused: no pickles)")
+            n = int(np.prod(shape, dtype=np.float64))
+            if n > MAX_ELEMENTS:
+                raise DataFormatError(f"{p}: .npy header claims {shape} ({n:.3g} elements; at most {MAX_ELEMENTS})")
+            need = f.tell() + n * dtype.itemsize
+        if p.stat().st_size < need:
+            raise DataFormatError(f"{p}: truncated .npy: {p.stat().st_size} of {need} bytes")
         return np.load(p, allow_pickle=False)
     except FileNotFoundError:
         raise DataFormatError(f"{p}: missing") from None
-    except (ValueError, OSError, EOFError) as e:
+    except (ValueError, OSError, EOFError, SyntaxError, TypeError) as e:
         raise DataFormatError(f"{p}: corrupt or truncated .npy ({e})") from None
+
+
+def write_exr(path: "str | os.PathLike", img: np.ndarray) -> None:
+    """A float32 (H, W, 3) RGB or (H, W) map as OpenEXR (ZIP compression), through the OpenEXR package."""
+    import OpenEXR
+
+    a = np.ascontiguousarray(img, dtype=np.float32)
+    if a.ndim not in (2, 3) or (a.ndim == 3 and a.shape[2] != 3) or a.size == 0:
+        raise ShapeError(f"img: expected a non-empty (H, W) or (H, W, 3) map, got {a.shape}")
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    with atomic_path(path) as tmp:
+        with OpenEXR.File(header, {"RGB" if a.ndim == 3 else "Y": a}) as f:
+            f.write(str(tmp))
+
+
+def read_exr(path: "str | os.PathLike") -> np.ndarray:
+    """An OpenEXR file as float32: (H, W, 3) from R, G, B channels, (H, W) from one channel. The size
+    in the header is checked against ``MAX_ELEMENTS`` before the pixels are decoded."""
+    try:
+        import OpenEXR
+    except ImportError:
+        raise InvalidValueError("path: reading .exr needs the OpenEXR package (pip install OpenEXR)") from None
+    p = Path(path)
+    if not p.is_file():
+        raise DataFormatError(f"{p}: missing")
+    try:
+        with OpenEXR.File(str(p), header_only=True) as f:
+            (x0, y0), (x1, y1) = (tuple(int(v) for v in c) for c in f.header()["dataWindow"])
+    except Exception as e:  # the binding raises RuntimeError for anything it cannot parse
+        raise DataFormatError(f"{p}: not a readable OpenEXR file ({e})") from None
+    w, h = x1 - x0 + 1, y1 - y0 + 1
+    if not (0 < w and 0 < h and w * h * 4 <= MAX_ELEMENTS):
+        raise DataFormatError(f"{p}: implausible OpenEXR size {w}x{h}")
+    try:
+        with OpenEXR.File(str(p), separate_channels=True) as f:
+            ch = {k: v.pixels for k, v in f.channels().items()}
+    except Exception as e:
+        raise DataFormatError(f"{p}: corrupt or truncated OpenEXR ({e})") from None
+    names = [c for c in ("R", "G", "B") if c in ch]
+    if len(names) == 3:
+        out = np.stack([ch[c] for c in names], axis=-1)
+    elif len(ch) == 1:
+        out = next(iter(ch.values()))
+    else:
+        raise DataFormatError(f"{p}: expected R, G, B channels or a single channel, got {sorted(ch)}")
+    out = np.asarray(out, dtype=np.float32)
+    if out.shape[:2] != (h, w):
+        raise DataFormatError(f"{p}: pixels {out.shape} do not match the header's {w}x{h}")
+    return np.ascontiguousarray(out)
 
 
 def write_mask(path: "str | os.PathLike", mask: np.ndarray) -> None:
