@@ -85,3 +85,12 @@ def test_npy_with_objects_or_garbage(tmp_path):
     a = _rgb(5, 6)
     np.save(tmp_path / "ok.npy", a)
     assert np.array_equal(io.read_npy(tmp_path / "ok.npy"), a)
+
+
+def test_npy_header_that_breaks_the_tokenizer(tmp_path):
+    """Found by fuzzing: an unclosed bracket in the header made numpy raise tokenize.TokenError."""
+    text = b"{'descr': '<f4', 'fortran_order': False, 'shape': (2, 4, 3"
+    text += b" " * (64 - 10 - len(text) - 1) + b"\n"
+    (tmp_path / "t.npy").write_bytes(b"\x93NUMPY\x01\x00" + len(text).to_bytes(2, "little") + text + b"\x00" * 96)
+    with pytest.raises(io.DataFormatError, match="t.npy"):
+        io.read_npy(tmp_path / "t.npy")

@@ -132,3 +132,38 @@ def test_calibration_parser(d):
     c = _call(Calib.from_dict, d)
     if c is not None:
         assert c.width > 0 and c.focal_px > 0 and c.baseline_m > 0
+
+
+def _mutated(raw: bytes, noise: bytes) -> bytes:
+    b = bytearray(raw)
+    for i, byte in enumerate(noise[: len(b)]):
+        b[(i * 131 + (noise[0] if noise else 0)) % len(b)] ^= byte
+    cut = (noise[-1] * 3) % (len(b) // 2) if noise else 0
+    return bytes(b[: len(b) - cut])
+
+
+@FUZZ
+@given(st.binary(min_size=0, max_size=64))
+def test_npy_reader_on_mutated_valid_files(tmp_path_factory, noise):
+    from dualexpo.data import io
+
+    d = tmp_path_factory.mktemp("npy")
+    np.save(d / "ok.npy", np.arange(24, dtype=np.float32).reshape(2, 4, 3))
+    (d / "m.npy").write_bytes(_mutated((d / "ok.npy").read_bytes(), noise))
+    a = _call(io.read_npy, d / "m.npy")
+    if a is not None:
+        assert a.dtype != object
+
+
+@FUZZ
+@given(st.binary(min_size=0, max_size=64))
+def test_exr_reader_on_mutated_valid_files(tmp_path_factory, noise):
+    pytest.importorskip("OpenEXR")
+    from dualexpo.data import io
+
+    d = tmp_path_factory.mktemp("exr")
+    io.write_exr(d / "ok.exr", np.arange(8 * 6 * 3, dtype=np.float32).reshape(8, 6, 3))
+    (d / "m.exr").write_bytes(_mutated((d / "ok.exr").read_bytes(), noise))
+    a = _call(io.read_exr, d / "m.exr")
+    if a is not None:
+        assert a.dtype == np.float32 and a.ndim in (2, 3)

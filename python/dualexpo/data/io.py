@@ -22,6 +22,7 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+import tokenize
 from pathlib import Path
 from typing import Any, Dict
 
@@ -149,7 +150,8 @@ def read_npy(path: "str | os.PathLike") -> np.ndarray:
         return np.load(p, allow_pickle=False)
     except FileNotFoundError:
         raise DataFormatError(f"{p}: missing") from None
-    except (ValueError, OSError, EOFError, SyntaxError, TypeError) as e:
+    except (ValueError, OSError, EOFError, SyntaxError, TypeError, tokenize.TokenError) as e:
+        # numpy parses the header with Python's tokenizer: a damaged one raises TokenError.
         raise DataFormatError(f"{p}: corrupt or truncated .npy ({e})") from None
 
 
