@@ -82,7 +82,7 @@ def _camera_run(args: argparse.Namespace) -> int:
         video = open_dataset(args.video)[0] if args.video else synthetic_video(args.seed, 20, (320, 96))
         stereo = camera.open_stereo("sim", video=video, seed=args.seed)
     lo, hi = stereo.ev_bounds()
-    params = {"ev_min": lo, "ev_max": hi} if args.controller in ("adec", "average", "gradient") else {}
+    params = {"ev_min": lo, "ev_max": hi} if args.controller in ("adec", "average", "gradient", "neural") else {}
     ctl = control.make(args.controller, **params)
     try:
         s = camera.run(stereo, ctl, args.frames, args.out, save_every=args.save_every, progress=not args.no_progress)
@@ -257,7 +257,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     cr.add_argument("--left", help="left camera id (see `dualexpo camera list`)")
     cr.add_argument("--right", help="right camera id")
     cr.add_argument("--video", help="sim: a dataset folder (default: a generated video)")
-    cr.add_argument("--controller", choices=["adec", "average", "gradient", "fixed_dual"], default="adec")
+    cr.add_argument("--controller", choices=["adec", "average", "gradient", "neural", "fixed_dual"], default="adec")
     cr.add_argument("--frames", type=int, default=100)
     cr.add_argument("--out", default="camera_out")
     cr.add_argument("--save-every", type=int, default=10, help="save every k-th pair as PNG (0: none)")

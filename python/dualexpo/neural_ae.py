@@ -231,9 +231,10 @@ def tabulate(video_paths: Sequence[str], samples: int, seed: int = 0, workers: i
     cache = Path(cache) if cache else None
     done: Dict[int, Tuple] = {}
     if cache is not None and cache.exists():
-        z = np.load(cache)
-        for i, row in enumerate(z["index"]):
-            done[int(row)] = (z["features"][i], z["errors"][i], float(z["offset"][i]))
+        with np.load(cache) as z:  # each z[key] reads the whole array: read each once
+            index, feats, errs, offs = z["index"], z["features"], z["errors"], z["offset"]
+        for i, row in enumerate(index):
+            done[int(row)] = (feats[i], errs[i], float(offs[i]))
     todo = [i for i in range(samples) if i not in done]
     if todo:
         import multiprocessing as mp
