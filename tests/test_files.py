@@ -94,3 +94,15 @@ def test_npy_header_that_breaks_the_tokenizer(tmp_path):
     (tmp_path / "t.npy").write_bytes(b"\x93NUMPY\x01\x00" + len(text).to_bytes(2, "little") + text + b"\x00" * 96)
     with pytest.raises(io.DataFormatError, match="t.npy"):
         io.read_npy(tmp_path / "t.npy")
+
+
+def test_huge_sizes_are_refused_before_allocating():
+    from dualexpo import data
+    from dualexpo.errors import ShapeError
+
+    with pytest.raises(ShapeError, match="8192"):
+        scenes.generated(height=100_000, width=100_000)
+    with pytest.raises(InvalidValueError, match="size"):
+        data.synthetic_video(0, 1, (100_000, 100_000))
+    with pytest.raises(InvalidValueError, match="size"):
+        data.generate("/nonexistent-never-written", "train", videos=1, frames=1, size=(0, 10), progress=False)

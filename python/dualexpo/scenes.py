@@ -116,6 +116,8 @@ def generated(height: int = 384, width: int = 512, stops: float = 14.0, seed: in
     spanning about ``stops`` stops. Deterministic per seed."""
     if height < 16 or width < 16:
         raise ShapeError(f"height, width: expected at least 16 pixels each, got {height}x{width}")
+    if height > 8192 or width > 8192:
+        raise ShapeError(f"height, width: expected at most 8192 pixels each, got {height}x{width}")
     if not (2.0 <= stops <= 30.0):
         raise InvalidValueError(f"stops: expected a dynamic range in [2, 30] stops, got {stops}")
     rng = np.random.default_rng(seed)

@@ -248,6 +248,8 @@ def generate(out: "str | os.PathLike", split: str = "train", videos: Optional[in
     seed = cfg["seed"] if seed is None else int(seed)
     if videos < 1 or frames < 1:
         raise InvalidValueError(f"videos, frames: expected >= 1, got {videos}, {frames}")
+    if len(size) != 2 or not all(16 <= int(s) <= 8192 for s in size):
+        raise InvalidValueError(f"size: expected (width, height) of 16..8192 pixels each, got {tuple(size)}")
     root = Path(out) / split
     root.mkdir(parents=True, exist_ok=True)
     jobs = [(str(root), i, _video_seed(seed, i), frames, size) for i in range(videos)]

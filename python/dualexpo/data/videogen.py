@@ -25,6 +25,12 @@ def dynamic_range_db(radiance: np.ndarray, lo_pct: float = 0.1, hi_pct: float = 
 
 def synthetic_video(seed: int, frames: int, size: Tuple[int, int] = (1280, 384), name: str = "") -> Video:
     """Renders the video of ``seed``: ``frames`` frames at ``size`` = (width, height)."""
+    from ..errors import InvalidValueError
+
+    if len(size) != 2 or not all(16 <= int(s) <= 8192 for s in size):
+        raise InvalidValueError(f"size: expected (width, height) of 16..8192 pixels each, got {tuple(size)}")
+    if int(frames) < 1:
+        raise InvalidValueError(f"frames: expected >= 1, got {frames}")
     rig = Rig(width=size[0], height=size[1])
     spec = sample_spec(seed, frames, rig.fps)
     scene = build_scene(spec, rig)
