@@ -174,7 +174,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     d.add_argument("--out", default="demo_out", help="output folder (default: demo_out)")
     d.add_argument("--frames", type=int, default=200, help="frames to run (default: 200)")
     d.add_argument("--scene", default=None,
-                   help="'memorial' (shared/data), 'generated', or a .hdr/.pfm/.npy radiance file "
+                   help="'memorial' (shared/data), 'generated', or a .hdr/.exr/.pfm/.npy radiance file "
                         "(default: memorial where present, else generated)")
     d.add_argument("--camera", choices=["physical", "paper"], default="physical", help="image-formation recipe")
     d.add_argument("--seed", type=int, default=0)

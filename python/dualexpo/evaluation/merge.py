@@ -85,6 +85,11 @@ def merge(results: Sequence[Dict], cfg) -> Dict[str, Any]:
                        "expansion_pct": round(100.0 * eff / native, 1),
                        "mae_px": {m: aggregate(rows.get(m, []))["per_image"].get("mae_px") for m in DR_METHODS}})
     out["dr_expansion"] = {"native_dr_db": round(native, 2), "points": points}
+    out["per_video"] = {r["id"]: {"time_of_day": (r.get("labels") or {}).get("time_of_day"),
+                                  "dr_db": round(float(np.mean((r.get("labels") or {}).get("dr_db") or [np.nan])), 1),
+                                  "events": [e["type"] for e in (r.get("labels") or {}).get("events") or []],
+                                  "mae_px": {c: aggregate(r["rows"].get(c, []))["per_image"].get("mae_px") for c in TABLE1}}
+                        for r in results if r["kind"] == "synthetic"}
     out["ordering"] = ordering(out)
     out["paper"] = PAPER
     return out

@@ -203,6 +203,20 @@ def write_report(out: "str | Path", res: Dict[str, Any], run_info: Dict[str, Any
                          ["contrast", "scene DR dB", "ADEC gap EV", "covered DR dB", "expansion %", "MAE ADEC",
                           "MAE AverageAE", "MAE GradientAE", "MAE NeuralAE"]))
         md.append("\n![DR expansion](dr_expansion.png)\n")
+    pv = res.get("per_video") or {}
+    if pv:
+        md.append("\n## Per video (synthetic test split)\n")
+        names = list(res["table1"])
+        rows = []
+        for vid, v in pv.items():
+            maes = v["mae_px"]
+            best = min((m for m in names if maes.get(m) is not None), key=lambda m: maes[m], default=None)
+            rows.append([vid, str(v["time_of_day"]), _f(v["dr_db"], 0), ", ".join(v["events"]) or "-"]
+                        + [("**" + _f(maes.get(m)) + "**") if m == best else _f(maes.get(m)) for m in names])
+        md.append(_table(rows, ["video", "time", "DR dB", "events"] + [LABEL[m].split(" (")[0] for m in names]))
+        wins = sum(1 for v in pv.values() if v["mae_px"].get("adec") is not None and
+                   v["mae_px"]["adec"] <= min(x for x in v["mae_px"].values() if x is not None))
+        md.append(f"\nADEC is best on {wins} of {len(pv)} videos.\n")
     md.append("## How this compares with the paper\n")
     md.extend(_words(res))
     md.append("\n## Figures\n")

@@ -46,24 +46,48 @@ class TrainConfig:
     stage: str = "single"
     seed: int = 0
     checkpoint_every: int = 200
+    # Exposure pairs: the supplement's e2 = e1 U(0.5, 3) by default; ``gap_ev = (lo, hi)`` instead
+    # draws |e2 - e1| = U(lo, hi) EV with a random sign (ADEC runs gaps up to 2.5-3 EV).
+    gap_ev: Optional[Tuple[float, float]] = None
+    # Contrast augmentation: with probability 0.5 the luminance contrast about the median is raised
+    # to a power U(1, contrast_max) (scenes of wider DR than the renders); 1.0 = off.
+    contrast_max: float = 1.0
 
     def as_dict(self) -> Dict:
         d = asdict(self)
         d["crop"] = list(self.crop)
+        d["gap_ev"] = None if self.gap_ev is None else list(self.gap_ev)
         return d
 
 
+def _contrast(rad: np.ndarray, k: float, median: float) -> np.ndarray:
+    from ..scenes import luminance
+
+    y = np.maximum(luminance(rad), 1e-12)
+    return (rad * ((y / median) ** (k - 1.0))[..., None]).astype(np.float32)
+
+
 def make_sample(video, t: int, rng: np.random.Generator, camera: CameraModel, crop: Tuple[int, int], max_disp: float,
-                dual: bool) -> Dict[str, np.ndarray]:
+                dual: bool, gap_ev: Optional[Tuple[float, float]] = None, contrast_max: float = 1.0) -> Dict[str, np.ndarray]:
     f1, f2 = video[t], video[t + 1]
-    b = base_ev(f1.radiance_left, camera)
+    rad = [f1.radiance_left, f1.radiance_right, f2.radiance_left, f2.radiance_right]
+    if contrast_max > 1.0 and rng.random() < 0.5:
+        from ..scenes import luminance
+
+        k = rng.uniform(1.0, contrast_max)
+        med = max(float(np.median(luminance(rad[0]))), 1e-9)
+        rad = [_contrast(r, k, med) for r in rad]
+    b = base_ev(rad[0], camera)
     e1 = rng.uniform(-2.0, 2.0)
-    e2 = e1 + math.log2(rng.uniform(0.5, 3.0))
+    if gap_ev is None:
+        e2 = e1 + math.log2(rng.uniform(0.5, 3.0))
+    else:
+        e2 = e1 + rng.uniform(*gap_ev) * (1.0 if rng.random() < 0.5 else -1.0)
     seed = int(rng.integers(1 << 62))
-    l1, r1 = capture_stereo(f1.radiance_left, f1.radiance_right, b + e1, camera, seed=seed)
+    l1, r1 = capture_stereo(rad[0], rad[1], b + e1, camera, seed=seed)
     out = {"left1": l1, "right1": r1}
     if dual:
-        l2, r2 = capture_stereo(f2.radiance_left, f2.radiance_right, b + e2, camera, seed=seed + 1)
+        l2, r2 = capture_stereo(rad[2], rad[3], b + e2, camera, seed=seed + 1)
         out.update(left2=l2, right2=r2, flow_left=flow_between(l1, l2, e1, e2), flow_right=flow_between(r1, r2, e1, e2),
                    ratio=np.float32(2.0 ** (e2 - e1)))
     gt = f1.disparity_left
@@ -96,12 +120,13 @@ def to_batch(samples: List[Dict], device) -> Dict[str, torch.Tensor]:
     return out
 
 
-def sample_batch(videos: Sequence, rng: np.random.Generator, n: int, camera: CameraModel, crop, max_disp, dual, device):
+def sample_batch(videos: Sequence, rng: np.random.Generator, n: int, camera: CameraModel, crop, max_disp, dual, device,
+                 gap_ev=None, contrast_max: float = 1.0):
     samples = []
     for _ in range(n):
         v = videos[int(rng.integers(len(videos)))]
         t = int(rng.integers(len(v) - 1))
-        samples.append(make_sample(v, t, rng, camera, crop, max_disp, dual))
+        samples.append(make_sample(v, t, rng, camera, crop, max_disp, dual, gap_ev, contrast_max))
     return to_batch(samples, device)
 
 
@@ -208,7 +233,8 @@ def train(videos: Sequence, out: "str | Path", model_cfg: StereoConfig, cfg: Tra
     model.train()
     t0 = time.time()
     for step in range(start, cfg.steps):
-        batch = sample_batch(videos, rng, cfg.batch, camera, crop, mcfg.max_disp_px, dual, dev)
+        batch = sample_batch(videos, rng, cfg.batch, camera, crop, mcfg.max_disp_px, dual, dev, cfg.gap_ev,
+                             cfg.contrast_max)
         preds = net(batch["left1"], batch["right1"], batch.get("left2"), batch.get("right2"), batch.get("flow_left"),
                     batch.get("flow_right"), batch.get("ratio"), iters=cfg.iters)
         loss, metrics = sequence_loss(preds, batch["disparity"], batch["valid"], cfg.gamma)
