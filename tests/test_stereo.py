@@ -142,3 +142,30 @@ def test_video_streaming_encodes_each_frame_once_and_matches_pairs():
     for t, d in enumerate(streamed):
         (l1, r1, e1), (l2, r2, e2) = frames[t], frames[t + 1]
         assert np.allclose(d, model(l1, r1, l2, r2, ev1=e1, ev2=e2, iters=2), atol=1e-4)
+
+
+def test_training_exposure_gaps_and_contrast_augmentation():
+    import math
+
+    from dualexpo import data
+    from dualexpo.formation import CameraModel
+    from dualexpo.stereo.train import _contrast, make_sample
+
+    vid = data.synthetic_video(3, 2, (64, 32))
+    rng = np.random.default_rng(0)
+    cam = CameraModel()
+    gaps = [abs(math.log2(float(make_sample(vid, 0, rng, cam, (32, 64), 192, True, gap_ev=(2.0, 3.0))["ratio"])))
+            for _ in range(20)]
+    assert all(2.0 - 1e-6 <= g <= 3.0 + 1e-6 for g in gaps)
+    # The supplement's default: e2 / e1 in [0.5, 3].
+    r = [float(make_sample(vid, 0, rng, cam, (32, 64), 192, True)["ratio"]) for _ in range(20)]
+    assert all(0.5 - 1e-6 <= x <= 3.0 + 1e-6 for x in r)
+    # Contrast k about the median: luminance ratios to the median are raised to the power k.
+    rad = vid[0].radiance_left
+    from dualexpo.scenes import luminance
+
+    y = luminance(rad)
+    m = float(np.median(y))
+    y2 = luminance(_contrast(rad, 2.0, m))
+    ok = y > 1e-6
+    np.testing.assert_allclose(np.log(y2[ok] / m), 2.0 * np.log(y[ok] / m), rtol=1e-3, atol=1e-3)
