@@ -255,3 +255,33 @@ def test_torch_pairs_and_cli(tmp_path, capsys):
     assert torch.equal(pairs[0]["radiance_left_2"], StereoPairs(ds, crop=(16, 32), seed=1)[0]["radiance_left_2"])
     assert cli.main(["dataset", "show", str(tmp_path / "test"), "--frame", "1", "--out", str(tmp_path / "s.png")]) == 0
     assert (tmp_path / "s.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_cars_in_the_ego_lane_stay_ahead():
+    """Seed 1's test video 7 drove into a slower car in its lane (a box 1 m away filled the view)."""
+    from dualexpo.data.dataset import _video_seed
+    from dualexpo.data.synthetic import build_scene, sample_spec
+    from dualexpo.data.render import Rig
+
+    for seed in [_video_seed(1, i) for i in range(12)] + list(range(20)):
+        rig = Rig(width=64, height=32)
+        spec = sample_spec(seed, 40, rig.fps)
+        scene = build_scene(spec, rig)
+        for b in scene.boxes:
+            if b.kind == "car" and abs(float(b.lo[0]) + 0.9 - 1.8) < 1e-6:
+                for f in range(spec.frames + 1):
+                    gap = float(b.lo[2]) + float(b.velocity[2]) * f - spec.speed_m_per_frame * f
+                    assert gap >= 7.9, (seed, f, gap)
+
+
+def test_generation_renders_again_what_another_version_or_size_made(tmp_path):
+    a = data.generate(tmp_path, "train", videos=1, frames=2, size=(48, 16), workers=1, progress=False)
+    assert a["rendered_videos"] == 1
+    assert data.generate(tmp_path, "train", videos=1, frames=2, size=(48, 16), workers=1, progress=False)["skipped_videos"] == 1
+    b = data.generate(tmp_path, "train", videos=1, frames=1, size=(64, 16), workers=1, progress=False)
+    assert b["rendered_videos"] == 1
+    v = data.open_dataset(tmp_path, "train")[0]
+    assert len(v) == 1 and v.calib.width == 64
+    done = tmp_path / "train" / "video_00000" / "done.json"
+    done.write_text('{"frames": 1}')  # an older renderer's marker
+    assert data.generate(tmp_path, "train", videos=1, frames=1, size=(64, 16), workers=1, progress=False)["rendered_videos"] == 1

@@ -180,7 +180,12 @@ def open_dataset(path: "str | os.PathLike", split: Optional[str] = None) -> Data
     return Dataset([Video.open(q) for q in dirs if (q / "done.json").exists()], p)
 
 
-def write_video(path: "str | os.PathLike", video: Video) -> None:
+# Bumped when the renderer's output for a seed changes (2: cars in the ego lane stay ahead), so that
+# `generate` re-renders videos made by an older version instead of resuming past them.
+GENERATOR_VERSION = 2
+
+
+def write_video(path: "str | os.PathLike", video: Video, generator: Optional[Dict] = None) -> None:
     """Writes a video in the documented format; done.json last."""
     p = Path(path)
     p.mkdir(parents=True, exist_ok=True)
@@ -188,7 +193,7 @@ def write_video(path: "str | os.PathLike", video: Video) -> None:
     io.write_json(p / "labels.json", video.labels)
     for i in range(len(video)):
         _write_frame(p / f"{i:06d}", video[i])
-    io.write_json(p / "done.json", {"frames": len(video)})
+    io.write_json(p / "done.json", {"frames": len(video), **(generator or {})})
 
 
 def _write_frame(d: Path, f: Frame) -> None:
@@ -227,10 +232,20 @@ def _make_one(args) -> Tuple[int, float, int]:
     out, index, seed, frames, size = args
     d = Path(out) / f"video_{index:05d}"
     if (d / "done.json").exists():
-        return index, 0.0, 0
+        try:
+            done = io.read_json(d / "done.json")
+        except io.DataFormatError:
+            done = {}
+        if done.get("generator") == GENERATOR_VERSION and done.get("frames") == frames and \
+                done.get("size") == list(size):
+            return index, 0.0, 0
+    if d.exists():  # unfinished, or made by another renderer version, length or size: render again
+        import shutil
+
+        shutil.rmtree(d)
     t = time.perf_counter()
     video = synthetic_video(seed, frames, size, name=d.name)
-    write_video(d, video)
+    write_video(d, video, generator={"generator": GENERATOR_VERSION, "size": list(size)})
     nbytes = sum(f.stat().st_size for f in d.rglob("*") if f.is_file())
     return index, time.perf_counter() - t, nbytes
 

@@ -124,6 +124,10 @@ def build_scene(spec: VideoSpec, rig: Rig) -> Scene:
         z = float(rng.uniform(8, length - 20))
         w, h, l = 1.8, float(rng.uniform(1.4, 1.9)), float(rng.uniform(3.8, 4.8))
         v = 0.0 if abs(lane) > 4 else (rng.uniform(0.3, 1.0) * spec.speed_m_per_frame * (1 if lane > 0 else -1))
+        if lane == 1.8:
+            # A slower car in the ego lane stays at least 8 m ahead for the whole video (before, the
+            # ego car could drive into it, filling the view with a box 1 m away).
+            z = max(z, 8.0 + (spec.speed_m_per_frame - v) * spec.frames)
         boxes.append(Box([lane - w / 2, 1.5 - h, z], [lane + w / 2, 1.5 - 0.25, z + l], texture=int(rng.integers(0, n_proc)),
                          tex_scale_m=2.0, velocity=(0.0, 0.0, float(v)), gloss=0.6 if "glints" in events else 0.05,
                          kind="car"))
