@@ -18,7 +18,8 @@ The unit of work is one video (a controller carries state from frame to frame). 
 * ``dr_NNNNN_kK``: a synthetic video whose log-luminance contrast about its median is scaled by K
   (Y' = m (Y / m)^K, colours kept): the scene's DR in dB grows by the factor K. ADEC's gap gives the
   dynamic range its two exposures cover: native + 20 log10(2^gap) dB.
-* ``fps``: each exposure module's update time at 1440x928 on this machine.
+* ``fps``: each exposure module's update time at 1440x928 on this machine (run last, alone, in the
+  main process).
 
 Each job's result is written to ``OUT/cache/<id>.json`` (temporary name, then rename) with a key of
 the settings and the weights' hashes; a rerun skips finished jobs, so a killed run resumes. Merging
@@ -364,9 +365,14 @@ def _execute(jobs: List[Dict], cfg: EvalConfig, cache_dir: Path, key: str, engin
 
     cd = dict(cfg.as_dict())
     results: Dict[str, Dict] = {}
-    bar = track(range(len(jobs)), progress, desc="evaluate", unit="video")
+    # Timing jobs run last, alone in this process, so that no other job shares the CPU with them.
+    timed = [j for j in jobs if j["kind"] == "fps"]
+    jobs = [j for j in jobs if j["kind"] != "fps"]
+    bar = track(range(len(jobs) + len(timed)), progress, desc="evaluate", unit="video")
     it = iter(bar)
-    if engine == "serial" or workers == 1 and engine != "ray":
+    if not jobs:
+        pass
+    elif engine == "serial" or workers == 1 and engine != "ray":
         for j in jobs:
             results[j["id"]] = run_job(j, cd, str(cache_dir), key)
             next(it, None)
@@ -400,6 +406,9 @@ def _execute(jobs: List[Dict], cfg: EvalConfig, cache_dir: Path, key: str, engin
                 ray.shutdown()
     else:
         raise InvalidValueError(f"engine: expected one of {list(ENGINES)}, got {engine!r}")
+    for j in timed:
+        results[j["id"]] = run_job(j, cd, str(cache_dir), key)
+        next(it, None)
     if hasattr(bar, "close"):
         bar.close()
     return results
