@@ -4,7 +4,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c "import dualexpo._native, torch, hypothesis, pytest" >/dev/null 2>&1; then
+if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c "import dualexpo._native, torch, hypothesis, pytest, ray, OpenEXR" >/dev/null 2>&1; then
   bash scripts/setup.sh --no-demo
 else
   # Rebuild the extension if the Rust sources changed (cargo makes this quick when nothing did).

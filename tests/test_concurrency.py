@@ -40,3 +40,23 @@ def test_threads_get_the_serial_results(rng):
     with ThreadPoolExecutor(8) as ex:
         for _ in range(3):
             assert list(ex.map(work, range(len(imgs) - 1))) == serial
+
+
+def test_threads_calling_the_correlation_get_the_serial_results():
+    import torch
+
+    from dualexpo.stereo.corr import corr_pyramid
+
+    g = torch.Generator().manual_seed(0)
+    feats = [(torch.randn(1, 16, 12, 40, generator=g), torch.randn(1, 16, 12, 40, generator=g)) for _ in range(6)]
+    disp = torch.rand(1, 1, 12, 40, generator=g) * 20
+
+    def work(i):
+        a, b = feats[i]
+        return corr_pyramid(a, b, 24, impl="rust")(disp)
+
+    serial = [work(i) for i in range(len(feats))]
+    with ThreadPoolExecutor(6) as ex:
+        for _ in range(3):
+            for got, want in zip(ex.map(work, range(len(feats))), serial):
+                assert torch.equal(got, want)

@@ -281,12 +281,26 @@ def _fps(cfg: EvalConfig) -> Dict[str, float]:
     return out
 
 
+def _job_key(job: Dict[str, Any], key: str) -> str:
+    """The settings key plus the video's own fingerprint (its done.json, which records the renderer
+    version, and its labels), so that re-rendered data is not matched with old results."""
+    if "path" not in job:
+        return key
+    p = Path(job["path"])
+    try:
+        raw = (p / "done.json").read_bytes() + (p / "labels.json").read_bytes()
+    except OSError:
+        return key
+    return f"{key}-{hashlib.sha256(raw).hexdigest()[:12]}"
+
+
 def run_job(job: Dict[str, Any], cfg_dict: Dict[str, Any], cache_dir: str, key: str) -> Dict[str, Any]:
     """Runs one job (or reads its cached result). Public so that any engine can call it."""
     import torch
 
     from ..data.io import atomic_path
 
+    key = _job_key(job, key)
     path = Path(cache_dir) / f"{job['id']}.json"
     if path.exists():
         try:
