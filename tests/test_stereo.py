@@ -149,7 +149,8 @@ def test_training_exposure_gaps_and_contrast_augmentation():
 
     from dualexpo import data
     from dualexpo.formation import CameraModel
-    from dualexpo.stereo.train import _contrast, make_sample
+    from dualexpo.scenes import scale_contrast
+    from dualexpo.stereo.train import make_sample
 
     vid = data.synthetic_video(3, 2, (64, 32))
     rng = np.random.default_rng(0)
@@ -166,6 +167,6 @@ def test_training_exposure_gaps_and_contrast_augmentation():
 
     y = luminance(rad)
     m = float(np.median(y))
-    y2 = luminance(_contrast(rad, 2.0, m))
+    y2 = luminance(scale_contrast(rad, 2.0, m))
     ok = y > 1e-6
     np.testing.assert_allclose(np.log(y2[ok] / m), 2.0 * np.log(y[ok] / m), rtol=1e-3, atol=1e-3)

@@ -11,7 +11,7 @@ import numpy as np
 
 from .errors import InvalidValueError, ShapeError
 
-__all__ = ["shared_data_dir", "load_radiance", "memorial", "generated", "luminance", "dynamic_range_stops", "scale_to_median", "base_ev"]
+__all__ = ["shared_data_dir", "load_radiance", "memorial", "generated", "luminance", "dynamic_range_stops", "scale_to_median", "scale_contrast", "base_ev"]
 
 
 def shared_data_dir() -> Optional[Path]:
@@ -85,6 +85,13 @@ def dynamic_range_stops(radiance: np.ndarray, lo_pct: float = 0.1, hi_pct: float
         return 0.0
     lo, hi = np.percentile(y, [lo_pct, hi_pct])
     return float(np.log2(hi / lo))
+
+
+def scale_contrast(radiance: np.ndarray, k: float, median: float) -> np.ndarray:
+    """Luminance contrast about ``median`` raised to the power ``k`` (Y' = median (Y / median)^k,
+    colours kept): the scene's DR in dB (or stops) is multiplied by ``k``."""
+    y = np.maximum(luminance(radiance), 1e-12)
+    return (radiance * ((y / median) ** (k - 1.0))[..., None]).astype(np.float32)
 
 
 def scale_to_median(radiance: np.ndarray, median: float) -> np.ndarray:

@@ -187,10 +187,9 @@ class _Contrast:
         return len(self.video)
 
     def _map(self, rad: np.ndarray) -> np.ndarray:
-        from ..scenes import luminance
+        from ..scenes import scale_contrast
 
-        y = np.maximum(luminance(rad), 1e-12)
-        return (rad * ((y / self.m) ** (self.k - 1.0))[..., None]).astype(np.float32)
+        return scale_contrast(rad, self.k, self.m)
 
     def __getitem__(self, i):
         f = self.video[i]

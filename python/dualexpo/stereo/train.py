@@ -26,7 +26,7 @@ import torch
 import torch.nn.functional as F
 
 from ..formation import CameraModel, capture_stereo
-from ..scenes import base_ev
+from ..scenes import base_ev, scale_contrast
 from .config import StereoConfig, get_config
 from .fusion import flow_between
 from .model import RAFTStereo
@@ -60,13 +60,6 @@ class TrainConfig:
         return d
 
 
-def _contrast(rad: np.ndarray, k: float, median: float) -> np.ndarray:
-    from ..scenes import luminance
-
-    y = np.maximum(luminance(rad), 1e-12)
-    return (rad * ((y / median) ** (k - 1.0))[..., None]).astype(np.float32)
-
-
 def make_sample(video, t: int, rng: np.random.Generator, camera: CameraModel, crop: Tuple[int, int], max_disp: float,
                 dual: bool, gap_ev: Optional[Tuple[float, float]] = None, contrast_max: float = 1.0) -> Dict[str, np.ndarray]:
     f1, f2 = video[t], video[t + 1]
@@ -76,7 +69,7 @@ def make_sample(video, t: int, rng: np.random.Generator, camera: CameraModel, cr
 
         k = rng.uniform(1.0, contrast_max)
         med = max(float(np.median(luminance(rad[0]))), 1e-9)
-        rad = [_contrast(r, k, med) for r in rad]
+        rad = [scale_contrast(r, k, med) for r in rad]
     b = base_ev(rad[0], camera)
     e1 = rng.uniform(-2.0, 2.0)
     if gap_ev is None:
