@@ -351,27 +351,50 @@ const SOBEL_MAX: f32 = 5.656_854_2;
 /// Shim's gradient information M(gamma) of a gray level image (levels 0..=K) for each anchor.
 pub fn gradient_scores(levels: &ndarray::Array2<u32>, k: u32, p: &GradientParams) -> Vec<f64> {
     let (h, w) = levels.dim();
-    let norm = (p.lambda * (1.0 - p.delta) + 1.0).ln();
-    p.anchors
+    if h < 3 || w < 3 {
+        return vec![0.0; p.anchors.len()];
+    }
+    let norm = (p.lambda * (1.0 - p.delta) + 1.0).ln() as f32;
+    let (lambda, delta) = (p.lambda as f32, p.delta as f32);
+    let imgs: Vec<ndarray::Array2<f32>> = p
+        .anchors
         .par_iter()
         .map(|&gamma| {
             let lut: Vec<f32> = (0..=k).map(|j| (j as f64 / k as f64).powf(gamma) as f32).collect();
-            let img = levels.mapv(|l| lut[l as usize]);
+            levels.mapv(|l| lut[l as usize])
+        })
+        .collect();
+    // Tasks of (anchor, band of rows), so that both cores stay busy whatever the anchor count; each
+    // row's sum is f64, the per-pixel terms f32 (their rounding is far below the fit's sensitivity).
+    const BAND: usize = 32;
+    let bands = (h - 2).div_ceil(BAND);
+    let parts: Vec<(usize, f64)> = (0..imgs.len() * bands)
+        .into_par_iter()
+        .map(|task| {
+            let (a, band) = (task / bands, task % bands);
+            let img = &imgs[a];
             let mut score = 0.0f64;
-            for y in 1..h.saturating_sub(1) {
+            for y in 1 + band * BAND..(1 + (band + 1) * BAND).min(h - 1) {
                 let (r0, r1, r2) = (img.row(y - 1), img.row(y), img.row(y + 1));
+                let mut row = 0.0f32;
                 for x in 1..w - 1 {
                     let gx = (r0[x + 1] + 2.0 * r1[x + 1] + r2[x + 1]) - (r0[x - 1] + 2.0 * r1[x - 1] + r2[x - 1]);
                     let gy = (r2[x - 1] + 2.0 * r2[x] + r2[x + 1]) - (r0[x - 1] + 2.0 * r0[x] + r0[x + 1]);
-                    let m = ((gx * gx + gy * gy).sqrt() / SOBEL_MAX) as f64;
-                    if m >= p.delta {
-                        score += (p.lambda * (m - p.delta) + 1.0).ln() / norm;
+                    let m = (gx * gx + gy * gy).sqrt() / SOBEL_MAX;
+                    if m >= delta {
+                        row += (lambda * (m - delta) + 1.0).ln();
                     }
                 }
+                score += (row / norm) as f64;
             }
-            score
+            (a, score)
         })
-        .collect()
+        .collect();
+    let mut out = vec![0.0f64; imgs.len()];
+    for (a, s) in parts {
+        out[a] += s;
+    }
+    out
 }
 
 /// Least-squares polynomial of `degree` through (x, y); coefficients of (x - c)^i / s, with c, s

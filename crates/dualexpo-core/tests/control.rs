@@ -208,3 +208,49 @@ proptest! {
         }
     }
 }
+
+/// Shim's M(gamma) by the definition, in f64, pixel by pixel (the reference for the parallel f32 kernel).
+fn gradient_scores_reference(levels: &Array2<u32>, k: u32, p: &GradientParams) -> Vec<f64> {
+    let (h, w) = levels.dim();
+    let norm = (p.lambda * (1.0 - p.delta) + 1.0).ln();
+    p.anchors
+        .iter()
+        .map(|&g| {
+            let v = |y: usize, x: usize| (levels[[y, x]] as f64 / k as f64).powf(g);
+            let mut s = 0.0;
+            for y in 1..h - 1 {
+                for x in 1..w - 1 {
+                    let gx = v(y - 1, x + 1) + 2.0 * v(y, x + 1) + v(y + 1, x + 1) - v(y - 1, x - 1) - 2.0 * v(y, x - 1) - v(y + 1, x - 1);
+                    let gy = v(y + 1, x - 1) + 2.0 * v(y + 1, x) + v(y + 1, x + 1) - v(y - 1, x - 1) - 2.0 * v(y - 1, x) - v(y - 1, x + 1);
+                    let m = (gx * gx + gy * gy).sqrt() / (4.0 * 2f64.sqrt());
+                    if m >= p.delta {
+                        s += (p.lambda * (m - p.delta) + 1.0).ln() / norm;
+                    }
+                }
+            }
+            s
+        })
+        .collect()
+}
+
+#[test]
+fn gradient_scores_match_the_definition() {
+    // A hand case: one vertical step 0 -> K in a 3x4 image. Interior pixels (1, 1) and (1, 2) see
+    // gx = 4 (the full step over the Sobel weights 1 + 2 + 1), gy = 0: m = 4 / (4 sqrt 2) = 0.7071
+    // for every gamma, since 0^g = 0 and 1^g = 1.
+    let step = Array2::from_shape_fn((3, 4), |(_, x)| if x >= 2 { 255 } else { 0 });
+    let p = GradientParams::default();
+    let want = 2.0 * (p.lambda * (0.5f64.sqrt() - p.delta) + 1.0).ln() / (p.lambda * (1.0 - p.delta) + 1.0).ln();
+    for s in gradient_scores(&step, 255, &p) {
+        assert!((s - want).abs() < 1e-5, "{s} != {want}");
+    }
+    // Textured images of several sizes (band edges included): the parallel f32 kernel == the definition.
+    for &(h, w) in &[(3usize, 3usize), (33, 7), (70, 101), (129, 64)] {
+        let img = Array2::from_shape_fn((h, w), |(y, x)| ((x * 37 + y * 91 + (x * y) % 17) % 256) as u32);
+        let got = gradient_scores(&img, 255, &p);
+        let want = gradient_scores_reference(&img, 255, &p);
+        for (g, r) in got.iter().zip(&want) {
+            assert!((g - r).abs() <= 1e-4 * r.abs().max(1.0), "{h}x{w}: {g} != {r}");
+        }
+    }
+}
