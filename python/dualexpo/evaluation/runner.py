@@ -117,12 +117,15 @@ def _file_hash(p: Path) -> str:
 
 
 def settings_key(cfg: EvalConfig) -> str:
-    """Changes when the settings or the shipped weights change (a stale cache is not reused)."""
+    """Changes when the settings, the shipped weights or the Rust core (controllers, image formation)
+    change, so that a stale cache is not reused."""
     from ..neural_ae import weights_path as neural_weights
     from ..stereo.api import weights_path
 
+    from .. import _native
+
     parts = {"cfg": cfg.as_dict(), "stereo": _file_hash(weights_path(cfg.stereo)), "neural": _file_hash(neural_weights()),
-             "version": 1}
+             "native": _file_hash(Path(_native.__file__)), "version": 1}
     return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:20]
 
 
