@@ -95,8 +95,11 @@ def figures(out: Path, res: Dict[str, Any], traces: Dict[str, Any], max_traces: 
         for par, mk in ((0, "o"), (1, "s")):
             rr = [r for r in ad if r["frame"] % 2 == par]
             axes[0].plot([r["frame"] for r in rr], [r["exposure_ev"] for r in rr], "k-", lw=0.8)
-            axes[0].scatter([r["frame"] for r in rr], [r["exposure_ev"] for r in rr], c=[BRANCH_COLOR.get(r["branch"], "k") for r in rr],
-                            marker=mk, s=18, zorder=3, label=f"ADEC e{par + 1}")
+            # Each pair's branch is decided at its second frame: colour both frames by it.
+            br = {r["frame"]: r["branch"] for r in ad if r["branch"]}
+            cols = [BRANCH_COLOR.get(br.get(r["frame"] - r["frame"] % 2 + 1), "k") for r in rr]
+            axes[0].scatter([r["frame"] for r in rr], [r["exposure_ev"] for r in rr], c=cols, marker=mk, s=18, zorder=3)
+            axes[0].scatter([], [], c="k", marker=mk, s=18, label=f"ADEC e{par + 1}")
         axes[0].set_ylabel("exposure [EV]")
         axes[0].legend(fontsize=7, ncol=3)
         axes[0].set_title(f"{vid}: {(tr.get('labels') or {}).get('time_of_day', '')} (ADEC markers: red diverge, "
