@@ -407,7 +407,10 @@ def _execute(jobs: List[Dict], cfg: EvalConfig, cache_dir: Path, key: str, engin
         except ImportError:
             raise InvalidValueError("engine: 'ray' needs the optional Ray extra (pip install 'dualexpo[ray]')") from None
         started = not ray.is_initialized()
-        if started:
+        if started and os.environ.get("RAY_ADDRESS"):
+            # An existing cluster: its nodes must see the data and cache folders (a shared file system).
+            ray.init(log_to_driver=False)
+        elif started:
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
         try:
             remote = ray.remote(num_cpus=1)(run_job)
