@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Reproduces the shipped compact weights on a CPU: single-exposure training, then dual-exposure
 # fine-tuning on small renders, then on small and larger renders, then with wider exposure gaps and
-# scene contrasts (about 60 minutes on 2 cores).
+# scene contrasts (about 90 minutes on 2 cores).
 # Resumable: rerun after an interruption.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -33,8 +33,19 @@ vids = list(data.open_dataset(small, "train")) + list(data.open_dataset(large, "
 train(vids, f"{out}/dual3", get_config("compact"), TrainConfig(steps=steps, batch=4, crop=(96, 320), stage="dual",
       lr=1e-4, seed=3, gap_ev=(0.0, 3.0), contrast_max=2.5), init=f"{out}/dual2/final.pt", progress=False)
 PY
+# Stage 5: the same, 3000 steps more.
+.venv/bin/python - "$DATA" "${DATA}2" "$OUT" "${STAGE5_STEPS:-3000}" <<'PY'
+import sys
+from dualexpo import data
+from dualexpo.stereo.config import get_config
+from dualexpo.stereo.train import TrainConfig, train
+small, large, out, steps = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])
+vids = list(data.open_dataset(small, "train")) + list(data.open_dataset(large, "train"))
+train(vids, f"{out}/dual4", get_config("compact"), TrainConfig(steps=steps, batch=4, crop=(96, 320), stage="dual",
+      lr=1e-4, seed=4, gap_ev=(0.0, 3.0), contrast_max=2.5), init=f"{out}/dual3/final.pt", progress=False)
+PY
 mkdir -p python/dualexpo/stereo/weights
-.venv/bin/python - "$OUT/dual3/final.pt" python/dualexpo/stereo/weights/compact.pt <<'PY'
+.venv/bin/python - "$OUT/dual4/final.pt" python/dualexpo/stereo/weights/compact.pt <<'PY'
 import sys, torch
 state = torch.load(sys.argv[1], map_location="cpu", weights_only=True)
 # Ship the weights and configs only (no optimizer state): a few MB.
