@@ -154,7 +154,6 @@ def test_killed_eval_resumes_to_the_same_result(reference):
 
 
 def test_ray_engine_gives_the_same_result(reference):
-    pytest.importorskip("ray")
     out = reference / "ray"
     r = subprocess.run(_cli(out, reference / "data", "--engine", "ray", "--workers", "2"), capture_output=True,
                        text=True, timeout=600)

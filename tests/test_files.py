@@ -8,7 +8,7 @@ from dualexpo import scenes
 from dualexpo.data import io
 from dualexpo.errors import DualExpoError, InvalidValueError
 
-OpenEXR = pytest.importorskip("OpenEXR")
+import OpenEXR  # noqa: F401  (a dev dependency: a missing package fails, not skips)
 
 
 def _rgb(h=12, w=20):

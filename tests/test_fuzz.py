@@ -158,7 +158,6 @@ def test_npy_reader_on_mutated_valid_files(tmp_path_factory, noise):
 @FUZZ
 @given(st.binary(min_size=0, max_size=64))
 def test_exr_reader_on_mutated_valid_files(tmp_path_factory, noise):
-    pytest.importorskip("OpenEXR")
     from dualexpo.data import io
 
     d = tmp_path_factory.mktemp("exr")

@@ -82,6 +82,11 @@ def test_controller_steps_by_the_network_and_clamps(tmp_path):
     u = ctl.update(img)
     assert u.exposure_ev == 1.0 and u.next_exposure_ev == pytest.approx(min(max(1.0 + d, -1.5), 1.5))
     assert ctl.exposure_for_next_frame() == u.next_exposure_ev and u.frame == 0 and ctl.update(img).frame == 1
+    # Its logged S, L, H come from the whole-image cell of its histograms: the same as ADEC's metrics.
+    from dualexpo.metrics import metrics
+
+    rgb = np.random.default_rng(3).integers(0, 256, (40, 50, 3), dtype=np.uint8)
+    assert ctl.update(rgb).metrics == metrics(rgb)
     # A dark frame asks for more light, a clipped frame for less.
     assert ctl.predict_delta(np.full((32, 32), 3, np.uint8)) > 0
     assert ctl.predict_delta(np.full((32, 32), 255, np.uint8)) < 0

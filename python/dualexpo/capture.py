@@ -9,7 +9,7 @@ same exposure.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import List, Optional, Sequence
+from typing import Any, Dict, List, Optional, Sequence
 
 import numpy as np
 
@@ -17,7 +17,7 @@ from ._progress import track
 from .adec import Update
 from .formation import CameraModel, capture_stereo
 
-__all__ = ["Captured", "run"]
+__all__ = ["Captured", "run", "run_many"]
 
 
 @dataclass
@@ -46,25 +46,34 @@ class Captured:
 def run(video: Sequence, controller, camera: Optional[CameraModel] = None, seed: int = 0,
         progress: bool = False, keep_images: bool = True) -> Captured:
     """Runs ``controller`` (any of ``dualexpo.control``) over ``video`` (a sequence of Frames)."""
+    return run_many(video, {"": controller}, camera, seed, progress, keep_images)[""]
+
+
+def run_many(video: Sequence, controllers: Dict[str, Any], camera: Optional[CameraModel] = None, seed: int = 0,
+             progress: bool = False, keep_images: bool = True) -> Dict[str, Captured]:
+    """Runs several controllers over ``video`` in one pass: each frame is read once and every
+    controller captures it at its own exposure (the same noise streams as ``run`` gives each alone)."""
     cam = camera or CameraModel()
-    out = Captured()
+    out = {name: Captured() for name in controllers}
     it = track(range(len(video)), progress, desc="capture", unit="frame")
     for t in it:
         frame = video[t]
-        ev = controller.exposure_for_next_frame()
-        split = cam.split(ev)
-        left, right = capture_stereo(frame.radiance_left, frame.radiance_right, split.exposure_ev, cam,
-                                     seed=seed * 1_000_003 + t)
-        upd = controller.update(left, exposure_ev=split.exposure_ev)
-        if keep_images:
-            out.left.append(left)
-            out.right.append(right)
-        else:
-            out.left.append(np.empty((0,), left.dtype))
-            out.right.append(np.empty((0,), right.dtype))
-        out.exposure_ev.append(split.exposure_ev)
-        out.shutter_s.append(split.shutter_s)
-        out.gain.append(split.gain)
-        out.branch.append(upd.branch)
-        out.updates.append(upd)
+        for name, controller in controllers.items():
+            o = out[name]
+            ev = controller.exposure_for_next_frame()
+            split = cam.split(ev)
+            left, right = capture_stereo(frame.radiance_left, frame.radiance_right, split.exposure_ev, cam,
+                                         seed=seed * 1_000_003 + t)
+            upd = controller.update(left, exposure_ev=split.exposure_ev)
+            if keep_images:
+                o.left.append(left)
+                o.right.append(right)
+            else:
+                o.left.append(np.empty((0,), left.dtype))
+                o.right.append(np.empty((0,), right.dtype))
+            o.exposure_ev.append(split.exposure_ev)
+            o.shutter_s.append(split.shutter_s)
+            o.gain.append(split.gain)
+            o.branch.append(upd.branch)
+            o.updates.append(upd)
     return out

@@ -19,6 +19,7 @@ a table instead of a gradient through the camera.
 
 from __future__ import annotations
 
+import functools
 import math
 from pathlib import Path
 from typing import Any, Dict, Optional, Sequence, Tuple
@@ -49,8 +50,8 @@ def _level_to_bin(bits: int) -> np.ndarray:
     return np.clip(((x - lo) / -lo * BINS).astype(np.int64), 0, BINS - 1)
 
 
-def histogram_features(img: np.ndarray, bits: Optional[int] = None) -> np.ndarray:
-    """(59, 256) float32 log-intensity histograms of a uint8/uint16 gray or RGB image."""
+def level_histograms(img: np.ndarray, bits: Optional[int] = None) -> Tuple[np.ndarray, int]:
+    """(59, 2^bits) uint64 level histograms of the grid cells (row 0: the whole image), and bits."""
     if not isinstance(img, np.ndarray) or img.dtype not in (np.uint8, np.uint16):
         raise InvalidValueError(f"img: expected a uint8 or uint16 numpy image, got {getattr(img, 'dtype', type(img))}")
     if img.ndim not in (2, 3) or (img.ndim == 3 and img.shape[2] not in (1, 3)):
@@ -59,17 +60,27 @@ def histogram_features(img: np.ndarray, bits: Optional[int] = None) -> np.ndarra
     if h < 7 or w < 7:
         raise ShapeError(f"img: expected at least 7x7 pixels for the 7x7 grid, got {h}x{w}")
     bits = bits or (8 if img.dtype == np.uint8 else 16)
-    lut = _level_to_bin(bits)
     rows = []
     for g in GRIDS:
         ys = np.linspace(0, h, g + 1).astype(int)
         xs = np.linspace(0, w, g + 1).astype(int)
         for i in range(g):
             for j in range(g):
-                hist = _native.histogram(img, bits, (int(ys[i]), int(xs[j]), int(ys[i + 1] - ys[i]), int(xs[j + 1] - xs[j])), 1)
-                rows.append(np.bincount(lut, weights=hist.astype(np.float64), minlength=BINS))
-    f = np.stack(rows)
+                roi = (int(ys[i]), int(xs[j]), int(ys[i + 1] - ys[i]), int(xs[j + 1] - xs[j]))
+                rows.append(_native.histogram(img, bits, roi, 1))
+    return np.stack(rows), bits
+
+
+def features_from_levels(levels: np.ndarray, bits: int) -> np.ndarray:
+    """(59, 256) log-bin histograms, each summing to 1, from ``level_histograms``."""
+    f = np.zeros((levels.shape[0], BINS))
+    np.add.at(f.T, _level_to_bin(bits), levels.T.astype(np.float64))
     return (f / np.maximum(f.sum(axis=1, keepdims=True), 1.0)).astype(np.float32)
+
+
+def histogram_features(img: np.ndarray, bits: Optional[int] = None) -> np.ndarray:
+    """(59, 256) float32 log-intensity histograms of a uint8/uint16 gray or RGB image."""
+    return features_from_levels(*level_histograms(img, bits))
 
 
 def multiplier_ev(x):
@@ -84,6 +95,7 @@ def multiplier_ev(x):
     return 4.0 * (1.0 / (1.0 + np.exp(-3.0 * np.asarray(x, dtype=np.float64))) - 0.5)
 
 
+@functools.lru_cache(maxsize=None)
 def _net_class():
     import torch
     from torch import nn
@@ -141,12 +153,10 @@ class NeuralAE:
                  ev_max: float = 10.0, bits: Optional[int] = None) -> None:
         import torch
 
-        from .metrics import metrics
-
         if not (math.isfinite(exposure_ev) and math.isfinite(ev_min) and math.isfinite(ev_max) and ev_min <= ev_max):
             raise InvalidValueError(f"exposure_ev, ev_min, ev_max: expected finite values with ev_min <= ev_max, "
                                     f"got {exposure_ev}, {ev_min}, {ev_max}")
-        self._torch, self._metrics = torch, metrics
+        self._torch = torch
         self.net, _ = load(weights)
         self.params = dict(weights=str(weights) if weights else None, ev_min=ev_min, ev_max=ev_max, bits=bits)
         self._ev = float(min(max(exposure_ev, ev_min), ev_max))
@@ -158,7 +168,9 @@ class NeuralAE:
 
     def predict_delta(self, img: np.ndarray) -> float:
         """log2 of the multiplier the network gives for this image."""
-        f = histogram_features(img, self.params["bits"])
+        return self._delta(histogram_features(img, self.params["bits"]))
+
+    def _delta(self, f: np.ndarray) -> float:
         with self._torch.no_grad():
             x = self.net(self._torch.from_numpy(f)[None])
         return float(multiplier_ev(x)[0])
@@ -166,9 +178,12 @@ class NeuralAE:
     def update(self, img: np.ndarray, exposure_ev: Optional[float] = None):
         from .adec import Update
 
+        from .metrics import metrics_from_histogram
+
         ev = self._ev if exposure_ev is None else float(exposure_ev)
-        m = self._metrics(img, self.params["bits"])
-        self.last_delta = self.predict_delta(img)
+        levels, bits = level_histograms(img, self.params["bits"])
+        m = metrics_from_histogram(levels[0])  # the 1x1 cell is the whole image: ADEC's S, L, H for the logs
+        self.last_delta = self._delta(features_from_levels(levels, bits))
         self._ev = float(min(max(ev + self.last_delta, self.params["ev_min"]), self.params["ev_max"]))
         u = Update(self._frame, ev, m, self._ev, None, None)
         self._frame += 1
@@ -224,9 +239,12 @@ def tabulate(video_paths: Sequence[str], samples: int, seed: int = 0, workers: i
 
     rng = np.random.default_rng(seed)
     jobs = []
+    lengths: Dict[str, int] = {}
     for i in range(samples):
         p = video_paths[int(rng.integers(len(video_paths)))]
-        n = _video_len(p)
+        if str(p) not in lengths:
+            lengths[str(p)] = _video_len(p)
+        n = lengths[str(p)]
         jobs.append((str(p), int(rng.integers(n - 1)), float(rng.uniform(-3.0, 3.0)), int(rng.integers(1 << 40))))
     cache = Path(cache) if cache else None
     done: Dict[int, Tuple] = {}

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..errors import InvalidValueError, ShapeError
 
-__all__ = ["image_row", "aggregate", "KEYS"]
+__all__ = ["image_row", "image_values", "aggregate", "KEYS"]
 
 KEYS = ("mae_px", "epe_px", "bad1", "bad2", "bad3", "d1")
 
@@ -60,6 +60,12 @@ def _values(r: Dict[str, float]) -> Dict[str, float]:
     if r.get("n_depth"):
         out["depth_mae_m"] = r["sum_abs_depth"] / r["n_depth"]
     return out
+
+
+def image_values(pred: np.ndarray, gt: np.ndarray, valid: Optional[np.ndarray] = None, **depth) -> Dict[str, float]:
+    """The metrics of one image (``image_row``'s sums as values); empty dict if no pixel is valid."""
+    r = image_row(pred, gt, valid, **depth)
+    return _values(r) if r else {}
 
 
 def aggregate(rows: Sequence[Dict[str, float]], digits: int = 4) -> Dict[str, Dict[str, float]]:

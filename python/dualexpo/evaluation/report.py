@@ -19,6 +19,11 @@ LABEL = {"average": "AverageAE", "gradient": "GradientAE", "neural": "NeuralAE",
 BRANCH_COLOR = {"diverge": "tab:red", "hold": "tab:orange", "skewness": "tab:blue", None: "tab:gray"}
 
 
+def _short(key: str) -> str:
+    """A label without its parenthesis (for legends and columns)."""
+    return LABEL[key].split(" (")[0]
+
+
 def _f(v: Optional[float], d: int = 3) -> str:
     return "-" if v is None else f"{v:.{d}f}"
 
@@ -40,12 +45,12 @@ def figures(out: Path, res: Dict[str, Any], traces: Dict[str, Any], max_traces: 
     names = [c for c in t1 if t1[c].get("mae_px") is not None]
     if names:
         fig, axes = plt.subplots(1, 2, figsize=(10, 3.4))
-        axes[0].bar([LABEL[c].split(" (")[0] for c in names], [t1[c]["mae_px"] for c in names], color="tab:blue")
+        axes[0].bar([_short(c) for c in names], [t1[c]["mae_px"] for c in names], color="tab:blue")
         axes[0].set_ylabel("disparity MAE [px]")
         axes[0].set_title("synthetic test split")
         dm = [c for c in names if t1[c].get("depth_mae_m") is not None]
         if dm:
-            axes[1].bar([LABEL[c].split(" (")[0] for c in dm], [t1[c]["depth_mae_m"] for c in dm], color="tab:green")
+            axes[1].bar([_short(c) for c in dm], [t1[c]["depth_mae_m"] for c in dm], color="tab:green")
             axes[1].set_ylabel("depth MAE [m]")
             axes[1].set_title("Middlebury-based scenes")
         else:
@@ -71,7 +76,7 @@ def figures(out: Path, res: Dict[str, Any], traces: Dict[str, Any], max_traces: 
         axes[0].set_title("(a) ADEC: accuracy vs DR expansion")
         for m, col in (("adec", "tab:red"), ("average", "tab:blue"), ("gradient", "tab:purple"), ("neural", "tab:green")):
             axes[1].plot([p["scene_dr_db"] for p in pts], [p["mae_px"].get(m) for p in pts], "o-", color=col,
-                         label=LABEL[m].split(" (")[0])
+                         label=_short(m))
         axes[1].set_xlabel("scene dynamic range [dB]")
         axes[1].set_ylabel("disparity MAE [px]")
         axes[1].set_title("(b) every controller vs scene DR")
@@ -90,7 +95,7 @@ def figures(out: Path, res: Dict[str, Any], traces: Dict[str, Any], max_traces: 
             rows = tr["controllers"].get(name)
             if rows:
                 axes[0].plot([r["frame"] for r in rows], [r["exposure_ev"] for r in rows], "-", color=col, lw=1,
-                             label=LABEL[name].split(" (")[0])
+                             label=_short(name))
         ad = tr["controllers"].get("adec", [])
         for par, mk in ((0, "o"), (1, "s")):
             rr = [r for r in ad if r["frame"] % 2 == par]
@@ -138,10 +143,10 @@ def figures(out: Path, res: Dict[str, Any], traces: Dict[str, Any], max_traces: 
         for a, k in zip(axes[1], preds[:4]):
             a.imshow(z[k], cmap="magma", vmin=0, vmax=vmax)
             err = np.nanmean(np.abs(z[k] - gt))
-            a.set_title(f"{LABEL[k[5:]].split(' (')[0]}: MAE {err:.2f} px", fontsize=9)
+            a.set_title(f"{_short(k[5:])}: MAE {err:.2f} px", fontsize=9)
         for a, k in zip(axes[2], preds[:4]):
             a.imshow(np.abs(z[k] - gt), cmap="inferno", vmin=0, vmax=3)
-            a.set_title(f"|error| {LABEL[k[5:]].split(' (')[0]} (0-3 px)", fontsize=9)
+            a.set_title(f"|error| {_short(k[5:])} (0-3 px)", fontsize=9)
         for a in axes.ravel():
             a.axis("off")
         fig.tight_layout()
@@ -216,7 +221,7 @@ def write_report(out: "str | Path", res: Dict[str, Any], run_info: Dict[str, Any
             best = min((m for m in names if maes.get(m) is not None), key=lambda m: maes[m], default=None)
             rows.append([vid, str(v["time_of_day"]), _f(v["dr_db"], 0), ", ".join(v["events"]) or "-"]
                         + [("**" + _f(maes.get(m)) + "**") if m == best else _f(maes.get(m)) for m in names])
-        md.append(_table(rows, ["video", "time", "DR dB", "events"] + [LABEL[m].split(" (")[0] for m in names]))
+        md.append(_table(rows, ["video", "time", "DR dB", "events"] + [_short(m) for m in names]))
         wins = sum(1 for v in pv.values() if v["mae_px"].get("adec") is not None and
                    v["mae_px"]["adec"] <= min(x for x in v["mae_px"].values() if x is not None))
         md.append(f"\nADEC is best on {wins} of {len(pv)} videos.\n")

@@ -208,22 +208,27 @@ def _closed_loop(video, names: Sequence[str], cfg: EvalConfig, seed: int, models
                  panel: bool = False, ablations: bool = False) -> Dict[str, Any]:
     from .. import capture
     from ..formation import CameraModel
+    from ..data.videogen import dynamic_range_db
     from ..scenes import base_ev
     from .metrics import image_row
 
     cam = CameraModel()
     b = base_ev(video[0].radiance_left, cam)
     ctl = _controllers(b, cfg.fixed_half_gap)
-    caps = {n: capture.run(video, ctl[n](), cam, seed=seed) for n in names}
+    caps = capture.run_many(video, {n: ctl[n]() for n in names}, cam, seed=seed)
     rows: Dict[str, List[Dict]] = {}
     preds_first: Dict[str, np.ndarray] = {}
     frames = _eval_frames(cfg, len(video))
-    gaps = []
+    gaps, dr = [], []
+    panel_gt = None
     fb = dict(focal_px=calib.focal_px, baseline_m=calib.baseline_m) if calib is not None else {}
     for t in frames:
         f = video[t]
         valid = f.valid_left()
-        gt = np.where(np.isfinite(f.disparity_left), f.disparity_left, np.nan)
+        gt = f.disparity_left  # image_row scores finite values under `valid` only
+        dr.append(dynamic_range_db(f.radiance_left))
+        if panel and t == frames[0]:
+            panel_gt = np.where(valid, gt, np.nan)
 
         def add(method, pred):
             rows.setdefault(method, []).append(image_row(pred, gt, valid, **fb))
@@ -244,16 +249,15 @@ def _closed_loop(video, names: Sequence[str], cfg: EvalConfig, seed: int, models
             else:
                 add(n, models["full"](c.left[t], c.right[t]))
     out: Dict[str, Any] = {"rows": rows, "base_ev": b, "adec_gap_ev": float(np.mean(gaps)) if gaps else None,
-                           "frames_evaluated": frames,
+                           "frames_evaluated": frames, "scene_dr_db": float(np.mean(dr)) if dr else None,
                            "traces": {n: [{"frame": r["frame"], "exposure_ev": round(r["exposure_ev"], 4),
                                            "branch": r["branch"], "S": round(r["S"], 4), "L": round(r["L"], 4),
                                            "H": round(r["H"], 4)} for r in caps[n].table()]
                                       for n in names if n in TABLE1}}
     if panel:
         t = frames[0]
-        f = video[t]
         out["_panel"] = {"adec_1": caps["adec"].left[t], "adec_2": caps["adec"].left[t + 1],
-                         "average": caps["average"].left[t], "gt": np.where(f.valid_left(), f.disparity_left, np.nan),
+                         "average": caps["average"].left[t], "gt": panel_gt,
                          **{f"pred_{k}": v for k, v in preds_first.items()}}
     return out
 
@@ -353,14 +357,12 @@ def _compute(job: Dict[str, Any], cfg: EvalConfig) -> Dict[str, Any]:
         return _closed_loop(v, TABLE1, cfg, seed, models, calib=v.calib)
     if job["kind"] == "dr":
         from ..data import Video
-        from ..data.videogen import dynamic_range_db
         from ..scenes import luminance
 
         base = Video.open(job["path"])
         m = float(np.median(luminance(base[0].radiance_left)))
         video = _Contrast(base, job["contrast"], max(m, 1e-9))
         res = _closed_loop(video, DR_METHODS, cfg, seed, models)
-        res["scene_dr_db"] = float(np.mean([dynamic_range_db(video[t].radiance_left) for t in res["frames_evaluated"]]))
         res["contrast"] = job["contrast"]
         res.pop("traces")
         return res
@@ -368,12 +370,6 @@ def _compute(job: Dict[str, Any], cfg: EvalConfig) -> Dict[str, Any]:
 
 
 # --- engines --------------------------------------------------------------------------------------
-
-def _init_worker() -> None:
-    import torch
-
-    torch.set_num_threads(1)
-
 
 def _execute(jobs: List[Dict], cfg: EvalConfig, cache_dir: Path, key: str, engine: str, workers: int,
              progress: bool) -> Dict[str, Dict]:
@@ -396,7 +392,7 @@ def _execute(jobs: List[Dict], cfg: EvalConfig, cache_dir: Path, key: str, engin
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
-        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_init_worker) as ex:
+        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as ex:
             futs = {ex.submit(run_job, j, cd, str(cache_dir), key): j["id"] for j in jobs}
             for fu in as_completed(futs):
                 results[futs[fu]] = fu.result()

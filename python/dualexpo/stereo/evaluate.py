@@ -25,11 +25,10 @@ __all__ = ["metrics", "compare", "speed"]
 
 
 def metrics(pred: np.ndarray, gt: np.ndarray, valid: np.ndarray) -> Dict[str, float]:
-    e = np.abs(pred - gt)[valid]
-    if e.size == 0:
-        return {}
-    return {"mae_px": float(e.mean()), "bad1": float((e > 1).mean() * 100), "bad2": float((e > 2).mean() * 100),
-            "bad3": float((e > 3).mean() * 100)}
+    """MAE, EPE, bad-1/2/3 and D1 of one image (``dualexpo.evaluation.metrics``)."""
+    from ..evaluation.metrics import image_values
+
+    return image_values(pred, gt, valid)
 
 
 def _sgbm_mertens(l1, r1, l2, r2, max_disp: int) -> np.ndarray:
