@@ -90,6 +90,22 @@ def test_results_repeat_exactly():
     assert torch.equal(a, b)
 
 
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_channels_first_and_channels_last_give_one_volume(dtype):
+    # torch's (B, C, H, W) features go to Rust as they are (rows gathered there); same volume and
+    # gradients as the (B, H, W, C) layout.
+    rng = np.random.default_rng(3)
+    f1, f2 = (rng.standard_normal((2, 37, 5, 29)).astype(dtype) for _ in range(2))
+    last = lambda a: np.ascontiguousarray(a.transpose(0, 2, 3, 1))
+    v = _native.corr_volume(f1, f2, 11, channels_first=True)
+    np.testing.assert_array_equal(v, _native.corr_volume(last(f1), last(f2), 11))
+    g = rng.standard_normal(v.shape).astype(dtype)
+    g1, g2 = _native.corr_volume_backward(f1, f2, g, 11, channels_first=True)
+    h1, h2 = _native.corr_volume_backward(last(f1), last(f2), g, 11)
+    np.testing.assert_array_equal(last(g1), h1)
+    np.testing.assert_array_equal(last(g2), h2)
+
+
 def test_bad_inputs_are_named_errors():
     f1, f2 = feats(1, 4, 2, 8)
     with pytest.raises(ShapeError, match="fmap1, fmap2"):
@@ -106,3 +122,6 @@ def test_bad_inputs_are_named_errors():
         _native.corr_volume(np.zeros((1, 2, 3, 4), np.int32), np.zeros((1, 2, 3, 4), np.int32), 2)
     with pytest.raises(ShapeError, match="volumes"):
         _native.corr_lookup([np.zeros((1, 2, 3, 4), np.float32)], np.zeros((1, 2, 4), np.float32), 1)
+    with pytest.raises(ShapeError, match="fmap2"):
+        _native.corr_volume_backward(np.zeros((1, 2, 3, 4), np.float32), np.zeros((1, 2, 3, 5), np.float32),
+                                     np.zeros((1, 3, 4, 2), np.float32), 2, channels_first=True)

@@ -1,6 +1,6 @@
 //! The band correlation, its pyramid, lookup and backward passes on odd sizes and arbitrary values.
 #![no_main]
-use dualexpo_core::correlation::{lookup, lookup_backward, pool_pairs, volume, volume_backward, Dims};
+use dualexpo_core::correlation::{lookup, lookup_backward, pool_pairs, volume, volume_backward, volume_backward_nchw, volume_nchw, Dims};
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
@@ -20,6 +20,10 @@ fuzz_target!(|data: &[u8]| {
     let g = vec![1.0f32; v.len()];
     let (g1, g2) = volume_backward(&f1, &f2, &g, d, max_disp).expect("backward of a valid volume");
     assert_eq!((g1.len(), g2.len()), (f1.len(), f2.len()));
+    // The channels-first entry points on the same values (read as (B, C, H, W)).
+    assert_eq!(volume_nchw(&f1, &f2, d, max_disp).expect("channels-first volume").len(), v.len());
+    let (h1, h2) = volume_backward_nchw(&f1, &f2, &g, d, max_disp).expect("channels-first backward");
+    assert_eq!((h1.len(), h2.len()), (f1.len(), f2.len()));
     let disp: Vec<f32> = (0..n).map(|i| val(4 * i + 1)).collect();
     if let Ok(out) = lookup(&[(&v[..], max_disp)], &disp, d.b, d.h, d.w, radius) {
         let gv = lookup_backward(&out, max_disp, &disp, d.b, d.h, d.w, 0, radius, 2 * radius + 1, 0).expect("lookup backward");

@@ -71,11 +71,89 @@ fn results_do_not_depend_on_the_thread_count() {
     let run = |threads: usize| {
         rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(|| {
             let v = volume(&f1, &f2, d, 16).unwrap();
+            assert_eq!(volume_nchw(&f1, &f2, d, 16).unwrap().len(), v.len());
+            let gn = volume_backward_nchw(&f1, &f2, &v, d, 16).unwrap();
             let g = volume_backward(&f1, &f2, &v, d, 16).unwrap();
             let p = pool_pairs(&v, d.b * d.h * d.w, 16).unwrap();
             let l = lookup(&[(&v[..], 16), (&p[..], 8)], &disp, d.b, d.h, d.w, 3).unwrap();
-            (v, g, l)
+            (v, g, l, gn)
         })
     };
     assert_eq!(run(1), run(3));
+}
+
+/// (B, H, W, C) -> (B, C, H, W).
+fn to_nchw(v: &[f64], d: Dims) -> Vec<f64> {
+    let mut out = vec![0.0; v.len()];
+    for b in 0..d.b {
+        for y in 0..d.h {
+            for x in 0..d.w {
+                for c in 0..d.c {
+                    out[((b * d.c + c) * d.h + y) * d.w + x] = v[((b * d.h + y) * d.w + x) * d.c + c];
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The definition, one dot product at a time.
+fn volume_by_definition(f1: &[f64], f2: &[f64], d: Dims, dd: usize) -> Vec<f64> {
+    let mut out = vec![0.0; d.b * d.h * d.w * dd];
+    for p in 0..d.b * d.h * d.w {
+        let x = p % d.w;
+        for k in 0..dd.min(x + 1) {
+            out[p * dd + k] = dot(&f1[p * d.c..(p + 1) * d.c], &f2[(p - k) * d.c..(p - k + 1) * d.c]) / (d.c as f64).sqrt();
+        }
+    }
+    out
+}
+
+#[test]
+fn tiled_volume_matches_the_definition_in_both_layouts() {
+    // Widths and bands that leave partial tiles, channels that leave a partial chunk of lanes.
+    for (w, c, dd) in [(23, 37, 10), (9, 16, 4), (40, 70, 13), (5, 3, 8)] {
+        let d = Dims { b: 2, h: 3, w, c };
+        let (f1, f2) = (lcg(d.len(), 21), lcg(d.len(), 22));
+        let want = volume_by_definition(&f1, &f2, d, dd);
+        let close = |got: &[f64], tol: f64| got.iter().zip(&want).all(|(a, b)| (a - b).abs() <= tol);
+        assert!(close(&volume(&f1, &f2, d, dd).unwrap(), 1e-12));
+        assert!(close(&volume_nchw(&to_nchw(&f1, d), &to_nchw(&f2, d), d, dd).unwrap(), 1e-12));
+        let (a32, b32): (Vec<f32>, Vec<f32>) = (f1.iter().map(|&x| x as f32).collect(), f2.iter().map(|&x| x as f32).collect());
+        let v32: Vec<f64> = volume(&a32, &b32, d, dd).unwrap().iter().map(|&x| x as f64).collect();
+        assert!(close(&v32, 1e-5));
+        // Backward in channels-first layout: the channels-last gradients, transposed.
+        let g = lcg(want.len(), 23);
+        let (g1, g2) = volume_backward(&f1, &f2, &g, d, dd).unwrap();
+        let (h1, h2) = volume_backward_nchw(&to_nchw(&f1, d), &to_nchw(&f2, d), &g, d, dd).unwrap();
+        let same = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-12);
+        assert!(same(&to_nchw(&g1, d), &h1) && same(&to_nchw(&g2, d), &h2));
+    }
+}
+
+#[test]
+fn lookup_matches_per_tap_sampling() {
+    // Disparities inside the band, at its ends and beyond them, and not finite.
+    let (n, dl, radius) = (64, 12, 3);
+    let v = lcg(n * dl, 31);
+    let mut disp: Vec<f64> = lcg(n, 32).iter().map(|x| (x + 0.5) * 20.0 - 4.0).collect();
+    disp[0] = f64::NAN;
+    disp[1] = 1e30;
+    disp[2] = 0.0;
+    disp[3] = (dl - 1) as f64;
+    let out = lookup(&[(&v[..], dl)], &disp, 1, 1, n, radius).unwrap();
+    let taps = 2 * radius + 1;
+    for p in 0..n {
+        for j in 0..taps {
+            let x = disp[p] + radius as f64 - j as f64;
+            let want = if !x.is_finite() || x.abs() > 1e12 {
+                0.0
+            } else {
+                let (x0, t) = (x.floor(), x - x.floor());
+                let at = |i: f64| if i >= 0.0 && (i as usize) < dl { v[p * dl + i as usize] } else { 0.0 };
+                at(x0) * (1.0 - t) + at(x0 + 1.0) * t
+            };
+            assert!((out[j * n + p] - want).abs() < 1e-12, "pixel {p} tap {j}: {} vs {want}", out[j * n + p]);
+        }
+    }
 }

@@ -855,33 +855,56 @@ macro_rules! float_dispatch {
     }};
 }
 
-/// Band correlation volume (B, H, W, D) of channels-last features (B, H, W, C).
+/// Band correlation volume (B, H, W, D) of channels-last features (B, H, W, C), or of channels-first
+/// ones (B, C, H, W) with `channels_first` (torch's layout: no transpose needed before the call).
 #[pyfunction]
-fn corr_volume<'py>(py: Python<'py>, fmap1: &Bound<'py, PyAny>, fmap2: &Bound<'py, PyAny>, max_disp: usize) -> PyResult<Bound<'py, PyAny>> {
+#[pyo3(signature = (fmap1, fmap2, max_disp, channels_first = false))]
+fn corr_volume<'py>(py: Python<'py>, fmap1: &Bound<'py, PyAny>, fmap2: &Bound<'py, PyAny>, max_disp: usize,
+                    channels_first: bool) -> PyResult<Bound<'py, PyAny>> {
     float_dispatch!(py, fmap1, F => {
         let (s, a) = arr_f::<F>(py, "fmap1", fmap1, 4)?;
         let (s2, b) = arr_f::<F>(py, "fmap2", fmap2, 4)?;
         if s != s2 {
             return Err(core_err(py, CoreError::shape("fmap2", format!("fmap1's shape {s:?}"), format!("{s2:?}"))));
         }
-        let d = corr::Dims { b: s[0], h: s[1], w: s[2], c: s[3] };
+        let d = feature_dims(&s, channels_first);
         let (va, vb) = (slice_of(&a), slice_of(&b));
-        let v = py.detach(|| pooled(|| corr::volume::<F>(&va, &vb, d, max_disp))).or_raise(py, "fmap1")?;
+        let v = py.detach(|| pooled(|| if channels_first {
+            corr::volume_nchw::<F>(&va, &vb, d, max_disp)
+        } else {
+            corr::volume::<F>(&va, &vb, d, max_disp)
+        })).or_raise(py, "fmap1")?;
         to_py_arr(py, v, &[d.b, d.h, d.w, max_disp])
     })
 }
 
-/// Gradients (dfmap1, dfmap2) of the band volume.
+fn feature_dims(s: &[usize], channels_first: bool) -> corr::Dims {
+    if channels_first {
+        corr::Dims { b: s[0], c: s[1], h: s[2], w: s[3] }
+    } else {
+        corr::Dims { b: s[0], h: s[1], w: s[2], c: s[3] }
+    }
+}
+
+/// Gradients (dfmap1, dfmap2) of the band volume, in the features' layout.
 #[pyfunction]
+#[pyo3(signature = (fmap1, fmap2, grad, max_disp, channels_first = false))]
 fn corr_volume_backward<'py>(py: Python<'py>, fmap1: &Bound<'py, PyAny>, fmap2: &Bound<'py, PyAny>, grad: &Bound<'py, PyAny>,
-                             max_disp: usize) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+                             max_disp: usize, channels_first: bool) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
     float_dispatch!(py, fmap1, F => {
         let (s, a) = arr_f::<F>(py, "fmap1", fmap1, 4)?;
-        let (_, b) = arr_f::<F>(py, "fmap2", fmap2, 4)?;
+        let (s2, b) = arr_f::<F>(py, "fmap2", fmap2, 4)?;
+        if s != s2 {
+            return Err(core_err(py, CoreError::shape("fmap2", format!("fmap1's shape {s:?}"), format!("{s2:?}"))));
+        }
         let (_, g) = arr_f::<F>(py, "grad", grad, 4)?;
-        let d = corr::Dims { b: s[0], h: s[1], w: s[2], c: s[3] };
+        let d = feature_dims(&s, channels_first);
         let (va, vb, vg) = (slice_of(&a), slice_of(&b), slice_of(&g));
-        let (g1, g2) = py.detach(|| pooled(|| corr::volume_backward::<F>(&va, &vb, &vg, d, max_disp))).or_raise(py, "fmap1")?;
+        let (g1, g2) = py.detach(|| pooled(|| if channels_first {
+            corr::volume_backward_nchw::<F>(&va, &vb, &vg, d, max_disp)
+        } else {
+            corr::volume_backward::<F>(&va, &vb, &vg, d, max_disp)
+        })).or_raise(py, "fmap1")?;
         Ok((to_py_arr(py, g1, &s)?, to_py_arr(py, g2, &s)?))
     })
 }

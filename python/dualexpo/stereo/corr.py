@@ -75,15 +75,15 @@ def _np(t: torch.Tensor):
 
 class _Volume(torch.autograd.Function):
     @staticmethod
-    def forward(ctx, f1, f2, max_disp):  # f1, f2: (B, H, W, C) channels-last
+    def forward(ctx, f1, f2, max_disp):  # f1, f2: (B, C, H, W), torch's layout (Rust gathers rows itself)
         ctx.save_for_backward(f1, f2)
         ctx.max_disp = max_disp
-        return torch.from_numpy(_native.corr_volume(_np(f1), _np(f2), max_disp))
+        return torch.from_numpy(_native.corr_volume(_np(f1), _np(f2), max_disp, channels_first=True))
 
     @staticmethod
     def backward(ctx, g):
         f1, f2 = ctx.saved_tensors
-        g1, g2 = _native.corr_volume_backward(_np(f1), _np(f2), _np(g), ctx.max_disp)
+        g1, g2 = _native.corr_volume_backward(_np(f1), _np(f2), _np(g), ctx.max_disp, channels_first=True)
         return torch.from_numpy(g1), torch.from_numpy(g2), None
 
 
@@ -133,7 +133,7 @@ class CorrPyramid:
             raise InvalidValueError(f"impl: expected 'auto', 'rust' or 'torch', got {impl!r}")
         self.impl, self.radius = impl, radius
         if impl == "rust":
-            v = _Volume.apply(fmap1.permute(0, 2, 3, 1), fmap2.permute(0, 2, 3, 1), max_disp)
+            v = _Volume.apply(fmap1, fmap2, max_disp)
             self.levels = [v]
             for _ in range(num_levels - 1):
                 self.levels.append(_Pool.apply(self.levels[-1]))
