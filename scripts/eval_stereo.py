@@ -25,9 +25,10 @@ def main():
     ap.add_argument("--speed", action="store_true")
     ap.add_argument("--weights", default=None, help="a checkpoint instead of the shipped weights")
     ap.add_argument("--seed", type=int, default=1, help="split seed (1: the test split; use another to validate)")
+    ap.add_argument("--precision", default="float32", choices=["float32", "bfloat16", "auto"])
     ap.add_argument("--out", default="docs/stereo_eval.json")
     a = ap.parse_args()
-    model = DualExposureStereo.from_pretrained("compact", weights=a.weights)
+    model = DualExposureStereo.from_pretrained("compact", weights=a.weights, precision=a.precision)
     res = {}
     data.generate(a.data, "test", videos=a.videos, frames=a.frames, size=parse_size(a.size), seed=a.seed, progress=False)
     vids = list(data.open_dataset(a.data, "test"))[: a.videos]
@@ -41,7 +42,8 @@ def main():
             res["middlebury"] = compare(mv, model, sgbm=True, progress=True)
             res["middlebury"]["videos"] = len(mv)
     if a.speed:
-        res["pairs_per_s"] = {f"{c}@{w}x{h}": round(speed(c, w, h), 3) for c in ("compact", "realtime", "default")
+        res["pairs_per_s"] = {f"{c}@{w}x{h}" + ("" if p == "float32" else f"/{p}"): round(speed(c, w, h, precision=p), 3)
+                              for p in ("float32", "bfloat16") for c in ("compact", "realtime", "default")
                               for (w, h) in ((640, 384), (1280, 384))}
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(json.dumps(res, indent=1))

@@ -170,3 +170,70 @@ def test_training_exposure_gaps_and_contrast_augmentation():
     y2 = luminance(scale_contrast(rad, 2.0, m))
     ok = y > 1e-6
     np.testing.assert_allclose(np.log(y2[ok] / m), 2.0 * np.log(y[ok] / m), rtol=1e-3, atol=1e-3)
+
+
+def test_instance_norm_is_torchs_and_final_only_is_the_last_iteration():
+    from dualexpo.stereo.model import InstanceNorm
+
+    x = torch.randn(3, 5, 7, 9) * 4 + 2
+    torch.testing.assert_close(InstanceNorm(5)(x), torch.nn.InstanceNorm2d(5)(x), atol=1e-5, rtol=1e-5)
+    xc = x.contiguous(memory_format=torch.channels_last)
+    assert InstanceNorm(5)(xc).is_contiguous(memory_format=torch.channels_last)
+    torch.manual_seed(0)
+    net = RAFTStereo(get_config("compact")).eval()
+    x1, x2 = torch.rand(1, 3, 40, 72), torch.rand(1, 3, 40, 72)
+    fl = torch.randn(1, 2, 40, 72)
+    with torch.no_grad():
+        full = net(x1, x2, x2, x1, fl, fl, iters=4)
+        last = net(x1, x2, x2, x1, fl, fl, iters=4, final_only=True)
+    assert len(full) == 4 and len(last) == 1
+    torch.testing.assert_close(last[0], full[-1], atol=0, rtol=0)
+
+
+def test_channels_last_features_take_the_zero_copy_path_with_the_same_results():
+    from dualexpo.stereo.corr import CorrPyramid
+
+    g = torch.Generator().manual_seed(1)
+    f1, f2 = torch.randn(2, 7, 5, 23, generator=g, dtype=torch.float64), torch.randn(2, 7, 5, 23, generator=g, dtype=torch.float64)
+    disp = torch.rand(2, 5, 23, generator=g, dtype=torch.float64) * 12
+    ref = CorrPyramid(f1, f2, 16, 3, 2, impl="torch")(disp)
+    a, b = (t.contiguous(memory_format=torch.channels_last).requires_grad_(True) for t in (f1, f2))
+    out = CorrPyramid(a, b, 16, 3, 2, impl="rust")(disp)
+    torch.testing.assert_close(out, ref)
+    out.pow(2).sum().backward()
+    a2, b2 = f1.clone().requires_grad_(True), f2.clone().requires_grad_(True)
+    CorrPyramid(a2, b2, 16, 3, 2, impl="rust")(disp).pow(2).sum().backward()
+    torch.testing.assert_close(a.grad, a2.grad)
+    torch.testing.assert_close(b.grad, b2.grad)
+
+
+def test_bfloat16_inference_matches_float32_and_precision_is_checked():
+    from dualexpo.stereo.api import resolve_precision
+
+    with pytest.raises(InvalidValueError, match="precision"):
+        DualExposureStereo.from_pretrained("compact", precision="fp8")
+    assert resolve_precision("auto", torch.device("cpu")) in ("float32", "bfloat16")
+    # A textured plane at 6 px, the second frame 1 EV darker: both precisions agree, float32 out.
+    rng = np.random.default_rng(0)
+    tex = np.repeat(np.repeat(rng.integers(40, 200, (16, 40, 3), dtype=np.uint8), 4, axis=0), 4, axis=1)
+    l1, r1 = tex[:, 8:136], tex[:, 14:142]  # left(x) = right(x - 6)
+    l2, r2 = l1 // 2, r1 // 2
+    m32 = DualExposureStereo.from_pretrained("compact", precision="float32")
+    m16 = DualExposureStereo.from_pretrained("compact", precision="bfloat16")
+    assert m16.net.dtype == torch.bfloat16 and m16.with_variant(motion=False).net.dtype == torch.bfloat16
+    d32, d16 = m32(l1, r1, l2, r2, ev1=0.0, ev2=-1.0), m16(l1, r1, l2, r2, ev1=0.0, ev2=-1.0)
+    assert d16.dtype == np.float32 and d16.shape == (64, 128)
+    assert abs(float(np.median(d32[:, 16:])) - 6.0) < 0.5
+    assert float(np.abs(d16 - d32)[:, 16:].mean()) < 0.1
+
+
+@pytest.mark.parametrize("config", ["compact", "realtime"])
+@pytest.mark.parametrize("fusion", ["feature", "image", "disparity", "none"])
+def test_every_fusion_mode_runs_in_bfloat16(config, fusion):
+    torch.manual_seed(0)
+    net = RAFTStereo(get_config(config).variant(fusion=fusion)).to(torch.bfloat16).to(memory_format=torch.channels_last).eval()
+    x = torch.rand(1, 3, 37, 61)
+    fl = torch.rand(1, 2, 37, 61)
+    with torch.no_grad():
+        out = net(x, x, x, x, fl, fl, torch.tensor([2.0]), iters=2, final_only=True)
+    assert len(out) == 1 and out[0].dtype == torch.float32 and torch.isfinite(out[0]).all()

@@ -208,7 +208,7 @@ def _tab_one(args) -> Tuple[np.ndarray, np.ndarray, float]:
     torch.set_num_threads(1)
     global _TAB_MODEL
     if _TAB_MODEL is None:
-        _TAB_MODEL = DualExposureStereo.from_pretrained("compact")
+        _TAB_MODEL = DualExposureStereo.from_pretrained("compact", precision="float32")
     from .data import Video
 
     video = Video.open(video_path)

@@ -156,7 +156,7 @@ def _models(name: str):
     if name not in _MODELS:
         from ..stereo import DualExposureStereo
 
-        m = DualExposureStereo.from_pretrained(name)
+        m = DualExposureStereo.from_pretrained(name, precision="float32")  # tables independent of the machine
         _MODELS[name] = {"full": m, "no_weights": m.with_variant(weighted=False), "no_motion": m.with_variant(motion=False)}
     return _MODELS[name]
 

@@ -23,6 +23,27 @@ def weights_path(config: str) -> Path:
     return WEIGHTS / f"{config}.pt"
 
 
+PRECISIONS = ("float32", "bfloat16", "auto")
+
+
+def native_bf16(device: torch.device) -> bool:
+    """Whether ``device`` multiplies bfloat16 in hardware (AMX tiles on a CPU; bf16 support on CUDA)."""
+    if device.type == "cuda":
+        return bool(torch.cuda.is_available() and torch.cuda.is_bf16_supported())
+    if device.type == "cpu":
+        probe = getattr(torch.cpu, "_is_amx_tile_supported", None)
+        return bool(probe is not None and probe())
+    return False
+
+
+def resolve_precision(precision: str, device: torch.device) -> str:
+    if precision not in PRECISIONS:
+        raise InvalidValueError(f"precision: expected one of {PRECISIONS}, got {precision!r}")
+    if precision == "auto":
+        return "bfloat16" if native_bf16(device) else "float32"
+    return precision
+
+
 def _exposure_ratio(i1: np.ndarray, i2: np.ndarray) -> float:
     """e2 / e1 from two captures of (nearly) the same scene: the ratio of means over pixels that are
     neither dark nor clipped in both."""
@@ -39,16 +60,27 @@ class DualExposureStereo:
     ``model(left1, right1, left2, right2)``: uint8 images (H, W, 3) or (H, W) (numpy) -> float32
     (H, W) disparity in px of the first frame's left view. Tensors (B, 3, H, W) in [0, 1] work too and
     give (B, 1, H, W). ``ev1``/``ev2`` (EV) give the exposures; else their ratio is estimated from the
-    images. The flows between the frames are DIS on exposure-normalised images."""
+    images. The flows between the frames are DIS on exposure-normalised images.
 
-    def __init__(self, net: RAFTStereo, device: Optional[str] = None) -> None:
+    ``precision``: "float32", "bfloat16" (the network's weights and activations in bfloat16; the
+    correlation, the fusion's warping and the disparity stay float32) or "auto" (``from_pretrained``'s
+    default: bfloat16 where the hardware multiplies it natively, i.e. CPUs with AMX tiles and CUDA
+    devices with bf16 support; float32 elsewhere). On this project's 2-core AMX machine bfloat16 is
+    about 2x faster at 640x384 with the same accuracy (validation MAE 0.3569 vs 0.3568 px; see
+    docs/stereo_model.md). The evaluations pin float32, so that their tables do not depend on the
+    machine."""
+
+    def __init__(self, net: RAFTStereo, device: Optional[str] = None, precision: str = "float32") -> None:
         self.device = torch.device(device or "cpu")
-        self.net = net.to(self.device).eval()
+        self.precision = resolve_precision(precision, self.device)
+        dtype = torch.bfloat16 if self.precision == "bfloat16" else torch.float32
+        # Channels-last: oneDNN's convolutions run on it without reordering (10x faster in bfloat16).
+        self.net = net.to(self.device, dtype=dtype).to(memory_format=torch.channels_last).eval()
         self.cfg: StereoConfig = net.cfg
 
     @classmethod
     def from_pretrained(cls, config: str = "compact", weights: Optional[Union[str, Path]] = None,
-                        device: Optional[str] = None) -> "DualExposureStereo":
+                        device: Optional[str] = None, precision: str = "auto") -> "DualExposureStereo":
         from .train import load_checkpoint
 
         cfg = get_config(config)
@@ -57,13 +89,14 @@ class DualExposureStereo:
             raise InvalidValueError(f"config: no weights for {config!r} at {path} (only 'compact' ships trained weights;"
                                     f" train others with `dualexpo train --config {config}`)")
         net, _ = load_checkpoint(path, expect=cfg.variant(fusion="feature"))
-        return cls(net, device)
+        return cls(net, device, precision)
 
     def with_variant(self, **changes) -> "DualExposureStereo":
         """The same weights with other fusion switches (the paper's ablations)."""
         net = RAFTStereo(self.cfg.variant(**changes))
-        net.load_state_dict(self.net.state_dict())
-        return DualExposureStereo(net, str(self.device))
+        net.load_state_dict({k: v.float() for k, v in self.net.state_dict().items()})
+        return DualExposureStereo(net, str(self.device), self.precision)
+
 
     @staticmethod
     def _as_tensor(img, arg: str) -> torch.Tensor:
@@ -74,6 +107,7 @@ class DualExposureStereo:
                 img = np.repeat(img[..., None], 3, axis=2)
             if img.ndim != 3 or img.shape[2] != 3:
                 raise ShapeError(f"{arg}: expected (H, W, 3) or (H, W), got {img.shape}")
+            # (H, W, 3) as a (1, 3, H, W) view: channels-last, as the network runs.
             return torch.from_numpy(np.ascontiguousarray(img)).permute(2, 0, 1)[None].float() / 255.0
         if torch.is_tensor(img):
             t = img.float() / 255.0 if img.dtype == torch.uint8 else img.float()
@@ -123,5 +157,5 @@ class DualExposureStereo:
                       flow_left=torch.from_numpy(np.stack([f[0] for f in flows])).permute(0, 3, 1, 2).to(self.device),
                       flow_right=torch.from_numpy(np.stack([f[1] for f in flows])).permute(0, 3, 1, 2).to(self.device),
                       ratio=torch.tensor(ratios, device=self.device), features=_features)
-        out = self.net(l1.to(self.device), r1.to(self.device), iters=iters, **kw)[-1]
+        out = self.net(l1.to(self.device), r1.to(self.device), iters=iters, final_only=True, **kw)[-1]
         return out[0, 0].cpu().numpy().astype(np.float32) if numpy_in else out

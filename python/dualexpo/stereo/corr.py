@@ -73,18 +73,31 @@ def _np(t: torch.Tensor):
     return t.detach().contiguous().numpy()
 
 
+def _channels_last(t: torch.Tensor) -> bool:
+    return t.is_contiguous(memory_format=torch.channels_last) and not t.is_contiguous()
+
+
 class _Volume(torch.autograd.Function):
+    """f1, f2 (B, C, H, W): contiguous ones go to Rust as they are (it gathers each row's channels
+    itself), channels-last ones as their (B, H, W, C) view; neither is copied."""
+
     @staticmethod
-    def forward(ctx, f1, f2, max_disp):  # f1, f2: (B, C, H, W), torch's layout (Rust gathers rows itself)
+    def forward(ctx, f1, f2, max_disp):
         ctx.save_for_backward(f1, f2)
         ctx.max_disp = max_disp
-        return torch.from_numpy(_native.corr_volume(_np(f1), _np(f2), max_disp, channels_first=True))
+        ctx.last = _channels_last(f1) and _channels_last(f2)
+        a, b = (f1.permute(0, 2, 3, 1), f2.permute(0, 2, 3, 1)) if ctx.last else (f1, f2)
+        return torch.from_numpy(_native.corr_volume(_np(a), _np(b), max_disp, channels_first=not ctx.last))
 
     @staticmethod
     def backward(ctx, g):
         f1, f2 = ctx.saved_tensors
-        g1, g2 = _native.corr_volume_backward(_np(f1), _np(f2), _np(g), ctx.max_disp, channels_first=True)
-        return torch.from_numpy(g1), torch.from_numpy(g2), None
+        a, b = (f1.permute(0, 2, 3, 1), f2.permute(0, 2, 3, 1)) if ctx.last else (f1, f2)
+        g1, g2 = _native.corr_volume_backward(_np(a), _np(b), _np(g), ctx.max_disp, channels_first=not ctx.last)
+        g1, g2 = torch.from_numpy(g1), torch.from_numpy(g2)
+        if ctx.last:
+            g1, g2 = g1.permute(0, 3, 1, 2), g2.permute(0, 3, 1, 2)
+        return g1, g2, None
 
 
 class _Pool(torch.autograd.Function):

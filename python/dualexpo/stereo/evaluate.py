@@ -90,19 +90,26 @@ def compare(videos: Sequence, model, camera: Optional[CameraModel] = None, warmu
     return out
 
 
-def speed(config: str, width: int, height: int, runs: int = 3) -> float:
-    """Pairs per second of a dual-exposure forward pass (random weights, this machine)."""
+def speed(config: str, width: int, height: int, runs: int = 3, precision: str = "float32") -> float:
+    """Pairs per second of a dual-exposure pair through the API on this machine (DIS flows included):
+    the shipped weights for compact, random ones (same speed) for the others."""
     import torch
 
+    from .api import DualExposureStereo, weights_path
     from .config import get_config
     from .model import RAFTStereo
 
-    net = RAFTStereo(get_config(config)).eval()
-    x = torch.rand(1, 3, height, width)
-    fl = torch.zeros(1, 2, height, width)
-    with torch.no_grad():
-        net(x, x, x, x, fl, fl, iters=1)
-        t0 = time.perf_counter()
-        for _ in range(runs):
-            net(x, x, x, x, fl, fl)
+    if weights_path(config).exists():
+        model = DualExposureStereo.from_pretrained(config, precision=precision)
+    else:
+        torch.manual_seed(0)
+        model = DualExposureStereo(RAFTStereo(get_config(config)), precision=precision)
+    rng = np.random.default_rng(0)
+    l1 = rng.integers(30, 220, (height, width, 3), dtype=np.uint8)
+    r1 = np.roll(l1, -8, axis=1)
+    l2, r2 = (np.roll(x, -3, axis=1) // 4 for x in (l1, r1))
+    model(l1, r1, l2, r2, ev1=0.0, ev2=-2.0)
+    t0 = time.perf_counter()
+    for _ in range(runs):
+        model(l1, r1, l2, r2, ev1=0.0, ev2=-2.0)
     return runs / (time.perf_counter() - t0)

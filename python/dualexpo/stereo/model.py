@@ -23,9 +23,28 @@ from .fusion import fuse, resize_flow, warp, weight_map
 __all__ = ["RAFTStereo"]
 
 
+class InstanceNorm(nn.Module):
+    """Instance normalisation without affine parameters (nn.InstanceNorm2d's defaults), computed as
+    group normalisation with one group per channel: the same statistics (biased variance per image
+    and channel, eps 1e-5), and torch's CPU kernel for it is 2x faster and keeps channels-last
+    tensors channels-last (which the convolutions' fast paths, bfloat16 above all, need)."""
+
+    def __init__(self, ch: int, eps: float = 1e-5) -> None:
+        super().__init__()
+        self.ch, self.eps = ch, eps
+
+    def forward(self, x):
+        return F.group_norm(x, self.ch, eps=self.eps)
+
+
 def _norm(kind: str, ch: int) -> nn.Module:
-    return {"instance": lambda: nn.InstanceNorm2d(ch), "batch": lambda: nn.BatchNorm2d(ch),
+    return {"instance": lambda: InstanceNorm(ch), "batch": lambda: nn.BatchNorm2d(ch),
             "none": lambda: nn.Identity()}[kind]()
+
+
+def _relu(x):
+    """ReLU, in place where no gradient flows (inference): one pass over memory instead of two."""
+    return F.relu(x, inplace=not x.requires_grad)
 
 
 class ResidualBlock(nn.Module):
@@ -39,9 +58,9 @@ class ResidualBlock(nn.Module):
             self.down = nn.Sequential(nn.Conv2d(cin, cout, 1, stride=stride), _norm(norm, cout))
 
     def forward(self, x):
-        y = F.relu(self.n1(self.conv1(x)))
-        y = F.relu(self.n2(self.conv2(y)))
-        return F.relu((x if self.down is None else self.down(x)) + y)
+        y = _relu(self.n1(self.conv1(x)))
+        y = _relu(self.n2(self.conv2(y)))
+        return _relu((x if self.down is None else self.down(x)) + y)
 
 
 class Encoder(nn.Module):
@@ -123,9 +142,14 @@ class RAFTStereo(nn.Module):
         self.mask_head = nn.Sequential(nn.Conv2d(hd[0], 64, 3, padding=1), nn.ReLU(inplace=True), nn.Conv2d(64, 9 * f * f, 1))
 
     # -- helpers ------------------------------------------------------------------------------
-    @staticmethod
-    def _prep(img):
-        return 2.0 * torch.sqrt(img.clamp(0.0, 1.0) + 1e-6) - 1.0  # gamma 2 on linear levels
+    @property
+    def dtype(self) -> torch.dtype:
+        """The parameters' dtype: float32, or bfloat16 for inference on hardware that multiplies it."""
+        return self.disp_head[0].weight.dtype
+
+    def _prep(self, img):
+        # Gamma 2 on linear levels, in float32, then the network's dtype.
+        return (2.0 * torch.sqrt(img.float().clamp(0.0, 1.0) + 1e-6) - 1.0).to(self.dtype)
 
     def _upsample(self, disp, mask):
         b, _, h, w = disp.shape
@@ -141,7 +165,7 @@ class RAFTStereo(nn.Module):
 
     def _fuse_features(self, feats, imgs, flows):
         cfg = self.cfg
-        l1, r1, l2, r2 = feats
+        l1, r1, l2, r2 = (f.float() for f in feats)  # fusion and warping in float32 (sub-pixel positions)
         il1, ir1, il2, ir2 = imgs
         hf, wf = l1.shape[-2:]
         out = []
@@ -158,9 +182,10 @@ class RAFTStereo(nn.Module):
             out.append(fuse(f1, f2w, w1, w2w * valid))
         return out[0], out[1]
 
-    def _run(self, fmap_l, fmap_r, ctx_src, iters):
+    def _run(self, fmap_l, fmap_r, ctx_src, iters, final_only=False):
         cfg = self.cfg
-        ctx = self.cproj(ctx_src) if self.cnet is None else self.cnet(ctx_src)
+        dt = self.dtype
+        ctx = self.cproj(ctx_src.to(dt)) if self.cnet is None else self.cnet(ctx_src)
         levels = [ctx]
         for _ in range(1, len(cfg.hidden_dims)):
             levels.append(_pool2(levels[-1]))
@@ -168,10 +193,11 @@ class RAFTStereo(nn.Module):
         czqr = [self.czqr[k](F.relu(self.cinit[k](c))).chunk(3, dim=1) for k, c in enumerate(levels)]
         corr = CorrPyramid(fmap_l.float(), fmap_r.float(), cfg.band, cfg.corr_levels, cfg.corr_radius)
         b, _, h, w = fmap_l.shape
-        disp = torch.zeros(b, 1, h, w, dtype=fmap_l.dtype, device=fmap_l.device)
+        # The disparity stays float32 whatever the network's dtype (bfloat16 would round it to 1/128).
+        disp = torch.zeros(b, 1, h, w, dtype=torch.float32, device=fmap_l.device)
         preds = []
         nl = len(hs)
-        for _ in range(iters):
+        for it in range(iters):
             disp = disp.detach()
             for _rep in range(2 if (cfg.slow_fast and nl > 1) else 1):
                 for k in range(nl - 1, 0, -1):  # coarse to fine
@@ -179,11 +205,12 @@ class RAFTStereo(nn.Module):
                     if k + 1 < nl:
                         x = torch.cat([x, _interp(hs[k + 1], hs[k])], dim=1)
                     hs[k] = self.grus[k](hs[k], x, *czqr[k])
-            m = self.motion(corr(disp).to(disp.dtype), disp)
+            m = self.motion(corr(disp).to(dt), disp.to(dt))
             x = torch.cat([m, _interp(hs[1], hs[0])], dim=1) if nl > 1 else m
             hs[0] = self.grus[0](hs[0], x, *czqr[0])
-            disp = disp + self.disp_head(hs[0])
-            preds.append(self._upsample(disp, 0.25 * self.mask_head(hs[0])))
+            disp = disp + self.disp_head(hs[0]).float()
+            if not final_only or it == iters - 1:
+                preds.append(self._upsample(disp, 0.25 * self.mask_head(hs[0]).float()))
         return preds
 
     def _pad(self, x):
@@ -199,8 +226,10 @@ class RAFTStereo(nn.Module):
         return self._features(self._prep(self._pad(left)), self._prep(self._pad(right)))
 
     def forward(self, left1, right1, left2=None, right2=None, flow_left=None, flow_right=None, ratio=None,
-                iters: Optional[int] = None, features=None) -> List[torch.Tensor]:
-        """``features``: (l1, r1, l2, r2) from ``encode`` (feature fusion only), instead of encoding here."""
+                iters: Optional[int] = None, features=None, final_only: bool = False) -> List[torch.Tensor]:
+        """``features``: (l1, r1, l2, r2) from ``encode`` (feature fusion only), instead of encoding here.
+        ``final_only``: upsample only the last iteration's disparity (inference; the list has one entry,
+        equal to the last of the full list), instead of every iteration's (the sequence loss)."""
         cfg = self.cfg
         iters = iters or cfg.iters
         h, w = left1.shape[-2:]
@@ -210,14 +239,14 @@ class RAFTStereo(nn.Module):
         dual = left2 is not None and cfg.fusion != "none"
         if not dual:
             fl, fr = self._features(self._prep(left1), self._prep(right1))
-            preds = self._run(fl, fr, fl if self.cnet is None else self._prep(left1), iters)
+            preds = self._run(fl, fr, fl if self.cnet is None else self._prep(left1), iters, final_only)
         elif cfg.fusion == "feature":
             if features is not None:
                 feats = tuple(features)
             else:
                 feats = self._features(self._prep(left1), self._prep(right1), self._prep(left2), self._prep(right2))
             fl, fr = self._fuse_features(feats, (left1, right1, left2, right2), (flow_left, flow_right))
-            preds = self._run(fl, fr, fl if self.cnet is None else self._prep(left1), iters)
+            preds = self._run(fl, fr, fl if self.cnet is None else self._prep(left1), iters, final_only)
         elif cfg.fusion == "image":
             r = 1.0 if ratio is None else ratio.view(-1, 1, 1, 1)
             fused = []
@@ -229,10 +258,10 @@ class RAFTStereo(nn.Module):
                 w2w, _ = warp(w2, fz)
                 fused.append(fuse(i1, i2w, w1, w2w * valid))
             fl, fr = self._features(self._prep(fused[0]), self._prep(fused[1]))
-            preds = self._run(fl, fr, fl if self.cnet is None else self._prep(fused[0]), iters)
+            preds = self._run(fl, fr, fl if self.cnet is None else self._prep(fused[0]), iters, final_only)
         else:  # "disparity": one pass per pair, fused per iteration with the weights of frame 1's left view
-            p1 = self.forward(left1, right1, iters=iters)
-            p2 = self.forward(left2, right2, iters=iters)
+            p1 = self.forward(left1, right1, iters=iters, final_only=final_only)
+            p2 = self.forward(left2, right2, iters=iters, final_only=final_only)
             w1 = weight_map(left1) if cfg.weighted else torch.ones_like(left1[:, :1])
             w2 = weight_map(left2) if cfg.weighted else torch.ones_like(left2[:, :1])
             fz = flow_left if (cfg.motion and flow_left is not None) else torch.zeros_like(left1[:, :2])

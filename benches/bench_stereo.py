@@ -1,0 +1,90 @@
+"""Speed of the dual-exposure stereo network, against the plain eager torch path in the same process.
+
+For each configuration (compact with the shipped weights; realtime and default with random weights,
+which run at the same speed as trained ones) and size, it times a dual-exposure pair through the API
+(``model(left1, right1, left2, right2)``: both DIS flows, fusion, the iterations, upsampling) and the
+video mode (``model.video``: each frame's features computed once), in float32 and bfloat16, and the
+reference: the same weights as a plain float32 NCHW torch model (nn.InstanceNorm2d, every
+iteration upsampled, as the sequence loss needs). Prints pairs/s and the ratio against the reference.
+
+    python benches/bench_stereo.py [--quick] [--configs compact,realtime,default]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import torch
+
+from _timing import bench
+
+from dualexpo.stereo import DualExposureStereo
+from dualexpo.stereo.api import native_bf16
+from dualexpo.stereo.config import get_config
+from dualexpo.stereo.fusion import flow_between
+from dualexpo.stereo.model import InstanceNorm, RAFTStereo
+
+
+def reference_net(net: RAFTStereo) -> RAFTStereo:
+    """The same weights as a plain eager float32 NCHW model with torch's own instance norm."""
+    ref = RAFTStereo(net.cfg)
+    ref.load_state_dict({k: v.float() for k, v in net.state_dict().items()})
+    for mod in list(ref.modules()):
+        for name, child in list(mod.named_children()):
+            if isinstance(child, InstanceNorm):
+                setattr(mod, name, torch.nn.InstanceNorm2d(child.ch))
+    return ref.eval()
+
+
+def model_for(config: str, precision: str) -> DualExposureStereo:
+    if config == "compact":
+        return DualExposureStereo.from_pretrained("compact", precision=precision)
+    torch.manual_seed(0)
+    return DualExposureStereo(RAFTStereo(get_config(config)), precision=precision)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true", help="one size, shorter timing")
+    ap.add_argument("--configs", default="compact,realtime,default")
+    a = ap.parse_args()
+    t = 0.5 if a.quick else 2.0
+    sizes = [(640, 384)] if a.quick else [(640, 384), (1280, 384)]
+    precisions = ["float32", "bfloat16"]
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, native bfloat16 (AMX): {native_bf16(torch.device('cpu'))}")
+    rng = np.random.default_rng(0)
+    for config in a.configs.split(","):
+        for (w, h) in sizes:
+            # A textured scene and the same scene 2 EV darker, 3 px to the left, as the second frame.
+            l1 = rng.integers(30, 220, (h, w, 3), dtype=np.uint8)
+            r1 = np.roll(l1, -8, axis=1)
+            l2, r2 = (np.roll(x, -3, axis=1) // 4 for x in (l1, r1))
+            frames = [(l1, r1, 0.0), (l2, r2, -2.0)] * 3
+            row = {}
+            for precision in precisions:
+                m = model_for(config, precision)
+                pair = bench(lambda: m(l1, r1, l2, r2, ev1=0.0, ev2=-2.0), t, 3)
+                list(m.video(frames[:2]))  # warm-up
+                t0 = time.perf_counter()
+                n = sum(1 for _ in m.video(frames))
+                row[precision] = (1.0 / pair, n / (time.perf_counter() - t0))
+            # The reference: same inputs and flows, plain eager float32 NCHW, every iteration upsampled.
+            ref = reference_net(model_for(config, "float32").net)
+            tens = [torch.from_numpy(x).permute(2, 0, 1)[None].float() / 255.0 for x in (l1, r1, l2, r2)]
+
+            def reference():
+                fl = torch.from_numpy(flow_between(l1, l2, 0.0, -2.0)).permute(2, 0, 1)[None]
+                fr = torch.from_numpy(flow_between(r1, r2, 0.0, -2.0)).permute(2, 0, 1)[None]
+                with torch.no_grad():
+                    return ref(*tens, flow_left=fl, flow_right=fr)[-1]
+
+            ref_pairs = 1.0 / bench(reference, t, 3)
+            cells = " | ".join(f"{p}: pair {row[p][0]:5.2f} ({row[p][0] / ref_pairs:4.2f}x), video {row[p][1]:5.2f}"
+                               for p in precisions)
+            print(f"{config:8s} {w}x{h}: pairs/s reference {ref_pairs:5.2f} | {cells}")
+
+
+if __name__ == "__main__":
+    main()
