@@ -1,6 +1,6 @@
 //! The band correlation, its pyramid, lookup and backward passes on odd sizes and arbitrary values.
 #![no_main]
-use dualexpo_core::correlation::{lookup, lookup_backward, pool_pairs, volume, volume_backward, volume_backward_nchw, volume_nchw, Dims};
+use dualexpo_core::correlation::{lookup, lookup_backward, lookup_backward_nhwc, lookup_nhwc, pool_pairs, volume, volume_backward, volume_backward_nchw, volume_nchw, Dims};
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
@@ -28,6 +28,10 @@ fuzz_target!(|data: &[u8]| {
     if let Ok(out) = lookup(&[(&v[..], max_disp)], &disp, d.b, d.h, d.w, radius) {
         let gv = lookup_backward(&out, max_disp, &disp, d.b, d.h, d.w, 0, radius, 2 * radius + 1, 0).expect("lookup backward");
         assert_eq!(gv.len(), v.len());
+        let nhwc = lookup_nhwc(&[(&v[..], max_disp)], &disp, d.b, d.h, d.w, radius).expect("channels-last lookup");
+        assert_eq!(nhwc.len(), out.len());
+        let gn = lookup_backward_nhwc(&nhwc, max_disp, &disp, d.b, d.h, d.w, 0, radius, 2 * radius + 1, 0).expect("backward");
+        assert_eq!(gn.len(), v.len());
     }
     if max_disp >= 2 {
         assert_eq!(pool_pairs(&v, n, max_disp).map(|p| p.len()).unwrap_or(0), n * (max_disp / 2));

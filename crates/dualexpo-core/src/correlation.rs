@@ -450,14 +450,7 @@ pub fn pool_pairs_backward<F: Float + Send + Sync>(g: &[F], n: usize, disp: usiz
 /// (each volume row read once, while in cache), then the result is transposed to channel planes.
 pub fn lookup<F: Float + Send + Sync>(vols: &[(&[F], usize)], disp: &[F], b: usize, h: usize, w: usize, radius: usize) -> Result<Vec<F>> {
     let n = b * h * w;
-    if disp.len() != n {
-        return Err(shape_err("disparity", format!("(B, H, W) = {b}x{h}x{w} values"), format!("{}", disp.len())));
-    }
-    for (v, dl) in vols {
-        if v.len() != n * dl || *dl == 0 {
-            return Err(shape_err("volumes", format!("{n} x D values per level"), format!("{} (D = {dl})", v.len())));
-        }
-    }
+    check_lookup(vols, disp, b, h, w)?;
     let taps = 2 * radius + 1;
     let ch = taps * vols.len();
     let r = F::from(radius).unwrap_or(F::zero());
@@ -471,6 +464,7 @@ pub fn lookup<F: Float + Send + Sync>(vols: &[(&[F], usize)], disp: &[F], b: usi
             for x in 0..w {
                 let p = row * w + x;
                 sample_taps(&v[p * dl..(p + 1) * dl], disp[p] * inv + r, taps, planes, x, w);
+
             }
         }
     });
@@ -486,13 +480,49 @@ pub fn lookup<F: Float + Send + Sync>(vols: &[(&[F], usize)], disp: &[F], b: usi
     Ok(out)
 }
 
+fn check_lookup<F>(vols: &[(&[F], usize)], disp: &[F], b: usize, h: usize, w: usize) -> Result<()> {
+    let n = b * h * w;
+    if disp.len() != n {
+        return Err(shape_err("disparity", format!("(B, H, W) = {b}x{h}x{w} values"), format!("{}", disp.len())));
+    }
+    for (v, dl) in vols {
+        if v.len() != n * dl || *dl == 0 {
+            return Err(shape_err("volumes", format!("{n} x D values per level"), format!("{} (D = {dl})", v.len())));
+        }
+    }
+    Ok(())
+}
+
+/// `lookup` with its output channels-last, `(B, H, W, L (2r + 1))`: each pixel's L (2r + 1) values
+/// are contiguous, so rows are written in parallel straight into the result (no tile buffer, no
+/// transpose). As a torch tensor it is the (B, C, H, W) lookup in channels-last memory format, the
+/// layout the network's convolutions run in.
+pub fn lookup_nhwc<F: Float + Send + Sync>(vols: &[(&[F], usize)], disp: &[F], b: usize, h: usize, w: usize,
+                                          radius: usize) -> Result<Vec<F>> {
+    check_lookup(vols, disp, b, h, w)?;
+    let taps = 2 * radius + 1;
+    let ch = taps * vols.len();
+    let r = F::from(radius).unwrap_or(F::zero());
+    let mut out = vec![F::zero(); b * h * w * ch];
+    out.par_chunks_mut(ch * w).enumerate().for_each(|(row, o)| {
+        for x in 0..w {
+            let p = row * w + x;
+            for (l, (v, dl)) in vols.iter().enumerate() {
+                let inv = F::one() / F::from(1u64 << l).unwrap_or(F::one());
+                sample_taps(&v[p * dl..(p + 1) * dl], disp[p] * inv + r, taps, o, x * ch + l * taps, 1);
+            }
+        }
+    });
+    Ok(out)
+}
+
 /// The `taps` samples of one pixel's volume row `v` at `pos - j`, j = 0..taps, linear (zero outside
 /// [0, D - 1]): all share one floor and one fraction, and away from the band's ends no bounds checks.
 #[inline(always)]
-fn sample_taps<F: Float>(v: &[F], pos: F, taps: usize, planes: &mut [F], x: usize, w: usize) {
+fn sample_taps<F: Float>(v: &[F], pos: F, taps: usize, out: &mut [F], offset: usize, stride: usize) {
     let Some((i0, t)) = split(pos) else {
         for j in 0..taps {
-            planes[j * w + x] = F::zero();
+            out[offset + j * stride] = F::zero();
         }
         return;
     };
@@ -502,14 +532,23 @@ fn sample_taps<F: Float>(v: &[F], pos: F, taps: usize, planes: &mut [F], x: usiz
     if lo >= 0 && i0 + 1 < dl {
         // The window v[i0 - taps + 1 ..= i0 + 1]: tap j interpolates its pair taps - 1 - j.
         let win = &v[lo as usize..lo as usize + taps + 1];
-        for (j, pair) in win.windows(2).rev().enumerate() {
-            planes[j * w + x] = pair[0] * u + pair[1] * t;
+        if stride == 1 {
+            // Contiguous taps (the channels-last lookup): one slice each, so the loop vectorises.
+            let o = &mut out[offset..offset + taps];
+            let (lower, upper) = (&win[..taps], &win[1..]);
+            for j in 0..taps {
+                o[j] = lower[taps - 1 - j] * u + upper[taps - 1 - j] * t;
+            }
+        } else {
+            for (j, pair) in win.windows(2).rev().enumerate() {
+                out[offset + j * stride] = pair[0] * u + pair[1] * t;
+            }
         }
     } else {
         let at = |i: i64| if i >= 0 && i < dl { v[i as usize] } else { F::zero() };
         for j in 0..taps {
             let i = i0 - j as i64;
-            planes[j * w + x] = at(i) * u + at(i + 1) * t;
+            out[offset + j * stride] = at(i) * u + at(i + 1) * t;
         }
     }
 }
@@ -520,8 +559,14 @@ fn split<F: Float>(pos: F) -> Option<(i64, F)> {
     if !pos.is_finite() || pos.abs() > F::from(1u64 << 40).unwrap_or(F::max_value()) {
         return None;
     }
-    let x0 = pos.floor();
-    Some((x0.to_i64()?, pos - x0))
+    // floor by truncation and a correction: `floor` is a library call on baseline x86-64 (no SSE4.1).
+    let mut i = pos.to_i64()?;
+    let mut x0 = F::from(i)?;
+    if x0 > pos {
+        i -= 1;
+        x0 = x0 - F::one();
+    }
+    Some((i, pos - x0))
 }
 
 /// Gradient of one level's lookup with respect to its volume (the disparity is not differentiated:
@@ -529,23 +574,49 @@ fn split<F: Float>(pos: F) -> Option<(i64, F)> {
 #[allow(clippy::too_many_arguments)]
 pub fn lookup_backward<F: Float + Send + Sync>(grad_out: &[F], dl: usize, disp: &[F], b: usize, h: usize, w: usize, level: u32,
                                            radius: usize, channels: usize, offset: usize) -> Result<Vec<F>> {
+    check_offset(radius, channels, offset)?;
+    let hw = h * w;
+    lookup_backward_at(grad_out, dl, disp, b, h, w, level, radius, channels, |pix, k| {
+        (pix / hw * channels + offset + k) * hw + pix % hw
+    })
+}
+
+/// `lookup_backward` for a channels-last output gradient `(B, H, W, channels)` (`lookup_nhwc`'s layout).
+#[allow(clippy::too_many_arguments)]
+pub fn lookup_backward_nhwc<F: Float + Send + Sync>(grad_out: &[F], dl: usize, disp: &[F], b: usize, h: usize, w: usize,
+                                                level: u32, radius: usize, channels: usize, offset: usize) -> Result<Vec<F>> {
+    check_offset(radius, channels, offset)?;
+    lookup_backward_at(grad_out, dl, disp, b, h, w, level, radius, channels, |pix, k| pix * channels + offset + k)
+}
+
+fn check_offset(radius: usize, channels: usize, offset: usize) -> Result<()> {
+    if offset + 2 * radius + 1 > channels {
+        return Err(shape_err("grad", format!("a level's {} taps from channel {offset} within {channels}", 2 * radius + 1),
+                             format!("{channels} channels")));
+    }
+    Ok(())
+}
+
+/// The backward pass with the output gradient of (pixel, tap k) at `index(pixel, k)`.
+#[allow(clippy::too_many_arguments)]
+fn lookup_backward_at<F: Float + Send + Sync>(grad_out: &[F], dl: usize, disp: &[F], b: usize, h: usize, w: usize, level: u32,
+                                              radius: usize, channels: usize, index: impl Fn(usize, usize) -> usize + Sync)
+                                              -> Result<Vec<F>> {
     let n = b * h * w;
     let taps = 2 * radius + 1;
-    if grad_out.len() != b * channels * h * w || offset + taps > channels || disp.len() != n {
+    if grad_out.len() != b * channels * h * w || taps > channels || disp.len() != n {
         return Err(shape_err("grad", format!("(B, {channels}, H, W) and (B, H, W) disparity"), format!("{}", grad_out.len())));
     }
     let inv = F::one() / F::from(1u64 << level).unwrap_or(F::one());
-    let hw = h * w;
     let mut gv = vec![F::zero(); n * dl];
-    // Parallel over pixels: each owns its volume row and gathers from every tap plane.
+    // Parallel over pixels: each owns its volume row and gathers from every tap's gradient.
     gv.par_chunks_mut(dl).enumerate().for_each(|(pix, g)| {
-        let (bi, p) = (pix / hw, pix % hw);
         let Some((i0, t)) = split(disp[pix] * inv + F::from(radius).unwrap_or(F::zero())) else {
             return;
         };
         let dl = dl as i64;
         for k in 0..taps {
-            let go = grad_out[(bi * channels + offset + k) * hw + p];
+            let go = grad_out[index(pix, k)];
             if go == F::zero() {
                 continue;
             }

@@ -157,3 +157,32 @@ fn lookup_matches_per_tap_sampling() {
         }
     }
 }
+
+#[test]
+fn channels_last_lookup_is_the_transposed_lookup_with_the_same_gradients() {
+    let (b, h, w, radius) = (2, 3, 11, 2);
+    let n = b * h * w;
+    let (v0, v1) = (lcg(n * 10, 41), lcg(n * 5, 42));
+    let disp: Vec<f64> = lcg(n, 43).iter().map(|x| (x + 0.5) * 14.0 - 2.0).collect();
+    let vols = [(&v0[..], 10), (&v1[..], 5)];
+    let (planes, last) = (lookup(&vols, &disp, b, h, w, radius).unwrap(), lookup_nhwc(&vols, &disp, b, h, w, radius).unwrap());
+    let ch = 2 * (2 * radius + 1);
+    for p in 0..n {
+        for c in 0..ch {
+            assert_eq!(last[p * ch + c], planes[((p / (h * w)) * ch + c) * h * w + p % (h * w)]);
+        }
+    }
+    let go = lcg(n * ch, 44);
+    let mut go_planes = vec![0.0; go.len()];
+    for p in 0..n {
+        for c in 0..ch {
+            go_planes[((p / (h * w)) * ch + c) * h * w + p % (h * w)] = go[p * ch + c];
+        }
+    }
+    for (l, dl) in [(0u32, 10usize), (1, 5)] {
+        let off = l as usize * (2 * radius + 1);
+        assert_eq!(lookup_backward_nhwc(&go, dl, &disp, b, h, w, l, radius, ch, off).unwrap(),
+                   lookup_backward(&go_planes, dl, &disp, b, h, w, l, radius, ch, off).unwrap());
+    }
+    assert_eq!(lookup_backward_nhwc(&go, 10, &disp, b, h, w, 0, radius, ch, ch - 1).unwrap_err().arg(), "grad");
+}

@@ -933,9 +933,12 @@ fn corr_pool_backward<'py>(py: Python<'py>, grad: &Bound<'py, PyAny>, disp: usiz
     })
 }
 
-/// Radius-r lookup of every level at disparity (B, H, W) (level-0 feature px): (B, L (2r + 1), H, W).
+/// Radius-r lookup of every level at disparity (B, H, W) (level-0 feature px): (B, L (2r + 1), H, W),
+/// or with `channels_last` (B, H, W, L (2r + 1)) (no transpose: the faster one).
 #[pyfunction]
-fn corr_lookup<'py>(py: Python<'py>, volumes: Vec<Bound<'py, PyAny>>, disparity: &Bound<'py, PyAny>, radius: usize) -> PyResult<Bound<'py, PyAny>> {
+#[pyo3(signature = (volumes, disparity, radius, channels_last = false))]
+fn corr_lookup<'py>(py: Python<'py>, volumes: Vec<Bound<'py, PyAny>>, disparity: &Bound<'py, PyAny>, radius: usize,
+                    channels_last: bool) -> PyResult<Bound<'py, PyAny>> {
     if volumes.is_empty() {
         return Err(core_err(py, CoreError::shape("volumes", "at least one pyramid level", "none")));
     }
@@ -956,19 +959,24 @@ fn corr_lookup<'py>(py: Python<'py>, volumes: Vec<Bound<'py, PyAny>>, disparity:
             }
         }
         let refs: Vec<(&[F], usize)> = vols.iter().map(|(dl, v)| (&v[..], *dl)).collect();
+        if channels_last {
+            let out = py.detach(|| pooled(|| corr::lookup_nhwc::<F>(&refs, &dsl, b, h, w, radius))).or_raise(py, "volumes")?;
+            return to_py_arr(py, out, &[b, h, w, channels]);
+        }
         let out = py.detach(|| pooled(|| corr::lookup::<F>(&refs, &dsl, b, h, w, radius))).or_raise(py, "volumes")?;
         to_py_arr(py, out, &[b, channels, h, w])
     })
 }
 
-/// Gradients of corr_lookup with respect to each level's volume.
+/// Gradients of corr_lookup with respect to each level's volume; `grad` in the lookup's layout.
 #[pyfunction]
+#[pyo3(signature = (grad, disparity, disps, radius, channels_last = false))]
 fn corr_lookup_backward<'py>(py: Python<'py>, grad: &Bound<'py, PyAny>, disparity: &Bound<'py, PyAny>, disps: Vec<usize>,
-                             radius: usize) -> PyResult<Vec<Bound<'py, PyAny>>> {
+                             radius: usize, channels_last: bool) -> PyResult<Vec<Bound<'py, PyAny>>> {
     float_dispatch!(py, grad, F => {
         let (gs, g) = arr_f::<F>(py, "grad", grad, 4)?;
         let (ds, dv) = arr_f::<F>(py, "disparity", disparity, 3)?;
-        let (b, channels, h, w) = (gs[0], gs[1], gs[2], gs[3]);
+        let (b, channels, h, w) = if channels_last { (gs[0], gs[3], gs[1], gs[2]) } else { (gs[0], gs[1], gs[2], gs[3]) };
         let taps = 2 * radius + 1;
         if channels != taps * disps.len() || ds != [b, h, w] {
             return Err(core_err(py, CoreError::shape("grad", format!("(B, {} , H, W) with disparity (B, H, W)", taps * disps.len()), format!("{gs:?}, {ds:?}"))));
@@ -976,7 +984,11 @@ fn corr_lookup_backward<'py>(py: Python<'py>, grad: &Bound<'py, PyAny>, disparit
         let (gg, dd) = (slice_of(&g), slice_of(&dv));
         let grads = py.detach(|| pooled(|| {
             disps.iter().enumerate()
-                .map(|(l, &dl)| corr::lookup_backward::<F>(&gg, dl, &dd, b, h, w, l as u32, radius, channels, l * taps))
+                .map(|(l, &dl)| if channels_last {
+                    corr::lookup_backward_nhwc::<F>(&gg, dl, &dd, b, h, w, l as u32, radius, channels, l * taps)
+                } else {
+                    corr::lookup_backward::<F>(&gg, dl, &dd, b, h, w, l as u32, radius, channels, l * taps)
+                })
                 .collect::<dualexpo_core::Result<Vec<_>>>()
         })).or_raise(py, "grad")?;
         grads.into_iter().zip(&disps).map(|(v, &dl)| to_py_arr(py, v, &[b, h, w, dl])).collect()

@@ -112,16 +112,21 @@ class _Pool(torch.autograd.Function):
 
 
 class _Lookup(torch.autograd.Function):
+    """The lookup, computed channels-last ((B, H, W, C) in Rust, each pixel's taps contiguous) and
+    returned as its (B, C, H, W) view: a channels-last tensor, which the convolutions take as it is."""
+
     @staticmethod
     def forward(ctx, disp, radius, *vols):
         ctx.save_for_backward(disp)
         ctx.radius, ctx.disps = radius, [v.shape[-1] for v in vols]
-        return torch.from_numpy(_native.corr_lookup([_np(v) for v in vols], _np(disp.to(vols[0].dtype)), radius))
+        out = _native.corr_lookup([_np(v) for v in vols], _np(disp.to(vols[0].dtype)), radius, channels_last=True)
+        return torch.from_numpy(out).permute(0, 3, 1, 2)
 
     @staticmethod
     def backward(ctx, g):
         (disp,) = ctx.saved_tensors
-        grads = _native.corr_lookup_backward(_np(g), _np(disp.to(g.dtype)), ctx.disps, ctx.radius)
+        grads = _native.corr_lookup_backward(_np(g.permute(0, 2, 3, 1)), _np(disp.to(g.dtype)), ctx.disps, ctx.radius,
+                                             channels_last=True)
         return (None, None, *[torch.from_numpy(x) for x in grads])
 
 
