@@ -5,7 +5,8 @@ which run at the same speed as trained ones) and size, it times a dual-exposure 
 (``model(left1, right1, left2, right2)``: both DIS flows, fusion, the iterations, upsampling) and the
 video mode (``model.video``: each frame's features computed once), in float32 and bfloat16, and the
 reference: the same weights as a plain float32 NCHW torch model (nn.InstanceNorm2d, every
-iteration upsampled, as the sequence loss needs). Prints pairs/s and the ratio against the reference.
+iteration upsampled, as the sequence loss needs) with the same flows (DIS preset and check of the
+API's defaults). Prints pairs/s and the ratio against the reference, and the flows' share.
 
     python benches/bench_stereo.py [--quick] [--configs compact,realtime,default]
 """
@@ -21,7 +22,7 @@ import torch
 from _timing import bench
 
 from dualexpo.stereo import DualExposureStereo
-from dualexpo.stereo.api import native_bf16
+from dualexpo.stereo.api import FLOW_CHECK, FLOW_PRESET, native_bf16
 from dualexpo.stereo.config import get_config
 from dualexpo.stereo.fusion import flow_between
 from dualexpo.stereo.model import InstanceNorm, RAFTStereo
@@ -53,7 +54,8 @@ def main():
     t = 0.5 if a.quick else 2.0
     sizes = [(640, 384)] if a.quick else [(640, 384), (1280, 384)]
     precisions = ["float32", "bfloat16"]
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, native bfloat16 (AMX): {native_bf16(torch.device('cpu'))}")
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, native bfloat16 (AMX): {native_bf16(torch.device('cpu'))}, "
+          f"flows: DIS preset {FLOW_PRESET}, forward-backward check {FLOW_CHECK}")
     rng = np.random.default_rng(0)
     for config in a.configs.split(","):
         for (w, h) in sizes:
@@ -75,15 +77,16 @@ def main():
             tens = [torch.from_numpy(x).permute(2, 0, 1)[None].float() / 255.0 for x in (l1, r1, l2, r2)]
 
             def reference():
-                fl = torch.from_numpy(flow_between(l1, l2, 0.0, -2.0)).permute(2, 0, 1)[None]
-                fr = torch.from_numpy(flow_between(r1, r2, 0.0, -2.0)).permute(2, 0, 1)[None]
+                fl = torch.from_numpy(flow_between(l1, l2, 0.0, -2.0, FLOW_PRESET, FLOW_CHECK)).permute(2, 0, 1)[None]
+                fr = torch.from_numpy(flow_between(r1, r2, 0.0, -2.0, FLOW_PRESET, FLOW_CHECK)).permute(2, 0, 1)[None]
                 with torch.no_grad():
                     return ref(*tens, flow_left=fl, flow_right=fr)[-1]
 
             ref_pairs = 1.0 / bench(reference, t, 3)
+            flows = bench(lambda: [flow_between(a_, b_, 0.0, -2.0, FLOW_PRESET, FLOW_CHECK) for a_, b_ in ((l1, l2), (r1, r2))], t, 3)
             cells = " | ".join(f"{p}: pair {row[p][0]:5.2f} ({row[p][0] / ref_pairs:4.2f}x), video {row[p][1]:5.2f}"
                                for p in precisions)
-            print(f"{config:8s} {w}x{h}: pairs/s reference {ref_pairs:5.2f} | {cells}")
+            print(f"{config:8s} {w}x{h}: pairs/s reference {ref_pairs:5.2f} | {cells} | both flows {flows * 1e3:.0f} ms")
 
 
 if __name__ == "__main__":

@@ -26,9 +26,13 @@ def main():
     ap.add_argument("--weights", default=None, help="a checkpoint instead of the shipped weights")
     ap.add_argument("--seed", type=int, default=1, help="split seed (1: the test split; use another to validate)")
     ap.add_argument("--precision", default="float32", choices=["float32", "bfloat16", "auto"])
+    ap.add_argument("--flow-preset", type=int, default=None, help="OpenCV DIS preset (default: the model's)")
+    ap.add_argument("--flow-check", type=int, default=None, choices=[0, 1], help="forward-backward check (default: the model's)")
     ap.add_argument("--out", default="docs/stereo_eval.json")
     a = ap.parse_args()
-    model = DualExposureStereo.from_pretrained("compact", weights=a.weights, precision=a.precision)
+    kw = {} if a.flow_preset is None else {"flow_preset": a.flow_preset}
+    kw.update({} if a.flow_check is None else {"flow_check": bool(a.flow_check)})
+    model = DualExposureStereo.from_pretrained("compact", weights=a.weights, precision=a.precision, **kw)
     res = {}
     data.generate(a.data, "test", videos=a.videos, frames=a.frames, size=parse_size(a.size), seed=a.seed, progress=False)
     vids = list(data.open_dataset(a.data, "test"))[: a.videos]

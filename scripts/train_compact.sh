@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Reproduces the shipped compact weights on a CPU: single-exposure training, then dual-exposure
 # fine-tuning on small renders, then on small and larger renders, then with wider exposure gaps and
-# scene contrasts (about 90 minutes on 2 cores).
+# scene contrasts, then with the inference flows (about 115 minutes on 2 cores).
 # Resumable: rerun after an interruption.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -44,8 +44,24 @@ vids = list(data.open_dataset(small, "train")) + list(data.open_dataset(large, "
 train(vids, f"{out}/dual4", get_config("compact"), TrainConfig(steps=steps, batch=4, crop=(96, 320), stage="dual",
       lr=1e-4, seed=4, gap_ev=(0.0, 3.0), contrast_max=2.5), init=f"{out}/dual3/final.pt", progress=False)
 PY
+# Stages 6 and 7: the same with the inference flows (DIS medium, forward-backward checked: frame 2 gets no
+# weight where it has no match), 1000 steps each.
+for st in 6 7; do
+  prev=$([ $st = 6 ] && echo dual4 || echo dual6)
+  .venv/bin/python - "$DATA" "${DATA}2" "$OUT" "${STAGE67_STEPS:-1000}" "$st" "$prev" <<'PY'
+import sys
+from dualexpo import data
+from dualexpo.stereo.config import get_config
+from dualexpo.stereo.train import TrainConfig, train
+small, large, out, steps, st, prev = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4]), int(sys.argv[5]), sys.argv[6]
+vids = list(data.open_dataset(small, "train")) + list(data.open_dataset(large, "train"))
+train(vids, f"{out}/dual{st}", get_config("compact"), TrainConfig(steps=steps, batch=4, crop=(96, 320), stage="dual",
+      lr=1e-4, seed=st, gap_ev=(0.0, 3.0), contrast_max=2.5, flow_preset=2, flow_check=True),
+      init=f"{out}/{prev}/final.pt", progress=False)
+PY
+done
 mkdir -p python/dualexpo/stereo/weights
-.venv/bin/python - "$OUT/dual4/final.pt" python/dualexpo/stereo/weights/compact.pt <<'PY'
+.venv/bin/python - "$OUT/dual7/final.pt" python/dualexpo/stereo/weights/compact.pt <<'PY'
 import sys, torch
 state = torch.load(sys.argv[1], map_location="cpu", weights_only=True)
 # Ship the weights and configs only (no optimizer state): a few MB.

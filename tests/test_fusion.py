@@ -45,3 +45,36 @@ def test_dis_flow_sees_a_shift_across_exposures():
     flow = flow_between(img1, img2, 0.0, 1.0)
     inner = flow[20:-20, 20:-20]
     assert np.median(inner[..., 0]) == pytest.approx(3.0, abs=0.3) and abs(np.median(inner[..., 1])) < 0.3
+
+
+def test_consistency_check_marks_what_has_no_match_and_frame_2_then_gets_no_weight():
+    cv2 = pytest.importorskip("cv2")
+    from dualexpo.stereo.config import get_config
+    from dualexpo.stereo.model import RAFTStereo
+
+    rng = np.random.default_rng(1)
+    tex = cv2.GaussianBlur(rng.random((96, 160)).astype(np.float32), (0, 0), 2.0)
+    rad = (tex - tex.min()) / (tex.max() - tex.min()) * 0.6 + 0.1
+    img1 = (rad * 255).astype(np.uint8)
+    img2 = (np.roll(rad, 4, axis=1) * 255).astype(np.uint8)
+    img2[:, :4] = 0  # what enters from the left edge is new content, not the wrapped-round columns
+    for preset in (1, 2):
+        flow = flow_between(img1, img2, 0.0, 0.0, preset, check=True)
+        ok = np.isfinite(flow).all(axis=2)
+        # Columns that move past the right edge have no match; the textured interior keeps its 4 px.
+        assert not ok[:, -3:].any()
+        assert ok[10:-10, 10:-20].mean() > 0.95
+        assert np.nanmedian(flow[10:-10, 10:-20, 0]) == pytest.approx(4.0, abs=0.3)
+        np.testing.assert_array_equal(flow[ok], flow_between(img1, img2, 0.0, 0.0, preset)[ok])
+    # A flow with no match anywhere leaves frame 1 alone: the dual result is the single-frame one.
+    torch.manual_seed(0)
+    net = RAFTStereo(get_config("compact")).eval()
+    single = RAFTStereo(get_config("compact").variant(fusion="none")).eval()
+    single.load_state_dict(net.state_dict())
+    x1, x2 = torch.rand(1, 3, 48, 96) * 0.6 + 0.2, torch.rand(1, 3, 48, 96) * 0.6 + 0.2
+    nan = torch.full((1, 2, 48, 96), float("nan"))
+    with torch.no_grad():
+        dual = net(x1, x2, x2, x1, nan, nan, iters=3, final_only=True)[0]
+        alone = single(x1, x2, iters=3, final_only=True)[0]
+    assert torch.isfinite(dual).all()
+    torch.testing.assert_close(dual, alone, atol=1e-3, rtol=0)

@@ -108,6 +108,12 @@ class EvalConfig:
         return d
 
 
+def _stereo_api():
+    from ..stereo import api
+
+    return api
+
+
 def _file_hash(p: Path) -> str:
     h = hashlib.sha256()
     with open(p, "rb") as f:
@@ -125,7 +131,8 @@ def settings_key(cfg: EvalConfig) -> str:
     from .. import _native
 
     parts = {"cfg": cfg.as_dict(), "stereo": _file_hash(weights_path(cfg.stereo)), "neural": _file_hash(neural_weights()),
-             "native": _file_hash(Path(_native.__file__)), "version": 1}
+             "native": _file_hash(Path(_native.__file__)), "flows": [_stereo_api().FLOW_PRESET, _stereo_api().FLOW_CHECK],
+             "version": 2}
     return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:20]
 
 

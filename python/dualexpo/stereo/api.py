@@ -24,6 +24,11 @@ def weights_path(config: str) -> Path:
 
 
 PRECISIONS = ("float32", "bfloat16", "auto")
+# The flows between the two frames (see ``DualExposureStereo``): OpenCV DIS preset 2 (medium) and
+# the forward-backward consistency check (frame 2 gets no weight where it fails), chosen on the
+# validation split (docs/stereo_model.md).
+FLOW_PRESET = 2
+FLOW_CHECK = True
 
 
 def native_bf16(device: torch.device) -> bool:
@@ -60,7 +65,11 @@ class DualExposureStereo:
     ``model(left1, right1, left2, right2)``: uint8 images (H, W, 3) or (H, W) (numpy) -> float32
     (H, W) disparity in px of the first frame's left view. Tensors (B, 3, H, W) in [0, 1] work too and
     give (B, 1, H, W). ``ev1``/``ev2`` (EV) give the exposures; else their ratio is estimated from the
-    images. The flows between the frames are DIS on exposure-normalised images.
+    images. The flows between the frames are DIS on exposure-normalised images (``flow_preset``: 2 =
+    medium, 1 = fast, 0 = ultrafast), checked forward against backward (``flow_check``): where the
+    backward flow does not bring a pixel back, or it leaves the view, frame 2 has no match and gets no
+    weight in the fusion (an addition to the paper, which warps every pixel: on the validation split it
+    took ADEC + fusion from 0.357 to 0.340 px with the same weights).
 
     ``precision``: "float32", "bfloat16" (the network's weights and activations in bfloat16; the
     correlation, the fusion's warping and the disparity stay float32) or "auto" (``from_pretrained``'s
@@ -70,7 +79,12 @@ class DualExposureStereo:
     docs/stereo_model.md). The evaluations pin float32, so that their tables do not depend on the
     machine."""
 
-    def __init__(self, net: RAFTStereo, device: Optional[str] = None, precision: str = "float32") -> None:
+    def __init__(self, net: RAFTStereo, device: Optional[str] = None, precision: str = "float32",
+                 flow_preset: int = FLOW_PRESET, flow_check: bool = FLOW_CHECK) -> None:
+        if flow_preset not in (0, 1, 2):
+            raise InvalidValueError(f"flow_preset: expected an OpenCV DIS preset 0 (ultrafast), 1 (fast) or 2 (medium), "
+                                    f"got {flow_preset!r}")
+        self.flow_preset, self.flow_check = flow_preset, bool(flow_check)
         self.device = torch.device(device or "cpu")
         self.precision = resolve_precision(precision, self.device)
         dtype = torch.bfloat16 if self.precision == "bfloat16" else torch.float32
@@ -80,7 +94,8 @@ class DualExposureStereo:
 
     @classmethod
     def from_pretrained(cls, config: str = "compact", weights: Optional[Union[str, Path]] = None,
-                        device: Optional[str] = None, precision: str = "auto") -> "DualExposureStereo":
+                        device: Optional[str] = None, precision: str = "auto",
+                        flow_preset: int = FLOW_PRESET, flow_check: bool = FLOW_CHECK) -> "DualExposureStereo":
         from .train import load_checkpoint
 
         cfg = get_config(config)
@@ -89,13 +104,13 @@ class DualExposureStereo:
             raise InvalidValueError(f"config: no weights for {config!r} at {path} (only 'compact' ships trained weights;"
                                     f" train others with `dualexpo train --config {config}`)")
         net, _ = load_checkpoint(path, expect=cfg.variant(fusion="feature"))
-        return cls(net, device, precision)
+        return cls(net, device, precision, flow_preset, flow_check)
 
     def with_variant(self, **changes) -> "DualExposureStereo":
         """The same weights with other fusion switches (the paper's ablations)."""
         net = RAFTStereo(self.cfg.variant(**changes))
         net.load_state_dict({k: v.float() for k, v in self.net.state_dict().items()})
-        return DualExposureStereo(net, str(self.device), self.precision)
+        return DualExposureStereo(net, str(self.device), self.precision, self.flow_preset, self.flow_check)
 
 
     @staticmethod
@@ -151,7 +166,8 @@ class DualExposureStereo:
                                    for t in (l1, l2, r1, r2)))
                 ratio = 2.0 ** (ev2 - ev1) if (ev1 is not None and ev2 is not None) else _exposure_ratio(a8, b8)
                 de = math.log2(max(ratio, 1e-6))
-                flows.append((flow_between(a8, b8, 0.0, de), flow_between(c8, d8, 0.0, de)))
+                fb = lambda x, y: flow_between(x, y, 0.0, de, self.flow_preset, self.flow_check)
+                flows.append((fb(a8, b8), fb(c8, d8)))
                 ratios.append(ratio)
             kw = dict(left2=l2.to(self.device), right2=r2.to(self.device),
                       flow_left=torch.from_numpy(np.stack([f[0] for f in flows])).permute(0, 3, 1, 2).to(self.device),

@@ -4,7 +4,9 @@
   1 - (I - b)/(1 - b) for I > b (a = 0.02, b = 0.98): clipped pixels carry no weight.
 * ``flow_between``: optical flow from frame 1 to frame 2 of one camera, robust to the exposure
   difference: OpenCV's DIS on exposure-normalised images (frame 2 divided by the exposure ratio in
-  the linear domain, then both gamma-encoded to 8 bits).
+  the linear domain, then both gamma-encoded to 8 bits). With ``check``, pixels whose forward flow
+  the backward flow does not bring back (occluded next frame, leaving the view, or mismatched) are
+  NaN: "no match in frame 2" (an addition to the paper, which warps every pixel; see ``fuse_weight``).
 * ``warp``: frame-2 maps (features, weights) resampled at x + flow(x), bilinear, with a validity mask
   for samples that leave the image.
 * ``fuse``: F = (W1 F1 + W2->1 F2->1) / (W1 + W2->1 + eps), per feature scale.
@@ -18,7 +20,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-__all__ = ["weight_map", "flow_between", "warp", "fuse", "resize_flow"]
+__all__ = ["weight_map", "flow_between", "flow_validity", "warp", "fuse", "resize_flow"]
 
 
 def weight_map(img: torch.Tensor, a: float = 0.02, b: float = 0.98) -> torch.Tensor:
@@ -29,20 +31,46 @@ def weight_map(img: torch.Tensor, a: float = 0.02, b: float = 0.98) -> torch.Ten
 
 
 def flow_between(img1: np.ndarray, img2: np.ndarray, ev1: float = 0.0, ev2: float = 0.0,
-                 preset: int = 1) -> np.ndarray:
+                 preset: int = 1, check: bool = False, tol_px: float = 1.0, tol_rel: float = 0.1) -> np.ndarray:
     """Flow (H, W, 2) float32 from ``img1`` to ``img2`` (8-bit linear captures at ``ev1``, ``ev2``):
-    img1(x) ~ img2(x + flow(x)). DIS (OpenCV) on exposure-normalised, gamma-encoded gray images."""
+    img1(x) ~ img2(x + flow(x)). DIS (OpenCV, ``preset`` 0/1/2 = ultrafast/fast/medium) on
+    exposure-normalised, gamma-encoded gray images. ``check``: the forward-backward consistency test;
+    where |flow(x) + back(x + flow(x))| > tol_px + tol_rel |flow(x)|, or x + flow(x) leaves the image,
+    the flow is NaN (no match)."""
     import cv2
 
-    def gray(img):
-        g = img.astype(np.float32)
-        return g.mean(axis=2) if g.ndim == 3 else g
+    a, b = _encode(img1, 1.0), _encode(img2, 2.0 ** (ev2 - ev1))  # frame 2 into frame 1's exposure
+    fw = cv2.DISOpticalFlow_create(preset).calc(a, b, None).astype(np.float32)
+    if not check:
+        return fw
+    bw = cv2.DISOpticalFlow_create(preset).calc(b, a, None).astype(np.float32)
+    h, w = fw.shape[:2]
+    ys, xs = np.mgrid[0:h, 0:w].astype(np.float32)
+    px, py = xs + fw[..., 0], ys + fw[..., 1]
+    back = cv2.remap(bw, px, py, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    err = np.linalg.norm(fw + back, axis=2)
+    bad = (err > tol_px + tol_rel * np.linalg.norm(fw, axis=2)) | (px < 0) | (px > w - 1) | (py < 0) | (py > h - 1)
+    fw[bad] = np.nan
+    return fw
 
-    g1 = gray(img1) / 255.0
-    g2 = gray(img2) / 255.0 / 2.0 ** (ev2 - ev1)  # into frame 1's exposure
-    enc = lambda g: (255.0 * np.clip(g, 0.0, 1.0) ** (1 / 2.2)).astype(np.uint8)
-    dis = cv2.DISOpticalFlow_create(preset)
-    return dis.calc(enc(g1), enc(g2), None).astype(np.float32)
+
+def _encode(img: np.ndarray, ratio: float) -> np.ndarray:
+    """8-bit gamma-encoded gray of a linear 8-bit capture divided by ``ratio``: 255 clip(g / 255 /
+    ratio)^(1/2.2) for the channel mean g, by a table over the channel sums (0..765 for RGB)."""
+    img = np.asarray(img)
+    n = img.shape[2] if img.ndim == 3 else 1
+    levels = np.arange(255 * n + 1, dtype=np.float32) / np.float32(n)
+    lut = (255.0 * np.clip(levels / 255.0 / ratio, 0.0, 1.0) ** (1 / 2.2)).astype(np.uint8)
+    idx = img[..., 0].astype(np.uint16) if img.ndim == 3 else img.astype(np.uint16)
+    for c in range(1, n):
+        idx += img[..., c]
+    return lut[idx]
+
+
+def flow_validity(flow: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
+    """(flow with NaN -> 0, valid (B, 1, H, W) float: 1 where the flow is a match, 0 where NaN)."""
+    ok = torch.isfinite(flow).all(dim=1, keepdim=True)
+    return torch.where(ok, flow, torch.zeros_like(flow)), ok.to(flow.dtype)
 
 
 def resize_flow(flow: torch.Tensor, size: Tuple[int, int]) -> torch.Tensor:

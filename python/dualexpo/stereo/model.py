@@ -18,7 +18,7 @@ import torch.nn.functional as F
 
 from .config import StereoConfig
 from .corr import CorrPyramid
-from .fusion import fuse, resize_flow, warp, weight_map
+from .fusion import flow_validity, fuse, resize_flow, warp, weight_map
 
 __all__ = ["RAFTStereo"]
 
@@ -176,10 +176,17 @@ class RAFTStereo(nn.Module):
             else:
                 w1 = torch.ones_like(f1[:, :1])
                 w2 = torch.ones_like(f2[:, :1])
-            fl = resize_flow(flow, (hf, wf)) if (cfg.motion and flow is not None) else torch.zeros_like(f1[:, :2])
+            if cfg.motion and flow is not None:
+                # Pixels without a match in frame 2 (NaN flow: the consistency check) give frame 2 no
+                # weight; a feature cell keeps the fraction of its pixels that have one.
+                flow, ok = flow_validity(flow)
+                fl = resize_flow(flow, (hf, wf))
+                match = F.adaptive_avg_pool2d(ok, (hf, wf))
+            else:
+                fl, match = torch.zeros_like(f1[:, :2]), 1.0
             f2w, valid = warp(f2, fl)
             w2w, _ = warp(w2, fl)
-            out.append(fuse(f1, f2w, w1, w2w * valid))
+            out.append(fuse(f1, f2w, w1, w2w * valid * match))
         return out[0], out[1]
 
     def _run(self, fmap_l, fmap_r, ctx_src, iters, final_only=False):
@@ -253,10 +260,10 @@ class RAFTStereo(nn.Module):
             for i1, i2, flow in ((left1, left2, flow_left), (right1, right2, flow_right)):
                 w1 = weight_map(i1) if cfg.weighted else torch.ones_like(i1[:, :1])
                 w2 = weight_map(i2) if cfg.weighted else torch.ones_like(i2[:, :1])
-                fz = flow if (cfg.motion and flow is not None) else torch.zeros_like(i1[:, :2])
+                fz, ok = flow_validity(flow) if (cfg.motion and flow is not None) else (torch.zeros_like(i1[:, :2]), 1.0)
                 i2w, valid = warp((i2 / r).clamp(0, 1), fz)
                 w2w, _ = warp(w2, fz)
-                fused.append(fuse(i1, i2w, w1, w2w * valid))
+                fused.append(fuse(i1, i2w, w1, w2w * valid * ok))
             fl, fr = self._features(self._prep(fused[0]), self._prep(fused[1]))
             preds = self._run(fl, fr, fl if self.cnet is None else self._prep(fused[0]), iters, final_only)
         else:  # "disparity": one pass per pair, fused per iteration with the weights of frame 1's left view
@@ -264,8 +271,8 @@ class RAFTStereo(nn.Module):
             p2 = self.forward(left2, right2, iters=iters, final_only=final_only)
             w1 = weight_map(left1) if cfg.weighted else torch.ones_like(left1[:, :1])
             w2 = weight_map(left2) if cfg.weighted else torch.ones_like(left2[:, :1])
-            fz = flow_left if (cfg.motion and flow_left is not None) else torch.zeros_like(left1[:, :2])
+            fz, ok = flow_validity(flow_left) if (cfg.motion and flow_left is not None) else (torch.zeros_like(left1[:, :2]), 1.0)
             w2w, valid = warp(w2, fz)
-            preds = [fuse(a, warp(b_, fz)[0], w1, w2w * valid) for a, b_ in zip(p1, p2)]
+            preds = [fuse(a, warp(b_, fz)[0], w1, w2w * valid * ok) for a, b_ in zip(p1, p2)]
             return [p[..., :h, :w] for p in preds]
         return [p[..., :h, :w] for p in preds]
