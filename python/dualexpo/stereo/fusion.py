@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import Optional, Tuple
 
 import numpy as np
@@ -45,13 +46,23 @@ def flow_between(img1: np.ndarray, img2: np.ndarray, ev1: float = 0.0, ev2: floa
         return fw
     bw = cv2.DISOpticalFlow_create(preset).calc(b, a, None).astype(np.float32)
     h, w = fw.shape[:2]
-    ys, xs = np.mgrid[0:h, 0:w].astype(np.float32)
-    px, py = xs + fw[..., 0], ys + fw[..., 1]
-    back = cv2.remap(bw, px, py, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    err = np.linalg.norm(fw + back, axis=2)
-    bad = (err > tol_px + tol_rel * np.linalg.norm(fw, axis=2)) | (px < 0) | (px > w - 1) | (py < 0) | (py > h - 1)
+    xs, ys = _grid(h, w)
+    fx, fy = cv2.split(fw)
+    px, py = xs + fx, ys + fy
+    bx, by = cv2.split(cv2.remap(bw, px, py, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE))
+    err = cv2.magnitude(fx + bx, fy + by)
+    bad = (err > tol_px + tol_rel * cv2.magnitude(fx, fy)) | (px < 0) | (px > w - 1) | (py < 0) | (py > h - 1)
     fw[bad] = np.nan
     return fw
+
+
+@lru_cache(maxsize=8)
+def _grid(h: int, w: int) -> Tuple[np.ndarray, np.ndarray]:
+    """Pixel coordinates (x, y), each (h, w) float32 (read-only: shared between calls)."""
+    ys, xs = np.mgrid[0:h, 0:w].astype(np.float32)
+    xs.setflags(write=False)
+    ys.setflags(write=False)
+    return xs, ys
 
 
 def _encode(img: np.ndarray, ratio: float) -> np.ndarray:
