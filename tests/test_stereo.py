@@ -237,3 +237,17 @@ def test_every_fusion_mode_runs_in_bfloat16(config, fusion):
     with torch.no_grad():
         out = net(x, x, x, x, fl, fl, torch.tensor([2.0]), iters=2, final_only=True)
     assert len(out) == 1 and out[0].dtype == torch.float32 and torch.isfinite(out[0]).all()
+
+
+def test_train_cli_takes_the_exposure_and_flow_options(tmp_path):
+    from dualexpo.cli import main
+
+    out = tmp_path / "out"
+    args = ["train", "--stage", "dual", "--steps", "1", "--data", str(tmp_path / "d"), "--videos", "1", "--frames", "2",
+            "--size", "96x32", "--crop", "32x96", "--gap-ev", "0,3", "--contrast-max", "2", "--flow-preset", "2",
+            "--flow-check", "--out", str(out), "--no-progress"]
+    assert main(args) == 0
+    _, state = load_checkpoint(out / "final.pt")
+    t = state["train"]
+    assert t["gap_ev"] == [0.0, 3.0] and t["contrast_max"] == 2.0 and t["flow_preset"] == 2 and t["flow_check"] is True
+    assert main(args[:-3] + ["--gap-ev", "3,1", "--no-progress"]) != 0  # a named error, not a traceback

@@ -101,6 +101,14 @@ def _train(args: argparse.Namespace) -> int:
 
     from pathlib import Path
 
+    from .errors import InvalidValueError
+
+    try:
+        gap = None if args.gap_ev is None else tuple(float(v) for v in args.gap_ev.split(","))
+    except ValueError:
+        gap = ()
+    if gap is not None and (len(gap) != 2 or not 0 <= gap[0] <= gap[1]):
+        raise InvalidValueError(f"gap-ev: expected LO,HI with 0 <= LO <= HI (EV), got {args.gap_ev!r}")
     root = Path(args.data)
     if not (root / "train").is_dir() or not any((root / "train").glob("video_*/done.json")):
         print(f"train: rendering {args.videos} training videos into {root}/train (resumable)")
@@ -108,7 +116,8 @@ def _train(args: argparse.Namespace) -> int:
     videos = list(open_dataset(root, "train"))
     ch, cw = (int(v) for v in args.crop.lower().split("x"))
     cfg = TrainConfig(steps=args.steps, batch=args.batch, crop=(ch, cw), lr=args.lr, iters=args.iters, stage=args.stage,
-                      seed=args.seed, checkpoint_every=args.checkpoint_every)
+                      seed=args.seed, checkpoint_every=args.checkpoint_every, gap_ev=gap, contrast_max=args.contrast_max,
+                      flow_preset=args.flow_preset, flow_check=args.flow_check)
     m = train(videos, args.out, get_config(args.config), cfg, init=args.init, device=args.device, progress=not args.no_progress)
     print(f"train: step {m.get('step')}: loss {m.get('loss', float('nan')):.3f}, EPE {m.get('epe', float('nan')):.3f} px; "
           f"weights in {args.out}/final.pt")
@@ -230,6 +239,10 @@ def main(argv: Optional[List[str]] = None) -> int:
     tr.add_argument("--device", default=None)
     tr.add_argument("--seed", type=int, default=0)
     tr.add_argument("--checkpoint-every", type=int, default=200)
+    tr.add_argument("--gap-ev", default=None, help="LO,HI: |e2 - e1| = U(LO, HI) EV (default: the supplement's e2 = e1 U(0.5, 3))")
+    tr.add_argument("--contrast-max", type=float, default=1.0, help="contrast augmentation up to this power (1: off)")
+    tr.add_argument("--flow-preset", type=int, default=1, choices=[0, 1, 2], help="DIS preset of the training flows")
+    tr.add_argument("--flow-check", action="store_true", help="forward-backward check of the training flows (as inference)")
     tr.add_argument("--no-progress", action="store_true")
     tr.set_defaults(func=_train)
     ev = sub.add_parser("eval", help="the paper's tables and figures: every controller in closed loop, ablations, DR sweep")

@@ -2,8 +2,9 @@
 
 Samples: two consecutive frames of a stereo video, captured through the image-formation model at
 exposures e1 = 2^U(-2, 2) and e2 = e1 U(0.5, 3) relative to the exposure that puts the scene's
-median at 18% of full scale; the flows of both cameras from frame 1 to frame 2 by DIS (as at
-inference); random crops. Loss: the sequence loss over the N iterations with weights
+median at 18% of full scale; the flows of both cameras from frame 1 to frame 2 by DIS
+(``TrainConfig.flow_preset`` and ``flow_check``: set them as inference runs, DIS medium checked
+forward against backward since stage 6); random crops. Loss: the sequence loss over the N iterations with weights
 gamma^(15 (N - i - 1) / (N - 1)), gamma = 0.9, on pixels with finite ground truth below the band.
 AdamW with a one-cycle schedule; checkpoints hold the model and training configs and resume.
 Stage "single" trains on frame 1 alone (fusion "none"); stage "dual" fine-tunes with fusion.
