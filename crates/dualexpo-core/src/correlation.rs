@@ -2,8 +2,9 @@
 //! for d in [0, D), its pyramid (mean of disparity pairs per level) and the radius-r lookup at the
 //! current disparity, each with its backward pass so an encoder trains through it.
 //!
-//! Layouts: features channels-last `(B, H, W, C)` (contiguous C vectors for the dot products),
-//! volumes `(B, H, W, D)`, lookups `(B, levels (2r + 1), H, W)` (a convolution's input). Work is
+//! Layouts: features channels-last `(B, H, W, C)` (contiguous C vectors for the dot products) or
+//! channels-first `(B, C, H, W)` (`*_nchw`: each row gathered), volumes `(B, H, W, D)`, lookups
+//! `(B, H, W, levels (2r + 1))` (`lookup_nhwc`) or `(B, levels (2r + 1), H, W)` (`lookup`). Work is
 //! parallel over image rows, each written by one task: results do not depend on the thread count.
 
 use crate::error::{Error, Result};
@@ -260,14 +261,7 @@ impl CorrFloat for f64 {
 
 /// The correlation volume on the band d in [0, max_disp): `(B, H, W, max_disp)`, zero where x - d < 0.
 pub fn volume<F: CorrFloat>(f1: &[F], f2: &[F], d: Dims, max_disp: usize) -> Result<Vec<F>> {
-    check_features(f1, f2, d, max_disp)?;
-    let scale = F::one() / F::from(d.c).unwrap_or(F::one()).sqrt();
-    let row = d.w * d.c;
-    let mut out = vec![F::zero(); d.b * d.h * d.w * max_disp];
-    out.par_chunks_mut(d.w * max_disp)
-        .zip(f1.par_chunks(row).zip(f2.par_chunks(row)))
-        .for_each(|(o, (a, b))| F::volume_row(o, a, b, d.w, d.c, max_disp, scale));
-    Ok(out)
+    volume_in(f1, f2, d, max_disp, Layout::Last)
 }
 
 /// One row of the volume's backward pass: `o1`, `o2` (W, C) accumulate the gradients of the rows
@@ -304,18 +298,7 @@ fn inv_sqrt<F: Float>(c: usize) -> F {
 
 /// Gradients of `volume` with respect to both feature maps, given the volume's gradient `g`.
 pub fn volume_backward<F: Float + Send + Sync>(f1: &[F], f2: &[F], g: &[F], d: Dims, max_disp: usize) -> Result<(Vec<F>, Vec<F>)> {
-    check_features(f1, f2, d, max_disp)?;
-    check_grad(g, d, max_disp)?;
-    let scale = inv_sqrt::<F>(d.c);
-    let row = d.w * d.c;
-    let mut g1 = vec![F::zero(); f1.len()];
-    let mut g2 = vec![F::zero(); f2.len()];
-    g1.par_chunks_mut(row)
-        .zip(g2.par_chunks_mut(row))
-        .zip(f1.par_chunks(row).zip(f2.par_chunks(row)))
-        .zip(g.par_chunks(d.w * max_disp))
-        .for_each(|(((o1, o2), (a, b)), gr)| backward_row(o1, o2, a, b, gr, d.w, d.c, max_disp, scale));
-    Ok((g1, g2))
+    volume_backward_in(f1, f2, g, d, max_disp, Layout::Last)
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -354,28 +337,64 @@ fn rows_per_task(d: Dims) -> usize {
 
 /// `volume` of channels-first features (B, C, H, W): the same `(B, H, W, max_disp)` volume.
 pub fn volume_nchw<F: CorrFloat>(f1: &[F], f2: &[F], d: Dims, max_disp: usize) -> Result<Vec<F>> {
-    check_features(f1, f2, d, max_disp)?;
-    let scale = inv_sqrt::<F>(d.c);
-    let row = d.w * d.c;
-    let mut out = vec![F::zero(); d.b * d.h * d.w * max_disp];
-    out.par_chunks_mut(d.w * max_disp)
-        .enumerate()
-        .with_min_len(rows_per_task(d))
-        .for_each_init(|| (vec![F::zero(); row], vec![F::zero(); row]), |(ba, bb), (r, o)| {
-            gather_row(f1, d, r, ba);
-            gather_row(f2, d, r, bb);
-            F::volume_row(o, ba, bb, d.w, d.c, max_disp, scale);
-        });
-    Ok(out)
+    volume_in(f1, f2, d, max_disp, Layout::First)
 }
 
 /// `volume_backward` of channels-first features: gradients (B, C, H, W).
 pub fn volume_backward_nchw<F: Float + Send + Sync>(f1: &[F], f2: &[F], g: &[F], d: Dims, max_disp: usize) -> Result<(Vec<F>, Vec<F>)> {
+    volume_backward_in(f1, f2, g, d, max_disp, Layout::First)
+}
+
+/// The layout of a pair of feature maps: channels-last rows are sliced as they are, channels-first
+/// ones gathered into a per-task buffer.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Layout {
+    Last,
+    First,
+}
+
+impl Layout {
+    /// Row `r` (= b H + y) of `f` as (W, C): a slice of `f`, or `buf` filled by the gather.
+    #[inline(always)]
+    fn row<'a, F: Float>(self, f: &'a [F], d: Dims, r: usize, buf: &'a mut [F]) -> &'a [F] {
+        match self {
+            Layout::Last => &f[r * d.w * d.c..(r + 1) * d.w * d.c],
+            Layout::First => {
+                gather_row(f, d, r, buf);
+                buf
+            }
+        }
+    }
+
+    /// The per-task row buffers: needed for the gather only.
+    fn buffers<F: Float>(self, d: Dims) -> (Vec<F>, Vec<F>) {
+        let n = if self == Layout::First { d.w * d.c } else { 0 };
+        (vec![F::zero(); n], vec![F::zero(); n])
+    }
+}
+
+fn volume_in<F: CorrFloat>(f1: &[F], f2: &[F], d: Dims, max_disp: usize, layout: Layout) -> Result<Vec<F>> {
+    check_features(f1, f2, d, max_disp)?;
+    let scale = inv_sqrt::<F>(d.c);
+    let mut out = vec![F::zero(); d.b * d.h * d.w * max_disp];
+    out.par_chunks_mut(d.w * max_disp)
+        .enumerate()
+        .with_min_len(rows_per_task(d))
+        .for_each_init(|| layout.buffers(d), |(ba, bb), (r, o)| {
+            let (a, b) = (layout.row(f1, d, r, ba), layout.row(f2, d, r, bb));
+            F::volume_row(o, a, b, d.w, d.c, max_disp, scale);
+        });
+    Ok(out)
+}
+
+fn volume_backward_in<F: Float + Send + Sync>(f1: &[F], f2: &[F], g: &[F], d: Dims, max_disp: usize, layout: Layout)
+                                              -> Result<(Vec<F>, Vec<F>)> {
     check_features(f1, f2, d, max_disp)?;
     check_grad(g, d, max_disp)?;
     let scale = inv_sqrt::<F>(d.c);
     let row = d.w * d.c;
-    // Rows in parallel into channels-last gradients, then one parallel pass to channels-first planes.
+    // Rows in parallel into channels-last gradients (then, for channels-first maps, one parallel pass
+    // to channels-first planes).
     let mut g1 = vec![F::zero(); f1.len()];
     let mut g2 = vec![F::zero(); f2.len()];
     g1.par_chunks_mut(row)
@@ -383,12 +402,14 @@ pub fn volume_backward_nchw<F: Float + Send + Sync>(f1: &[F], f2: &[F], g: &[F],
         .zip(g.par_chunks(d.w * max_disp))
         .enumerate()
         .with_min_len(rows_per_task(d))
-        .for_each_init(|| (vec![F::zero(); row], vec![F::zero(); row]), |(ba, bb), (r, ((o1, o2), gr))| {
-            gather_row(f1, d, r, ba);
-            gather_row(f2, d, r, bb);
-            backward_row(o1, o2, ba, bb, gr, d.w, d.c, max_disp, scale);
+        .for_each_init(|| layout.buffers(d), |(ba, bb), (r, ((o1, o2), gr))| {
+            let (a, b) = (layout.row(f1, d, r, ba), layout.row(f2, d, r, bb));
+            backward_row(o1, o2, a, b, gr, d.w, d.c, max_disp, scale);
         });
-    Ok((to_nchw(&g1, d), to_nchw(&g2, d)))
+    Ok(match layout {
+        Layout::Last => (g1, g2),
+        Layout::First => (to_nchw(&g1, d), to_nchw(&g2, d)),
+    })
 }
 
 /// (B, H, W, C) -> (B, C, H, W), parallel over output planes.
@@ -446,38 +467,11 @@ pub fn pool_pairs_backward<F: Float + Send + Sync>(g: &[F], n: usize, disp: usiz
 
 /// Lookup of every level at once: for each pixel, level l's volume at disparity
 /// `disp / 2^l + r - j`, j = 0..=2r (RAFT-Stereo's order: increasing target column), linearly
-/// interpolated (zero outside [0, D_l - 1]); output `(B, L (2r + 1), H, W)`. Pixels are visited once
-/// (each volume row read once, while in cache), then the result is transposed to channel planes.
+/// interpolated (zero outside [0, D_l - 1]); output `(B, L (2r + 1), H, W)`: `lookup_nhwc`'s result
+/// transposed to channel planes.
 pub fn lookup<F: Float + Send + Sync>(vols: &[(&[F], usize)], disp: &[F], b: usize, h: usize, w: usize, radius: usize) -> Result<Vec<F>> {
-    let n = b * h * w;
-    check_lookup(vols, disp, b, h, w)?;
-    let taps = 2 * radius + 1;
-    let ch = taps * vols.len();
-    let r = F::from(radius).unwrap_or(F::zero());
-    // Rows in parallel, each into a (C, W) tile of a (B, H, C, W) buffer; then one sequential pass
-    // moves the tiles' rows to (B, C, H, W) (a strided transpose in parallel thrashes the caches).
-    let mut rows = vec![F::zero(); n * ch];
-    rows.par_chunks_mut(ch * w).enumerate().for_each(|(row, o)| {
-        for (l, (v, dl)) in vols.iter().enumerate() {
-            let inv = F::one() / F::from(1u64 << l).unwrap_or(F::one());
-            let planes = &mut o[l * taps * w..(l + 1) * taps * w];
-            for x in 0..w {
-                let p = row * w + x;
-                sample_taps(&v[p * dl..(p + 1) * dl], disp[p] * inv + r, taps, planes, x, w);
-
-            }
-        }
-    });
-    // Then each output plane (B, C) gathers its rows from the tiles, planes in parallel.
-    let mut out = vec![F::zero(); n * ch];
-    out.par_chunks_mut(h * w).enumerate().for_each(|(bc, plane)| {
-        let (bi, c) = (bc / ch, bc % ch);
-        for (y, dst) in plane.chunks_exact_mut(w).enumerate() {
-            let tile = (bi * h + y) * ch * w;
-            dst.copy_from_slice(&rows[tile + c * w..tile + (c + 1) * w]);
-        }
-    });
-    Ok(out)
+    let last = lookup_nhwc(vols, disp, b, h, w, radius)?;
+    Ok(to_nchw(&last, Dims { b, h, w, c: (2 * radius + 1) * vols.len() }))
 }
 
 fn check_lookup<F>(vols: &[(&[F], usize)], disp: &[F], b: usize, h: usize, w: usize) -> Result<()> {
@@ -509,7 +503,8 @@ pub fn lookup_nhwc<F: Float + Send + Sync>(vols: &[(&[F], usize)], disp: &[F], b
             let p = row * w + x;
             for (l, (v, dl)) in vols.iter().enumerate() {
                 let inv = F::one() / F::from(1u64 << l).unwrap_or(F::one());
-                sample_taps(&v[p * dl..(p + 1) * dl], disp[p] * inv + r, taps, o, x * ch + l * taps, 1);
+                let at = x * ch + l * taps;
+                sample_taps(&v[p * dl..(p + 1) * dl], disp[p] * inv + r, &mut o[at..at + taps]);
             }
         }
     });
@@ -519,11 +514,10 @@ pub fn lookup_nhwc<F: Float + Send + Sync>(vols: &[(&[F], usize)], disp: &[F], b
 /// The `taps` samples of one pixel's volume row `v` at `pos - j`, j = 0..taps, linear (zero outside
 /// [0, D - 1]): all share one floor and one fraction, and away from the band's ends no bounds checks.
 #[inline(always)]
-fn sample_taps<F: Float>(v: &[F], pos: F, taps: usize, out: &mut [F], offset: usize, stride: usize) {
+fn sample_taps<F: Float>(v: &[F], pos: F, out: &mut [F]) {
+    let taps = out.len();
     let Some((i0, t)) = split(pos) else {
-        for j in 0..taps {
-            out[offset + j * stride] = F::zero();
-        }
+        out.fill(F::zero());
         return;
     };
     let u = F::one() - t;
@@ -532,23 +526,15 @@ fn sample_taps<F: Float>(v: &[F], pos: F, taps: usize, out: &mut [F], offset: us
     if lo >= 0 && i0 + 1 < dl {
         // The window v[i0 - taps + 1 ..= i0 + 1]: tap j interpolates its pair taps - 1 - j.
         let win = &v[lo as usize..lo as usize + taps + 1];
-        if stride == 1 {
-            // Contiguous taps (the channels-last lookup): one slice each, so the loop vectorises.
-            let o = &mut out[offset..offset + taps];
-            let (lower, upper) = (&win[..taps], &win[1..]);
-            for j in 0..taps {
-                o[j] = lower[taps - 1 - j] * u + upper[taps - 1 - j] * t;
-            }
-        } else {
-            for (j, pair) in win.windows(2).rev().enumerate() {
-                out[offset + j * stride] = pair[0] * u + pair[1] * t;
-            }
+        let (lower, upper) = (&win[..taps], &win[1..]);
+        for (j, o) in out.iter_mut().enumerate() {
+            *o = lower[taps - 1 - j] * u + upper[taps - 1 - j] * t;
         }
     } else {
         let at = |i: i64| if i >= 0 && i < dl { v[i as usize] } else { F::zero() };
-        for j in 0..taps {
+        for (j, o) in out.iter_mut().enumerate() {
             let i = i0 - j as i64;
-            out[offset + j * stride] = at(i) * u + at(i + 1) * t;
+            *o = at(i) * u + at(i + 1) * t;
         }
     }
 }
