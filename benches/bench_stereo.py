@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import time
 
-import numpy as np
 import torch
 
 from _timing import bench
@@ -24,6 +23,7 @@ from _timing import bench
 from dualexpo.stereo import DualExposureStereo
 from dualexpo.stereo.api import FLOW_CHECK, FLOW_PRESET, native_bf16
 from dualexpo.stereo.config import get_config
+from dualexpo.stereo.evaluate import speed_inputs
 from dualexpo.stereo.fusion import flow_between
 from dualexpo.stereo.model import InstanceNorm, RAFTStereo
 
@@ -56,13 +56,9 @@ def main():
     precisions = ["float32", "bfloat16"]
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, native bfloat16 (AMX): {native_bf16(torch.device('cpu'))}, "
           f"flows: DIS preset {FLOW_PRESET}, forward-backward check {FLOW_CHECK}")
-    rng = np.random.default_rng(0)
     for config in a.configs.split(","):
         for (w, h) in sizes:
-            # A textured scene and the same scene 2 EV darker, 3 px to the left, as the second frame.
-            l1 = rng.integers(30, 220, (h, w, 3), dtype=np.uint8)
-            r1 = np.roll(l1, -8, axis=1)
-            l2, r2 = (np.roll(x, -3, axis=1) // 4 for x in (l1, r1))
+            l1, r1, l2, r2 = speed_inputs(w, h)
             frames = [(l1, r1, 0.0), (l2, r2, -2.0)] * 3
             row = {}
             for precision in precisions:

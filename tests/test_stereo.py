@@ -150,12 +150,12 @@ def test_training_exposure_gaps_and_contrast_augmentation():
     from dualexpo import data
     from dualexpo.formation import CameraModel
     from dualexpo.scenes import scale_contrast
-    from dualexpo.stereo.train import make_sample
+    from dualexpo.stereo.train import TrainConfig, make_sample
 
     vid = data.synthetic_video(3, 2, (64, 32))
     rng = np.random.default_rng(0)
     cam = CameraModel()
-    gaps = [abs(math.log2(float(make_sample(vid, 0, rng, cam, (32, 64), 192, True, gap_ev=(2.0, 3.0))["ratio"])))
+    gaps = [abs(math.log2(float(make_sample(vid, 0, rng, cam, (32, 64), 192, True, TrainConfig(gap_ev=(2.0, 3.0)))["ratio"])))
             for _ in range(20)]
     assert all(2.0 - 1e-6 <= g <= 3.0 + 1e-6 for g in gaps)
     # The supplement's default: e2 / e1 in [0.5, 3].
@@ -212,6 +212,10 @@ def test_bfloat16_inference_matches_float32_and_precision_is_checked():
 
     with pytest.raises(InvalidValueError, match="precision"):
         DualExposureStereo.from_pretrained("compact", precision="fp8")
+    with pytest.raises(InvalidValueError, match="flow_preset"):
+        DualExposureStereo.from_pretrained("compact", flow_preset=3)
+    with pytest.raises(InvalidValueError, match="flow_preset"):
+        TrainConfig(flow_preset=-1)
     assert resolve_precision("auto", torch.device("cpu")) in ("float32", "bfloat16")
     # A textured plane at 6 px, the second frame 1 EV darker: both precisions agree, float32 out.
     rng = np.random.default_rng(0)

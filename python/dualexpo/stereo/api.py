@@ -11,7 +11,7 @@ import torch
 
 from ..errors import DTypeError, InvalidValueError, ShapeError
 from .config import StereoConfig, get_config
-from .fusion import flow_between
+from .fusion import check_preset, flow_between
 from .model import RAFTStereo
 
 __all__ = ["DualExposureStereo", "weights_path"]
@@ -81,10 +81,7 @@ class DualExposureStereo:
 
     def __init__(self, net: RAFTStereo, device: Optional[str] = None, precision: str = "float32",
                  flow_preset: int = FLOW_PRESET, flow_check: bool = FLOW_CHECK) -> None:
-        if flow_preset not in (0, 1, 2):
-            raise InvalidValueError(f"flow_preset: expected an OpenCV DIS preset 0 (ultrafast), 1 (fast) or 2 (medium), "
-                                    f"got {flow_preset!r}")
-        self.flow_preset, self.flow_check = flow_preset, bool(flow_check)
+        self.flow_preset, self.flow_check = check_preset(flow_preset), bool(flow_check)
         self.device = torch.device(device or "cpu")
         self.precision = resolve_precision(precision, self.device)
         dtype = torch.bfloat16 if self.precision == "bfloat16" else torch.float32
@@ -111,7 +108,6 @@ class DualExposureStereo:
         net = RAFTStereo(self.cfg.variant(**changes))
         net.load_state_dict({k: v.float() for k, v in self.net.state_dict().items()})
         return DualExposureStereo(net, str(self.device), self.precision, self.flow_preset, self.flow_check)
-
 
     @staticmethod
     def _as_tensor(img, arg: str) -> torch.Tensor:

@@ -21,7 +21,7 @@ from .. import capture, control
 from ..formation import CameraModel
 from ..scenes import base_ev
 
-__all__ = ["metrics", "compare", "speed"]
+__all__ = ["metrics", "compare", "speed", "speed_inputs"]
 
 
 def metrics(pred: np.ndarray, gt: np.ndarray, valid: np.ndarray) -> Dict[str, float]:
@@ -90,6 +90,16 @@ def compare(videos: Sequence, model, camera: Optional[CameraModel] = None, warmu
     return out
 
 
+def speed_inputs(width: int, height: int):
+    """The timing pair: a textured scene (left, right at 8 px) and the same scene 2 EV darker and
+    3 px to the left as the second frame, uint8 (H, W, 3) x 4."""
+    rng = np.random.default_rng(0)
+    l1 = rng.integers(30, 220, (height, width, 3), dtype=np.uint8)
+    r1 = np.roll(l1, -8, axis=1)
+    l2, r2 = (np.roll(x, -3, axis=1) // 4 for x in (l1, r1))
+    return l1, r1, l2, r2
+
+
 def speed(config: str, width: int, height: int, runs: int = 3, precision: str = "float32") -> float:
     """Pairs per second of a dual-exposure pair through the API on this machine (DIS flows included):
     the shipped weights for compact, random ones (same speed) for the others."""
@@ -104,10 +114,7 @@ def speed(config: str, width: int, height: int, runs: int = 3, precision: str = 
     else:
         torch.manual_seed(0)
         model = DualExposureStereo(RAFTStereo(get_config(config)), precision=precision)
-    rng = np.random.default_rng(0)
-    l1 = rng.integers(30, 220, (height, width, 3), dtype=np.uint8)
-    r1 = np.roll(l1, -8, axis=1)
-    l2, r2 = (np.roll(x, -3, axis=1) // 4 for x in (l1, r1))
+    l1, r1, l2, r2 = speed_inputs(width, height)
     model(l1, r1, l2, r2, ev1=0.0, ev2=-2.0)
     t0 = time.perf_counter()
     for _ in range(runs):

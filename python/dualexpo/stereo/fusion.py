@@ -6,7 +6,8 @@
   difference: OpenCV's DIS on exposure-normalised images (frame 2 divided by the exposure ratio in
   the linear domain, then both gamma-encoded to 8 bits). With ``check``, pixels whose forward flow
   the backward flow does not bring back (occluded next frame, leaving the view, or mismatched) are
-  NaN: "no match in frame 2" (an addition to the paper, which warps every pixel; see ``fuse_weight``).
+  NaN: "no match in frame 2" (an addition to the paper, which warps every pixel; ``flow_validity``
+  turns the NaNs into the zero weight the fusion gives frame 2 there).
 * ``warp``: frame-2 maps (features, weights) resampled at x + flow(x), bilinear, with a validity mask
   for samples that leave the image.
 * ``fuse``: F = (W1 F1 + W2->1 F2->1) / (W1 + W2->1 + eps), per feature scale.
@@ -21,7 +22,19 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-__all__ = ["weight_map", "flow_between", "flow_validity", "warp", "fuse", "resize_flow"]
+__all__ = ["weight_map", "flow_between", "flow_validity", "check_preset", "warp", "fuse", "resize_flow"]
+
+DIS_PRESETS = {0: "ultrafast", 1: "fast", 2: "medium"}
+
+
+def check_preset(preset) -> int:
+    """``preset`` if it is an OpenCV DIS preset (0, 1, 2), else a named error."""
+    from ..errors import InvalidValueError
+
+    if isinstance(preset, bool) or preset not in DIS_PRESETS:
+        raise InvalidValueError(f"flow_preset: expected an OpenCV DIS preset 0 (ultrafast), 1 (fast) or 2 (medium), "
+                                f"got {preset!r}")
+    return int(preset)
 
 
 def weight_map(img: torch.Tensor, a: float = 0.02, b: float = 0.98) -> torch.Tensor:
@@ -40,11 +53,12 @@ def flow_between(img1: np.ndarray, img2: np.ndarray, ev1: float = 0.0, ev2: floa
     the flow is NaN (no match)."""
     import cv2
 
+    dis = cv2.DISOpticalFlow_create(check_preset(preset))
     a, b = _encode(img1, 1.0), _encode(img2, 2.0 ** (ev2 - ev1))  # frame 2 into frame 1's exposure
-    fw = cv2.DISOpticalFlow_create(preset).calc(a, b, None).astype(np.float32)
+    fw = dis.calc(a, b, None).astype(np.float32)
     if not check:
         return fw
-    bw = cv2.DISOpticalFlow_create(preset).calc(b, a, None).astype(np.float32)
+    bw = dis.calc(b, a, None).astype(np.float32)
     h, w = fw.shape[:2]
     xs, ys = _grid(h, w)
     fx, fy = cv2.split(fw)

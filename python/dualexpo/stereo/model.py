@@ -163,6 +163,14 @@ class RAFTStereo(nn.Module):
         """Features of each (prepared) image, encoded in one batch: instance norm keeps them per image."""
         return self.fnet(torch.cat(images, dim=0)).chunk(len(images), dim=0)
 
+    def _motion(self, flow, like):
+        """(flow, match (B, 1, H, W)) for warping frame 2: the flow with NaN (no match: the consistency
+        check) as 0 and match 0 there; zero flow and full match without motion compensation."""
+        if self.cfg.motion and flow is not None:
+            return flow_validity(flow)
+        b, _, h, w = like.shape
+        return like.new_zeros(b, 2, h, w), like.new_ones(b, 1, h, w)
+
     def _fuse_features(self, feats, imgs, flows):
         cfg = self.cfg
         l1, r1, l2, r2 = (f.float() for f in feats)  # fusion and warping in float32 (sub-pixel positions)
@@ -176,14 +184,10 @@ class RAFTStereo(nn.Module):
             else:
                 w1 = torch.ones_like(f1[:, :1])
                 w2 = torch.ones_like(f2[:, :1])
-            if cfg.motion and flow is not None:
-                # Pixels without a match in frame 2 (NaN flow: the consistency check) give frame 2 no
-                # weight; a feature cell keeps the fraction of its pixels that have one.
-                flow, ok = flow_validity(flow)
-                fl = resize_flow(flow, (hf, wf))
-                match = F.adaptive_avg_pool2d(ok, (hf, wf))
-            else:
-                fl, match = torch.zeros_like(f1[:, :2]), 1.0
+            # A feature cell keeps the fraction of its pixels that have a match in frame 2.
+            flow, ok = self._motion(flow, i1)
+            fl = resize_flow(flow, (hf, wf))
+            match = F.adaptive_avg_pool2d(ok, (hf, wf))
             f2w, valid = warp(f2, fl)
             w2w, _ = warp(w2, fl)
             out.append(fuse(f1, f2w, w1, w2w * valid * match))
@@ -260,7 +264,7 @@ class RAFTStereo(nn.Module):
             for i1, i2, flow in ((left1, left2, flow_left), (right1, right2, flow_right)):
                 w1 = weight_map(i1) if cfg.weighted else torch.ones_like(i1[:, :1])
                 w2 = weight_map(i2) if cfg.weighted else torch.ones_like(i2[:, :1])
-                fz, ok = flow_validity(flow) if (cfg.motion and flow is not None) else (torch.zeros_like(i1[:, :2]), 1.0)
+                fz, ok = self._motion(flow, i1)
                 i2w, valid = warp((i2 / r).clamp(0, 1), fz)
                 w2w, _ = warp(w2, fz)
                 fused.append(fuse(i1, i2w, w1, w2w * valid * ok))
@@ -271,7 +275,7 @@ class RAFTStereo(nn.Module):
             p2 = self.forward(left2, right2, iters=iters, final_only=final_only)
             w1 = weight_map(left1) if cfg.weighted else torch.ones_like(left1[:, :1])
             w2 = weight_map(left2) if cfg.weighted else torch.ones_like(left2[:, :1])
-            fz, ok = flow_validity(flow_left) if (cfg.motion and flow_left is not None) else (torch.zeros_like(left1[:, :2]), 1.0)
+            fz, ok = self._motion(flow_left, left1)
             w2w, valid = warp(w2, fz)
             preds = [fuse(a, warp(b_, fz)[0], w1, w2w * valid * ok) for a, b_ in zip(p1, p2)]
             return [p[..., :h, :w] for p in preds]

@@ -29,7 +29,7 @@ import torch.nn.functional as F
 from ..formation import CameraModel, capture_stereo
 from ..scenes import base_ev, scale_contrast
 from .config import StereoConfig, get_config
-from .fusion import flow_between
+from .fusion import check_preset, flow_between
 from .model import RAFTStereo
 
 __all__ = ["TrainConfig", "sample_batch", "sequence_loss", "train", "load_checkpoint", "save_checkpoint"]
@@ -58,6 +58,9 @@ class TrainConfig:
     # Forward-backward consistency check of the training flows (NaN = no match in frame 2).
     flow_check: bool = False
 
+    def __post_init__(self) -> None:
+        check_preset(self.flow_preset)
+
     def as_dict(self) -> Dict:
         d = asdict(self)
         d["crop"] = list(self.crop)
@@ -66,8 +69,10 @@ class TrainConfig:
 
 
 def make_sample(video, t: int, rng: np.random.Generator, camera: CameraModel, crop: Tuple[int, int], max_disp: float,
-                dual: bool, gap_ev: Optional[Tuple[float, float]] = None, contrast_max: float = 1.0,
-                flow_preset: int = 1, flow_check: bool = False) -> Dict[str, np.ndarray]:
+                dual: bool, cfg: Optional["TrainConfig"] = None) -> Dict[str, np.ndarray]:
+    """One training sample; exposure gaps, contrast augmentation and flows as ``cfg`` says."""
+    cfg = cfg or TrainConfig()
+    gap_ev, contrast_max = cfg.gap_ev, cfg.contrast_max
     f1, f2 = video[t], video[t + 1]
     rad = [f1.radiance_left, f1.radiance_right, f2.radiance_left, f2.radiance_right]
     if contrast_max > 1.0 and rng.random() < 0.5:
@@ -87,8 +92,8 @@ def make_sample(video, t: int, rng: np.random.Generator, camera: CameraModel, cr
     out = {"left1": l1, "right1": r1}
     if dual:
         l2, r2 = capture_stereo(rad[2], rad[3], b + e2, camera, seed=seed + 1)
-        out.update(left2=l2, right2=r2, flow_left=flow_between(l1, l2, e1, e2, flow_preset, flow_check),
-                   flow_right=flow_between(r1, r2, e1, e2, flow_preset, flow_check),
+        out.update(left2=l2, right2=r2, flow_left=flow_between(l1, l2, e1, e2, cfg.flow_preset, cfg.flow_check),
+                   flow_right=flow_between(r1, r2, e1, e2, cfg.flow_preset, cfg.flow_check),
                    ratio=np.float32(2.0 ** (e2 - e1)))
     gt = f1.disparity_left
     valid = np.isfinite(gt) & (gt < max_disp)
@@ -121,12 +126,12 @@ def to_batch(samples: List[Dict], device) -> Dict[str, torch.Tensor]:
 
 
 def sample_batch(videos: Sequence, rng: np.random.Generator, n: int, camera: CameraModel, crop, max_disp, dual, device,
-                 gap_ev=None, contrast_max: float = 1.0, flow_preset: int = 1, flow_check: bool = False):
+                 cfg: Optional["TrainConfig"] = None):
     samples = []
     for _ in range(n):
         v = videos[int(rng.integers(len(videos)))]
         t = int(rng.integers(len(v) - 1))
-        samples.append(make_sample(v, t, rng, camera, crop, max_disp, dual, gap_ev, contrast_max, flow_preset, flow_check))
+        samples.append(make_sample(v, t, rng, camera, crop, max_disp, dual, cfg))
     return to_batch(samples, device)
 
 
@@ -233,8 +238,7 @@ def train(videos: Sequence, out: "str | Path", model_cfg: StereoConfig, cfg: Tra
     model.train()
     t0 = time.time()
     for step in range(start, cfg.steps):
-        batch = sample_batch(videos, rng, cfg.batch, camera, crop, mcfg.max_disp_px, dual, dev, cfg.gap_ev,
-                             cfg.contrast_max, cfg.flow_preset, cfg.flow_check)
+        batch = sample_batch(videos, rng, cfg.batch, camera, crop, mcfg.max_disp_px, dual, dev, cfg)
         preds = net(batch["left1"], batch["right1"], batch.get("left2"), batch.get("right2"), batch.get("flow_left"),
                     batch.get("flow_right"), batch.get("ratio"), iters=cfg.iters)
         loss, metrics = sequence_loss(preds, batch["disparity"], batch["valid"], cfg.gamma)
