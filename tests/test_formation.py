@@ -37,6 +37,21 @@ def test_paper_recipe_by_hand():
     assert capture(rad, 0.0, CameraModel.paper(), noiseless=True).tolist() == [want]
 
 
+def test_base_ev_puts_the_median_at_18_percent_in_both_recipes():
+    from dualexpo.scenes import base_ev
+
+    rad = np.array([[0.5, 1.0, 1.0, 9.0]], np.float32)  # median luminance 1.0, max 9
+    # Physical: 0.18 x 1e4 e- / (2000 e- per unit x 1.0) = 0.9 = 2^EV.
+    assert base_ev(rad, CameraModel()) == pytest.approx(math.log2(0.9))
+    assert capture(rad, base_ev(rad, CameraModel()), noiseless=True)[0, 1] == round(0.18 * 255)
+    # Paper recipe: window [9/9, 72/9] = [1, 8]; 18% of it is 1 + 0.18 x 7 = 2.26 = 2^EV x 1.0 (a black
+    # pixel in view, so that the min-max normalisation spans the window).
+    rad = np.array([[0.0, 0.5, 1.0, 1.0, 1.0, 9.0]], np.float32)
+    cam = CameraModel.paper()
+    assert base_ev(rad, cam) == pytest.approx(math.log2(2.26))
+    assert capture(rad, base_ev(rad, cam), cam, noiseless=True)[0, 2] == round(0.18 * 255)
+
+
 def test_mean_and_variance_follow_the_model():
     cam = CameraModel()
     scale = 255 / 1e4

@@ -107,6 +107,30 @@ def test_api_takes_numpy_and_rejects_bad_images(tmp_path):
         DualExposureStereo.from_pretrained("realtime")
 
 
+def test_given_flows_replace_dis_and_are_checked():
+    from dualexpo.stereo.api import FLOW_CHECK, FLOW_PRESET
+    from dualexpo.stereo.fusion import flow_between
+
+    model = DualExposureStereo.from_pretrained(precision="float32")
+    rng = np.random.default_rng(2)
+    l1 = rng.integers(20, 200, (48, 96, 3), dtype=np.uint8)
+    r1 = np.roll(l1, -3, axis=1)
+    l2, r2 = np.roll(l1, 2, axis=1) // 2, np.roll(r1, 2, axis=1) // 2
+    dis = [flow_between(a, b, 0.0, -1.0, FLOW_PRESET, FLOW_CHECK) for a, b in ((l1, l2), (r1, r2))]
+    base = model(l1, r1, l2, r2, ev1=0.0, ev2=-1.0, iters=2)
+    assert np.array_equal(model(l1, r1, l2, r2, ev1=0.0, ev2=-1.0, iters=2, flows=dis), base)
+    # Other flows change the result: frame 2 shifted by 2 px, or with no match anywhere.
+    shift = np.zeros((48, 96, 2), np.float32)
+    shift[..., 0] = 2.0
+    assert not np.allclose(model(l1, r1, l2, r2, ev1=0.0, ev2=-1.0, iters=2, flows=(shift, shift)), base, atol=1e-3)
+    with pytest.raises(ShapeError, match=r"flows\[1\]"):
+        model(l1, r1, l2, r2, flows=(shift, shift[:, :-1]))
+    with pytest.raises(InvalidValueError, match="flows"):
+        model(l1, r1, l2, r2, flows=(shift,))
+    with pytest.raises(InvalidValueError, match=r"flows\[0\]"):
+        model(l1, r1, l2, r2, flows=(np.full_like(shift, np.inf), shift))
+
+
 def test_two_process_gloo_training_with_torchrun(tmp_path):
     import shutil
     import subprocess

@@ -142,7 +142,10 @@ class DualExposureStereo:
 
     @torch.no_grad()
     def __call__(self, left1, right1, left2=None, right2=None, ev1: Optional[float] = None,
-                 ev2: Optional[float] = None, iters: Optional[int] = None, _features=None):
+                 ev2: Optional[float] = None, iters: Optional[int] = None, flows=None, _features=None):
+        """``flows``: optional (flow_left, flow_right), each float32 (H, W, 2) px from frame 1 to frame 2
+        (img1(x) ~ img2(x + flow(x)); NaN = no match, frame 2 gets no weight there), e.g. from a learned
+        flow network or the ground truth, instead of DIS (numpy input only)."""
         numpy_in = isinstance(left1, np.ndarray)
         l1, r1 = self._as_tensor(left1, "left1"), self._as_tensor(right1, "right1")
         if l1.shape != r1.shape:
@@ -154,6 +157,20 @@ class DualExposureStereo:
             l2, r2 = self._as_tensor(left2, "left2"), self._as_tensor(right2, "right2")
             if l2.shape != l1.shape or r2.shape != l1.shape:
                 raise ShapeError(f"left2, right2: expected left1's shape {tuple(l1.shape)}")
+            given = None
+            if flows is not None:
+                if not numpy_in:
+                    raise InvalidValueError("flows: given flows need numpy images (one pair, not a batch)")
+                if not isinstance(flows, (tuple, list)) or len(flows) != 2:
+                    raise InvalidValueError("flows: expected (flow_left, flow_right)")
+                given = []
+                for name, f in zip(("flows[0]", "flows[1]"), flows):
+                    f = np.asarray(f)
+                    if f.shape != (*left1.shape[:2], 2):
+                        raise ShapeError(f"{name}: expected (H, W, 2) = {(*left1.shape[:2], 2)}, got {f.shape}")
+                    if not np.issubdtype(f.dtype, np.floating) or np.isinf(f).any():
+                        raise InvalidValueError(f"{name}: expected finite float flows (NaN = no match)")
+                    given.append(f.astype(np.float32))
             flows, ratios = [], []
             for b in range(l1.shape[0]):
                 # DIS works on 8-bit images: numpy input is used as given, tensors are quantised back.
@@ -163,7 +180,7 @@ class DualExposureStereo:
                 ratio = 2.0 ** (ev2 - ev1) if (ev1 is not None and ev2 is not None) else _exposure_ratio(a8, b8)
                 de = math.log2(max(ratio, 1e-6))
                 fb = lambda x, y: flow_between(x, y, 0.0, de, self.flow_preset, self.flow_check)
-                flows.append((fb(a8, b8), fb(c8, d8)))
+                flows.append(tuple(given) if given is not None else (fb(a8, b8), fb(c8, d8)))
                 ratios.append(ratio)
             kw = dict(left2=l2.to(self.device), right2=r2.to(self.device),
                       flow_left=torch.from_numpy(np.stack([f[0] for f in flows])).permute(0, 3, 1, 2).to(self.device),
