@@ -279,3 +279,23 @@ def test_train_cli_takes_the_exposure_and_flow_options(tmp_path):
     t = state["train"]
     assert t["gap_ev"] == [0.0, 3.0] and t["contrast_max"] == 2.0 and t["flow_preset"] == 2 and t["flow_check"] is True
     assert main(args[:-3] + ["--gap-ev", "3,1", "--no-progress"]) != 0  # a named error, not a traceback
+
+
+def test_decompose_cross_checks_compare_and_partitions_by_gap(tmp_path):
+    from dualexpo import data
+    from dualexpo.stereo.evaluate import GAP_BINS, compare, decompose
+
+    data.generate(tmp_path, "test", videos=1, frames=8, size=(128, 48), seed=5, progress=False)
+    vids = list(data.open_dataset(tmp_path, "test"))
+    model = DualExposureStereo.from_pretrained(precision="float32")
+    res = decompose(vids, model, contrasts=(1.0, 2.0))
+    assert res["all"]["images"] == 2 * 2  # frames 4 and 6 of one video at two contrasts
+    assert sum(b["images"] for b in res["by_gap"].values()) == res["all"]["images"]
+    assert set(res["by_gap"]) == {f"{lo}-{hi}" for lo, hi in GAP_BINS}
+    one = res["by_contrast"]["1.0"]
+    # The closed-loop rows are compare's (same seeds, same frames).
+    ref = compare(vids, model)
+    assert one["adec_dual"] == pytest.approx(ref["adec_dual"]["mae_px"], abs=1e-4)
+    assert one["average_single"] == pytest.approx(ref["average_single"]["mae_px"], abs=1e-4)
+    for key in ("adec_gt_flow", "adec_same_frame", "adec_frame1", "single_b", "single_b-1", "single_b+1", "bracket_b-1_b+1"):
+        assert math.isfinite(one[key]) and one[key] >= 0.0

@@ -21,7 +21,7 @@ from .. import capture, control
 from ..formation import CameraModel
 from ..scenes import base_ev
 
-__all__ = ["metrics", "compare", "speed", "speed_inputs"]
+__all__ = ["metrics", "compare", "decompose", "GAP_BINS", "speed", "speed_inputs"]
 
 
 def metrics(pred: np.ndarray, gt: np.ndarray, valid: np.ndarray) -> Dict[str, float]:
@@ -88,6 +88,92 @@ def compare(videos: Sequence, model, camera: Optional[CameraModel] = None, warmu
         out[k] = {m: round(float(np.mean([r[m] for r in rs])), 4) for m in rs[0]} if rs else {}
         out[k]["images"] = len(rs)
     return out
+
+
+# ADEC's exposure gap |e1 - e2| [EV] bins of ``decompose``.
+GAP_BINS = ((0.0, 0.5), (0.5, 1.0), (1.0, 1.5), (1.5, 99.0))
+
+
+def _gt_flow(frame, view: str) -> Optional[np.ndarray]:
+    flow = getattr(frame, f"flow_{view}", None)
+    if flow is None:
+        return None
+    flow = np.array(flow, np.float32)
+    occ = getattr(frame, f"flow_occlusion_{view}", None)
+    if occ is not None:
+        flow[np.asarray(occ, bool)] = np.nan
+    return flow
+
+
+def decompose(videos: Sequence, model, contrasts: Sequence[float] = (1.0,), camera: Optional[CameraModel] = None,
+              warmup: int = 4, seed: int = 0, progress: bool = False) -> Dict:
+    """Where the dual-exposure model gains or loses against a single exposure, on the frames
+    ``compare`` scores (videos with their luminance contrast about the median raised to each power in
+    ``contrasts``). Per image, from the same closed-loop runs:
+
+    * ``adec_dual``: ADEC + fusion, as ``compare``; ``adec_gt_flow``: the same with the ground-truth
+      flow (occlusions: no match) instead of DIS, where the video has it;
+    * ``adec_same_frame``: frame 1 fused with frame 1 itself re-captured at ADEC's second exposure,
+      without motion compensation (what the second exposure adds when nothing moves);
+    * ``adec_frame1``: ADEC's frame 1 alone; ``average_single``: AverageAE's frame, single path;
+    * exposure sensitivity, all of the same frame without motion: ``single_b`` (at the scene's 18%
+      exposure b), ``single_b-1``, ``single_b+1``, ``bracket_b-1_b+1`` (fused).
+
+    Returns the mean of each per ADEC gap bin (``GAP_BINS``) and over all, with the image counts."""
+    from ..evaluation.runner import _Contrast
+    from ..formation import capture_stereo
+    from ..scenes import luminance
+
+    camera = camera or CameraModel()
+    still = model.with_variant(motion=False)
+    rows: List[Dict[str, float]] = []
+    jobs = [(k, vi, v) for k in contrasts for vi, v in enumerate(videos)]
+    for k, vi, video in track(jobs, progress, desc="decompose", unit="video"):
+        if k != 1.0:
+            video = _Contrast(video, float(k), max(float(np.median(luminance(video[0].radiance_left))), 1e-9))
+        b = base_ev(video[0].radiance_left, camera)
+        dual = capture.run(video, control.ADEC(e1=b, e2=b), camera, seed=seed + vi)
+        single = capture.run(video, control.AverageAE(exposure_ev=b), camera, seed=seed + vi)
+        for t in range(warmup - warmup % 2, len(video) - 1, 2):
+            f = video[t]
+            valid = f.valid_left()
+            if not valid.any():
+                continue
+            gt = np.where(valid, f.disparity_left, 0.0)
+            l1, r1, l2, r2 = dual.left[t], dual.right[t], dual.left[t + 1], dual.right[t + 1]
+            e1, e2 = dual.exposure_ev[t], dual.exposure_ev[t + 1]
+
+            def mae(pred):
+                return metrics(pred, gt, valid)["mae_px"]
+
+            def cap(ev, s):
+                return capture_stereo(f.radiance_left, f.radiance_right, ev, camera, seed=seed + 7919 * (vi + 1) + 31 * t + s)
+
+            row = {"contrast": float(k), "gap_ev": abs(e1 - e2), "adec_dual": mae(model(l1, r1, l2, r2, ev1=e1, ev2=e2))}
+            flows = (_gt_flow(f, "left"), _gt_flow(f, "right"))
+            if flows[0] is not None and flows[1] is not None:
+                row["adec_gt_flow"] = mae(model(l1, r1, l2, r2, ev1=e1, ev2=e2, flows=flows))
+            s1, s2 = cap(e2, 1)
+            row["adec_same_frame"] = mae(still(l1, r1, s1, s2, ev1=e1, ev2=e2))
+            row["adec_frame1"] = mae(model(l1, r1))
+            row["average_single"] = mae(model(single.left[t], single.right[t]))
+            lo, mid, hi = cap(b - 1.0, 2), cap(b, 3), cap(b + 1.0, 4)
+            row["single_b"], row["single_b-1"], row["single_b+1"] = mae(model(*mid)), mae(model(*lo)), mae(model(*hi))
+            row["bracket_b-1_b+1"] = mae(still(lo[0], lo[1], hi[0], hi[1], ev1=b - 1.0, ev2=b + 1.0))
+            rows.append(row)
+
+    def mean(sel):
+        keys = [key for key in rows[0] if key not in ("contrast", "gap_ev")] if rows else []
+        out = {"images": len(sel)}
+        if sel:
+            out["gap_ev"] = round(float(np.mean([r["gap_ev"] for r in sel])), 3)
+            out.update({key: round(float(np.mean([r[key] for r in sel if key in r])), 4) for key in keys
+                        if any(key in r for r in sel)})
+        return out
+
+    res = {"all": mean(rows), "by_gap": {f"{lo}-{hi}": mean([r for r in rows if lo <= r["gap_ev"] < hi]) for lo, hi in GAP_BINS},
+           "by_contrast": {str(k): mean([r for r in rows if r["contrast"] == float(k)]) for k in contrasts}}
+    return res
 
 
 def speed_inputs(width: int, height: int):
