@@ -54,6 +54,19 @@ def _sgbm_mertens(l1, r1, l2, r2, max_disp: int) -> np.ndarray:
     return d
 
 
+def _closed_loop(video, camera: CameraModel, seed: int, warmup: int):
+    """ADEC's and AverageAE's runs through a video, both from the scene's 18% exposure b (where a
+    camera's auto exposure would have left it), and the scored frames: (t, frame, valid, gt, dual run,
+    single run, b) for t = warmup, warmup + 2, ... (each pair (t, t + 1) once)."""
+    b = base_ev(video[0].radiance_left, camera)
+    dual = capture.run(video, control.ADEC(e1=b, e2=b), camera, seed=seed)
+    single = capture.run(video, control.AverageAE(exposure_ev=b), camera, seed=seed)
+    for t in range(warmup - warmup % 2, len(video) - 1, 2):
+        f = video[t]
+        valid = f.valid_left()
+        yield t, f, valid, np.where(valid, f.disparity_left, 0.0), dual, single, b
+
+
 def compare(videos: Sequence, model, camera: Optional[CameraModel] = None, warmup: int = 4, sgbm: bool = False,
             seed: int = 0, progress: bool = False) -> Dict[str, Dict[str, float]]:
     """Mean metrics per method: adec_dual (the paper), average_single, no_weights, no_motion
@@ -65,15 +78,7 @@ def compare(videos: Sequence, model, camera: Optional[CameraModel] = None, warmu
         rows["sgbm_mertens"] = []
     it = track(list(enumerate(videos)), progress, desc="evaluate", unit="video")
     for vi, video in it:
-        b = base_ev(video[0].radiance_left, camera)
-        # Both controllers start from the same exposure: the scene's 18% exposure, as a camera's
-        # auto exposure would have left it.
-        dual = capture.run(video, control.ADEC(e1=b, e2=b), camera, seed=seed + vi)
-        single = capture.run(video, control.AverageAE(exposure_ev=b), camera, seed=seed + vi)
-        for t in range(warmup - warmup % 2, len(video) - 1, 2):
-            f = video[t]
-            valid = f.valid_left()
-            gt = np.where(valid, f.disparity_left, 0.0)
+        for t, f, valid, gt, dual, single, _ in _closed_loop(video, camera, seed + vi, warmup):
             l1, r1, l2, r2 = dual.left[t], dual.right[t], dual.left[t + 1], dual.right[t + 1]
             e1, e2 = dual.exposure_ev[t], dual.exposure_ev[t + 1]
             rows["adec_dual"].append(metrics(model(l1, r1, l2, r2, ev1=e1, ev2=e2), gt, valid))
@@ -131,15 +136,9 @@ def decompose(videos: Sequence, model, contrasts: Sequence[float] = (1.0,), came
     for k, vi, video in track(jobs, progress, desc="decompose", unit="video"):
         if k != 1.0:
             video = _Contrast(video, float(k), max(float(np.median(luminance(video[0].radiance_left))), 1e-9))
-        b = base_ev(video[0].radiance_left, camera)
-        dual = capture.run(video, control.ADEC(e1=b, e2=b), camera, seed=seed + vi)
-        single = capture.run(video, control.AverageAE(exposure_ev=b), camera, seed=seed + vi)
-        for t in range(warmup - warmup % 2, len(video) - 1, 2):
-            f = video[t]
-            valid = f.valid_left()
+        for t, f, valid, gt, dual, single, b in _closed_loop(video, camera, seed + vi, warmup):
             if not valid.any():
                 continue
-            gt = np.where(valid, f.disparity_left, 0.0)
             l1, r1, l2, r2 = dual.left[t], dual.right[t], dual.left[t + 1], dual.right[t + 1]
             e1, e2 = dual.exposure_ev[t], dual.exposure_ev[t + 1]
 
