@@ -196,6 +196,20 @@ def test_training_exposure_gaps_and_contrast_augmentation():
     np.testing.assert_allclose(np.log(y2[ok] / m), 2.0 * np.log(y[ok] / m), rtol=1e-3, atol=1e-3)
 
 
+def test_still_samples_bracket_frame_one_and_the_fraction_is_checked():
+    from dualexpo import data
+    from dualexpo.formation import CameraModel
+    from dualexpo.stereo.train import TrainConfig, make_sample
+
+    vid = data.synthetic_video(3, 2, (64, 32))
+    cam = CameraModel(sigma_pre=0.0, sigma_post=0.0, shot_noise=False)  # noiseless: equal exposures, equal levels
+    for still, same in ((1.0, True), (0.0, False)):
+        s = make_sample(vid, 0, np.random.default_rng(0), cam, (32, 64), 192, True, TrainConfig(gap_ev=(0.0, 0.0), still_fraction=still))
+        assert np.array_equal(s["left2"], s["left1"]) == same and np.array_equal(s["right2"], s["right1"]) == same
+    with pytest.raises(InvalidValueError, match="still_fraction"):
+        TrainConfig(still_fraction=1.5)
+
+
 def test_instance_norm_is_torchs_and_final_only_is_the_last_iteration():
     from dualexpo.stereo.model import InstanceNorm
 
@@ -273,11 +287,12 @@ def test_train_cli_takes_the_exposure_and_flow_options(tmp_path):
     out = tmp_path / "out"
     args = ["train", "--stage", "dual", "--steps", "1", "--data", str(tmp_path / "d"), "--videos", "1", "--frames", "2",
             "--size", "96x32", "--crop", "32x96", "--gap-ev", "0,3", "--contrast-max", "2", "--flow-preset", "2",
-            "--flow-check", "--out", str(out), "--no-progress"]
+            "--flow-check", "--still-fraction", "0.25", "--out", str(out), "--no-progress"]
     assert main(args) == 0
     _, state = load_checkpoint(out / "final.pt")
     t = state["train"]
     assert t["gap_ev"] == [0.0, 3.0] and t["contrast_max"] == 2.0 and t["flow_preset"] == 2 and t["flow_check"] is True
+    assert t["still_fraction"] == 0.25
     assert main(args[:-3] + ["--gap-ev", "3,1", "--no-progress"]) != 0  # a named error, not a traceback
 
 

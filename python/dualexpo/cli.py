@@ -109,15 +109,16 @@ def _train(args: argparse.Namespace) -> int:
         gap = ()
     if gap is not None and (len(gap) != 2 or not 0 <= gap[0] <= gap[1]):
         raise InvalidValueError(f"gap-ev: expected LO,HI with 0 <= LO <= HI (EV), got {args.gap_ev!r}")
+    ch, cw = (int(v) for v in args.crop.lower().split("x"))
+    # Checked before any rendering: a bad option is a named error at once.
+    cfg = TrainConfig(steps=args.steps, batch=args.batch, crop=(ch, cw), lr=args.lr, iters=args.iters, stage=args.stage,
+                      seed=args.seed, checkpoint_every=args.checkpoint_every, gap_ev=gap, contrast_max=args.contrast_max,
+                      flow_preset=args.flow_preset, flow_check=args.flow_check, still_fraction=args.still_fraction)
     root = Path(args.data)
     if not (root / "train").is_dir() or not any((root / "train").glob("video_*/done.json")):
         print(f"train: rendering {args.videos} training videos into {root}/train (resumable)")
     generate(root, "train", videos=args.videos, frames=args.frames, size=parse_size(args.size), progress=not args.no_progress)
     videos = list(open_dataset(root, "train"))
-    ch, cw = (int(v) for v in args.crop.lower().split("x"))
-    cfg = TrainConfig(steps=args.steps, batch=args.batch, crop=(ch, cw), lr=args.lr, iters=args.iters, stage=args.stage,
-                      seed=args.seed, checkpoint_every=args.checkpoint_every, gap_ev=gap, contrast_max=args.contrast_max,
-                      flow_preset=args.flow_preset, flow_check=args.flow_check)
     m = train(videos, args.out, get_config(args.config), cfg, init=args.init, device=args.device, progress=not args.no_progress)
     print(f"train: step {m.get('step')}: loss {m.get('loss', float('nan')):.3f}, EPE {m.get('epe', float('nan')):.3f} px; "
           f"weights in {args.out}/final.pt")
@@ -243,6 +244,8 @@ def main(argv: Optional[List[str]] = None) -> int:
     tr.add_argument("--contrast-max", type=float, default=1.0, help="contrast augmentation up to this power (1: off)")
     tr.add_argument("--flow-preset", type=int, default=1, choices=[0, 1, 2], help="DIS preset of the training flows")
     tr.add_argument("--flow-check", action="store_true", help="forward-backward check of the training flows (as inference)")
+    tr.add_argument("--still-fraction", type=float, default=0.0,
+                    help="fraction of dual samples whose frame 2 is frame 1 re-captured at e2 (a bracket without motion)")
     tr.add_argument("--no-progress", action="store_true")
     tr.set_defaults(func=_train)
     ev = sub.add_parser("eval", help="the paper's tables and figures: every controller in closed loop, ablations, DR sweep")

@@ -26,6 +26,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from ..errors import InvalidValueError
 from ..formation import CameraModel, capture_stereo
 from ..scenes import base_ev, scale_contrast
 from .config import StereoConfig, get_config
@@ -57,9 +58,14 @@ class TrainConfig:
     flow_preset: int = 1
     # Forward-backward consistency check of the training flows (NaN = no match in frame 2).
     flow_check: bool = False
+    # Fraction of dual samples whose frame 2 is frame 1 itself re-captured at e2 (an exposure bracket
+    # without motion; the flows are still DIS's): the fusion of two exposures learnt apart from motion.
+    still_fraction: float = 0.0
 
     def __post_init__(self) -> None:
         check_preset(self.flow_preset)
+        if not (0.0 <= self.still_fraction <= 1.0):
+            raise InvalidValueError(f"still_fraction: expected a fraction in [0, 1], got {self.still_fraction!r}")
 
     def as_dict(self) -> Dict:
         d = asdict(self)
@@ -81,6 +87,8 @@ def make_sample(video, t: int, rng: np.random.Generator, camera: CameraModel, cr
         k = rng.uniform(1.0, contrast_max)
         med = max(float(np.median(luminance(rad[0]))), 1e-9)
         rad = [scale_contrast(r, k, med) for r in rad]
+    if dual and cfg.still_fraction > 0.0 and rng.random() < cfg.still_fraction:
+        rad[2], rad[3] = rad[0], rad[1]
     b = base_ev(rad[0], camera)
     e1 = rng.uniform(-2.0, 2.0)
     if gap_ev is None:
@@ -164,8 +172,6 @@ def save_checkpoint(path: "str | Path", model: RAFTStereo, step: int, train_cfg:
 def load_checkpoint(path: "str | Path", expect: Optional[StereoConfig] = None, map_location="cpu") -> Tuple[RAFTStereo, Dict]:
     """A model from a checkpoint (weights_only: no code in the file runs); a clear error if it is not
     a dualexpo checkpoint or belongs to another configuration."""
-    from ..errors import InvalidValueError
-
     try:
         state = torch.load(path, map_location=map_location, weights_only=True)
     except FileNotFoundError:
