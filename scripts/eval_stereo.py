@@ -1,7 +1,7 @@
 """Measures the shipped stereo model for its model card: closed-loop accuracy on the held-out
 synthetic test split (seed 1) and the Middlebury-based videos, and speed at 640x384 and 1280x384.
 
-    .venv/bin/python scripts/eval_stereo.py [--videos 12] [--frames 10] [--size 320x96] [--out docs/stereo_eval.json]
+    .venv/bin/python scripts/eval_stereo.py [--videos 12] [--frames 10] [--size 320x96] [--camera physical|paper] [--out docs/stereo_eval.json]
 """
 
 import argparse
@@ -11,6 +11,7 @@ from pathlib import Path
 
 from dualexpo import data
 from dualexpo.data.dataset import parse_size
+from dualexpo.formation import CameraModel
 from dualexpo.stereo import DualExposureStereo
 from dualexpo.stereo.evaluate import compare, speed
 
@@ -28,8 +29,11 @@ def main():
     ap.add_argument("--precision", default="float32", choices=["float32", "bfloat16", "auto"])
     ap.add_argument("--flow-preset", type=int, default=None, help="OpenCV DIS preset (default: the model's)")
     ap.add_argument("--flow-check", type=int, default=None, choices=[0, 1], help="forward-backward check (default: the model's)")
+    ap.add_argument("--camera", default="physical", choices=["physical", "paper"],
+                    help="image formation: the physical model, or the supplement's recipe (r = 8) at unity gain")
     ap.add_argument("--out", default="docs/stereo_eval.json")
     a = ap.parse_args()
+    camera = CameraModel.paper(unity_gain=True) if a.camera == "paper" else CameraModel()
     kw = {} if a.flow_preset is None else {"flow_preset": a.flow_preset}
     kw.update({} if a.flow_check is None else {"flow_check": bool(a.flow_check)})
     model = DualExposureStereo.from_pretrained("compact", weights=a.weights, precision=a.precision, **kw)
@@ -37,13 +41,14 @@ def main():
     data.generate(a.data, "test", videos=a.videos, frames=a.frames, size=parse_size(a.size), seed=a.seed, progress=False)
     vids = list(data.open_dataset(a.data, "test"))[: a.videos]
     t = time.time()
-    res["synthetic_test"] = compare(vids, model, progress=True)
+    res["camera"] = a.camera
+    res["synthetic_test"] = compare(vids, model, camera=camera, progress=True)
     res["synthetic_test"]["videos"] = len(vids)
     res["synthetic_test"]["seconds"] = round(time.time() - t, 1)
     if a.middlebury:
         mv = data.middlebury_videos(frames=8)[: a.middlebury]
         if mv:
-            res["middlebury"] = compare(mv, model, sgbm=True, progress=True)
+            res["middlebury"] = compare(mv, model, camera=camera, sgbm=True, progress=True)
             res["middlebury"]["videos"] = len(mv)
     if a.speed:
         res["pairs_per_s"] = {f"{c}@{w}x{h}" + ("" if p == "float32" else f"/{p}"): round(speed(c, w, h, precision=p), 3)

@@ -37,6 +37,12 @@ def test_paper_recipe_by_hand():
     assert capture(rad, 0.0, CameraModel.paper(), noiseless=True).tolist() == [want]
 
 
+def test_paper_unity_gain_keeps_the_gain_at_one():
+    assert CameraModel.paper().split(10.0).gain == pytest.approx(2 ** 10 / 5.0)  # t_max = 5 s
+    s = CameraModel.paper(unity_gain=True).split(10.0)
+    assert s.gain == 1.0 and s.shutter_s == pytest.approx(2 ** 10)
+
+
 def test_base_ev_puts_the_median_at_18_percent_in_both_recipes():
     from dualexpo.scenes import base_ev
 

@@ -81,10 +81,16 @@ class CameraModel:
         return cls(**overrides)
 
     @classmethod
-    def paper(cls, **overrides: Any) -> "CameraModel":
-        """The supplement's recipe: r = 8, 8 bits, e = 2^EV, t_max = 5 (the authors' code)."""
-        base = dict(recipe="paper", bits=8, exposure_ref_s=1.0, shutter_min_s=1e-4, shutter_max_s=5.0,
-                    gain_max=1e4, sigma_pre=1e-3, sigma_post=1e-3, shot_noise=False)
+    def paper(cls, unity_gain: bool = False, **overrides: Any) -> "CameraModel":
+        """The supplement's recipe: r = 8, 8 bits, e = 2^EV, t_max = 5 (the authors' code).
+
+        ``unity_gain``: shutter times up to 1e6 s, so that the gain stays 1 at any exposure. The
+        authors' exposures (2^-2..2^2 of a normalised radiance) never reach their t_max; with this
+        project's absolute EVs a night scene's 18% exposure needs 2^10 or more, and the recipe's noise
+        (a fraction of the upper bound, before the gain) would then swamp the image."""
+        base = dict(recipe="paper", bits=8, exposure_ref_s=1.0, shutter_min_s=1e-4,
+                    shutter_max_s=1e6 if unity_gain else 5.0, gain_max=1e4, sigma_pre=1e-3, sigma_post=1e-3,
+                    shot_noise=False)
         base.update(overrides)
         return cls(**base)
 
