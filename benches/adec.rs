@@ -1,6 +1,7 @@
 //! `cargo bench --bench adec`: the ADEC two-frame step (metrics of both frames + Algorithm 1) at the
 //! paper's camera resolution (1440x928) and the CARLA rig's (1280x384), against a plain serial
 //! histogram (one table, one thread) run in the same process. Prints steps/s and the ratio.
+#![allow(clippy::unwrap_used)] // tests and benches fail loudly by design
 
 use criterion::{criterion_group, BenchmarkId, Criterion, Throughput};
 use dualexpo_core::control::{adec_step, AdecParams, Metrics};

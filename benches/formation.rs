@@ -1,6 +1,7 @@
 //! `cargo bench --bench formation`: one capture (Eq. 1, physical recipe, seeded noise) of an RGB
 //! radiance map at 1440x928 and 1280x384, against a plain serial loop of the same model (one
 //! generator, one thread) run in the same process. Prints ms/frame and the ratio.
+#![allow(clippy::unwrap_used)] // tests and benches fail loudly by design
 
 use criterion::{criterion_group, BenchmarkId, Criterion, Throughput};
 use dualexpo_core::formation::{capture, CameraModel, Noise};

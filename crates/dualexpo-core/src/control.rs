@@ -346,7 +346,7 @@ impl GradientParams {
 }
 
 /// Sobel magnitude of a [0, 1] image is at most 4 sqrt(2); dividing by it maps m to [0, 1].
-const SOBEL_MAX: f32 = 5.656_854_2;
+const SOBEL_MAX: f32 = 4.0 * std::f32::consts::SQRT_2;
 
 /// Shim's gradient information M(gamma) of a gray level image (levels 0..=K) for each anchor.
 pub fn gradient_scores(levels: &ndarray::Array2<u32>, k: u32, p: &GradientParams) -> Vec<f64> {
@@ -426,11 +426,12 @@ pub fn polyfit(x: &[f64], y: &[f64], degree: usize) -> Result<(Vec<f64>, f64, f6
         if m[col][col].abs() < 1e-300 {
             return Err(Error::value("anchors", "distinct gamma anchors", "a singular fit"));
         }
-        for r in 0..n {
+        let pivot = m[col].clone();
+        for (r, row) in m.iter_mut().enumerate() {
             if r != col {
-                let f = m[r][col] / m[col][col];
-                for k in col..=n {
-                    m[r][k] -= f * m[col][k];
+                let f = row[col] / pivot[col];
+                for (v, p) in row.iter_mut().zip(&pivot).skip(col) {
+                    *v -= f * p;
                 }
             }
         }

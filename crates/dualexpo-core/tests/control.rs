@@ -1,4 +1,5 @@
 //! Algorithm 1 branch by branch, the stateful controller, and the baselines.
+#![allow(clippy::unwrap_used)] // tests and benches fail loudly by design
 
 use dualexpo_core::control::*;
 use dualexpo_core::image::Image;

@@ -1,4 +1,5 @@
 //! The band correlation: a hand case, and each backward pass as the adjoint of its forward pass.
+#![allow(clippy::unwrap_used)] // tests and benches fail loudly by design
 
 use dualexpo_core::correlation::*;
 

@@ -1,4 +1,5 @@
 //! Eq. 1: exposure split, levels, noise statistics, saturation, seeds, thread-count independence.
+#![allow(clippy::unwrap_used)] // tests and benches fail loudly by design
 
 use dualexpo_core::formation::*;
 use dualexpo_core::rng::standard_normal;

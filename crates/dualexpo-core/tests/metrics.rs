@@ -1,4 +1,5 @@
 //! Paper Eq. 2-3 on hand-computed histograms.
+#![allow(clippy::unwrap_used)] // tests and benches fail loudly by design
 
 use dualexpo_core::image::{luma, Image, Roi, Sampling};
 use dualexpo_core::metrics::{clamp_thresholds, histogram, metrics, metrics_from_histogram, MetricsConfig, Thresholds};
