@@ -145,6 +145,8 @@ def test_killed_eval_resumes_to_the_same_result(reference):
     p.wait()
     done = sorted(x.name for x in (out / "cache").glob("*.json"))
     assert done and not (out / "results.json").exists(), done
+    # What a kill between a temporary's creation and its rename leaves (whether or not this kill did).
+    (out / "cache" / ".synthetic_00000_panel.npz.killed.tmp.npz").write_bytes(b"partial")
     r = subprocess.run(_cli(out, data, "--engine", "process", "--workers", "2"), capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
     a = json.loads((reference / "ref" / "results.json").read_text())

@@ -454,6 +454,10 @@ def run(out: "str | Path", cfg: Optional[EvalConfig] = None, data_dir: "str | Pa
     out = Path(out)
     cache = out / "cache"
     cache.mkdir(parents=True, exist_ok=True)
+    # A run killed between a temporary's creation and its rename (``atomic_path``) leaves the
+    # temporary behind; it is never a result, so a new run over the same folder removes it.
+    for stale in list(out.glob(".*.tmp*")) + list(cache.glob(".*.tmp*")):
+        stale.unlink(missing_ok=True)
     data_dir = Path(data_dir) if data_dir else out / "data"
     t0 = time.perf_counter()
     generate(data_dir, cfg.split, videos=cfg.videos, frames=cfg.frames, size=cfg.size, seed=cfg.split_seed,
