@@ -116,6 +116,12 @@ class CameraModel:
         """The (min, max) exposure in EV this camera can realise."""
         return self._native.ev_bounds()
 
+    def ev_for_level(self, phi: float, level: float, phi_max: Optional[float] = None) -> float:
+        """The EV (not clamped to the camera) at which radiance ``phi`` lands at the fraction ``level``
+        of full scale, without noise: the physical recipe's full well above its black level, or the
+        supplement's recipe's clip window for a scene whose largest radiance is ``phi_max``."""
+        return self._native.ev_for_level(float(phi), float(0.0 if phi_max is None else phi_max), float(level))
+
 
 _DEFAULT = None
 

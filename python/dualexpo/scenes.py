@@ -104,17 +104,10 @@ def scale_to_median(radiance: np.ndarray, median: float) -> np.ndarray:
 
 def base_ev(radiance: np.ndarray, camera) -> float:
     """The EV at which ``camera`` puts the scene's median luminance at 18% of full scale: where a
-    camera's auto exposure would leave it. Physical recipe: 18% of the full well; the supplement's
-    recipe: 18% of the way through its clip window [Phi_max/(r + 1), r Phi_max/(r + 1)] (Phi_max of
-    this radiance; the formation takes it over both views of a pair, and its min-max normalisation
-    spans the window where something in view is clipped at both ends)."""
+    camera's auto exposure would leave it (``CameraModel.ev_for_level``; for the supplement's recipe
+    within the clip window of this radiance's maximum, which the formation takes over both views)."""
     med = max(float(np.median(luminance(radiance))), 1e-9)
-    if camera.recipe == "paper":
-        phi_max = max(float(np.max(radiance)), 1e-9)
-        r = camera.dr_range
-        lo, hi = phi_max / (r + 1.0), r * phi_max / (r + 1.0)
-        return float(np.log2((lo + 0.18 * (hi - lo)) / med / camera.exposure_ref_s))
-    return float(np.log2(0.18 * camera.full_well_e / camera.electrons_per_unit / med))
+    return camera.ev_for_level(med, 0.18, phi_max=max(float(np.max(radiance)), 1e-9))
 
 
 def memorial() -> Optional[np.ndarray]:

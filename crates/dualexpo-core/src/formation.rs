@@ -143,6 +143,36 @@ impl CameraModel {
         )
     }
 
+    /// The exposure (EV, unclamped) at which radiance `phi` lands at the fraction `level` of full
+    /// scale, noiselessly. Physical: `black + x (K - black) / full_well = level K` with x the signal
+    /// in electrons. Paper: `phi e` at `level` of the clip window the scene's `phi_max` gives
+    /// (`paper_bounds`; its min-max normalisation spans the window when something in view clips at
+    /// both ends). `phi_max` is unused by the physical recipe.
+    pub fn ev_for_level(&self, phi: f64, phi_max: f64, level: f64) -> Result<f64> {
+        self.validate()?;
+        positive("phi", phi)?;
+        if !(level.is_finite() && level > 0.0 && level < 1.0) {
+            return Err(Error::value("level", "a fraction in (0, 1)", level));
+        }
+        // The exposure e [s at unit gain] that does it.
+        let e = match self.recipe {
+            Recipe::Physical => {
+                let k = self.max_level();
+                if level * k <= self.black_level {
+                    return Err(Error::value("level", format!("above the black level, {} of full scale", self.black_level / k), level));
+                }
+                let electrons = (level * k - self.black_level) * self.full_well_e / (k - self.black_level);
+                electrons / (self.electrons_per_unit * phi) * self.exposure_ref_s
+            }
+            Recipe::Paper => {
+                positive("phi_max", phi_max)?;
+                let (lo, hi) = paper_bounds(phi_max, self.dr_range);
+                (lo + level * (hi - lo)) / phi
+            }
+        };
+        Ok((e / self.exposure_ref_s).log2())
+    }
+
     /// Shutter and gain for an exposure in EV (paper: g = max(1, e / t_max), t = e / g), after
     /// clamping the exposure to what the camera can do.
     pub fn split(&self, exposure_ev: f64) -> Result<ExposureSplit> {

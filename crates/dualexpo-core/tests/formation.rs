@@ -169,3 +169,22 @@ fn bad_radiance_and_parameters_are_named() {
     let z = vec![0f32; 3];
     assert_eq!(capture::<u8>(&field(&[2, 2], 1.0).view(), 0.0, &cam, Noise::Given(&z)).unwrap_err().arg(), "noise");
 }
+
+#[test]
+fn ev_for_level_by_hand_in_both_recipes() {
+    // Physical: 18% of 255 = 45.9 levels = 1800 e-; radiance 1.0 gives 2000 e- per unit exposure:
+    // 2^EV = 0.9.
+    let cam = CameraModel::physical();
+    assert!((cam.ev_for_level(1.0, 0.0, 0.18).unwrap() - 0.9f64.log2()).abs() < 1e-12);
+    // A black level of 5.1 (2% of 255): (45.9 - 5.1) of the 249.9 levels above black = 1632.65 e-.
+    let cam = CameraModel { black_level: 5.1, ..cam };
+    let want = (40.8 / 249.9 * 10_000.0 / 2000.0f64).log2();
+    assert!((cam.ev_for_level(1.0, 0.0, 0.18).unwrap() - want).abs() < 1e-12);
+    assert_eq!(cam.ev_for_level(1.0, 0.0, 0.01).unwrap_err().arg(), "level"); // below the black level
+    // Paper: phi_max 9 gives the window [1, 8]; 18% of it is 2.26, reached by phi 1 at e = 2.26.
+    let cam = CameraModel::paper();
+    assert!((cam.ev_for_level(1.0, 9.0, 0.18).unwrap() - 2.26f64.log2()).abs() < 1e-12);
+    assert_eq!(cam.ev_for_level(0.0, 9.0, 0.18).unwrap_err().arg(), "phi");
+    assert_eq!(cam.ev_for_level(1.0, 9.0, 1.0).unwrap_err().arg(), "level");
+    assert_eq!(cam.ev_for_level(1.0, f64::NAN, 0.18).unwrap_err().arg(), "phi_max");
+}

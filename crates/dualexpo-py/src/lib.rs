@@ -574,6 +574,12 @@ impl PyCamera {
     fn ev_bounds(&self) -> (f64, f64) {
         self.inner.ev_bounds()
     }
+
+    /// The EV (unclamped) at which radiance `phi` lands at `level` of full scale (paper recipe: of
+    /// the clip window that `phi_max` gives).
+    fn ev_for_level(&self, py: Python<'_>, phi: f64, phi_max: f64, level: f64) -> PyResult<f64> {
+        self.inner.ev_for_level(phi, phi_max, level).map_err(|e| core_err(py, e))
+    }
 }
 
 fn extract_radiance<'py>(py: Python<'py>, arg: &str, obj: &Bound<'py, PyAny>) -> PyResult<PyReadonlyArrayDyn<'py, f32>> {
