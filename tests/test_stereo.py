@@ -208,6 +208,11 @@ def test_still_samples_bracket_frame_one_and_the_fraction_is_checked():
         assert np.array_equal(s["left2"], s["left1"]) == same and np.array_equal(s["right2"], s["right1"]) == same
     with pytest.raises(InvalidValueError, match="still_fraction"):
         TrainConfig(still_fraction=1.5)
+    for bad in ((3.0, 1.0), (-1.0, 2.0), (1.0,), (0.0, math.inf)):
+        with pytest.raises(InvalidValueError, match="gap_ev"):
+            TrainConfig(gap_ev=bad)
+    with pytest.raises(InvalidValueError, match="contrast_max"):
+        TrainConfig(contrast_max=0.5)
 
 
 def test_instance_norm_is_torchs_and_final_only_is_the_last_iteration():
@@ -294,6 +299,7 @@ def test_train_cli_takes_the_exposure_and_flow_options(tmp_path):
     assert t["gap_ev"] == [0.0, 3.0] and t["contrast_max"] == 2.0 and t["flow_preset"] == 2 and t["flow_check"] is True
     assert t["still_fraction"] == 0.25
     assert main(args[:-3] + ["--gap-ev", "3,1", "--no-progress"]) != 0  # a named error, not a traceback
+    assert main(args[:-3] + ["--gap-ev", "x", "--no-progress"]) != 0
 
 
 def test_decompose_cross_checks_compare_and_partitions_by_gap(tmp_path):
@@ -312,5 +318,10 @@ def test_decompose_cross_checks_compare_and_partitions_by_gap(tmp_path):
     ref = compare(vids, model)
     assert one["adec_dual"] == pytest.approx(ref["adec_dual"]["mae_px"], abs=1e-4)
     assert one["average_single"] == pytest.approx(ref["average_single"]["mae_px"], abs=1e-4)
-    for key in ("adec_gt_flow", "adec_same_frame", "adec_frame1", "single_b", "single_b-1", "single_b+1", "bracket_b-1_b+1"):
-        assert math.isfinite(one[key]) and one[key] >= 0.0
+    for key in ("adec_dual", "adec_gt_flow", "adec_same_frame", "adec_frame1", "single_b", "single_b-1", "single_b+1",
+                "bracket_b-1_b+1"):
+        # The bins and the contrasts each partition the images: their weighted means are the overall one.
+        for part in ("by_gap", "by_contrast"):
+            groups = [g for g in res[part].values() if g["images"]]
+            pooled = sum(g[key] * g["images"] for g in groups) / res["all"]["images"]
+            assert pooled == pytest.approx(res["all"][key], abs=2e-4), (key, part)

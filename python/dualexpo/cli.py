@@ -106,9 +106,7 @@ def _train(args: argparse.Namespace) -> int:
     try:
         gap = None if args.gap_ev is None else tuple(float(v) for v in args.gap_ev.split(","))
     except ValueError:
-        gap = ()
-    if gap is not None and (len(gap) != 2 or not 0 <= gap[0] <= gap[1]):
-        raise InvalidValueError(f"gap-ev: expected LO,HI with 0 <= LO <= HI (EV), got {args.gap_ev!r}")
+        raise InvalidValueError(f"gap-ev: expected LO,HI in EV, got {args.gap_ev!r}") from None
     ch, cw = (int(v) for v in args.crop.lower().split("x"))
     # Checked before any rendering: a bad option is a named error at once.
     cfg = TrainConfig(steps=args.steps, batch=args.batch, crop=(ch, cw), lr=args.lr, iters=args.iters, stage=args.stage,

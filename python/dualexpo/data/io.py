@@ -45,6 +45,13 @@ class atomic_path:
     def __init__(self, path: "str | os.PathLike") -> None:
         self.path = Path(path)
 
+    @staticmethod
+    def remove_stale(folder: "str | os.PathLike") -> None:
+        """Removes the temporaries in ``folder`` that a process killed between their creation and
+        the rename left behind (never a complete file). Call it only where no other writer is busy."""
+        for p in Path(folder).glob(".*.tmp*"):
+            p.unlink(missing_ok=True)
+
     def __enter__(self) -> Path:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp" + self.path.suffix, dir=self.path.parent)

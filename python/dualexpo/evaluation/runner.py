@@ -108,12 +108,6 @@ class EvalConfig:
         return d
 
 
-def _stereo_api():
-    from ..stereo import api
-
-    return api
-
-
 def _file_hash(p: Path) -> str:
     h = hashlib.sha256()
     with open(p, "rb") as f:
@@ -126,12 +120,12 @@ def settings_key(cfg: EvalConfig) -> str:
     """Changes when the settings, the shipped weights or the Rust core (controllers, image formation)
     change, so that a stale cache is not reused."""
     from ..neural_ae import weights_path as neural_weights
-    from ..stereo.api import weights_path
+    from ..stereo.api import FLOW_CHECK, FLOW_PRESET, weights_path
 
     from .. import _native
 
     parts = {"cfg": cfg.as_dict(), "stereo": _file_hash(weights_path(cfg.stereo)), "neural": _file_hash(neural_weights()),
-             "native": _file_hash(Path(_native.__file__)), "flows": [_stereo_api().FLOW_PRESET, _stereo_api().FLOW_CHECK],
+             "native": _file_hash(Path(_native.__file__)), "flows": [FLOW_PRESET, FLOW_CHECK],
              "version": 2}
     return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:20]
 
@@ -187,10 +181,15 @@ def _job_seed(job_id: str) -> int:
     return int(hashlib.sha256(job_id.encode()).hexdigest()[:8], 16)
 
 
-class _Contrast:
-    """A video whose luminance contrast about ``median`` is raised to the power ``k``."""
+class ContrastVideo:
+    """A video whose luminance contrast about ``median`` (default: its first left view's, at least
+    1e-9) is raised to the power ``k``: the DR sweep's scenes of wider dynamic range."""
 
-    def __init__(self, video, k: float, median: float) -> None:
+    def __init__(self, video, k: float, median: Optional[float] = None) -> None:
+        if median is None:
+            from ..scenes import luminance
+
+            median = max(float(np.median(luminance(video[0].radiance_left))), 1e-9)
         self.video, self.k, self.m = video, k, median
 
     def __len__(self) -> int:
@@ -364,11 +363,8 @@ def _compute(job: Dict[str, Any], cfg: EvalConfig) -> Dict[str, Any]:
         return _closed_loop(v, TABLE1, cfg, seed, models, calib=v.calib)
     if job["kind"] == "dr":
         from ..data import Video
-        from ..scenes import luminance
 
-        base = Video.open(job["path"])
-        m = float(np.median(luminance(base[0].radiance_left)))
-        video = _Contrast(base, job["contrast"], max(m, 1e-9))
+        video = ContrastVideo(Video.open(job["path"]), job["contrast"])
         res = _closed_loop(video, DR_METHODS, cfg, seed, models)
         res["contrast"] = job["contrast"]
         res.pop("traces")
@@ -454,10 +450,9 @@ def run(out: "str | Path", cfg: Optional[EvalConfig] = None, data_dir: "str | Pa
     out = Path(out)
     cache = out / "cache"
     cache.mkdir(parents=True, exist_ok=True)
-    # A run killed between a temporary's creation and its rename (``atomic_path``) leaves the
-    # temporary behind; it is never a result, so a new run over the same folder removes it.
-    for stale in list(out.glob(".*.tmp*")) + list(cache.glob(".*.tmp*")):
-        stale.unlink(missing_ok=True)
+    # What a killed run left half-written is never a result.
+    atomic_path.remove_stale(out)
+    atomic_path.remove_stale(cache)
     data_dir = Path(data_dir) if data_dir else out / "data"
     t0 = time.perf_counter()
     generate(data_dir, cfg.split, videos=cfg.videos, frames=cfg.frames, size=cfg.size, seed=cfg.split_seed,

@@ -140,6 +140,25 @@ class DualExposureStereo:
                            _features=None if feats is None else (*pfeats, *feats))
             prev = (left, right, ev, feats)
 
+    @staticmethod
+    def _given_flows(flows, left1: Optional[np.ndarray]):
+        """``flows`` checked against the numpy image ``left1`` (None: tensors, which take no flows):
+        (flow_left, flow_right) float32 (H, W, 2), NaN allowed (no match), no infinities."""
+        if left1 is None:
+            raise InvalidValueError("flows: given flows need numpy images (one pair, not a batch)")
+        if not isinstance(flows, (tuple, list)) or len(flows) != 2:
+            raise InvalidValueError("flows: expected (flow_left, flow_right)")
+        want = (*left1.shape[:2], 2)
+        out = []
+        for name, f in zip(("flows[0]", "flows[1]"), flows):
+            f = np.asarray(f)
+            if f.shape != want:
+                raise ShapeError(f"{name}: expected (H, W, 2) = {want}, got {f.shape}")
+            if not np.issubdtype(f.dtype, np.floating) or np.isinf(f).any():
+                raise InvalidValueError(f"{name}: expected finite float flows (NaN = no match)")
+            out.append(f.astype(np.float32, copy=False))
+        return tuple(out)
+
     @torch.no_grad()
     def __call__(self, left1, right1, left2=None, right2=None, ev1: Optional[float] = None,
                  ev2: Optional[float] = None, iters: Optional[int] = None, flows=None, _features=None):
@@ -157,21 +176,8 @@ class DualExposureStereo:
             l2, r2 = self._as_tensor(left2, "left2"), self._as_tensor(right2, "right2")
             if l2.shape != l1.shape or r2.shape != l1.shape:
                 raise ShapeError(f"left2, right2: expected left1's shape {tuple(l1.shape)}")
-            given = None
-            if flows is not None:
-                if not numpy_in:
-                    raise InvalidValueError("flows: given flows need numpy images (one pair, not a batch)")
-                if not isinstance(flows, (tuple, list)) or len(flows) != 2:
-                    raise InvalidValueError("flows: expected (flow_left, flow_right)")
-                given = []
-                for name, f in zip(("flows[0]", "flows[1]"), flows):
-                    f = np.asarray(f)
-                    if f.shape != (*left1.shape[:2], 2):
-                        raise ShapeError(f"{name}: expected (H, W, 2) = {(*left1.shape[:2], 2)}, got {f.shape}")
-                    if not np.issubdtype(f.dtype, np.floating) or np.isinf(f).any():
-                        raise InvalidValueError(f"{name}: expected finite float flows (NaN = no match)")
-                    given.append(f.astype(np.float32))
-            flows, ratios = [], []
+            given = None if flows is None else self._given_flows(flows, left1 if numpy_in else None)
+            pairs, ratios = [], []
             for b in range(l1.shape[0]):
                 # DIS works on 8-bit images: numpy input is used as given, tensors are quantised back.
                 a8, b8, c8, d8 = ((left1, left2, right1, right2) if numpy_in else
@@ -180,11 +186,11 @@ class DualExposureStereo:
                 ratio = 2.0 ** (ev2 - ev1) if (ev1 is not None and ev2 is not None) else _exposure_ratio(a8, b8)
                 de = math.log2(max(ratio, 1e-6))
                 fb = lambda x, y: flow_between(x, y, 0.0, de, self.flow_preset, self.flow_check)
-                flows.append(tuple(given) if given is not None else (fb(a8, b8), fb(c8, d8)))
+                pairs.append(given if given is not None else (fb(a8, b8), fb(c8, d8)))
                 ratios.append(ratio)
             kw = dict(left2=l2.to(self.device), right2=r2.to(self.device),
-                      flow_left=torch.from_numpy(np.stack([f[0] for f in flows])).permute(0, 3, 1, 2).to(self.device),
-                      flow_right=torch.from_numpy(np.stack([f[1] for f in flows])).permute(0, 3, 1, 2).to(self.device),
+                      flow_left=torch.from_numpy(np.stack([f[0] for f in pairs])).permute(0, 3, 1, 2).to(self.device),
+                      flow_right=torch.from_numpy(np.stack([f[1] for f in pairs])).permute(0, 3, 1, 2).to(self.device),
                       ratio=torch.tensor(ratios, device=self.device), features=_features)
         out = self.net(l1.to(self.device), r1.to(self.device), iters=iters, final_only=True, **kw)[-1]
         return out[0, 0].cpu().numpy().astype(np.float32) if numpy_in else out

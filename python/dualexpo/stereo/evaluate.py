@@ -99,14 +99,12 @@ def compare(videos: Sequence, model, camera: Optional[CameraModel] = None, warmu
 GAP_BINS = ((0.0, 0.5), (0.5, 1.0), (1.0, 1.5), (1.5, 99.0))
 
 
-def _gt_flow(frame, view: str) -> Optional[np.ndarray]:
-    flow = getattr(frame, f"flow_{view}", None)
-    if flow is None:
-        return None
-    flow = np.array(flow, np.float32)
-    occ = getattr(frame, f"flow_occlusion_{view}", None)
+def _gt_flow(frame, view: str) -> np.ndarray:
+    """The frame's ground-truth flow of one view, NaN (no match) where the next frame hides it."""
+    flow = np.array(getattr(frame, f"flow_{view}"), np.float32)
+    occ = getattr(frame, f"flow_occlusion_{view}")
     if occ is not None:
-        flow[np.asarray(occ, bool)] = np.nan
+        flow[occ] = np.nan
     return flow
 
 
@@ -117,7 +115,7 @@ def decompose(videos: Sequence, model, contrasts: Sequence[float] = (1.0,), came
     ``contrasts``). Per image, from the same closed-loop runs:
 
     * ``adec_dual``: ADEC + fusion, as ``compare``; ``adec_gt_flow``: the same with the ground-truth
-      flow (occlusions: no match) instead of DIS, where the video has it;
+      flow (occlusions: no match) instead of DIS;
     * ``adec_same_frame``: frame 1 fused with frame 1 itself re-captured at ADEC's second exposure,
       without motion compensation (what the second exposure adds when nothing moves);
     * ``adec_frame1``: ADEC's frame 1 alone; ``average_single``: AverageAE's frame, single path;
@@ -125,9 +123,8 @@ def decompose(videos: Sequence, model, contrasts: Sequence[float] = (1.0,), came
       exposure b), ``single_b-1``, ``single_b+1``, ``bracket_b-1_b+1`` (fused).
 
     Returns the mean of each per ADEC gap bin (``GAP_BINS``) and over all, with the image counts."""
-    from ..evaluation.runner import _Contrast
+    from ..evaluation.runner import ContrastVideo
     from ..formation import capture_stereo
-    from ..scenes import luminance
 
     camera = camera or CameraModel()
     still = model.with_variant(motion=False)
@@ -135,7 +132,7 @@ def decompose(videos: Sequence, model, contrasts: Sequence[float] = (1.0,), came
     jobs = [(k, vi, v) for k in contrasts for vi, v in enumerate(videos)]
     for k, vi, video in track(jobs, progress, desc="decompose", unit="video"):
         if k != 1.0:
-            video = _Contrast(video, float(k), max(float(np.median(luminance(video[0].radiance_left))), 1e-9))
+            video = ContrastVideo(video, float(k))
         for t, f, valid, gt, dual, single, b in _closed_loop(video, camera, seed + vi, warmup):
             if not valid.any():
                 continue
@@ -150,8 +147,7 @@ def decompose(videos: Sequence, model, contrasts: Sequence[float] = (1.0,), came
 
             row = {"contrast": float(k), "gap_ev": abs(e1 - e2), "adec_dual": mae(model(l1, r1, l2, r2, ev1=e1, ev2=e2))}
             flows = (_gt_flow(f, "left"), _gt_flow(f, "right"))
-            if flows[0] is not None and flows[1] is not None:
-                row["adec_gt_flow"] = mae(model(l1, r1, l2, r2, ev1=e1, ev2=e2, flows=flows))
+            row["adec_gt_flow"] = mae(model(l1, r1, l2, r2, ev1=e1, ev2=e2, flows=flows))
             s1, s2 = cap(e2, 1)
             row["adec_same_frame"] = mae(still(l1, r1, s1, s2, ev1=e1, ev2=e2))
             row["adec_frame1"] = mae(model(l1, r1))
@@ -162,12 +158,10 @@ def decompose(videos: Sequence, model, contrasts: Sequence[float] = (1.0,), came
             rows.append(row)
 
     def mean(sel):
-        keys = [key for key in rows[0] if key not in ("contrast", "gap_ev")] if rows else []
         out = {"images": len(sel)}
-        if sel:
-            out["gap_ev"] = round(float(np.mean([r["gap_ev"] for r in sel])), 3)
-            out.update({key: round(float(np.mean([r[key] for r in sel if key in r])), 4) for key in keys
-                        if any(key in r for r in sel)})
+        for key in (sel[0] if sel else ()):
+            if key != "contrast":
+                out[key] = round(float(np.mean([r[key] for r in sel])), 3 if key == "gap_ev" else 4)
         return out
 
     res = {"all": mean(rows), "by_gap": {f"{lo}-{hi}": mean([r for r in rows if lo <= r["gap_ev"] < hi]) for lo, hi in GAP_BINS},

@@ -22,6 +22,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from ..errors import InvalidValueError
+
 __all__ = ["weight_map", "flow_between", "flow_validity", "check_preset", "warp", "fuse", "resize_flow"]
 
 DIS_PRESETS = {0: "ultrafast", 1: "fast", 2: "medium"}
@@ -29,8 +31,6 @@ DIS_PRESETS = {0: "ultrafast", 1: "fast", 2: "medium"}
 
 def check_preset(preset) -> int:
     """``preset`` if it is an OpenCV DIS preset (0, 1, 2), else a named error."""
-    from ..errors import InvalidValueError
-
     if isinstance(preset, bool) or preset not in DIS_PRESETS:
         raise InvalidValueError(f"flow_preset: expected an OpenCV DIS preset 0 (ultrafast), 1 (fast) or 2 (medium), "
                                 f"got {preset!r}")

@@ -171,26 +171,29 @@ class RAFTStereo(nn.Module):
         b, _, h, w = like.shape
         return like.new_zeros(b, 2, h, w), like.new_ones(b, 1, h, w)
 
+    def _weight(self, img):
+        """The paper's intensity weight of an image (B, 1, H, W), or 1 without weighted fusion."""
+        return weight_map(img) if self.cfg.weighted else torch.ones_like(img[:, :1])
+
+    @staticmethod
+    def _warp_with_weight(x, w, flow):
+        """Frame 2's map ``x`` and its weight ``w`` warped to frame 1 in one resampling:
+        (x warped, w warped times the in-image mask)."""
+        both, valid = warp(torch.cat([x, w], dim=1), flow)
+        return both[:, :-1], both[:, -1:] * valid
+
     def _fuse_features(self, feats, imgs, flows):
-        cfg = self.cfg
         l1, r1, l2, r2 = (f.float() for f in feats)  # fusion and warping in float32 (sub-pixel positions)
         il1, ir1, il2, ir2 = imgs
-        hf, wf = l1.shape[-2:]
+        size = l1.shape[-2:]
         out = []
         for f1, f2, i1, i2, flow in ((l1, l2, il1, il2, flows[0]), (r1, r2, ir1, ir2, flows[1])):
-            if cfg.weighted:
-                w1 = F.adaptive_avg_pool2d(weight_map(i1), (hf, wf))
-                w2 = F.adaptive_avg_pool2d(weight_map(i2), (hf, wf))
-            else:
-                w1 = torch.ones_like(f1[:, :1])
-                w2 = torch.ones_like(f2[:, :1])
+            w1 = F.adaptive_avg_pool2d(self._weight(i1), size)
+            w2 = F.adaptive_avg_pool2d(self._weight(i2), size)
             # A feature cell keeps the fraction of its pixels that have a match in frame 2.
             flow, ok = self._motion(flow, i1)
-            fl = resize_flow(flow, (hf, wf))
-            match = F.adaptive_avg_pool2d(ok, (hf, wf))
-            f2w, valid = warp(f2, fl)
-            w2w, _ = warp(w2, fl)
-            out.append(fuse(f1, f2w, w1, w2w * valid * match))
+            f2w, w2w = self._warp_with_weight(f2, w2, resize_flow(flow, size))
+            out.append(fuse(f1, f2w, w1, w2w * F.adaptive_avg_pool2d(ok, size)))
         return out[0], out[1]
 
     def _run(self, fmap_l, fmap_r, ctx_src, iters, final_only=False):
@@ -262,21 +265,17 @@ class RAFTStereo(nn.Module):
             r = 1.0 if ratio is None else ratio.view(-1, 1, 1, 1)
             fused = []
             for i1, i2, flow in ((left1, left2, flow_left), (right1, right2, flow_right)):
-                w1 = weight_map(i1) if cfg.weighted else torch.ones_like(i1[:, :1])
-                w2 = weight_map(i2) if cfg.weighted else torch.ones_like(i2[:, :1])
                 fz, ok = self._motion(flow, i1)
-                i2w, valid = warp((i2 / r).clamp(0, 1), fz)
-                w2w, _ = warp(w2, fz)
-                fused.append(fuse(i1, i2w, w1, w2w * valid * ok))
+                i2w, w2w = self._warp_with_weight((i2 / r).clamp(0, 1), self._weight(i2), fz)
+                fused.append(fuse(i1, i2w, self._weight(i1), w2w * ok))
             fl, fr = self._features(self._prep(fused[0]), self._prep(fused[1]))
             preds = self._run(fl, fr, fl if self.cnet is None else self._prep(fused[0]), iters, final_only)
         else:  # "disparity": one pass per pair, fused per iteration with the weights of frame 1's left view
             p1 = self.forward(left1, right1, iters=iters, final_only=final_only)
             p2 = self.forward(left2, right2, iters=iters, final_only=final_only)
-            w1 = weight_map(left1) if cfg.weighted else torch.ones_like(left1[:, :1])
-            w2 = weight_map(left2) if cfg.weighted else torch.ones_like(left2[:, :1])
+            w1 = self._weight(left1)
             fz, ok = self._motion(flow_left, left1)
-            w2w, valid = warp(w2, fz)
+            w2w, valid = warp(self._weight(left2), fz)
             preds = [fuse(a, warp(b_, fz)[0], w1, w2w * valid * ok) for a, b_ in zip(p1, p2)]
             return [p[..., :h, :w] for p in preds]
         return [p[..., :h, :w] for p in preds]

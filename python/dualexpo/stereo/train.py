@@ -64,6 +64,10 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         check_preset(self.flow_preset)
+        if self.gap_ev is not None and (len(self.gap_ev) != 2 or not 0.0 <= self.gap_ev[0] <= self.gap_ev[1] < math.inf):
+            raise InvalidValueError(f"gap_ev: expected (lo, hi) with 0 <= lo <= hi (EV), got {self.gap_ev!r}")
+        if not (1.0 <= self.contrast_max < math.inf):
+            raise InvalidValueError(f"contrast_max: expected a power >= 1 (1: off), got {self.contrast_max!r}")
         if not (0.0 <= self.still_fraction <= 1.0):
             raise InvalidValueError(f"still_fraction: expected a fraction in [0, 1], got {self.still_fraction!r}")
 
