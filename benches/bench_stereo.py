@@ -20,10 +20,8 @@ import torch
 
 from _timing import bench
 
-from dualexpo.stereo import DualExposureStereo
 from dualexpo.stereo.api import FLOW_CHECK, FLOW_PRESET, native_bf16
-from dualexpo.stereo.config import get_config
-from dualexpo.stereo.evaluate import speed_inputs
+from dualexpo.stereo.evaluate import speed_inputs, timing_model
 from dualexpo.stereo.fusion import flow_between
 from dualexpo.stereo.model import InstanceNorm, RAFTStereo
 
@@ -37,13 +35,6 @@ def reference_net(net: RAFTStereo) -> RAFTStereo:
             if isinstance(child, InstanceNorm):
                 setattr(mod, name, torch.nn.InstanceNorm2d(child.ch))
     return ref.eval()
-
-
-def model_for(config: str, precision: str) -> DualExposureStereo:
-    if config == "compact":
-        return DualExposureStereo.from_pretrained("compact", precision=precision)
-    torch.manual_seed(0)
-    return DualExposureStereo(RAFTStereo(get_config(config)), precision=precision)
 
 
 def main():
@@ -62,14 +53,14 @@ def main():
             frames = [(l1, r1, 0.0), (l2, r2, -2.0)] * 3
             row = {}
             for precision in precisions:
-                m = model_for(config, precision)
+                m = timing_model(config, precision)
                 pair = bench(lambda: m(l1, r1, l2, r2, ev1=0.0, ev2=-2.0), t, 3)
                 list(m.video(frames[:2]))  # warm-up
                 t0 = time.perf_counter()
                 n = sum(1 for _ in m.video(frames))
                 row[precision] = (1.0 / pair, n / (time.perf_counter() - t0))
             # The reference: same inputs and flows, plain eager float32 NCHW, every iteration upsampled.
-            ref = reference_net(model_for(config, "float32").net)
+            ref = reference_net(timing_model(config, "float32").net)
             tens = [torch.from_numpy(x).permute(2, 0, 1)[None].float() / 255.0 for x in (l1, r1, l2, r2)]
 
             def reference():

@@ -21,7 +21,7 @@ from .. import capture, control
 from ..formation import CameraModel
 from ..scenes import base_ev
 
-__all__ = ["metrics", "compare", "decompose", "GAP_BINS", "speed", "speed_inputs"]
+__all__ = ["metrics", "compare", "decompose", "GAP_BINS", "speed", "speed_inputs", "timing_model"]
 
 
 def metrics(pred: np.ndarray, gt: np.ndarray, valid: np.ndarray) -> Dict[str, float]:
@@ -179,9 +179,9 @@ def speed_inputs(width: int, height: int):
     return l1, r1, l2, r2
 
 
-def speed(config: str, width: int, height: int, runs: int = 3, precision: str = "float32") -> float:
-    """Pairs per second of a dual-exposure pair through the API on this machine (DIS flows included):
-    the shipped weights for compact, random ones (same speed) for the others."""
+def timing_model(config: str, precision: str = "float32"):
+    """The model a timing runs: the shipped weights where they exist (compact), else seeded random
+    ones (the same speed)."""
     import torch
 
     from .api import DualExposureStereo, weights_path
@@ -189,10 +189,15 @@ def speed(config: str, width: int, height: int, runs: int = 3, precision: str = 
     from .model import RAFTStereo
 
     if weights_path(config).exists():
-        model = DualExposureStereo.from_pretrained(config, precision=precision)
-    else:
-        torch.manual_seed(0)
-        model = DualExposureStereo(RAFTStereo(get_config(config)), precision=precision)
+        return DualExposureStereo.from_pretrained(config, precision=precision)
+    torch.manual_seed(0)
+    return DualExposureStereo(RAFTStereo(get_config(config)), precision=precision)
+
+
+def speed(config: str, width: int, height: int, runs: int = 3, precision: str = "float32") -> float:
+    """Pairs per second of a dual-exposure pair through the API on this machine (DIS flows included),
+    with ``timing_model``."""
+    model = timing_model(config, precision)
     l1, r1, l2, r2 = speed_inputs(width, height)
     model(l1, r1, l2, r2, ev1=0.0, ev2=-2.0)
     t0 = time.perf_counter()
