@@ -58,6 +58,35 @@ def test_base_ev_puts_the_median_at_18_percent_in_both_recipes():
     assert capture(rad, base_ev(rad, cam), cam, noiseless=True)[0, 2] == round(0.18 * 255)
 
 
+def test_expand_illumination_moves_regions_apart_and_keeps_texture():
+    from dualexpo.scenes import expand_illumination, luminance, scale_contrast
+
+    # Two regions 4 stops apart (left at the median 1.0, right at 16), each with a +-0.25-stop
+    # checker texture of 2 px cells.
+    h, w = 64, 128
+    yy, xx = np.mgrid[0:h, 0:w]
+    tex = np.where(((yy // 2) + (xx // 2)) % 2 == 0, 0.25, -0.25)
+    ly = np.where(xx < w // 2, 0.0, 4.0) + tex
+    rad = np.repeat(np.exp2(ly)[..., None], 3, axis=2).astype(np.float32)
+    rad *= np.array([1.0, 0.8, 0.6], np.float32) / luminance(np.ones((1, 1, 3), np.float32) * [1.0, 0.8, 0.6])[0, 0]
+    np.testing.assert_allclose(expand_illumination(rad, 1.0, 1.0), rad, rtol=1e-6)
+    out = np.log2(luminance(expand_illumination(rad, 2.0, 1.0)))
+    left, right = out[8:-8, 8:w // 2 - 8], out[8:-8, w // 2 + 8:-8]
+    # The regions' means: 0 -> 0 and 4 -> 8 stops; the texture keeps its +-0.25 stops (power scaling
+    # would double both).
+    assert abs(left.mean()) < 0.02 and abs(right.mean() - 8.0) < 0.02
+    assert abs(right.std() - 0.25) < 0.02 and abs(left.std() - 0.25) < 0.02
+    powered = np.log2(luminance(scale_contrast(rad, 2.0, 1.0)))[8:-8, w // 2 + 8:-8]
+    assert abs(powered.std() - 0.5) < 0.02
+    # Colours kept: the channel ratios are the input's.
+    e = expand_illumination(rad, 2.0, 1.0)
+    np.testing.assert_allclose(e[..., 1] / e[..., 0], 0.8, rtol=1e-5)
+    with pytest.raises(InvalidValueError, match="k"):
+        expand_illumination(rad, 0.0, 1.0)
+    with pytest.raises(InvalidValueError, match="median"):
+        expand_illumination(rad, 2.0, float("nan"))
+
+
 def test_mean_and_variance_follow_the_model():
     cam = CameraModel()
     scale = 255 / 1e4

@@ -78,3 +78,27 @@ def test_consistency_check_marks_what_has_no_match_and_frame_2_then_gets_no_weig
         alone = single(x1, x2, iters=3, final_only=True)[0]
     assert torch.isfinite(dual).all()
     torch.testing.assert_close(dual, alone, atol=1e-3, rtol=0)
+
+
+def test_image_fusion_keeps_the_highlights_of_a_darker_frame_2():
+    """Frame 2 is two stops darker (r = e2 / e1 = 1/4). In the left half both frames see levels that
+    frame 1 holds; in the right half the scene is 1.2-3.6x brighter than frame 1's clip, so frame 1 is
+    clipped (trapezoid weight 0) and only frame 2 has the texture. The fused image, in the darker
+    frame's units, is frame 2's texture there (frame 2 / r clipped to 1 would make it uniformly 1);
+    with the frames swapped (r = 4) the units are frame 1's."""
+    from dualexpo.stereo.config import get_config
+    from dualexpo.stereo.model import RAFTStereo
+
+    net = RAFTStereo(get_config("compact").variant(fusion="image"))
+    torch.manual_seed(0)
+    dark = torch.empty(1, 3, 8, 16)
+    dark[..., :8] = 0.1 + 0.1 * torch.rand(1, 3, 8, 8)
+    dark[..., 8:] = 0.3 + 0.6 * torch.rand(1, 3, 8, 8)
+    bright = (4 * dark).clamp(max=1.0)
+    assert bool((bright[..., 8:] == 1.0).all())
+    zero = torch.zeros(1, 2, 8, 16)
+    fused, _ = net._fuse_images((bright, bright, dark, dark), (zero, zero), torch.tensor([0.25]))
+    torch.testing.assert_close(fused, dark, atol=1e-5, rtol=0)
+    assert float(fused[..., 8:].std()) > 0.1  # the texture, not a flat clipped patch
+    swapped, _ = net._fuse_images((dark, dark, bright, bright), (zero, zero), torch.tensor([4.0]))
+    torch.testing.assert_close(swapped, dark, atol=1e-5, rtol=0)

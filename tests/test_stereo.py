@@ -213,6 +213,12 @@ def test_still_samples_bracket_frame_one_and_the_fraction_is_checked():
             TrainConfig(gap_ev=bad)
     with pytest.raises(InvalidValueError, match="contrast_max"):
         TrainConfig(contrast_max=0.5)
+    with pytest.raises(InvalidValueError, match="contrast_mode"):
+        TrainConfig(contrast_mode="gamma")
+    # The mode is what widens the contrast: same draws, other images once the augmentation fires.
+    draws = {m: [make_sample(vid, 0, np.random.default_rng(s), cam, (32, 64), 192, False,
+                             TrainConfig(contrast_max=3.0, contrast_mode=m))["left1"] for s in range(6)] for m in ("power", "illumination")}
+    assert any(not np.array_equal(a, b) for a, b in zip(draws["power"], draws["illumination"]))
 
 
 def test_instance_norm_is_torchs_and_final_only_is_the_last_iteration():
@@ -292,12 +298,12 @@ def test_train_cli_takes_the_exposure_and_flow_options(tmp_path):
     out = tmp_path / "out"
     args = ["train", "--stage", "dual", "--steps", "1", "--data", str(tmp_path / "d"), "--videos", "1", "--frames", "2",
             "--size", "96x32", "--crop", "32x96", "--gap-ev", "0,3", "--contrast-max", "2", "--flow-preset", "2",
-            "--flow-check", "--still-fraction", "0.25", "--out", str(out), "--no-progress"]
+            "--flow-check", "--still-fraction", "0.25", "--contrast-mode", "illumination", "--out", str(out), "--no-progress"]
     assert main(args) == 0
     _, state = load_checkpoint(out / "final.pt")
     t = state["train"]
     assert t["gap_ev"] == [0.0, 3.0] and t["contrast_max"] == 2.0 and t["flow_preset"] == 2 and t["flow_check"] is True
-    assert t["still_fraction"] == 0.25
+    assert t["still_fraction"] == 0.25 and t["contrast_mode"] == "illumination"
     assert main(args[:-3] + ["--gap-ev", "3,1", "--no-progress"]) != 0  # a named error, not a traceback
     assert main(args[:-3] + ["--gap-ev", "x", "--no-progress"]) != 0
 
@@ -325,3 +331,26 @@ def test_decompose_cross_checks_compare_and_partitions_by_gap(tmp_path):
             groups = [g for g in res[part].values() if g["images"]]
             pooled = sum(g[key] * g["images"] for g in groups) / res["all"]["images"]
             assert pooled == pytest.approx(res["all"][key], abs=2e-4), (key, part)
+
+
+def test_exposure_sensitivity_scores_offsets_and_brackets(tmp_path):
+    from dualexpo import data
+    from dualexpo.stereo.evaluate import exposure_sensitivity
+
+    data.generate(tmp_path, "test", videos=1, frames=8, size=(128, 48), seed=5, progress=False)
+    vids = list(data.open_dataset(tmp_path, "test"))
+    model = DualExposureStereo.from_pretrained(precision="float32")
+    res = exposure_sensitivity(vids, model, (("power", 1.0), ("illumination", 2.0)), offsets=(-2, 0, 2),
+                               brackets=((-2, 2),), frames=(4, 6, 99))
+    assert set(res) == {"power:1", "illumination:2"}
+    for r in res.values():
+        assert r["images"] == 2  # frames 4 and 6 (the video has no frame 99)
+        # Longer exposures: fewer dark pixels, more clipped ones.
+        assert r["dark_%_-2"] >= r["dark_%_+0"] >= r["dark_%_+2"]
+        assert r["clipped_%_-2"] <= r["clipped_%_+0"] <= r["clipped_%_+2"]
+        assert all(math.isfinite(r[k]) and r[k] >= 0 for k in ("single_+0", "bracket_-2/+2_feature", "bracket_-2/+2_image"))
+    # Widening the illumination about the median pushes more of the scene out of b's range.
+    wide, plain = res["illumination:2"], res["power:1"]
+    assert wide["dark_%_+0"] + wide["clipped_%_+0"] > plain["dark_%_+0"] + plain["clipped_%_+0"]
+    with pytest.raises(InvalidValueError, match="expansions"):
+        exposure_sensitivity(vids, model, (("gamma", 2.0),))

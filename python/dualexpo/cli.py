@@ -111,6 +111,7 @@ def _train(args: argparse.Namespace) -> int:
     # Checked before any rendering: a bad option is a named error at once.
     cfg = TrainConfig(steps=args.steps, batch=args.batch, crop=(ch, cw), lr=args.lr, iters=args.iters, stage=args.stage,
                       seed=args.seed, checkpoint_every=args.checkpoint_every, gap_ev=gap, contrast_max=args.contrast_max,
+                      contrast_mode=args.contrast_mode,
                       flow_preset=args.flow_preset, flow_check=args.flow_check, still_fraction=args.still_fraction)
     root = Path(args.data)
     if not (root / "train").is_dir() or not any((root / "train").glob("video_*/done.json")):
@@ -240,6 +241,9 @@ def main(argv: Optional[List[str]] = None) -> int:
     tr.add_argument("--checkpoint-every", type=int, default=200)
     tr.add_argument("--gap-ev", default=None, help="LO,HI: |e2 - e1| = U(LO, HI) EV (default: the supplement's e2 = e1 U(0.5, 3))")
     tr.add_argument("--contrast-max", type=float, default=1.0, help="contrast augmentation up to this power (1: off)")
+    tr.add_argument("--contrast-mode", choices=("power", "illumination"), default="power",
+                    help="what the contrast augmentation widens: luminance to the power (texture too) or the "
+                         "illumination only (bilateral base layer)")
     tr.add_argument("--flow-preset", type=int, default=1, choices=[0, 1, 2], help="DIS preset of the training flows")
     tr.add_argument("--flow-check", action="store_true", help="forward-backward check of the training flows (as inference)")
     tr.add_argument("--still-fraction", type=float, default=0.0,

@@ -3,6 +3,7 @@ generated one (no data needed). Radiance is float32 scene-linear RGB ``(H, W, 3)
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 from typing import Optional
@@ -11,7 +12,7 @@ import numpy as np
 
 from .errors import InvalidValueError, ShapeError
 
-__all__ = ["shared_data_dir", "load_radiance", "memorial", "generated", "luminance", "dynamic_range_stops", "scale_to_median", "scale_contrast", "base_ev"]
+__all__ = ["shared_data_dir", "load_radiance", "memorial", "generated", "luminance", "dynamic_range_stops", "scale_to_median", "scale_contrast", "expand_illumination", "WIDEN", "base_ev"]
 
 
 def shared_data_dir() -> Optional[Path]:
@@ -92,6 +93,35 @@ def scale_contrast(radiance: np.ndarray, k: float, median: float) -> np.ndarray:
     colours kept): the scene's DR in dB (or stops) is multiplied by ``k``."""
     y = np.maximum(luminance(radiance), 1e-12)
     return (radiance * ((y / median) ** (k - 1.0))[..., None]).astype(np.float32)
+
+
+def expand_illumination(radiance: np.ndarray, k: float, median: float, sigma_px: float = 8.0,
+                        sigma_stops: float = 1.2) -> np.ndarray:
+    """The scene's large-scale contrast about ``median`` raised to the power ``k``, its texture kept
+    (``scale_contrast`` raises both). Log2 luminance is split into a base layer, OpenCV's bilateral
+    filter (``sigma_px`` spatial, ``sigma_stops`` range), and the detail over it (Durand & Dorsey's
+    decomposition); the base is scaled by ``k`` about log2 ``median``, colours kept. So regions lit
+    differently move ``k`` times further apart (a tunnel's interior against the daylight outside)
+    while a texture keeps its contrast: DR beyond the camera's that a single exposure cannot hold,
+    without turning textures into binary patterns that any exposure still matches."""
+    import cv2
+
+    if not (math.isfinite(k) and 0.0 < k <= 10.0):
+        raise InvalidValueError(f"k: expected a factor in (0, 10], got {k!r}")
+    if not (math.isfinite(median) and median > 0.0):
+        raise InvalidValueError(f"median: expected a positive luminance, got {median!r}")
+    if not (sigma_px > 0.0 and sigma_stops > 0.0):
+        raise InvalidValueError(f"sigma_px, sigma_stops: expected positive values, got {sigma_px!r}, {sigma_stops!r}")
+    rad = np.asarray(radiance, np.float32)
+    ly = np.log2(np.maximum(luminance(rad), 1e-12)).astype(np.float32)
+    base = cv2.bilateralFilter(ly, d=-1, sigmaColor=float(sigma_stops), sigmaSpace=float(sigma_px))
+    gain = np.exp2((k - 1.0) * (base - math.log2(median)))
+    return (rad * (gain[..., None] if rad.ndim == 3 else gain)).astype(np.float32)
+
+
+# The ways to widen a scene's DR by a factor k about its median (training augmentation, evaluation):
+# "power" raises luminance to the power k (texture contrast too), "illumination" only the base layer.
+WIDEN = {"power": scale_contrast, "illumination": expand_illumination}
 
 
 def scale_to_median(radiance: np.ndarray, median: float) -> np.ndarray:

@@ -21,7 +21,8 @@ from .. import capture, control
 from ..formation import CameraModel
 from ..scenes import base_ev
 
-__all__ = ["metrics", "compare", "decompose", "GAP_BINS", "speed", "speed_inputs", "timing_model"]
+__all__ = ["metrics", "compare", "decompose", "GAP_BINS", "exposure_sensitivity", "EXPANSIONS", "speed", "speed_inputs",
+           "timing_model"]
 
 
 def metrics(pred: np.ndarray, gt: np.ndarray, valid: np.ndarray) -> Dict[str, float]:
@@ -167,6 +168,68 @@ def decompose(videos: Sequence, model, contrasts: Sequence[float] = (1.0,), came
     res = {"all": mean(rows), "by_gap": {f"{lo}-{hi}": mean([r for r in rows if lo <= r["gap_ev"] < hi]) for lo, hi in GAP_BINS},
            "by_contrast": {str(k): mean([r for r in rows if r["contrast"] == float(k)]) for k in contrasts}}
     return res
+
+
+# How ``exposure_sensitivity`` widens a scene's DR (``scenes.WIDEN``): "power" raises the luminance
+# about the median to the power k (``scenes.scale_contrast``: texture contrast too), "illumination"
+# only the large-scale base layer (``scenes.expand_illumination``: textures kept).
+EXPANSIONS = ("power", "illumination")
+
+
+def exposure_sensitivity(videos: Sequence, model, expansions: Sequence = (("power", 1.0),),
+                         offsets: Sequence[float] = (-3, -2, -1, 0, 1, 2, 3),
+                         brackets: Sequence = ((-1, 1), (-2, 2), (0, 2)), fusions: Sequence[str] = ("feature", "image"),
+                         frames: Sequence[int] = (4, 6, 8), camera: Optional[CameraModel] = None, seed: int = 0,
+                         progress: bool = False) -> Dict:
+    """Whether exposure matters on some data, for a model, without motion: for each frame t of
+    ``frames`` (where the video has it), its stereo pair captured at b + o for each offset o (b: the
+    scene's 18% exposure, ``base_ev``), scored through the single-exposure path (``single_+o``), with
+    the fractions of valid pixels that are dark (every channel <= 3 of 255: ``dark_%_+o``) or clipped
+    (>= 252: ``clipped_%_+o``); and each bracket (o1, o2) of those captures fused by each of ``fusions``
+    with motion compensation off (the frames are aligned): ``bracket_+o1/+o2_<fusion>``. Each entry of
+    ``expansions`` is (mode, k), mode in ``EXPANSIONS``, the videos' DR widened by k about their first
+    left view's median luminance. Returns, per expansion "mode:k", the mean of each over the images,
+    and their count. The paper's gain needs data where a bracket beats the best single exposure."""
+    from ..errors import InvalidValueError
+    from ..formation import capture_stereo
+    from ..scenes import WIDEN, luminance
+
+    for mode, k in expansions:
+        if mode not in EXPANSIONS or not (float(k) > 0):
+            raise InvalidValueError(f"expansions: expected (mode in {EXPANSIONS}, k > 0) pairs, got {(mode, k)!r}")
+    camera = camera or CameraModel()
+    still = {f: model.with_variant(fusion=f, motion=False) for f in fusions}
+    out: Dict[str, Dict] = {}
+    jobs = [(mode, float(k), vi, v) for mode, k in expansions for vi, v in enumerate(videos)]
+    rows: Dict[str, List[Dict[str, float]]] = {f"{mode}:{float(k):g}": [] for mode, k in expansions}
+    for mode, k, vi, video in track(jobs, progress, desc="exposure sensitivity", unit="video"):
+        med = max(float(np.median(luminance(video[0].radiance_left))), 1e-9)
+        widen = WIDEN[mode]
+        for t in (t for t in frames if t < len(video)):
+            f = video[t]
+            valid = f.valid_left()
+            if not valid.any():
+                continue
+            gt = np.where(valid, f.disparity_left, 0.0)
+            rl, rr = (r if k == 1.0 else widen(r, k, med) for r in (f.radiance_left, f.radiance_right))
+            b = base_ev(rl, camera)
+            need = sorted(set(offsets) | {o for br in brackets for o in br})
+            caps = {o: capture_stereo(rl, rr, b + o, camera, seed=seed + 7919 * (vi + 1) + 31 * t + j)
+                    for j, o in enumerate(need)}
+            row: Dict[str, float] = {}
+            for o in offsets:
+                img = caps[o][0]
+                row[f"single_{o:+g}"] = metrics(model(*caps[o]), gt, valid)["mae_px"]
+                row[f"dark_%_{o:+g}"] = 100.0 * float(((img <= 3).all(axis=2) & valid).sum() / valid.sum())
+                row[f"clipped_%_{o:+g}"] = 100.0 * float(((img >= 252).all(axis=2) & valid).sum() / valid.sum())
+            for o1, o2 in brackets:
+                (l1, r1), (l2, r2) = caps[o1], caps[o2]
+                for fu, m in still.items():
+                    row[f"bracket_{o1:+g}/{o2:+g}_{fu}"] = metrics(m(l1, r1, l2, r2, ev1=b + o1, ev2=b + o2), gt, valid)["mae_px"]
+            rows[f"{mode}:{k:g}"].append(row)
+    for key, rs in rows.items():
+        out[key] = {"images": len(rs), **({c: round(float(np.mean([r[c] for r in rs])), 4) for c in rs[0]} if rs else {})}
+    return out
 
 
 def speed_inputs(width: int, height: int):

@@ -196,6 +196,23 @@ class RAFTStereo(nn.Module):
             out.append(fuse(f1, f2w, w1, w2w * F.adaptive_avg_pool2d(ok, size)))
         return out[0], out[1]
 
+    def _fuse_images(self, imgs, flows, ratio):
+        """Image-level fusion (the paper's ablation): Eq. 11 on the images, frame 2 divided by the
+        exposure ratio r = e2 / e1 (linear levels) and warped to frame 1. The result is in the darker
+        frame's units (times min(1, r)), so that it stays in [0, 1] without clipping: a darker frame 2
+        keeps the highlight detail it was taken for (frame 1's clipped pixels have no weight); before,
+        frame 2 / r was clipped to 1, which erased it. With r >= 1 (a brighter frame 2, as ADEC's scored
+        pairs have) nothing changes. The feature encoder's instance norm cancels most of the global
+        scale (not at the zero-padded borders); the context encoder's batch norm does not."""
+        il1, ir1, il2, ir2 = imgs
+        r = il1.new_ones(il1.shape[0], 1, 1, 1) if ratio is None else ratio.view(-1, 1, 1, 1).to(il1.dtype)
+        out = []
+        for i1, i2, flow in ((il1, il2, flows[0]), (ir1, ir2, flows[1])):
+            fz, ok = self._motion(flow, i1)
+            i2w, w2w = self._warp_with_weight(i2 / r, self._weight(i2), fz)
+            out.append(torch.clamp(r, max=1.0) * fuse(i1, i2w, self._weight(i1), w2w * ok))
+        return out[0], out[1]
+
     def _run(self, fmap_l, fmap_r, ctx_src, iters, final_only=False):
         cfg = self.cfg
         dt = self.dtype
@@ -262,12 +279,7 @@ class RAFTStereo(nn.Module):
             fl, fr = self._fuse_features(feats, (left1, right1, left2, right2), (flow_left, flow_right))
             preds = self._run(fl, fr, fl if self.cnet is None else self._prep(left1), iters, final_only)
         elif cfg.fusion == "image":
-            r = 1.0 if ratio is None else ratio.view(-1, 1, 1, 1)
-            fused = []
-            for i1, i2, flow in ((left1, left2, flow_left), (right1, right2, flow_right)):
-                fz, ok = self._motion(flow, i1)
-                i2w, w2w = self._warp_with_weight((i2 / r).clamp(0, 1), self._weight(i2), fz)
-                fused.append(fuse(i1, i2w, self._weight(i1), w2w * ok))
+            fused = self._fuse_images((left1, right1, left2, right2), (flow_left, flow_right), ratio)
             fl, fr = self._features(self._prep(fused[0]), self._prep(fused[1]))
             preds = self._run(fl, fr, fl if self.cnet is None else self._prep(fused[0]), iters, final_only)
         else:  # "disparity": one pass per pair, fused per iteration with the weights of frame 1's left view

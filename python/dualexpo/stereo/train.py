@@ -28,7 +28,7 @@ import torch.nn.functional as F
 
 from ..errors import InvalidValueError
 from ..formation import CameraModel, capture_stereo
-from ..scenes import base_ev, scale_contrast
+from ..scenes import WIDEN, base_ev
 from .config import StereoConfig, get_config
 from .fusion import check_preset, flow_between
 from .model import RAFTStereo
@@ -54,6 +54,10 @@ class TrainConfig:
     # Contrast augmentation: with probability 0.5 the luminance contrast about the median is raised
     # to a power U(1, contrast_max) (scenes of wider DR than the renders); 1.0 = off.
     contrast_max: float = 1.0
+    # How the contrast is widened (``scenes.WIDEN``): "power" (luminance to the power, texture contrast
+    # too) or "illumination" (the bilateral base layer only: regions lit differently move apart,
+    # textures keep their contrast).
+    contrast_mode: str = "power"
     # OpenCV DIS preset of the training flows (1: fast, as the first five stages; 2: medium).
     flow_preset: int = 1
     # Forward-backward consistency check of the training flows (NaN = no match in frame 2).
@@ -68,6 +72,8 @@ class TrainConfig:
             raise InvalidValueError(f"gap_ev: expected (lo, hi) with 0 <= lo <= hi (EV), got {self.gap_ev!r}")
         if not (1.0 <= self.contrast_max < math.inf):
             raise InvalidValueError(f"contrast_max: expected a power >= 1 (1: off), got {self.contrast_max!r}")
+        if self.contrast_mode not in WIDEN:
+            raise InvalidValueError(f"contrast_mode: expected one of {sorted(WIDEN)}, got {self.contrast_mode!r}")
         if not (0.0 <= self.still_fraction <= 1.0):
             raise InvalidValueError(f"still_fraction: expected a fraction in [0, 1], got {self.still_fraction!r}")
 
@@ -90,7 +96,7 @@ def make_sample(video, t: int, rng: np.random.Generator, camera: CameraModel, cr
 
         k = rng.uniform(1.0, contrast_max)
         med = max(float(np.median(luminance(rad[0]))), 1e-9)
-        rad = [scale_contrast(r, k, med) for r in rad]
+        rad = [WIDEN[cfg.contrast_mode](r, k, med) for r in rad]
     if dual and cfg.still_fraction > 0.0 and rng.random() < cfg.still_fraction:
         rad[2], rad[3] = rad[0], rad[1]
     b = base_ev(rad[0], camera)
