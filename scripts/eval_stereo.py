@@ -31,17 +31,18 @@ def main():
     ap.add_argument("--flow-check", type=int, default=None, choices=[0, 1], help="forward-backward check (default: the model's)")
     ap.add_argument("--camera", default="physical", choices=["physical", "paper"],
                     help="image formation: the physical model, or the supplement's recipe (r = 8) at unity gain")
+    ap.add_argument("--fusion", default="feature", choices=["feature", "image"], help="fusion of the dual-exposure rows")
     ap.add_argument("--out", default="docs/stereo_eval.json")
     a = ap.parse_args()
     camera = CameraModel.paper(unity_gain=True) if a.camera == "paper" else CameraModel()
     kw = {} if a.flow_preset is None else {"flow_preset": a.flow_preset}
     kw.update({} if a.flow_check is None else {"flow_check": bool(a.flow_check)})
-    model = DualExposureStereo.from_pretrained("compact", weights=a.weights, precision=a.precision, **kw)
+    model = DualExposureStereo.from_pretrained("compact", weights=a.weights, precision=a.precision, fusion=a.fusion, **kw)
     res = {}
     data.generate(a.data, "test", videos=a.videos, frames=a.frames, size=parse_size(a.size), seed=a.seed, progress=False)
     vids = list(data.open_dataset(a.data, "test"))[: a.videos]
     t = time.time()
-    res["camera"] = a.camera
+    res["camera"], res["fusion"] = a.camera, a.fusion
     res["synthetic_test"] = compare(vids, model, camera=camera, progress=True)
     res["synthetic_test"]["videos"] = len(vids)
     res["synthetic_test"]["seconds"] = round(time.time() - t, 1)

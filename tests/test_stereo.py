@@ -354,3 +354,32 @@ def test_exposure_sensitivity_scores_offsets_and_brackets(tmp_path):
     assert wide["dark_%_+0"] + wide["clipped_%_+0"] > plain["dark_%_+0"] + plain["clipped_%_+0"]
     with pytest.raises(InvalidValueError, match="expansions"):
         exposure_sensitivity(vids, model, (("gamma", 2.0),))
+
+
+def test_depth_cli_writes_the_apis_disparity_for_both_fusions(tmp_path):
+    import cv2
+
+    from dualexpo.cli import main
+    from dualexpo.data.io import read_pfm
+
+    rng = np.random.default_rng(4)
+    l1 = rng.integers(20, 200, (48, 96, 3), dtype=np.uint8)
+    r1 = np.roll(l1, -3, axis=1)
+    l2, r2 = (np.clip(x.astype(int) * 2, 0, 255).astype(np.uint8) for x in (l1, r1))
+    paths = []
+    for name, img in (("l1", l1), ("r1", r1), ("l2", l2), ("r2", r2)):
+        paths.append(str(tmp_path / f"{name}.png"))
+        cv2.imwrite(paths[-1], img[..., ::-1])
+    out = {}
+    for fusion in ("feature", "image"):
+        pfm, png = tmp_path / f"{fusion}.pfm", tmp_path / f"{fusion}.png"
+        args = ["depth", "--left1", paths[0], "--right1", paths[1], "--left2", paths[2], "--right2", paths[3],
+                "--ev1", "0", "--ev2", "1", "--precision", "float32", "--fusion", fusion, "--out", str(pfm), "--vis", str(png)]
+        assert main(args) == 0 and png.exists()
+        out[fusion] = read_pfm(pfm)
+        api = DualExposureStereo.from_pretrained(precision="float32", fusion=fusion)
+        assert api.cfg.fusion == fusion
+        np.testing.assert_array_equal(out[fusion], api(l1, r1, l2, r2, ev1=0.0, ev2=1.0))
+    assert not np.allclose(out["feature"], out["image"], atol=1e-3)
+    with pytest.raises(InvalidValueError, match="fusion"):
+        DualExposureStereo.from_pretrained(fusion="median")

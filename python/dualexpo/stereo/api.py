@@ -24,6 +24,9 @@ def weights_path(config: str) -> Path:
 
 
 PRECISIONS = ("float32", "bfloat16", "auto")
+# The fusions ``from_pretrained`` offers (the paper's ablations "disparity" and "none" stay reachable
+# through ``with_variant``).
+FUSIONS = ("feature", "image")
 # The flows between the two frames (see ``DualExposureStereo``): OpenCV DIS preset 2 (medium) and
 # the forward-backward consistency check (frame 2 gets no weight where it fails), chosen on the
 # validation split (docs/stereo_model.md).
@@ -92,15 +95,21 @@ class DualExposureStereo:
     @classmethod
     def from_pretrained(cls, config: str = "compact", weights: Optional[Union[str, Path]] = None,
                         device: Optional[str] = None, precision: str = "auto",
-                        flow_preset: int = FLOW_PRESET, flow_check: bool = FLOW_CHECK) -> "DualExposureStereo":
+                        flow_preset: int = FLOW_PRESET, flow_check: bool = FLOW_CHECK,
+                        fusion: str = "feature") -> "DualExposureStereo":
+        """``fusion``: "feature" (the paper, what the weights were trained for) or "image" (Eq. 11 on
+        the images, then the single-exposure encoder: on the real Middlebury scenes the shipped
+        weights do better this way, on the renders worse; docs/stereo_model.md)."""
         from .train import load_checkpoint
 
+        if fusion not in FUSIONS:
+            raise InvalidValueError(f"fusion: expected one of {FUSIONS}, got {fusion!r}")
         cfg = get_config(config)
         path = Path(weights) if weights else weights_path(config)
         if not path.exists():
             raise InvalidValueError(f"config: no weights for {config!r} at {path} (only 'compact' ships trained weights;"
                                     f" train others with `dualexpo train --config {config}`)")
-        net, _ = load_checkpoint(path, expect=cfg.variant(fusion="feature"))
+        net, _ = load_checkpoint(path, expect=cfg.variant(fusion=fusion))
         return cls(net, device, precision, flow_preset, flow_check)
 
     def with_variant(self, **changes) -> "DualExposureStereo":
