@@ -9,8 +9,7 @@ import argparse
 import json
 from pathlib import Path
 
-from dualexpo import data
-from dualexpo.data.dataset import parse_size
+from _split import add_split_arguments, middlebury_videos, split_videos
 from dualexpo.stereo import DualExposureStereo
 from dualexpo.stereo.evaluate import decompose
 
@@ -33,29 +32,21 @@ def table(res) -> str:
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--seed", type=int, default=2, help="split seed (2: validation; 1 is the test split)")
-    ap.add_argument("--videos", type=int, default=12)
-    ap.add_argument("--frames", type=int, default=10)
-    ap.add_argument("--size", default="320x96")
-    ap.add_argument("--data", default=".val_data")
+    add_split_arguments(ap, seed=2, data_dir=".val_data", middlebury=8)
     ap.add_argument("--contrasts", default="1,1.5,2,2.5")
-    ap.add_argument("--middlebury", type=int, default=8, help="Middlebury scenes (0: none)")
-    ap.add_argument("--weights", default=None)
     ap.add_argument("--out", default="docs/fusion_diagnosis.json")
     a = ap.parse_args()
     model = DualExposureStereo.from_pretrained("compact", weights=a.weights, precision="float32")
     contrasts = [float(c) for c in a.contrasts.split(",")]
-    data.generate(a.data, "test", videos=a.videos, frames=a.frames, size=parse_size(a.size), seed=a.seed, progress=False)
-    vids = list(data.open_dataset(a.data, "test"))[: a.videos]
+    vids = split_videos(a)
     res = {"synthetic": decompose(vids, model, contrasts, progress=True)}
     res["synthetic"].update(seed=a.seed, videos=len(vids))
     print(f"synthetic (seed {a.seed}, {len(vids)} videos, contrasts {contrasts})\n" + table(res["synthetic"]))
-    if a.middlebury:
-        mv = data.middlebury_videos(frames=8)[: a.middlebury]
-        if mv:
-            res["middlebury"] = decompose(mv, model, (1.0,), progress=True)
-            res["middlebury"]["videos"] = len(mv)
-            print(f"\nMiddlebury ({len(mv)} videos)\n" + table(res["middlebury"]))
+    mv = middlebury_videos(a)
+    if mv:
+        res["middlebury"] = decompose(mv, model, (1.0,), progress=True)
+        res["middlebury"]["videos"] = len(mv)
+        print(f"\nMiddlebury ({len(mv)} videos)\n" + table(res["middlebury"]))
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(json.dumps(res, indent=1))
 

@@ -9,8 +9,7 @@ import json
 import time
 from pathlib import Path
 
-from dualexpo import data
-from dualexpo.data.dataset import parse_size
+from _split import add_split_arguments, middlebury_videos, split_videos
 from dualexpo.formation import CameraModel
 from dualexpo.stereo import DualExposureStereo
 from dualexpo.stereo.evaluate import compare, speed
@@ -18,14 +17,8 @@ from dualexpo.stereo.evaluate import compare, speed
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--videos", type=int, default=12)
-    ap.add_argument("--frames", type=int, default=10)
-    ap.add_argument("--size", default="320x96")
-    ap.add_argument("--data", default=".train_data")
-    ap.add_argument("--middlebury", type=int, default=15, help="Middlebury scenes (0: none)")
+    add_split_arguments(ap, seed=1, data_dir=".train_data", middlebury=15)
     ap.add_argument("--speed", action="store_true")
-    ap.add_argument("--weights", default=None, help="a checkpoint instead of the shipped weights")
-    ap.add_argument("--seed", type=int, default=1, help="split seed (1: the test split; use another to validate)")
     ap.add_argument("--precision", default="float32", choices=["float32", "bfloat16", "auto"])
     ap.add_argument("--flow-preset", type=int, default=None, help="OpenCV DIS preset (default: the model's)")
     ap.add_argument("--flow-check", type=int, default=None, choices=[0, 1], help="forward-backward check (default: the model's)")
@@ -39,18 +32,16 @@ def main():
     kw.update({} if a.flow_check is None else {"flow_check": bool(a.flow_check)})
     model = DualExposureStereo.from_pretrained("compact", weights=a.weights, precision=a.precision, fusion=a.fusion, **kw)
     res = {}
-    data.generate(a.data, "test", videos=a.videos, frames=a.frames, size=parse_size(a.size), seed=a.seed, progress=False)
-    vids = list(data.open_dataset(a.data, "test"))[: a.videos]
+    vids = split_videos(a)
     t = time.time()
     res["camera"], res["fusion"] = a.camera, a.fusion
     res["synthetic_test"] = compare(vids, model, camera=camera, progress=True)
     res["synthetic_test"]["videos"] = len(vids)
     res["synthetic_test"]["seconds"] = round(time.time() - t, 1)
-    if a.middlebury:
-        mv = data.middlebury_videos(frames=8)[: a.middlebury]
-        if mv:
-            res["middlebury"] = compare(mv, model, camera=camera, sgbm=True, progress=True)
-            res["middlebury"]["videos"] = len(mv)
+    mv = middlebury_videos(a)
+    if mv:
+        res["middlebury"] = compare(mv, model, camera=camera, sgbm=True, progress=True)
+        res["middlebury"]["videos"] = len(mv)
     if a.speed:
         res["pairs_per_s"] = {f"{c}@{w}x{h}" + ("" if p == "float32" else f"/{p}"): round(speed(c, w, h, precision=p), 3)
                               for p in ("float32", "bfloat16") for c in ("compact", "realtime", "default")

@@ -12,8 +12,7 @@ import argparse
 import json
 from pathlib import Path
 
-from dualexpo import data
-from dualexpo.data.dataset import parse_size
+from _split import add_split_arguments, middlebury_videos, split_videos
 from dualexpo.stereo import DualExposureStereo
 from dualexpo.stereo.evaluate import exposure_sensitivity
 
@@ -37,15 +36,9 @@ def table(res) -> str:
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--seed", type=int, default=2, help="split seed (2: validation; 1 is the test split)")
-    ap.add_argument("--videos", type=int, default=12)
-    ap.add_argument("--frames", type=int, default=10)
-    ap.add_argument("--size", default="320x96")
-    ap.add_argument("--data", default=".val_data")
+    add_split_arguments(ap, seed=2, data_dir=".val_data", middlebury=8)
     ap.add_argument("--expansions", default="power:1,power:2.5,illumination:2,illumination:3",
                     help="mode:k pairs, mode power (scenes.scale_contrast) or illumination (scenes.expand_illumination)")
-    ap.add_argument("--middlebury", type=int, default=8, help="Middlebury scenes (0: none)")
-    ap.add_argument("--weights", default=None)
     ap.add_argument("--out", default="docs/exposure_sensitivity.json")
     a = ap.parse_args()
     exps = []
@@ -53,16 +46,14 @@ def main():
         mode, _, k = item.partition(":")
         exps.append((mode, float(k or 1.0)))
     model = DualExposureStereo.from_pretrained("compact", weights=a.weights, precision="float32")
-    data.generate(a.data, "test", videos=a.videos, frames=a.frames, size=parse_size(a.size), seed=a.seed, progress=False)
-    vids = list(data.open_dataset(a.data, "test"))[: a.videos]
+    vids = split_videos(a)
     kw = dict(offsets=OFFSETS, brackets=BRACKETS, fusions=FUSIONS, progress=True)
     res = {"synthetic": exposure_sensitivity(vids, model, exps, **kw), "seed": a.seed, "videos": len(vids)}
     print(f"synthetic (seed {a.seed}, {len(vids)} videos)\n" + table(res["synthetic"]))
-    if a.middlebury:
-        mv = data.middlebury_videos(frames=8)[: a.middlebury]
-        if mv:
-            res["middlebury"] = exposure_sensitivity(mv, model, (("power", 1.0),), frames=(4, 6), **kw)
-            print(f"\nMiddlebury ({len(mv)} videos)\n" + table(res["middlebury"]))
+    mv = middlebury_videos(a)
+    if mv:
+        res["middlebury"] = exposure_sensitivity(mv, model, (("power", 1.0),), frames=(4, 6), **kw)
+        print(f"\nMiddlebury ({len(mv)} videos)\n" + table(res["middlebury"]))
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(json.dumps(res, indent=1))
 
