@@ -85,6 +85,12 @@ def test_expand_illumination_moves_regions_apart_and_keeps_texture():
         expand_illumination(rad, 0.0, 1.0)
     with pytest.raises(InvalidValueError, match="median"):
         expand_illumination(rad, 2.0, float("nan"))
+    bad = rad.copy()
+    bad[0, 0, 0] = np.nan
+    with pytest.raises(InvalidValueError, match="radiance"):
+        expand_illumination(bad, 2.0, 1.0)
+    with pytest.raises(ShapeError, match="radiance"):
+        expand_illumination(rad[..., :2], 2.0, 1.0)
 
 
 def test_mean_and_variance_follow_the_model():

@@ -113,6 +113,10 @@ def expand_illumination(radiance: np.ndarray, k: float, median: float, sigma_px:
     if not (sigma_px > 0.0 and sigma_stops > 0.0):
         raise InvalidValueError(f"sigma_px, sigma_stops: expected positive values, got {sigma_px!r}, {sigma_stops!r}")
     rad = np.asarray(radiance, np.float32)
+    if rad.ndim not in (2, 3) or (rad.ndim == 3 and rad.shape[2] != 3):
+        raise ShapeError(f"radiance: expected (H, W) or (H, W, 3), got {rad.shape}")
+    if not np.isfinite(rad).all() or (rad < 0).any():
+        raise InvalidValueError("radiance: expected finite values >= 0")
     ly = np.log2(np.maximum(luminance(rad), 1e-12)).astype(np.float32)
     base = cv2.bilateralFilter(ly, d=-1, sigmaColor=float(sigma_stops), sigmaSpace=float(sigma_px))
     gain = np.exp2((k - 1.0) * (base - math.log2(median)))
