@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 from _split import add_split_arguments, middlebury_videos, split_videos
+from dualexpo.evaluation.runner import ContrastVideo
 from dualexpo.formation import CameraModel
 from dualexpo.stereo import DualExposureStereo
 from dualexpo.stereo.evaluate import compare, speed
@@ -24,6 +25,8 @@ def main():
     ap.add_argument("--flow-check", type=int, default=None, choices=[0, 1], help="forward-backward check (default: the model's)")
     ap.add_argument("--camera", default="physical", choices=["physical", "paper"],
                     help="image formation: the physical model, or the supplement's recipe (r = 8) at unity gain")
+    ap.add_argument("--widen", default=None, metavar="MODE:K",
+                    help="widen the synthetic videos' DR by K (MODE power or illumination: scenes.WIDEN), e.g. illumination:3")
     ap.add_argument("--fusion", default="feature", choices=["feature", "image"], help="fusion of the dual-exposure rows")
     ap.add_argument("--out", default="docs/stereo_eval.json")
     a = ap.parse_args()
@@ -33,6 +36,10 @@ def main():
     model = DualExposureStereo.from_pretrained("compact", weights=a.weights, precision=a.precision, fusion=a.fusion, **kw)
     res = {}
     vids = split_videos(a)
+    if a.widen:
+        mode, _, k = a.widen.partition(":")
+        vids = [ContrastVideo(v, float(k), mode=mode) for v in vids]
+        res["widen"] = a.widen
     t = time.time()
     res["camera"], res["fusion"] = a.camera, a.fusion
     res["synthetic_test"] = compare(vids, model, camera=camera, progress=True)

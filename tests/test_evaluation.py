@@ -176,3 +176,19 @@ def test_stale_cache_is_not_reused(reference, tmp_path):
     assert res["key"] == "new" and res["fps"]["adec"] > 0
     (cache / "fps.json").write_text("{truncated")
     assert run_job({"id": "fps", "kind": "fps"}, cfg.as_dict(), str(cache), "new")["fps"]["adec"] > 0
+
+
+def test_contrast_video_widens_by_either_mode():
+    from dualexpo import data
+    from dualexpo.evaluation.runner import ContrastVideo
+    from dualexpo.scenes import expand_illumination, luminance, scale_contrast
+
+    vid = data.synthetic_video(3, 2, (64, 32))
+    m = float(np.median(luminance(vid[0].radiance_left)))
+    for mode, fn in (("power", scale_contrast), ("illumination", expand_illumination)):
+        w = ContrastVideo(vid, 2.0, mode=mode)
+        assert len(w) == 2 and w.m == pytest.approx(m)
+        np.testing.assert_array_equal(w[1].radiance_right, fn(vid[1].radiance_right, 2.0, m))
+        np.testing.assert_array_equal(w[1].disparity_left, vid[1].disparity_left)  # geometry untouched
+    with pytest.raises(InvalidValueError, match="mode"):
+        ContrastVideo(vid, 2.0, mode="gamma")

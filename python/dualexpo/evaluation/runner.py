@@ -182,23 +182,24 @@ def _job_seed(job_id: str) -> int:
 
 
 class ContrastVideo:
-    """A video whose luminance contrast about ``median`` (default: its first left view's, at least
-    1e-9) is raised to the power ``k``: the DR sweep's scenes of wider dynamic range."""
+    """A video whose DR about ``median`` (default: its first left view's luminance, at least 1e-9) is
+    widened by ``k`` (``scenes.WIDEN[mode]``: "power", the luminance raised to the power k, as the DR
+    sweep's scenes of wider dynamic range; "illumination", the base layer only, textures kept)."""
 
-    def __init__(self, video, k: float, median: Optional[float] = None) -> None:
+    def __init__(self, video, k: float, median: Optional[float] = None, mode: str = "power") -> None:
+        from ..scenes import WIDEN, luminance
+
+        if mode not in WIDEN:
+            raise InvalidValueError(f"mode: expected one of {sorted(WIDEN)}, got {mode!r}")
         if median is None:
-            from ..scenes import luminance
-
             median = max(float(np.median(luminance(video[0].radiance_left))), 1e-9)
-        self.video, self.k, self.m = video, k, median
+        self.video, self.k, self.m, self.widen = video, k, median, WIDEN[mode]
 
     def __len__(self) -> int:
         return len(self.video)
 
     def _map(self, rad: np.ndarray) -> np.ndarray:
-        from ..scenes import scale_contrast
-
-        return scale_contrast(rad, self.k, self.m)
+        return self.widen(rad, self.k, self.m)
 
     def __getitem__(self, i):
         f = self.video[i]

@@ -191,8 +191,8 @@ def exposure_sensitivity(videos: Sequence, model, expansions: Sequence = (("powe
     left view's median luminance. Returns, per expansion "mode:k", the mean of each over the images,
     and their count. The paper's gain needs data where a bracket beats the best single exposure."""
     from ..errors import InvalidValueError
+    from ..evaluation.runner import ContrastVideo
     from ..formation import capture_stereo
-    from ..scenes import WIDEN, luminance
 
     for mode, k in expansions:
         if mode not in EXPANSIONS or not (float(k) > 0):
@@ -203,15 +203,15 @@ def exposure_sensitivity(videos: Sequence, model, expansions: Sequence = (("powe
     jobs = [(mode, float(k), vi, v) for mode, k in expansions for vi, v in enumerate(videos)]
     rows: Dict[str, List[Dict[str, float]]] = {f"{mode}:{float(k):g}": [] for mode, k in expansions}
     for mode, k, vi, video in track(jobs, progress, desc="exposure sensitivity", unit="video"):
-        med = max(float(np.median(luminance(video[0].radiance_left))), 1e-9)
-        widen = WIDEN[mode]
+        if k != 1.0:
+            video = ContrastVideo(video, k, mode=mode)
         for t in (t for t in frames if t < len(video)):
             f = video[t]
             valid = f.valid_left()
             if not valid.any():
                 continue
             gt = np.where(valid, f.disparity_left, 0.0)
-            rl, rr = (r if k == 1.0 else widen(r, k, med) for r in (f.radiance_left, f.radiance_right))
+            rl, rr = f.radiance_left, f.radiance_right
             b = base_ev(rl, camera)
             need = sorted(set(offsets) | {o for br in brackets for o in br})
             caps = {o: capture_stereo(rl, rr, b + o, camera, seed=seed + 7919 * (vi + 1) + 31 * t + j)
