@@ -19,7 +19,7 @@ import numpy as np
 from .._progress import track
 from .. import capture, control
 from ..formation import CameraModel
-from ..scenes import base_ev
+from ..scenes import WIDEN, base_ev
 
 __all__ = ["metrics", "compare", "decompose", "GAP_BINS", "exposure_sensitivity", "EXPANSIONS", "speed", "speed_inputs",
            "timing_model"]
@@ -100,6 +100,24 @@ def compare(videos: Sequence, model, camera: Optional[CameraModel] = None, warmu
 GAP_BINS = ((0.0, 0.5), (0.5, 1.0), (1.0, 1.5), (1.5, 99.0))
 
 
+def _recapture(frame, ev: float, camera: CameraModel, seed: int, vi: int, t: int, s: int):
+    """Frame ``t`` of video ``vi`` captured again (both views) at ``ev``, without motion: the
+    seed-``s``-th extra capture of that frame (``decompose``, ``exposure_sensitivity``)."""
+    from ..formation import capture_stereo
+
+    return capture_stereo(frame.radiance_left, frame.radiance_right, ev, camera, seed=seed + 7919 * (vi + 1) + 31 * t + s)
+
+
+def _means(rows: List[Dict[str, float]], skip: Sequence[str] = (), digits: Optional[Dict[str, int]] = None) -> Dict:
+    """{"images": n, column: mean over the rows (4 decimals, or ``digits[column]``)} without ``skip``."""
+    digits = digits or {}
+    out: Dict = {"images": len(rows)}
+    for key in (rows[0] if rows else ()):
+        if key not in skip:
+            out[key] = round(float(np.mean([r[key] for r in rows])), digits.get(key, 4))
+    return out
+
+
 def _gt_flow(frame, view: str) -> np.ndarray:
     """The frame's ground-truth flow of one view, NaN (no match) where the next frame hides it."""
     flow = np.array(getattr(frame, f"flow_{view}"), np.float32)
@@ -125,7 +143,6 @@ def decompose(videos: Sequence, model, contrasts: Sequence[float] = (1.0,), came
 
     Returns the mean of each per ADEC gap bin (``GAP_BINS``) and over all, with the image counts."""
     from ..evaluation.runner import ContrastVideo
-    from ..formation import capture_stereo
 
     camera = camera or CameraModel()
     still = model.with_variant(motion=False)
@@ -144,7 +161,7 @@ def decompose(videos: Sequence, model, contrasts: Sequence[float] = (1.0,), came
                 return metrics(pred, gt, valid)["mae_px"]
 
             def cap(ev, s):
-                return capture_stereo(f.radiance_left, f.radiance_right, ev, camera, seed=seed + 7919 * (vi + 1) + 31 * t + s)
+                return _recapture(f, ev, camera, seed, vi, t, s)
 
             row = {"contrast": float(k), "gap_ev": abs(e1 - e2), "adec_dual": mae(model(l1, r1, l2, r2, ev1=e1, ev2=e2))}
             flows = (_gt_flow(f, "left"), _gt_flow(f, "right"))
@@ -159,21 +176,16 @@ def decompose(videos: Sequence, model, contrasts: Sequence[float] = (1.0,), came
             rows.append(row)
 
     def mean(sel):
-        out = {"images": len(sel)}
-        for key in (sel[0] if sel else ()):
-            if key != "contrast":
-                out[key] = round(float(np.mean([r[key] for r in sel])), 3 if key == "gap_ev" else 4)
-        return out
+        return _means(sel, skip=("contrast",), digits={"gap_ev": 3})
 
-    res = {"all": mean(rows), "by_gap": {f"{lo}-{hi}": mean([r for r in rows if lo <= r["gap_ev"] < hi]) for lo, hi in GAP_BINS},
-           "by_contrast": {str(k): mean([r for r in rows if r["contrast"] == float(k)]) for k in contrasts}}
-    return res
+    return {"all": mean(rows), "by_gap": {f"{lo}-{hi}": mean([r for r in rows if lo <= r["gap_ev"] < hi]) for lo, hi in GAP_BINS},
+            "by_contrast": {str(k): mean([r for r in rows if r["contrast"] == float(k)]) for k in contrasts}}
 
 
 # How ``exposure_sensitivity`` widens a scene's DR (``scenes.WIDEN``): "power" raises the luminance
 # about the median to the power k (``scenes.scale_contrast``: texture contrast too), "illumination"
 # only the large-scale base layer (``scenes.expand_illumination``: textures kept).
-EXPANSIONS = ("power", "illumination")
+EXPANSIONS = tuple(WIDEN)
 
 
 def exposure_sensitivity(videos: Sequence, model, expansions: Sequence = (("power", 1.0),),
@@ -192,14 +204,13 @@ def exposure_sensitivity(videos: Sequence, model, expansions: Sequence = (("powe
     and their count. The paper's gain needs data where a bracket beats the best single exposure."""
     from ..errors import InvalidValueError
     from ..evaluation.runner import ContrastVideo
-    from ..formation import capture_stereo
 
     for mode, k in expansions:
         if mode not in EXPANSIONS or not (float(k) > 0):
             raise InvalidValueError(f"expansions: expected (mode in {EXPANSIONS}, k > 0) pairs, got {(mode, k)!r}")
     camera = camera or CameraModel()
     still = {f: model.with_variant(fusion=f, motion=False) for f in fusions}
-    out: Dict[str, Dict] = {}
+    need = sorted(set(offsets) | {o for br in brackets for o in br})  # the exposures each frame is captured at
     jobs = [(mode, float(k), vi, v) for mode, k in expansions for vi, v in enumerate(videos)]
     rows: Dict[str, List[Dict[str, float]]] = {f"{mode}:{float(k):g}": [] for mode, k in expansions}
     for mode, k, vi, video in track(jobs, progress, desc="exposure sensitivity", unit="video"):
@@ -211,11 +222,8 @@ def exposure_sensitivity(videos: Sequence, model, expansions: Sequence = (("powe
             if not valid.any():
                 continue
             gt = np.where(valid, f.disparity_left, 0.0)
-            rl, rr = f.radiance_left, f.radiance_right
-            b = base_ev(rl, camera)
-            need = sorted(set(offsets) | {o for br in brackets for o in br})
-            caps = {o: capture_stereo(rl, rr, b + o, camera, seed=seed + 7919 * (vi + 1) + 31 * t + j)
-                    for j, o in enumerate(need)}
+            b = base_ev(f.radiance_left, camera)
+            caps = {o: _recapture(f, b + o, camera, seed, vi, t, j) for j, o in enumerate(need)}
             row: Dict[str, float] = {}
             for o in offsets:
                 img = caps[o][0]
@@ -227,9 +235,7 @@ def exposure_sensitivity(videos: Sequence, model, expansions: Sequence = (("powe
                 for fu, m in still.items():
                     row[f"bracket_{o1:+g}/{o2:+g}_{fu}"] = metrics(m(l1, r1, l2, r2, ev1=b + o1, ev2=b + o2), gt, valid)["mae_px"]
             rows[f"{mode}:{k:g}"].append(row)
-    for key, rs in rows.items():
-        out[key] = {"images": len(rs), **({c: round(float(np.mean([r[c] for r in rs])), 4) for c in rs[0]} if rs else {})}
-    return out
+    return {key: _means(rs) for key, rs in rows.items()}
 
 
 def speed_inputs(width: int, height: int):

@@ -201,8 +201,8 @@ class RAFTStereo(nn.Module):
         exposure ratio r = e2 / e1 (linear levels) and warped to frame 1. The result is in the darker
         frame's units (times min(1, r)), so that it stays in [0, 1] without clipping: a darker frame 2
         keeps the highlight detail it was taken for (frame 1's clipped pixels have no weight); before,
-        frame 2 / r was clipped to 1, which erased it. With r >= 1 (a brighter frame 2, as ADEC's scored
-        pairs have) nothing changes. The feature encoder's instance norm cancels most of the global
+        frame 2 / r was clipped to 1, which erased it. With r >= 1 (a brighter frame 2) nothing changes.
+        The feature encoder's instance norm cancels most of the global
         scale (not at the zero-padded borders); the context encoder's batch norm does not."""
         il1, ir1, il2, ir2 = imgs
         r = il1.new_ones(il1.shape[0], 1, 1, 1) if ratio is None else ratio.view(-1, 1, 1, 1).to(il1.dtype)
