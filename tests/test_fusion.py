@@ -102,3 +102,40 @@ def test_image_fusion_keeps_the_highlights_of_a_darker_frame_2():
     assert float(fused[..., 8:].std()) > 0.1  # the texture, not a flat clipped patch
     swapped, _ = net._fuse_images((dark, dark, bright, bright), (zero, zero), torch.tensor([4.0]))
     torch.testing.assert_close(swapped, dark, atol=1e-5, rtol=0)
+
+
+def test_weight_floor_by_hand_and_the_paper_form_by_default():
+    """W' = f + (1 - f) W: f = 0.5 on the trapezoid's 0, 0.5 and 1 gives 0.5, 0.75 and 1; the default
+    (f = 0) is weight_map itself; without weighted fusion W' = 1 whatever f."""
+    from dualexpo.errors import InvalidValueError
+    from dualexpo.stereo.config import get_config
+    from dualexpo.stereo.model import RAFTStereo
+
+    i = torch.tensor([0.0, 0.01, 0.5, 0.99, 1.0]).view(1, 1, 1, -1)
+    paper = RAFTStereo(get_config("compact"))
+    assert get_config("compact").weight_floor == 0.0
+    torch.testing.assert_close(paper._weight(i), weight_map(i))
+    floored = RAFTStereo(get_config("compact").variant(weight_floor=0.5))
+    torch.testing.assert_close(floored._weight(i)[0, 0, 0], torch.tensor([0.5, 0.75, 1.0, 0.75, 0.5]))
+    flat = RAFTStereo(get_config("compact").variant(weight_floor=0.5, weighted=False))
+    torch.testing.assert_close(flat._weight(i), torch.ones_like(i))
+    for bad in (-0.1, 1.0, float("nan"), "0.2"):
+        with pytest.raises(InvalidValueError, match="weight_floor"):
+            get_config("compact").variant(weight_floor=bad)
+
+
+def test_from_pretrained_takes_the_weight_floor_the_weights_were_trained_with(tmp_path):
+    from dualexpo.stereo import DualExposureStereo
+    from dualexpo.stereo.config import get_config
+    from dualexpo.stereo.model import RAFTStereo
+    from dualexpo.stereo.train import TrainConfig, save_checkpoint
+
+    torch.manual_seed(0)
+    net = RAFTStereo(get_config("compact").variant(weight_floor=0.2))
+    path = tmp_path / "floor.pt"
+    save_checkpoint(path, net, 1, TrainConfig(stage="dual"))
+    assert DualExposureStereo.from_pretrained(weights=path, precision="float32").cfg.weight_floor == 0.2
+    m = DualExposureStereo.from_pretrained(weights=path, precision="float32", weight_floor=0.0)
+    assert m.cfg.weight_floor == 0.0
+    ref = net.state_dict()
+    assert all(torch.equal(v, ref[k]) for k, v in m.net.state_dict().items())

@@ -113,12 +113,13 @@ def _train(args: argparse.Namespace) -> int:
                       seed=args.seed, checkpoint_every=args.checkpoint_every, gap_ev=gap, contrast_max=args.contrast_max,
                       contrast_mode=args.contrast_mode,
                       flow_preset=args.flow_preset, flow_check=args.flow_check, still_fraction=args.still_fraction)
+    model_cfg = get_config(args.config).variant(weight_floor=args.weight_floor)
     root = Path(args.data)
     if not (root / "train").is_dir() or not any((root / "train").glob("video_*/done.json")):
         print(f"train: rendering {args.videos} training videos into {root}/train (resumable)")
     generate(root, "train", videos=args.videos, frames=args.frames, size=parse_size(args.size), progress=not args.no_progress)
     videos = list(open_dataset(root, "train"))
-    m = train(videos, args.out, get_config(args.config), cfg, init=args.init, device=args.device, progress=not args.no_progress)
+    m = train(videos, args.out, model_cfg, cfg, init=args.init, device=args.device, progress=not args.no_progress)
     print(f"train: step {m.get('step')}: loss {m.get('loss', float('nan')):.3f}, EPE {m.get('epe', float('nan')):.3f} px; "
           f"weights in {args.out}/final.pt")
     return 0
@@ -250,6 +251,8 @@ def main(argv: Optional[List[str]] = None) -> int:
     tr.add_argument("--flow-check", action="store_true", help="forward-backward check of the training flows (as inference)")
     tr.add_argument("--still-fraction", type=float, default=0.0,
                     help="fraction of dual samples whose frame 2 is frame 1 re-captured at e2 (a bracket without motion)")
+    tr.add_argument("--weight-floor", type=float, default=0.0,
+                    help="fusion weights f + (1 - f) W (0: the paper's Eq. 10); saved with the weights")
     tr.add_argument("--no-progress", action="store_true")
     tr.set_defaults(func=_train)
     ev = sub.add_parser("eval", help="the paper's tables and figures: every controller in closed loop, ablations, DR sweep")

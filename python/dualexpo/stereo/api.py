@@ -96,10 +96,12 @@ class DualExposureStereo:
     def from_pretrained(cls, config: str = "compact", weights: Optional[Union[str, Path]] = None,
                         device: Optional[str] = None, precision: str = "auto",
                         flow_preset: int = FLOW_PRESET, flow_check: bool = FLOW_CHECK,
-                        fusion: str = "feature") -> "DualExposureStereo":
+                        fusion: str = "feature", weight_floor: Optional[float] = None) -> "DualExposureStereo":
         """``fusion``: "feature" (the paper, what the weights were trained for) or "image" (Eq. 11 on
         the images, then the single-exposure encoder: on the real Middlebury scenes the shipped
-        weights do better this way, on the renders worse; docs/stereo_model.md)."""
+        weights do better this way, on the renders worse; docs/stereo_model.md). ``weight_floor``: the
+        fusion weights f + (1 - f) W (``StereoConfig.weight_floor``; 0 is the paper's); None takes the
+        one the weights were trained with."""
         from .train import load_checkpoint
 
         if fusion not in FUSIONS:
@@ -109,8 +111,11 @@ class DualExposureStereo:
         if not path.exists():
             raise InvalidValueError(f"config: no weights for {config!r} at {path} (only 'compact' ships trained weights;"
                                     f" train others with `dualexpo train --config {config}`)")
-        net, _ = load_checkpoint(path, expect=cfg.variant(fusion=fusion))
-        return cls(net, device, precision, flow_preset, flow_check)
+        net, state = load_checkpoint(path, expect=cfg.variant(fusion=fusion))
+        if weight_floor is None:
+            weight_floor = StereoConfig.from_dict(state["config"]).weight_floor
+        out = cls(net, device, precision, flow_preset, flow_check)
+        return out if weight_floor == out.cfg.weight_floor else out.with_variant(weight_floor=weight_floor)
 
     def with_variant(self, **changes) -> "DualExposureStereo":
         """The same weights with other fusion switches (the paper's ablations)."""

@@ -5,7 +5,11 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, replace
 from typing import Dict, Tuple
 
-__all__ = ["StereoConfig", "CONFIGS", "get_config"]
+__all__ = ["StereoConfig", "CONFIGS", "SWITCHES", "get_config"]
+
+# The fields that switch how the same weights are used (the dual-exposure fusion and its ablations),
+# as opposed to the layers: a checkpoint loads into any setting of them.
+SWITCHES = ("fusion", "weighted", "motion", "weight_floor")
 
 
 @dataclass(frozen=True)
@@ -19,7 +23,10 @@ class StereoConfig:
 
     Dual exposure (paper Sec. 5 and its ablations): ``fusion`` = "feature" (the paper), "image",
     "disparity" or "none" (single exposure: frame 1 only); ``weighted`` (the trapezoid weights, else
-    W = 1); ``motion`` (warp frame 2 by optical flow, else flow = 0).
+    W = 1); ``motion`` (warp frame 2 by optical flow, else flow = 0); ``weight_floor`` f: the weights
+    used are f + (1 - f) W (0, the default, is the paper's Eq. 10; with f > 0 a clipped or black input
+    keeps a little weight, so the fused feature does not switch between the two frames' features at
+    every clip boundary: an addition to the paper, off by default).
     """
 
     name: str = "compact"
@@ -37,12 +44,15 @@ class StereoConfig:
     fusion: str = "feature"
     weighted: bool = True
     motion: bool = True
+    weight_floor: float = 0.0
 
     def __post_init__(self) -> None:
         from ..errors import InvalidValueError
 
         if self.fusion not in ("feature", "image", "disparity", "none"):
             raise InvalidValueError(f"fusion: expected feature, image, disparity or none, got {self.fusion!r}")
+        if not (isinstance(self.weight_floor, (int, float)) and 0.0 <= self.weight_floor < 1.0):
+            raise InvalidValueError(f"weight_floor: expected a number in [0, 1), got {self.weight_floor!r}")
         if not 2 <= self.n_downsample <= 3:
             raise InvalidValueError(f"n_downsample: expected 2 or 3, got {self.n_downsample}")
         if len(self.widths) != 4 or not self.hidden_dims or self.iters < 1:
@@ -69,6 +79,10 @@ class StereoConfig:
         d = dict(d)
         d["widths"], d["hidden_dims"] = tuple(d["widths"]), tuple(d["hidden_dims"])
         return cls(**d)
+
+    def layers(self) -> Dict:
+        """``as_dict`` without the ``SWITCHES``: equal for configurations that share weights."""
+        return {k: v for k, v in self.as_dict().items() if k not in SWITCHES}
 
     def variant(self, **changes) -> "StereoConfig":
         return replace(self, **changes)

@@ -172,8 +172,12 @@ class RAFTStereo(nn.Module):
         return like.new_zeros(b, 2, h, w), like.new_ones(b, 1, h, w)
 
     def _weight(self, img):
-        """The paper's intensity weight of an image (B, 1, H, W), or 1 without weighted fusion."""
-        return weight_map(img) if self.cfg.weighted else torch.ones_like(img[:, :1])
+        """The paper's intensity weight of an image (B, 1, H, W) (raised to f + (1 - f) W by the
+        config's ``weight_floor`` f), or 1 without weighted fusion."""
+        if not self.cfg.weighted:
+            return torch.ones_like(img[:, :1])
+        f = self.cfg.weight_floor
+        return weight_map(img) if f == 0.0 else f + (1.0 - f) * weight_map(img)
 
     @staticmethod
     def _warp_with_weight(x, w, flow):

@@ -191,8 +191,7 @@ def load_checkpoint(path: "str | Path", expect: Optional[StereoConfig] = None, m
     if not isinstance(state, dict) or "model" not in state or "config" not in state:
         raise InvalidValueError(f"checkpoint: {str(path)!r} has no model and config")
     cfg = StereoConfig.from_dict(state["config"])
-    if expect is not None and (cfg.as_dict() | {"fusion": None, "weighted": None, "motion": None}) != \
-            (expect.as_dict() | {"fusion": None, "weighted": None, "motion": None}):
+    if expect is not None and cfg.layers() != expect.layers():
         raise InvalidValueError(f"checkpoint: {str(path)!r} is for config {cfg.name!r} with other layers, not {expect.name!r}")
     model = RAFTStereo(expect or cfg)
     try:
