@@ -2,7 +2,7 @@
 # Reproduces the shipped compact weights on a CPU: single-exposure training, then dual-exposure
 # fine-tuning on small renders, then on small and larger renders, then with wider exposure gaps and
 # scene contrasts, then with the inference flows, then with large renders for real scenes' disparities
-# (about 175 minutes on 2 cores).
+# (about 190 minutes on 2 cores).
 # Resumable: rerun after an interruption.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -61,25 +61,28 @@ train(vids, f"{out}/dual{st}", get_config("compact"), TrainConfig(steps=steps, b
       init=f"{out}/{prev}/final.pt", progress=False)
 PY
 done
-# Stages 8 and 9: disparities as large as real scenes' (Middlebury at third size: median 42 px, up to 77;
-# the renders above reach 46 px): 48 more videos at 1280x384 (seed 12; about 12 minutes to render),
-# 2000 steps with them drawn twice as often, then 1000 steps at half the rate with every video alike.
-.venv/bin/python - "$DATA" "${DATA}2" "${DATA}3" "$OUT" "${STAGE8_STEPS:-2000}" "${STAGE9_STEPS:-1000}" <<'PY'
+# Stages 8 to 10: disparities as large as real scenes' (Middlebury at third size: median 42 px, up to
+# 77; the renders above reach 46 px): 48 more videos at 1280x384 (seed 12; about 12 minutes to render),
+# 2000 steps with them drawn twice as often, 1000 steps at half the rate with every video alike, then
+# 1000 steps at 3e-5 with the 320x96 videos drawn twice as often (the test split's size).
+.venv/bin/python - "$DATA" "${DATA}2" "${DATA}3" "$OUT" "${STAGE8_STEPS:-2000}" "${STAGE9_STEPS:-1000}" "${STAGE10_STEPS:-1000}" <<'PY'
 import sys
 from dualexpo import data
 from dualexpo.stereo.config import get_config
 from dualexpo.stereo.train import TrainConfig, train
-small, large, wide, out, steps8, steps9 = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4], int(sys.argv[5]), int(sys.argv[6])
+small, large, wide, out = sys.argv[1:5]
+steps8, steps9, steps10 = (int(v) for v in sys.argv[5:8])
 data.generate(wide, "train", videos=48, frames=8, size=(1280, 384), seed=12, progress=False)
-vids = list(data.open_dataset(small, "train")) + list(data.open_dataset(large, "train"))
-big = list(data.open_dataset(wide, "train"))
-for st, steps, lr, prev, mix in ((8, steps8, 1e-4, "dual7", vids + big + big), (9, steps9, 5e-5, "dual8", vids + big)):
+small, large, big = (list(data.open_dataset(d, "train")) for d in (small, large, wide))
+for st, steps, lr, prev, mix in ((8, steps8, 1e-4, "dual7", small + large + big + big),
+                                 (9, steps9, 5e-5, "dual8", small + large + big),
+                                 (10, steps10, 3e-5, "dual9", small + small + large + big)):
     train(mix, f"{out}/dual{st}", get_config("compact"), TrainConfig(steps=steps, batch=4, crop=(96, 320), stage="dual",
           lr=lr, seed=st + 3, gap_ev=(0.0, 3.0), contrast_max=2.5, flow_preset=2, flow_check=True),
           init=f"{out}/{prev}/final.pt", progress=False)
 PY
 mkdir -p python/dualexpo/stereo/weights
-.venv/bin/python - "$OUT/dual9/final.pt" python/dualexpo/stereo/weights/compact.pt <<'PY'
+.venv/bin/python - "$OUT/dual10/final.pt" python/dualexpo/stereo/weights/compact.pt <<'PY'
 import sys, torch
 state = torch.load(sys.argv[1], map_location="cpu", weights_only=True)
 # Ship the weights and configs only (no optimizer state): a few MB.
