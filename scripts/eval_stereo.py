@@ -28,12 +28,15 @@ def main():
     ap.add_argument("--widen", default=None, metavar="MODE:K",
                     help="widen the synthetic videos' DR by K (MODE power or illumination: scenes.WIDEN), e.g. illumination:3")
     ap.add_argument("--fusion", default="feature", choices=["feature", "image"], help="fusion of the dual-exposure rows")
+    ap.add_argument("--warp", default="images", choices=["features", "images"],
+                    help="feature fusion's motion compensation: warp frame 2's images before encoding (the API's "
+                         "default) or resample its features (the paper)")
     ap.add_argument("--out", default="docs/stereo_eval.json")
     a = ap.parse_args()
     camera = CameraModel.paper(unity_gain=True) if a.camera == "paper" else CameraModel()
     kw = {} if a.flow_preset is None else {"flow_preset": a.flow_preset}
     kw.update({} if a.flow_check is None else {"flow_check": bool(a.flow_check)})
-    model = DualExposureStereo.from_pretrained("compact", weights=a.weights, precision=a.precision, fusion=a.fusion, **kw)
+    model = DualExposureStereo.from_pretrained("compact", weights=a.weights, precision=a.precision, fusion=a.fusion, warp=a.warp, **kw)
     res = {}
     vids = split_videos(a)
     if a.widen:
@@ -41,7 +44,7 @@ def main():
         vids = [ContrastVideo(v, float(k), mode=mode) for v in vids]
         res["widen"] = a.widen
     t = time.time()
-    res["camera"], res["fusion"] = a.camera, a.fusion
+    res["camera"], res["fusion"], res["warp"] = a.camera, a.fusion, a.warp
     res["synthetic_test"] = compare(vids, model, camera=camera, progress=True)
     res["synthetic_test"]["videos"] = len(vids)
     res["synthetic_test"]["seconds"] = round(time.time() - t, 1)

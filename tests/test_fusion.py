@@ -139,3 +139,46 @@ def test_from_pretrained_takes_the_weight_floor_the_weights_were_trained_with(tm
     assert m.cfg.weight_floor == 0.0
     ref = net.state_dict()
     assert all(torch.equal(v, ref[k]) for k, v in m.net.state_dict().items())
+
+
+def test_image_warp_moves_frame_2_onto_frame_1_before_encoding():
+    """warp="images": frame 2 = frame 1 moved 2 px to the right (img1(x) = img2(x + 2)), flow +2: the
+    pre-warped frame 2 is frame 1 where the sample stays inside the image, and the flows handed to the
+    fusion are 0 there (nothing resampled) and NaN (no match, no weight) in the last 2 columns."""
+    from dualexpo.errors import InvalidValueError
+    from dualexpo.stereo.config import get_config
+    from dualexpo.stereo.model import RAFTStereo
+
+    torch.manual_seed(0)
+    net = RAFTStereo(get_config("compact").variant(warp="images"))
+    i1 = torch.rand(1, 3, 8, 16)
+    i2 = torch.roll(i1, 2, dims=-1)
+    flow = torch.zeros(1, 2, 8, 16)
+    flow[:, 0] = 2.0
+    w_l, w_r, f_l, f_r = net._prewarp(i2, i2, flow, flow)
+    torch.testing.assert_close(w_l[..., :14], i1[..., :14])
+    assert bool(torch.isnan(f_l[..., 14:]).all()) and bool((f_l[..., :14] == 0).all())
+    torch.testing.assert_close(f_l, f_r, equal_nan=True)
+    with pytest.raises(InvalidValueError, match="warp"):
+        get_config("compact").variant(warp="flow")
+
+
+def test_image_warp_video_mode_matches_pairs():
+    """In video mode frame 2's cached features cannot be reused with warp="images" (they depend on the
+    flow): the streamed disparities still equal the pairwise ones, and differ from the paper's
+    feature warp."""
+    from dualexpo.stereo import DualExposureStereo
+
+    model = DualExposureStereo.from_pretrained(precision="float32")
+    assert model.cfg.warp == "images"  # the API's default (api.WARP)
+    rng = np.random.default_rng(4)
+    base = rng.integers(0, 200, (40, 72, 3), dtype=np.uint8)
+    frames = [(np.roll(base, k, axis=1), np.roll(base, k - 3, axis=1), ev) for k, ev in ((0, 0.0), (2, 1.0), (4, 0.0))]
+    streamed = list(model.video(frames, iters=2))
+    assert len(streamed) == 2
+    for t, d in enumerate(streamed):
+        (l1, r1, e1), (l2, r2, e2) = frames[t], frames[t + 1]
+        assert np.allclose(d, model(l1, r1, l2, r2, ev1=e1, ev2=e2, iters=2), atol=1e-4)
+    paper = DualExposureStereo.from_pretrained(precision="float32", warp="features")
+    (l1, r1, e1), (l2, r2, e2) = frames[0], frames[1]
+    assert not np.allclose(paper(l1, r1, l2, r2, ev1=e1, ev2=e2, iters=2), streamed[0], atol=1e-3)

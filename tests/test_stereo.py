@@ -154,7 +154,8 @@ def test_two_process_gloo_training_with_torchrun(tmp_path):
 
 
 def test_video_streaming_encodes_each_frame_once_and_matches_pairs():
-    model = DualExposureStereo.from_pretrained()
+    # The paper's feature warp: cached features serve both pairs (warp="images" re-encodes frame 2).
+    model = DualExposureStereo.from_pretrained(warp="features")
     rng = np.random.default_rng(4)
     frames = [(rng.integers(0, 200, (40, 72, 3), dtype=np.uint8), rng.integers(0, 200, (40, 72, 3), dtype=np.uint8), ev)
               for ev in (0.0, 1.5, 0.0, 1.5)]

@@ -143,7 +143,8 @@ def _depth(args: argparse.Namespace) -> int:
             raise InvalidValueError(f"image: expected an 8-bit image, got {img.dtype} in {p!r}")
         return img[..., ::-1].copy() if img.ndim == 3 else img
 
-    model = DualExposureStereo.from_pretrained(args.config, weights=args.weights, precision=args.precision, fusion=args.fusion)
+    model = DualExposureStereo.from_pretrained(args.config, weights=args.weights, precision=args.precision, fusion=args.fusion,
+                                               warp=args.warp)
     imgs = [read(p) for p in (args.left1, args.right1, args.left2, args.right2)]
     disp = model(*imgs, ev1=args.ev1, ev2=args.ev2)
     write_pfm(args.out, disp)
@@ -221,7 +222,10 @@ def main(argv: Optional[List[str]] = None) -> int:
     dp.add_argument("--precision", default="auto", choices=["float32", "bfloat16", "auto"],
                     help="auto (default): bfloat16 where the hardware multiplies it (CPUs with AMX), else float32")
     dp.add_argument("--fusion", default="feature", choices=["feature", "image"],
-                    help="feature (the paper; default) or image level (better on real images with the shipped weights)")
+                    help="feature (the paper; default) or image level (Eq. 11 on the images)")
+    dp.add_argument("--warp", default="images", choices=["images", "features"],
+                    help="motion compensation of the feature fusion: warp frame 2's images before encoding "
+                         "(default) or resample its features (the paper's form)")
     dp.add_argument("--out", default="disparity.pfm")
     dp.add_argument("--vis", default=None, help="also a colour-coded PNG")
     dp.set_defaults(func=_depth)

@@ -32,6 +32,11 @@ FUSIONS = ("feature", "image")
 # validation split (docs/stereo_model.md).
 FLOW_PRESET = 2
 FLOW_CHECK = True
+# How the feature fusion compensates motion (``StereoConfig.warp``): frame 2's image warped to frame 1
+# before encoding, instead of the paper's resampling of its features at 1/8 ("features"), chosen on
+# the validation split and the first 8 Middlebury scenes (docs/stereo_model.md). Costs one more
+# encoding per pair in video mode (frame 2's features depend on the flow).
+WARP = "images"
 
 
 def native_bf16(device: torch.device) -> bool:
@@ -96,12 +101,15 @@ class DualExposureStereo:
     def from_pretrained(cls, config: str = "compact", weights: Optional[Union[str, Path]] = None,
                         device: Optional[str] = None, precision: str = "auto",
                         flow_preset: int = FLOW_PRESET, flow_check: bool = FLOW_CHECK,
-                        fusion: str = "feature", weight_floor: Optional[float] = None) -> "DualExposureStereo":
+                        fusion: str = "feature", weight_floor: Optional[float] = None,
+                        warp: str = WARP) -> "DualExposureStereo":
         """``fusion``: "feature" (the paper, what the weights were trained for) or "image" (Eq. 11 on
         the images, then the single-exposure encoder: on the real Middlebury scenes the shipped
         weights do better this way, on the renders worse; docs/stereo_model.md). ``weight_floor``: the
         fusion weights f + (1 - f) W (``StereoConfig.weight_floor``; 0 is the paper's); None takes the
-        one the weights were trained with."""
+        one the weights were trained with. ``warp``: "features" (the paper: frame 2's features
+        resampled by the flow) or "images" (frame 2's image warped before encoding;
+        ``StereoConfig.warp``)."""
         from .train import load_checkpoint
 
         if fusion not in FUSIONS:
@@ -111,7 +119,7 @@ class DualExposureStereo:
         if not path.exists():
             raise InvalidValueError(f"config: no weights for {config!r} at {path} (only 'compact' ships trained weights;"
                                     f" train others with `dualexpo train --config {config}`)")
-        net, state = load_checkpoint(path, expect=cfg.variant(fusion=fusion))
+        net, state = load_checkpoint(path, expect=cfg.variant(fusion=fusion, warp=warp))
         if weight_floor is None:
             weight_floor = StereoConfig.from_dict(state["config"]).weight_floor
         out = cls(net, device, precision, flow_preset, flow_check)

@@ -9,7 +9,7 @@ __all__ = ["StereoConfig", "CONFIGS", "SWITCHES", "get_config"]
 
 # The fields that switch how the same weights are used (the dual-exposure fusion and its ablations),
 # as opposed to the layers: a checkpoint loads into any setting of them.
-SWITCHES = ("fusion", "weighted", "motion", "weight_floor")
+SWITCHES = ("fusion", "weighted", "motion", "weight_floor", "warp")
 
 
 @dataclass(frozen=True)
@@ -26,7 +26,11 @@ class StereoConfig:
     W = 1); ``motion`` (warp frame 2 by optical flow, else flow = 0); ``weight_floor`` f: the weights
     used are f + (1 - f) W (0, the default, is the paper's Eq. 10; with f > 0 a clipped or black input
     keeps a little weight, so the fused feature does not switch between the two frames' features at
-    every clip boundary: an addition to the paper, off by default).
+    every clip boundary: an addition to the paper, off by default); ``warp``: how feature fusion
+    compensates motion: "features" (the paper: frame 2's features and weights resampled at every
+    feature scale) or "images" (frame 2's image warped to frame 1 at full resolution before it is
+    encoded, then fused without resampling: a stride-8 encoder is not shift-equivariant below a cell,
+    so resampling features at 1/8 costs accuracy; see docs/stereo_model.md).
     """
 
     name: str = "compact"
@@ -45,12 +49,15 @@ class StereoConfig:
     weighted: bool = True
     motion: bool = True
     weight_floor: float = 0.0
+    warp: str = "features"
 
     def __post_init__(self) -> None:
         from ..errors import InvalidValueError
 
         if self.fusion not in ("feature", "image", "disparity", "none"):
             raise InvalidValueError(f"fusion: expected feature, image, disparity or none, got {self.fusion!r}")
+        if self.warp not in ("features", "images"):
+            raise InvalidValueError(f"warp: expected features or images, got {self.warp!r}")
         if not (isinstance(self.weight_floor, (int, float)) and 0.0 <= self.weight_floor < 1.0):
             raise InvalidValueError(f"weight_floor: expected a number in [0, 1), got {self.weight_floor!r}")
         if not 2 <= self.n_downsample <= 3:

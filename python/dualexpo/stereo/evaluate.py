@@ -253,14 +253,14 @@ def timing_model(config: str, precision: str = "float32"):
     ones (the same speed)."""
     import torch
 
-    from .api import DualExposureStereo, weights_path
+    from .api import WARP, DualExposureStereo, weights_path
     from .config import get_config
     from .model import RAFTStereo
 
     if weights_path(config).exists():
         return DualExposureStereo.from_pretrained(config, precision=precision)
     torch.manual_seed(0)
-    return DualExposureStereo(RAFTStereo(get_config(config)), precision=precision)
+    return DualExposureStereo(RAFTStereo(get_config(config).variant(warp=WARP)), precision=precision)
 
 
 def speed(config: str, width: int, height: int, runs: int = 3, precision: str = "float32") -> float:

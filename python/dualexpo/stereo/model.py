@@ -200,6 +200,18 @@ class RAFTStereo(nn.Module):
             out.append(fuse(f1, f2w, w1, w2w * F.adaptive_avg_pool2d(ok, size)))
         return out[0], out[1]
 
+    def _prewarp(self, left2, right2, flow_left, flow_right):
+        """``warp="images"``: frame 2's images sampled at x + flow(x) at full resolution (bilinear),
+        and flows that then say "no motion" where frame 2 has a match and NaN (no match: no weight)
+        where the flow had none or the sample left the image; the feature fusion then resamples
+        nothing."""
+        out = []
+        for img, flow in ((left2, flow_left), (right2, flow_right)):
+            fz, ok = self._motion(flow, img)
+            warped, valid = warp(img, fz)
+            out.append((warped, torch.where((ok * valid) > 0, torch.zeros_like(fz), torch.full_like(fz, float("nan")))))
+        return out[0][0], out[1][0], out[0][1], out[1][1]
+
     def _fuse_images(self, imgs, flows, ratio):
         """Image-level fusion (the paper's ablation): Eq. 11 on the images, frame 2 divided by the
         exposure ratio r = e2 / e1 (linear levels) and warped to frame 1. The result is in the darker
@@ -276,6 +288,10 @@ class RAFTStereo(nn.Module):
             fl, fr = self._features(self._prep(left1), self._prep(right1))
             preds = self._run(fl, fr, fl if self.cnet is None else self._prep(left1), iters, final_only)
         elif cfg.fusion == "feature":
+            if cfg.warp == "images" and cfg.motion and flow_left is not None:
+                left2, right2, flow_left, flow_right = self._prewarp(left2, right2, flow_left, flow_right)
+                if features is not None:  # frame 2's features depend on the flow now: encoded here
+                    features = (*tuple(features)[:2], *self._features(self._prep(left2), self._prep(right2)))
             if features is not None:
                 feats = tuple(features)
             else:
