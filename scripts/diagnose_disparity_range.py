@@ -15,7 +15,6 @@ import numpy as np
 
 from dualexpo import data
 from dualexpo.data import middlebury
-from dualexpo.scenes import shared_data_dir
 from dualexpo.stereo import DualExposureStereo
 
 BINS = (0, 20, 30, 40, 50, 60, 80)
@@ -37,37 +36,29 @@ def training_disparities(root: str, videos: int) -> dict:
 def middlebury_by_bin(model: DualExposureStereo, scales, scenes: int) -> dict:
     import cv2
 
-    root = shared_data_dir() / "middlebury2006_thirdsize"
     names = middlebury.scene_names()[:scenes]
-    out = {"gt": None, "scales": {}}
+    err = {s: np.zeros((len(BINS) - 1, 2)) for s in scales}
+    maes = {s: [] for s in scales}
     gts = []
-    for s in scales:
-        err = np.zeros((len(BINS) - 1, 2))
-        maes = []
-        for name in names:
-            d = root / name
-            left = cv2.imread(str(d / "view1.png"))[..., ::-1].copy()
-            right = cv2.imread(str(d / "view5.png"))[..., ::-1].copy()
-            gt = cv2.imread(str(d / "disp1.png"), cv2.IMREAD_GRAYSCALE).astype(np.float32) / 3.0
-            ok = gt > 0
-            if s == scales[0]:
-                gts.append(gt[ok])
+    for name in names:
+        left, right, gt, _ = middlebury.load_scene(name)
+        ok = np.isfinite(gt)
+        gts.append(gt[ok])
+        for s in scales:
             if s == 1.0:
                 pred = model(left, right)
             else:
                 small = [cv2.resize(x, None, fx=s, fy=s, interpolation=cv2.INTER_AREA) for x in (left, right)]
                 pred = cv2.resize(model(*small), (left.shape[1], left.shape[0]), interpolation=cv2.INTER_LINEAR) / s
             e = np.abs(pred - gt)
-            maes.append(float(e[ok].mean()))
+            maes[s].append(float(e[ok].mean()))
             for i in range(len(BINS) - 1):
                 sel = ok & (gt >= BINS[i]) & (gt < BINS[i + 1])
-                err[i] += (e[sel].sum(), sel.sum())
-        out["scales"][str(s)] = {"mae_px": round(float(np.mean(maes)), 3),
-                                 "mae_by_gt_px": {f"{BINS[i]}-{BINS[i + 1]}": round(err[i, 0] / max(err[i, 1], 1), 2)
-                                                  for i in range(len(BINS) - 1)}}
-    out["gt"] = percentiles(np.concatenate(gts))
-    out["scenes"] = len(names)
-    return out
+                err[s][i] += (e[sel].sum(), sel.sum())
+    return {"gt": percentiles(np.concatenate(gts)), "scenes": len(names),
+            "scales": {str(s): {"mae_px": round(float(np.mean(maes[s])), 3),
+                                "mae_by_gt_px": {f"{BINS[i]}-{BINS[i + 1]}": round(err[s][i, 0] / max(err[s][i, 1], 1), 2)
+                                                 for i in range(len(BINS) - 1)}} for s in scales}}
 
 
 def main():

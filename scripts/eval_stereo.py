@@ -13,6 +13,8 @@ from _split import add_split_arguments, middlebury_videos, split_videos
 from dualexpo.evaluation.runner import ContrastVideo
 from dualexpo.formation import CameraModel
 from dualexpo.stereo import DualExposureStereo
+from dualexpo.stereo.api import FUSIONS, WARP
+from dualexpo.stereo.config import WARPS
 from dualexpo.stereo.evaluate import compare, speed
 
 
@@ -27,8 +29,8 @@ def main():
                     help="image formation: the physical model, or the supplement's recipe (r = 8) at unity gain")
     ap.add_argument("--widen", default=None, metavar="MODE:K",
                     help="widen the synthetic videos' DR by K (MODE power or illumination: scenes.WIDEN), e.g. illumination:3")
-    ap.add_argument("--fusion", default="feature", choices=["feature", "image"], help="fusion of the dual-exposure rows")
-    ap.add_argument("--warp", default="images", choices=["features", "images"],
+    ap.add_argument("--fusion", default="feature", choices=FUSIONS, help="fusion of the dual-exposure rows")
+    ap.add_argument("--warp", default=WARP, choices=WARPS,
                     help="feature fusion's motion compensation: warp frame 2's images before encoding (the API's "
                          "default) or resample its features (the paper)")
     ap.add_argument("--out", default="docs/stereo_eval.json")

@@ -30,7 +30,7 @@ from ..scenes import shared_data_dir
 from .dataset import Calib, Frame, Video
 from .videogen import dynamic_range_db
 
-__all__ = ["middlebury_videos", "scene_names", "MARGIN"]
+__all__ = ["middlebury_videos", "scene_names", "load_scene", "MARGIN"]
 
 MARGIN = 8
 FOCAL_PX = 3740.0 / 3.0
@@ -90,43 +90,48 @@ def _window(rng: np.random.Generator, w: int, h: int) -> tuple:
     return (x0, x0 + ww, y0, y0 + wh, 2.0 ** rng.uniform(11, 12))
 
 
-def _load(path: Path):
+def load_scene(name: str, root=None):
+    """One scene as stored: (left, right) 8-bit RGB (H, W, 3) and the ground truth (disp1, disp5) in
+    px, float32 with NaN where unknown (stored value / 3, 0 = unknown)."""
     import cv2
 
-    def img(name):
-        a = cv2.imread(str(path / name), cv2.IMREAD_UNCHANGED)
+    r = _root(root)
+    path = None if r is None else r / name
+    if path is None or not path.is_dir():
+        raise InvalidValueError(f"scenes: {name!r} is not under {r}")
+
+    def img(file):
+        a = cv2.imread(str(path / file), cv2.IMREAD_UNCHANGED)
         if a is None:
-            raise InvalidValueError(f"root: could not read {path / name}")
+            raise InvalidValueError(f"root: could not read {path / file}")
         return a
 
-    left = img("view1.png")[..., ::-1]
-    right = img("view5.png")[..., ::-1]
+    left = np.ascontiguousarray(img("view1.png")[..., ::-1])
+    right = np.ascontiguousarray(img("view5.png")[..., ::-1])
     d1 = img("disp1.png").astype(np.float32)
     d5 = img("disp5.png").astype(np.float32)
     d1 = np.where(d1 > 0, d1 / 3.0, np.nan)
     d5 = np.where(d5 > 0, d5 / 3.0, np.nan)
     if left.shape != right.shape or d1.shape != left.shape[:2] or d5.shape != left.shape[:2]:
         raise InvalidValueError(f"root: mismatched image and disparity sizes in {path}")
-    return _linear(left), _linear(right), d1, d5
+    return left, right, d1, d5
 
 
 def middlebury_videos(root=None, frames: int = 20, seed: int = 0, scenes: Optional[Sequence[str]] = None) -> List[Video]:
     """One video per scene (all scenes by default); [] where the data is absent."""
     names = scene_names(root) if scenes is None else list(scenes)
-    r = _root(root)
     out = []
     for k, name in enumerate(names):
-        if r is None or not (r / name).is_dir():
-            raise InvalidValueError(f"scenes: {name!r} is not under {r}")
-        out.append(_video(r / name, frames, seed * 1000 + k))
+        out.append(_video(name, root, frames, seed * 1000 + k))
     return out
 
 
-def _video(path: Path, frames: int, seed: int) -> Video:
+def _video(name: str, root, frames: int, seed: int) -> Video:
     if frames < 1:
         raise InvalidValueError(f"frames: expected >= 1, got {frames}")
     rng = np.random.default_rng([seed, 3])
-    left, right, d1, d5 = _load(path)
+    left8, right8, d1, d5 = load_scene(name, root)
+    left, right = _linear(left8), _linear(right8)
     h, w = d1.shape
     params = {
         "ambient": 0.02,
@@ -163,7 +168,7 @@ def _video(path: Path, frames: int, seed: int) -> Video:
                          np.where(np.isfinite(dl), dl, np.inf).astype(np.float32),
                          np.where(np.isfinite(dr), dr, np.inf).astype(np.float32),
                          flow, flow.copy(), calib, occ_l, occ_r, gone, gone.copy(), t))
-    labels = {"name": f"middlebury_{path.name}", "seed": int(seed), "source": "middlebury2006", "scene": path.name,
+    labels = {"name": f"middlebury_{name}", "seed": int(seed), "source": "middlebury2006", "scene": name,
               "time_of_day": "indoor", "events": [{"type": "window_on", "frame": frames // 2}],
               "illumination": {k: (np.asarray(v).tolist()) for k, v in params.items()},
               "dr_db": [round(dynamic_range_db(f.radiance_left), 2) for f in out]}

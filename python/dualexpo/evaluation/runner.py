@@ -125,7 +125,7 @@ def settings_key(cfg: EvalConfig) -> str:
     from .. import _native
 
     parts = {"cfg": cfg.as_dict(), "stereo": _file_hash(weights_path(cfg.stereo)), "neural": _file_hash(neural_weights()),
-             "native": _file_hash(Path(_native.__file__)), "flows": [FLOW_PRESET, FLOW_CHECK, WARP],
+             "native": _file_hash(Path(_native.__file__)), "flows": [FLOW_PRESET, FLOW_CHECK], "warp": WARP,
              "version": 2}
     return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:20]
 

@@ -5,11 +5,13 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, replace
 from typing import Dict, Tuple
 
-__all__ = ["StereoConfig", "CONFIGS", "SWITCHES", "get_config"]
+__all__ = ["StereoConfig", "CONFIGS", "SWITCHES", "WARPS", "get_config"]
 
 # The fields that switch how the same weights are used (the dual-exposure fusion and its ablations),
 # as opposed to the layers: a checkpoint loads into any setting of them.
 SWITCHES = ("fusion", "weighted", "motion", "weight_floor", "warp")
+# ``StereoConfig.warp``: how the feature fusion compensates motion.
+WARPS = ("features", "images")
 
 
 @dataclass(frozen=True)
@@ -56,7 +58,7 @@ class StereoConfig:
 
         if self.fusion not in ("feature", "image", "disparity", "none"):
             raise InvalidValueError(f"fusion: expected feature, image, disparity or none, got {self.fusion!r}")
-        if self.warp not in ("features", "images"):
+        if self.warp not in WARPS:
             raise InvalidValueError(f"warp: expected features or images, got {self.warp!r}")
         if not (isinstance(self.weight_floor, (int, float)) and 0.0 <= self.weight_floor < 1.0):
             raise InvalidValueError(f"weight_floor: expected a number in [0, 1), got {self.weight_floor!r}")
