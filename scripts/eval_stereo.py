@@ -33,6 +33,9 @@ def main():
     ap.add_argument("--warp", default=WARP, choices=WARPS,
                     help="feature fusion's motion compensation: warp frame 2's images before encoding (the API's "
                          "default) or resample its features (the paper)")
+    ap.add_argument("--warmup", type=int, default=4,
+                    help="first scored frame of the synthetic videos: pairs (t, t + 1) for t = warmup, warmup + 2, ... "
+                         "(ADEC opens its gap over ~30 frames; the 8-frame Middlebury videos keep 4)")
     ap.add_argument("--out", default="docs/stereo_eval.json")
     a = ap.parse_args()
     camera = CameraModel.paper(unity_gain=True) if a.camera == "paper" else CameraModel()
@@ -47,12 +50,13 @@ def main():
         res["widen"] = a.widen
     t = time.time()
     res["camera"], res["fusion"], res["warp"] = a.camera, a.fusion, a.warp
-    res["synthetic_test"] = compare(vids, model, camera=camera, progress=True)
+    res["frames"], res["warmup"], res["size"] = a.frames, a.warmup, a.size
+    res["synthetic_test"] = compare(vids, model, camera=camera, warmup=a.warmup, progress=True)
     res["synthetic_test"]["videos"] = len(vids)
     res["synthetic_test"]["seconds"] = round(time.time() - t, 1)
     mv = middlebury_videos(a)
     if mv:
-        res["middlebury"] = compare(mv, model, camera=camera, sgbm=True, progress=True)
+        res["middlebury"] = compare(mv, model, camera=camera, sgbm=True, progress=True)  # 8 frames: t = 4, 6
         res["middlebury"]["videos"] = len(mv)
     if a.speed:
         res["pairs_per_s"] = {f"{c}@{w}x{h}" + ("" if p == "float32" else f"/{p}"): round(speed(c, w, h, precision=p), 3)

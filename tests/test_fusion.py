@@ -182,3 +182,63 @@ def test_image_warp_video_mode_matches_pairs():
     paper = DualExposureStereo.from_pretrained(precision="float32", warp="features")
     (l1, r1, e1), (l2, r2, e2) = frames[0], frames[1]
     assert not np.allclose(paper(l1, r1, l2, r2, ev1=e1, ev2=e2, iters=2), streamed[0], atol=1e-3)
+
+
+def test_fused_context_by_hand():
+    """context="fused": the context encoder's input is Eq. 11 on the left images in the brighter
+    frame's units. Frame 1 at e1, frame 2 two stops brighter (r = 4), no motion: where both are well
+    exposed the mean of frame 1 x 4 and frame 2; where frame 1 is black (W1 = 0) frame 2; where frame 2
+    is clipped (W2 = 0) frame 1 x 4 (clipped to 1); with r = 1 / 4 (frame 1 the brighter) the same in
+    frame 1's units; without weights the plain mean; the paper's "frame1" is the default."""
+    from dualexpo.errors import InvalidValueError
+    from dualexpo.stereo.config import get_config
+    from dualexpo.stereo.model import RAFTStereo
+
+    net = RAFTStereo(get_config("compact").variant(context="fused"))
+    assert get_config("compact").context == "frame1"
+    f1 = torch.tensor([0.1, 0.0, 0.2, 0.3]).view(1, 1, 1, 4).expand(1, 3, 2, 4).contiguous()
+    f2 = torch.tensor([0.5, 0.6, 1.0, 0.3]).view(1, 1, 1, 4).expand(1, 3, 2, 4).contiguous()
+    zero = torch.zeros(1, 2, 2, 4)
+    ctx = net._fused_context(f1, f2, zero, torch.tensor([4.0]))
+    # columns: both fine -> (0.4 + 0.5) / 2; frame 1 black -> 0.6; frame 2 clipped -> 0.8; 1.2 clipped -> (1 + 0.3) / 2
+    expect = torch.tensor([0.45, 0.6, 0.8, 0.65]).view(1, 1, 1, 4).expand(1, 3, 2, 4)
+    torch.testing.assert_close(ctx, expect, atol=1e-5, rtol=0)
+    swapped = net._fused_context(f2, f1, zero, torch.tensor([0.25]))  # frame 1 the brighter: frame 2 x 4
+    torch.testing.assert_close(swapped, expect, atol=1e-5, rtol=0)
+    flat = RAFTStereo(get_config("compact").variant(context="fused", weighted=False))
+    mean = torch.tensor([0.45, 0.3, 0.9, 0.65]).view(1, 1, 1, 4).expand(1, 3, 2, 4)
+    torch.testing.assert_close(flat._fused_context(f1, f2, zero, torch.tensor([4.0])), mean, atol=1e-5, rtol=0)
+    # A flow with no match (NaN) leaves frame 1 alone there (x 4, clipped).
+    nan = torch.full((1, 2, 2, 4), float("nan"))
+    alone = net._fused_context(f1, f2, nan, torch.tensor([4.0]))
+    assert torch.isfinite(alone).all()
+    torch.testing.assert_close(alone[0, 0, 0, [0, 2, 3]], torch.tensor([0.4, 0.8, 1.0]), atol=1e-5, rtol=0)
+    with pytest.raises(InvalidValueError, match="context"):
+        get_config("compact").variant(context="frame2")
+
+
+def test_from_pretrained_takes_the_context_the_weights_were_trained_with(tmp_path):
+    from dualexpo.errors import InvalidValueError
+    from dualexpo.stereo import DualExposureStereo
+    from dualexpo.stereo.config import get_config
+    from dualexpo.stereo.model import RAFTStereo
+    from dualexpo.stereo.train import TrainConfig, save_checkpoint
+
+    torch.manual_seed(0)
+    path = tmp_path / "paper.pt"
+    save_checkpoint(path, RAFTStereo(get_config("compact")), 1, TrainConfig(stage="dual"))
+    assert DualExposureStereo.from_pretrained(weights=path, precision="float32").cfg.context == "frame1"
+    m = DualExposureStereo.from_pretrained(weights=path, precision="float32", context="fused")
+    assert m.cfg.context == "fused"
+    with pytest.raises(InvalidValueError, match="context"):
+        DualExposureStereo.from_pretrained(weights=path, precision="float32", context="left")
+    shipped = DualExposureStereo.from_pretrained(precision="float32")
+    assert shipped.cfg.context == "fused"  # stage 11 was trained with it
+    # The context changes the result of a dual pair, not of a single one.
+    rng = np.random.default_rng(1)
+    l1 = rng.integers(0, 120, (32, 64, 3), dtype=np.uint8)
+    r1 = np.roll(l1, -2, axis=1)
+    l2, r2 = np.clip(l1.astype(int) * 2, 0, 255).astype(np.uint8), np.clip(r1.astype(int) * 2, 0, 255).astype(np.uint8)
+    paper = shipped.with_variant(context="frame1")
+    assert not np.allclose(shipped(l1, r1, l2, r2, ev1=0.0, ev2=1.0), paper(l1, r1, l2, r2, ev1=0.0, ev2=1.0), atol=1e-3)
+    assert np.allclose(shipped(l1, r1), paper(l1, r1), atol=1e-5)

@@ -299,9 +299,11 @@ def test_train_cli_takes_the_exposure_and_flow_options(tmp_path):
     out = tmp_path / "out"
     args = ["train", "--stage", "dual", "--steps", "1", "--data", str(tmp_path / "d"), "--videos", "1", "--frames", "2",
             "--size", "96x32", "--crop", "32x96", "--gap-ev", "0,3", "--contrast-max", "2", "--flow-preset", "2",
-            "--flow-check", "--still-fraction", "0.25", "--contrast-mode", "illumination", "--out", str(out), "--no-progress"]
+            "--flow-check", "--still-fraction", "0.25", "--contrast-mode", "illumination", "--warp", "images",
+            "--context", "fused", "--out", str(out), "--no-progress"]
     assert main(args) == 0
-    _, state = load_checkpoint(out / "final.pt")
+    net, state = load_checkpoint(out / "final.pt")
+    assert net.cfg.warp == "images" and net.cfg.context == "fused"
     t = state["train"]
     assert t["gap_ev"] == [0.0, 3.0] and t["contrast_max"] == 2.0 and t["flow_preset"] == 2 and t["flow_check"] is True
     assert t["still_fraction"] == 0.25 and t["contrast_mode"] == "illumination"
@@ -325,6 +327,11 @@ def test_decompose_cross_checks_compare_and_partitions_by_gap(tmp_path):
     ref = compare(vids, model)
     assert one["adec_dual"] == pytest.approx(ref["adec_dual"]["mae_px"], abs=1e-4)
     assert one["average_single"] == pytest.approx(ref["average_single"]["mae_px"], abs=1e-4)
+    # compare's gap is ADEC's on the scored pairs, as decompose bins it.
+    assert ref["adec_dual"]["gap_ev"] == pytest.approx(one["gap_ev"], abs=1e-3)
+    assert "gap_ev" not in ref["average_single"] and ref["adec_dual"]["images"] == 2
+    later = compare(vids, model, warmup=6)  # t = 6 only
+    assert later["adec_dual"]["images"] == 1 and later["no_weights"]["images"] == 1
     for key in ("adec_dual", "adec_gt_flow", "adec_same_frame", "adec_frame1", "single_b", "single_b-1", "single_b+1",
                 "bracket_b-1_b+1"):
         # The bins and the contrasts each partition the images: their weighted means are the overall one.
@@ -332,6 +339,28 @@ def test_decompose_cross_checks_compare_and_partitions_by_gap(tmp_path):
             groups = [g for g in res[part].values() if g["images"]]
             pooled = sum(g[key] * g["images"] for g in groups) / res["all"]["images"]
             assert pooled == pytest.approx(res["all"][key], abs=2e-4), (key, part)
+
+
+def test_by_exposure_region_partitions_pixels_and_matches_compare(tmp_path):
+    from dualexpo import data
+    from dualexpo.stereo.evaluate import REGIONS, by_exposure_region, compare
+
+    data.generate(tmp_path, "test", videos=1, frames=8, size=(128, 48), seed=5, progress=False)
+    vids = list(data.open_dataset(tmp_path, "test"))
+    model = DualExposureStereo.from_pretrained(precision="float32")
+    res = by_exposure_region(vids, model, warmup=6)  # one scored image: t = 6
+    f = vids[0][6]
+    assert res["all"]["pixels"] == int(f.valid_left().sum()) == sum(res[r]["pixels"] for r in REGIONS)
+    assert sum(res[r]["fraction"] for r in REGIONS) == pytest.approx(1.0, abs=1e-3)
+    # With one image the pixel mean is compare's image mean.
+    ref = compare(vids, model, warmup=6)
+    for key in ("adec_dual", "no_weights", "average_single"):
+        assert res["all"][key] == pytest.approx(ref[key]["mae_px"], abs=1e-3), key
+        pooled = sum(res[r][key] * res[r]["pixels"] for r in REGIONS if res[r]["pixels"]) / res["all"]["pixels"]
+        assert pooled == pytest.approx(res["all"][key], abs=1e-3), key
+    assert {"adec_gt_flow", "no_weights_gt_flow"} <= set(res["all"])
+    empty = [r for r in REGIONS if res[r]["pixels"] == 0]
+    assert all(res[r]["adec_dual"] is None for r in empty)  # no pixels: no number, not NaN
 
 
 def test_exposure_sensitivity_scores_offsets_and_brackets(tmp_path):

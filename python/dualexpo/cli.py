@@ -113,7 +113,7 @@ def _train(args: argparse.Namespace) -> int:
                       seed=args.seed, checkpoint_every=args.checkpoint_every, gap_ev=gap, contrast_max=args.contrast_max,
                       contrast_mode=args.contrast_mode,
                       flow_preset=args.flow_preset, flow_check=args.flow_check, still_fraction=args.still_fraction)
-    model_cfg = get_config(args.config).variant(weight_floor=args.weight_floor)
+    model_cfg = get_config(args.config).variant(weight_floor=args.weight_floor, warp=args.warp, context=args.context)
     root = Path(args.data)
     if not (root / "train").is_dir() or not any((root / "train").glob("video_*/done.json")):
         print(f"train: rendering {args.videos} training videos into {root}/train (resumable)")
@@ -257,6 +257,12 @@ def main(argv: Optional[List[str]] = None) -> int:
                     help="fraction of dual samples whose frame 2 is frame 1 re-captured at e2 (a bracket without motion)")
     tr.add_argument("--weight-floor", type=float, default=0.0,
                     help="fusion weights f + (1 - f) W (0: the paper's Eq. 10); saved with the weights")
+    tr.add_argument("--warp", choices=("features", "images"), default="features",
+                    help="motion compensation of the feature fusion: frame 2's features resampled (the paper) "
+                         "or its image warped before encoding (the API's default at inference)")
+    tr.add_argument("--context", choices=("frame1", "fused"), default="frame1",
+                    help="the context encoder's input with feature fusion: frame 1's left image (the paper) or "
+                         "the left images fused at image level (what the shipped weights use); saved with the weights")
     tr.add_argument("--no-progress", action="store_true")
     tr.set_defaults(func=_train)
     ev = sub.add_parser("eval", help="the paper's tables and figures: every controller in closed loop, ablations, DR sweep")

@@ -102,14 +102,15 @@ class DualExposureStereo:
                         device: Optional[str] = None, precision: str = "auto",
                         flow_preset: int = FLOW_PRESET, flow_check: bool = FLOW_CHECK,
                         fusion: str = "feature", weight_floor: Optional[float] = None,
-                        warp: str = WARP) -> "DualExposureStereo":
+                        warp: str = WARP, context: Optional[str] = None) -> "DualExposureStereo":
         """``fusion``: "feature" (the paper, what the weights were trained for) or "image" (Eq. 11 on
         the images, then the single-exposure encoder: on the real Middlebury scenes the shipped
         weights do better this way, on the renders worse; docs/stereo_model.md). ``weight_floor``: the
         fusion weights f + (1 - f) W (``StereoConfig.weight_floor``; 0 is the paper's); None takes the
         one the weights were trained with. ``warp``: "features" (the paper: frame 2's features
         resampled by the flow) or "images" (frame 2's image warped before encoding;
-        ``StereoConfig.warp``)."""
+        ``StereoConfig.warp``). ``context``: "frame1" (the paper's) or "fused" (``StereoConfig.context``);
+        None takes the one the weights were trained with."""
         from .train import load_checkpoint
 
         if fusion not in FUSIONS:
@@ -120,10 +121,12 @@ class DualExposureStereo:
             raise InvalidValueError(f"config: no weights for {config!r} at {path} (only 'compact' ships trained weights;"
                                     f" train others with `dualexpo train --config {config}`)")
         net, state = load_checkpoint(path, expect=cfg.variant(fusion=fusion, warp=warp))
-        if weight_floor is None:
-            weight_floor = StereoConfig.from_dict(state["config"]).weight_floor
+        trained = StereoConfig.from_dict(state["config"])
+        want = {"weight_floor": trained.weight_floor if weight_floor is None else weight_floor,
+                "context": trained.context if context is None else context}
         out = cls(net, device, precision, flow_preset, flow_check)
-        return out if weight_floor == out.cfg.weight_floor else out.with_variant(weight_floor=weight_floor)
+        changes = {k: v for k, v in want.items() if getattr(out.cfg, k) != v}
+        return out.with_variant(**changes) if changes else out
 
     def with_variant(self, **changes) -> "DualExposureStereo":
         """The same weights with other fusion switches (the paper's ablations)."""

@@ -5,13 +5,15 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, replace
 from typing import Dict, Tuple
 
-__all__ = ["StereoConfig", "CONFIGS", "SWITCHES", "WARPS", "get_config"]
+__all__ = ["StereoConfig", "CONFIGS", "SWITCHES", "WARPS", "CONTEXTS", "get_config"]
 
 # The fields that switch how the same weights are used (the dual-exposure fusion and its ablations),
 # as opposed to the layers: a checkpoint loads into any setting of them.
-SWITCHES = ("fusion", "weighted", "motion", "weight_floor", "warp")
+SWITCHES = ("fusion", "weighted", "motion", "weight_floor", "warp", "context")
 # ``StereoConfig.warp``: how the feature fusion compensates motion.
 WARPS = ("features", "images")
+# ``StereoConfig.context``: what the context encoder sees in feature fusion.
+CONTEXTS = ("frame1", "fused")
 
 
 @dataclass(frozen=True)
@@ -32,7 +34,13 @@ class StereoConfig:
     compensates motion: "features" (the paper: frame 2's features and weights resampled at every
     feature scale) or "images" (frame 2's image warped to frame 1 at full resolution before it is
     encoded, then fused without resampling: a stride-8 encoder is not shift-equivariant below a cell,
-    so resampling features at 1/8 costs accuracy; see docs/stereo_model.md).
+    so resampling features at 1/8 costs accuracy; see docs/stereo_model.md); ``context``: what the
+    context encoder (the GRU's initial state and its per-iteration inputs) sees with feature fusion:
+    "frame1" (RAFT-Stereo's, the paper's: frame 1's left image) or "fused" (the two left images fused
+    by Eq. 11 at image level, frame 2 warped to frame 1, in the brighter frame's units: once ADEC's
+    exposures have diverged, frame 1 is the darker one every other pair, and a context encoder
+    that sees only it has little to go on where it is black; an addition to the paper, off by
+    default; see docs/stereo_model.md). Checkpoints keep the switches they were trained with.
     """
 
     name: str = "compact"
@@ -52,6 +60,7 @@ class StereoConfig:
     motion: bool = True
     weight_floor: float = 0.0
     warp: str = "features"
+    context: str = "frame1"
 
     def __post_init__(self) -> None:
         from ..errors import InvalidValueError
@@ -60,6 +69,8 @@ class StereoConfig:
             raise InvalidValueError(f"fusion: expected feature, image, disparity or none, got {self.fusion!r}")
         if self.warp not in WARPS:
             raise InvalidValueError(f"warp: expected features or images, got {self.warp!r}")
+        if self.context not in CONTEXTS:
+            raise InvalidValueError(f"context: expected one of {CONTEXTS}, got {self.context!r}")
         if not (isinstance(self.weight_floor, (int, float)) and 0.0 <= self.weight_floor < 1.0):
             raise InvalidValueError(f"weight_floor: expected a number in [0, 1), got {self.weight_floor!r}")
         if not 2 <= self.n_downsample <= 3:

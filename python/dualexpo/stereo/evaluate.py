@@ -21,7 +21,7 @@ from .. import capture, control
 from ..formation import CameraModel
 from ..scenes import WIDEN, base_ev
 
-__all__ = ["metrics", "compare", "decompose", "GAP_BINS", "exposure_sensitivity", "EXPANSIONS", "speed", "speed_inputs",
+__all__ = ["metrics", "compare", "decompose", "GAP_BINS", "by_exposure_region", "REGIONS", "exposure_sensitivity", "EXPANSIONS", "speed", "speed_inputs",
            "timing_model"]
 
 
@@ -71,7 +71,10 @@ def _closed_loop(video, camera: CameraModel, seed: int, warmup: int):
 def compare(videos: Sequence, model, camera: Optional[CameraModel] = None, warmup: int = 4, sgbm: bool = False,
             seed: int = 0, progress: bool = False) -> Dict[str, Dict[str, float]]:
     """Mean metrics per method: adec_dual (the paper), average_single, no_weights, no_motion
-    (+ sgbm_mertens)."""
+    (+ sgbm_mertens), on the pairs (t, t + 1), t = warmup, warmup + 2, ... ``adec_dual`` also has
+    ``gap_ev``: ADEC's mean exposure gap |e1 - e2| [EV] on the scored pairs. ADEC starts both
+    exposures at b and opens the gap by a few tenths of an EV per pair where the scene's DR exceeds
+    the camera's (2-2.6 EV after ~30 frames on the renders): short videos score it before it has."""
     camera = camera or CameraModel()
     variants = {"no_weights": model.with_variant(weighted=False), "no_motion": model.with_variant(motion=False)}
     rows: Dict[str, List[Dict]] = {k: [] for k in ("adec_dual", "average_single", "no_weights", "no_motion")}
@@ -82,7 +85,8 @@ def compare(videos: Sequence, model, camera: Optional[CameraModel] = None, warmu
         for t, f, valid, gt, dual, single, _ in _closed_loop(video, camera, seed + vi, warmup):
             l1, r1, l2, r2 = dual.left[t], dual.right[t], dual.left[t + 1], dual.right[t + 1]
             e1, e2 = dual.exposure_ev[t], dual.exposure_ev[t + 1]
-            rows["adec_dual"].append(metrics(model(l1, r1, l2, r2, ev1=e1, ev2=e2), gt, valid))
+            row = metrics(model(l1, r1, l2, r2, ev1=e1, ev2=e2), gt, valid)
+            rows["adec_dual"].append(dict(row, gap_ev=abs(e1 - e2)) if row else row)
             for k, m in variants.items():
                 rows[k].append(metrics(m(l1, r1, l2, r2, ev1=e1, ev2=e2), gt, valid))
             rows["average_single"].append(metrics(model(single.left[t], single.right[t]), gt, valid))
@@ -180,6 +184,62 @@ def decompose(videos: Sequence, model, contrasts: Sequence[float] = (1.0,), came
 
     return {"all": mean(rows), "by_gap": {f"{lo}-{hi}": mean([r for r in rows if lo <= r["gap_ev"] < hi]) for lo, hi in GAP_BINS},
             "by_contrast": {str(k): mean([r for r in rows if r["contrast"] == float(k)]) for k in contrasts}}
+
+
+# The pixel classes of ``by_exposure_region``, by the trapezoid weights (Eq. 10) of ADEC's two left
+# captures at full resolution: frame 1 (the disparity's view) under- or over-exposed (W1 < 1);
+# frame 1 well exposed and frame 2 not (W2 < 1 only); both well exposed.
+REGIONS = ("frame1_badly_exposed", "frame2_badly_exposed_only", "both_well_exposed")
+
+
+def by_exposure_region(videos: Sequence, model, camera: Optional[CameraModel] = None, warmup: int = 4, seed: int = 0,
+                       gt_flow: bool = True, progress: bool = False) -> Dict:
+    """Where the weighted fusion gains or loses, by pixel class (``REGIONS``), on the frames ``compare``
+    scores: the absolute disparity error pooled over the valid pixels of each class (a pixel mean,
+    not a mean of image means) of ADEC + fusion (``adec_dual``), the same without weights
+    (``no_weights``), AverageAE's single exposure (``average_single``) and, with ``gt_flow``, the two
+    fusions with the ground-truth flow (``adec_gt_flow``, ``no_weights_gt_flow``). Each class also has
+    ``fraction``: its share of the valid pixels; ``all`` pools every class."""
+    import torch
+
+    from .fusion import weight_map
+
+    camera = camera or CameraModel()
+    nw = model.with_variant(weighted=False)
+    keys = ["adec_dual", "no_weights", "average_single"] + (["adec_gt_flow", "no_weights_gt_flow"] if gt_flow else [])
+    sums = {r: {k: 0.0 for k in keys} for r in REGIONS}
+    counts = {r: 0 for r in REGIONS}
+
+    def w(img):
+        return weight_map(torch.from_numpy(np.asarray(img, np.float32) / 255.0).permute(2, 0, 1)[None])[0, 0].numpy()
+
+    for vi, video in track(list(enumerate(videos)), progress, desc="regions", unit="video"):
+        for t, f, valid, gt, dual, single, _ in _closed_loop(video, camera, seed + vi, warmup):
+            if not valid.any():
+                continue
+            l1, r1, l2, r2 = dual.left[t], dual.right[t], dual.left[t + 1], dual.right[t + 1]
+            kw = dict(ev1=dual.exposure_ev[t], ev2=dual.exposure_ev[t + 1])
+            err = {"adec_dual": model(l1, r1, l2, r2, **kw), "no_weights": nw(l1, r1, l2, r2, **kw),
+                   "average_single": model(single.left[t], single.right[t])}
+            if gt_flow:
+                flows = (_gt_flow(f, "left"), _gt_flow(f, "right"))
+                err["adec_gt_flow"] = model(l1, r1, l2, r2, flows=flows, **kw)
+                err["no_weights_gt_flow"] = nw(l1, r1, l2, r2, flows=flows, **kw)
+            err = {k: np.abs(np.asarray(v, np.float64) - gt) for k, v in err.items()}
+            w1, w2 = w(l1) < 1.0, w(l2) < 1.0
+            masks = dict(zip(REGIONS, (w1 & valid, ~w1 & w2 & valid, ~w1 & ~w2 & valid)))
+            for r, m in masks.items():
+                counts[r] += int(m.sum())
+                for k in keys:
+                    sums[r][k] += float(err[k][m].sum())
+    total = sum(counts.values())
+    out: Dict = {}
+    for r in REGIONS + ("all",):
+        n = total if r == "all" else counts[r]
+        s_ = {k: sum(sums[q][k] for q in REGIONS) for k in keys} if r == "all" else sums[r]
+        out[r] = {"fraction": round(n / total, 4) if total else 0.0, "pixels": n}
+        out[r].update({k: round(s_[k] / n, 4) if n else None for k in keys})  # None: no such pixels
+    return out
 
 
 # How ``exposure_sensitivity`` widens a scene's DR (``scenes.WIDEN``): "power" raises the luminance

@@ -215,6 +215,17 @@ class RAFTStereo(nn.Module):
             out.append((warped, torch.where((ok * valid) > 0, torch.zeros_like(fz), torch.full_like(fz, float("nan")))))
         return out[0][0], out[1][0], out[0][1], out[1][1]
 
+    def _fused_context(self, left1, left2, flow_left, ratio):
+        """``context="fused"``: the context encoder's input, the left images fused by Eq. 11 with
+        frame 2 warped to frame 1 (after ``_prewarp`` its flow is 0 where it has a match), both in the
+        brighter frame's units: the darker frame times r = e2 / e1 (or frame 2 times 1 / r), clipped
+        to 1; the ablation switches apply (no weights: W = 1; no motion: flow 0)."""
+        r = left1.new_ones(left1.shape[0], 1, 1, 1) if ratio is None else ratio.view(-1, 1, 1, 1).to(left1.dtype)
+        fz, ok = self._motion(flow_left, left1)
+        i2w, w2w = self._warp_with_weight(left2, self._weight(left2), fz)
+        up1, up2 = torch.clamp(r, min=1.0), torch.clamp(1.0 / r, min=1.0)  # one of them is 1
+        return fuse((left1 * up1).clamp(max=1.0), (i2w * up2).clamp(max=1.0), self._weight(left1), w2w * ok)
+
     def _fuse_images(self, imgs, flows, ratio):
         """Image-level fusion (the paper's ablation): Eq. 11 on the images, frame 2 divided by the
         exposure ratio r = e2 / e1 (linear levels) and warped to frame 1. The result is in the darker
@@ -300,7 +311,8 @@ class RAFTStereo(nn.Module):
             else:
                 feats = self._features(self._prep(left1), self._prep(right1), self._prep(left2), self._prep(right2))
             fl, fr = self._fuse_features(feats, (left1, right1, left2, right2), (flow_left, flow_right))
-            preds = self._run(fl, fr, fl if self.cnet is None else self._prep(left1), iters, final_only)
+            ctx = left1 if cfg.context == "frame1" or self.cnet is None else self._fused_context(left1, left2, flow_left, ratio)
+            preds = self._run(fl, fr, fl if self.cnet is None else self._prep(ctx), iters, final_only)
         elif cfg.fusion == "image":
             fused = self._fuse_images((left1, right1, left2, right2), (flow_left, flow_right), ratio)
             fl, fr = self._features(self._prep(fused[0]), self._prep(fused[1]))
