@@ -411,5 +411,11 @@ def test_depth_cli_writes_the_apis_disparity_for_both_fusions(tmp_path):
         assert api.cfg.fusion == fusion
         np.testing.assert_array_equal(out[fusion], api(l1, r1, l2, r2, ev1=0.0, ev2=1.0))
     assert not np.allclose(out["feature"], out["image"], atol=1e-3)
+    # --context frame1: the paper's context encoder input, as the API gives it.
+    pfm = tmp_path / "paper.pfm"
+    assert main(["depth", "--left1", paths[0], "--right1", paths[1], "--left2", paths[2], "--right2", paths[3], "--ev1", "0",
+                 "--ev2", "1", "--precision", "float32", "--context", "frame1", "--out", str(pfm)]) == 0
+    paper = DualExposureStereo.from_pretrained(precision="float32", context="frame1")
+    np.testing.assert_array_equal(read_pfm(pfm), paper(l1, r1, l2, r2, ev1=0.0, ev2=1.0))
     with pytest.raises(InvalidValueError, match="fusion"):
         DualExposureStereo.from_pretrained(fusion="median")
