@@ -195,6 +195,23 @@ def test_generation_resumes_to_the_same_result(tmp_path):
         assert np.array_equal(va[1].radiance_right, vb[1].radiance_right)
 
 
+def test_generation_refuses_a_folder_of_another_seed(tmp_path):
+    """A split rendered with seed 5 is not taken for seed 6's (nor deleted): a named error; each
+    video's done.json records its seed, so a video of another seed is rendered again even where the
+    split's generation.json is gone."""
+    kw = dict(videos=2, frames=2, size=(48, 16), workers=1, progress=False)
+    data.generate(tmp_path, "test", seed=5, **kw)
+    before = data.open_dataset(tmp_path, "test")[0][1].radiance_left.copy()
+    with pytest.raises(InvalidValueError, match="seed"):
+        data.generate(tmp_path, "test", seed=6, **kw)
+    assert np.array_equal(data.open_dataset(tmp_path, "test")[0][1].radiance_left, before)  # nothing lost
+    assert data.generate(tmp_path, "test", seed=5, **kw)["skipped_videos"] == 2  # the same seed resumes
+    (tmp_path / "test" / "generation.json").unlink()
+    again = data.generate(tmp_path, "test", seed=6, **kw)
+    assert again["rendered_videos"] == 2
+    assert not np.array_equal(data.open_dataset(tmp_path, "test")[0][1].radiance_left, before)
+
+
 def test_closed_loop_capture_with_every_controller():
     vid = data.synthetic_video(5, 6, (96, 32))
     for name in ("adec", "average", "gradient", "fixed_dual"):

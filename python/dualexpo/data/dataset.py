@@ -236,8 +236,9 @@ def _make_one(args) -> Tuple[int, float, int]:
             done = io.read_json(d / "done.json")
         except io.DataFormatError:
             done = {}
+        # Renders from before the seed was recorded carry none: ``generate`` checks the split's seed.
         if done.get("generator") == GENERATOR_VERSION and done.get("frames") == frames and \
-                done.get("size") == list(size):
+                done.get("size") == list(size) and done.get("seed", seed) == seed:
             return index, 0.0, 0
     if d.exists():  # unfinished, or made by another renderer version, length or size: render again
         import shutil
@@ -245,9 +246,24 @@ def _make_one(args) -> Tuple[int, float, int]:
         shutil.rmtree(d)
     t = time.perf_counter()
     video = synthetic_video(seed, frames, size, name=d.name)
-    write_video(d, video, generator={"generator": GENERATOR_VERSION, "size": list(size)})
+    write_video(d, video, generator={"generator": GENERATOR_VERSION, "size": list(size), "seed": seed})
     nbytes = sum(f.stat().st_size for f in d.rglob("*") if f.is_file())
     return index, time.perf_counter() - t, nbytes
+
+
+def _check_split_seed(root: Path, seed: int) -> None:
+    """A folder that holds a split rendered with another seed is refused (its finished videos would
+    otherwise be taken for this seed's, or deleted to render them again): a named error instead."""
+    g = root / "generation.json"
+    if not g.exists() or not any(root.glob("video_*/done.json")):
+        return
+    try:
+        before = io.read_json(g).get("seed")
+    except io.DataFormatError:
+        return
+    if before is not None and int(before) != seed:
+        raise InvalidValueError(f"seed: {root} holds videos rendered with seed {before}, not {seed}; "
+                                f"render seed {seed} into another folder (or delete that one)")
 
 
 def generate(out: "str | os.PathLike", split: str = "train", videos: Optional[int] = None, frames: Optional[int] = None,
@@ -267,6 +283,7 @@ def generate(out: "str | os.PathLike", split: str = "train", videos: Optional[in
         raise InvalidValueError(f"size: expected (width, height) of 16..8192 pixels each, got {tuple(size)}")
     root = Path(out) / split
     root.mkdir(parents=True, exist_ok=True)
+    _check_split_seed(root, seed)
     jobs = [(str(root), i, _video_seed(seed, i), frames, size) for i in range(videos)]
     workers = workers or max(1, min(len(jobs), os.cpu_count() or 1))
     t0 = time.perf_counter()
