@@ -2,6 +2,10 @@
 synthetic test split (seed 1) and the Middlebury-based videos, and speed at 640x384 and 1280x384.
 
     .venv/bin/python scripts/eval_stereo.py [--videos 12] [--frames 10] [--size 320x96] [--camera physical|paper] [--out docs/stereo_eval.json]
+    .venv/bin/python scripts/eval_stereo.py --frames 40 --data .test40 --middlebury 0 --warmup 20   # ADEC's steady state
+
+ADEC's mean exposure gap on the scored pairs is ``gap_ev`` of ``adec_dual``: on 10-frame videos ADEC
+has barely opened it (0.4-0.5 EV); from t = 20 of 40-frame videos it has (1.4-2 EV).
 """
 
 import argparse
