@@ -2,7 +2,7 @@
 # Reproduces the shipped compact weights on a CPU: single-exposure training, then dual-exposure
 # fine-tuning on small renders, then on small and larger renders, then with wider exposure gaps and
 # scene contrasts, then with the inference flows, then with large renders for real scenes' disparities,
-# then as inference runs them: image warp and fused context (about 205 minutes on 2 cores).
+# then as inference runs them: image warp, fused context and a weight floor (about 205 minutes on 2 cores).
 # Resumable: rerun after an interruption.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -65,13 +65,13 @@ done
 # 77; the renders above reach 46 px): 48 more videos at 1280x384 (seed 12; about 12 minutes to render),
 # 2000 steps with them drawn twice as often, 1000 steps at half the rate with every video alike, then
 # 1000 steps at 3e-5 with the 320x96 videos drawn twice as often (the test split's size).
-.venv/bin/python - "$DATA" "${DATA}2" "${DATA}3" "$OUT" "${STAGE8_STEPS:-2000}" "${STAGE9_STEPS:-1000}" "${STAGE10_STEPS:-1000}" "${STAGE11_STEPS:-1000}" <<'PY'
+.venv/bin/python - "$DATA" "${DATA}2" "${DATA}3" "$OUT" "${STAGE8_STEPS:-2000}" "${STAGE9_STEPS:-1000}" "${STAGE10_STEPS:-1000}" "${STAGE12_STEPS:-1000}" <<'PY'
 import sys
 from dualexpo import data
 from dualexpo.stereo.config import get_config
 from dualexpo.stereo.train import TrainConfig, train
 small, large, wide, out = sys.argv[1:5]
-steps8, steps9, steps10, steps11 = (int(v) for v in sys.argv[5:9])
+steps8, steps9, steps10, steps12 = (int(v) for v in sys.argv[5:9])
 data.generate(wide, "train", videos=48, frames=8, size=(1280, 384), seed=12, progress=False)
 small, large, big = (list(data.open_dataset(d, "train")) for d in (small, large, wide))
 for st, steps, lr, prev, mix in ((8, steps8, 1e-4, "dual7", small + large + big + big),
@@ -80,14 +80,17 @@ for st, steps, lr, prev, mix in ((8, steps8, 1e-4, "dual7", small + large + big 
     train(mix, f"{out}/dual{st}", get_config("compact"), TrainConfig(steps=steps, batch=4, crop=(96, 320), stage="dual",
           lr=lr, seed=st + 3, gap_ev=(0.0, 3.0), contrast_max=2.5, flow_preset=2, flow_check=True),
           init=f"{out}/{prev}/final.pt", progress=False)
-# Stage 11: the stage-10 recipe as inference runs it: frame 2's image warped before encoding and the
-# context encoder fed the fused left images (StereoConfig.context = "fused"), 1000 steps from stage 10.
-train(small + small + large + big, f"{out}/dual11", get_config("compact").variant(warp="images", context="fused"),
-      TrainConfig(steps=steps11, batch=4, crop=(96, 320), stage="dual", lr=3e-5, seed=15, gap_ev=(0.0, 3.0),
+# Stage 12: the stage-10 recipe as inference runs it: frame 2's image warped before encoding, the
+# context encoder fed the fused left images (StereoConfig.context = "fused") and a floor of 0.1 on the
+# fusion weights, 1000 steps from stage 10. (Stage 11, shipped before it, was the same with no floor
+# and seed 15.)
+train(small + small + large + big, f"{out}/dual12",
+      get_config("compact").variant(warp="images", context="fused", weight_floor=0.1),
+      TrainConfig(steps=steps12, batch=4, crop=(96, 320), stage="dual", lr=3e-5, seed=16, gap_ev=(0.0, 3.0),
                   contrast_max=2.5, flow_preset=2, flow_check=True), init=f"{out}/dual10/final.pt", progress=False)
 PY
 mkdir -p python/dualexpo/stereo/weights
-.venv/bin/python - "$OUT/dual11/final.pt" python/dualexpo/stereo/weights/compact.pt <<'PY'
+.venv/bin/python - "$OUT/dual12/final.pt" python/dualexpo/stereo/weights/compact.pt <<'PY'
 import sys, torch
 state = torch.load(sys.argv[1], map_location="cpu", weights_only=True)
 # Ship the weights and configs only (no optimizer state): a few MB.
