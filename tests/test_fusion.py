@@ -32,6 +32,16 @@ def test_warp_moves_content_by_the_flow_and_masks_what_leaves():
     assert valid[0, 0, :, 4].sum() == 0 and valid[0, 0, :, :4].all()
     f = resize_flow(torch.ones(1, 2, 8, 10), (4, 5))
     assert torch.allclose(f, torch.full_like(f, 0.5))
+    # A zero flow is the identity, exactly (grid_sample's own is off in the last bits), all valid;
+    # a flow that is zero but for one sample still resamples.
+    rnd = torch.rand(2, 3, 6, 7)
+    same, ok = warp(rnd, torch.zeros(2, 2, 6, 7))
+    assert torch.equal(same, rnd) and torch.equal(ok, torch.ones(2, 1, 6, 7))
+    tiny = torch.zeros(2, 2, 6, 7)
+    tiny[1, 0, 0, 0] = 0.5
+    moved, _ = warp(rnd, tiny)
+    assert torch.allclose(moved[1, :, 0, 0], (rnd[1, :, 0, 0] + rnd[1, :, 0, 1]) / 2, atol=1e-5)
+    assert torch.allclose(moved[0], rnd[0], atol=1e-4)
 
 
 def test_dis_flow_sees_a_shift_across_exposures():

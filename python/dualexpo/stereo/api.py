@@ -120,13 +120,10 @@ class DualExposureStereo:
         if not path.exists():
             raise InvalidValueError(f"config: no weights for {config!r} at {path} (only 'compact' ships trained weights;"
                                     f" train others with `dualexpo train --config {config}`)")
-        net, state = load_checkpoint(path, expect=cfg.variant(fusion=fusion, warp=warp))
-        trained = StereoConfig.from_dict(state["config"])
-        want = {"weight_floor": trained.weight_floor if weight_floor is None else weight_floor,
-                "context": trained.context if context is None else context}
-        out = cls(net, device, precision, flow_preset, flow_check)
-        changes = {k: v for k, v in want.items() if getattr(out.cfg, k) != v}
-        return out.with_variant(**changes) if changes else out
+        given = {"weight_floor": weight_floor, "context": context}  # None: as the weights were trained
+        net, _ = load_checkpoint(path, expect=cfg.variant(fusion=fusion, warp=warp, **{k: v for k, v in given.items() if v is not None}),
+                                 trained=[k for k, v in given.items() if v is None])
+        return cls(net, device, precision, flow_preset, flow_check)
 
     def with_variant(self, **changes) -> "DualExposureStereo":
         """The same weights with other fusion switches (the paper's ablations)."""

@@ -106,8 +106,13 @@ def resize_flow(flow: torch.Tensor, size: Tuple[int, int]) -> torch.Tensor:
 
 
 def warp(x: torch.Tensor, flow: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
-    """x (B, C, H, W) sampled at p + flow(p) (flow (B, 2, H, W) px): (warped, valid (B, 1, H, W))."""
+    """x (B, C, H, W) sampled at p + flow(p) (flow (B, 2, H, W) px): (warped, valid (B, 1, H, W)).
+    A zero flow gives x itself: grid_sample's identity is off by ~1e-5 (float32 grid coordinates),
+    which the GRU amplifies, and a frame already on frame 1's grid (``warp="images"``, or no motion
+    compensation) needs no resampling."""
     b, _, h, w = x.shape
+    if not bool(torch.any(flow)):
+        return x, x.new_ones(b, 1, h, w)
     ys, xs = torch.meshgrid(torch.arange(h, device=x.device, dtype=x.dtype), torch.arange(w, device=x.device, dtype=x.dtype),
                             indexing="ij")
     px = xs + flow[:, 0]

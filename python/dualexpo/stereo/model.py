@@ -191,15 +191,14 @@ class RAFTStereo(nn.Module):
         il1, ir1, il2, ir2 = imgs
         size = l1.shape[-2:]
         out = []
-        # With warp="images" frame 2 is on frame 1's grid already (``_prewarp``: its flows are 0 where
-        # it has a match): its features are fused as they are, without resampling.
-        prewarped = self.cfg.warp == "images"
         for f1, f2, i1, i2, flow in ((l1, l2, il1, il2, flows[0]), (r1, r2, ir1, ir2, flows[1])):
             w1 = F.adaptive_avg_pool2d(self._weight(i1), size)
             w2 = F.adaptive_avg_pool2d(self._weight(i2), size)
             # A feature cell keeps the fraction of its pixels that have a match in frame 2.
             flow, ok = self._motion(flow, i1)
-            f2w, w2w = (f2, w2) if prewarped else self._warp_with_weight(f2, w2, resize_flow(flow, size))
+            # With warp="images" frame 2 is on frame 1's grid already (``_prewarp``: its flows are 0
+            # where it has a match), and ``warp`` returns a zero-flow input as it is.
+            f2w, w2w = self._warp_with_weight(f2, w2, resize_flow(flow, size))
             out.append(fuse(f1, f2w, w1, w2w * F.adaptive_avg_pool2d(ok, size)))
         return out[0], out[1]
 

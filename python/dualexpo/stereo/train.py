@@ -179,9 +179,12 @@ def save_checkpoint(path: "str | Path", model: RAFTStereo, step: int, train_cfg:
         torch.save(state, tmp)
 
 
-def load_checkpoint(path: "str | Path", expect: Optional[StereoConfig] = None, map_location="cpu") -> Tuple[RAFTStereo, Dict]:
+def load_checkpoint(path: "str | Path", expect: Optional[StereoConfig] = None, map_location="cpu",
+                    trained: Sequence[str] = ()) -> Tuple[RAFTStereo, Dict]:
     """A model from a checkpoint (weights_only: no code in the file runs); a clear error if it is not
-    a dualexpo checkpoint or belongs to another configuration."""
+    a dualexpo checkpoint or belongs to another configuration. The model has ``expect``'s config
+    (its layers must be the checkpoint's), with the switches named in ``trained`` as the checkpoint
+    was trained with them."""
     try:
         state = torch.load(path, map_location=map_location, weights_only=True)
     except FileNotFoundError:
@@ -193,7 +196,7 @@ def load_checkpoint(path: "str | Path", expect: Optional[StereoConfig] = None, m
     cfg = StereoConfig.from_dict(state["config"])
     if expect is not None and cfg.layers() != expect.layers():
         raise InvalidValueError(f"checkpoint: {str(path)!r} is for config {cfg.name!r} with other layers, not {expect.name!r}")
-    model = RAFTStereo(expect or cfg)
+    model = RAFTStereo(cfg if expect is None else expect.variant(**{k: getattr(cfg, k) for k in trained}))
     try:
         model.load_state_dict(state["model"])
     except RuntimeError as e:
