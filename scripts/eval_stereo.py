@@ -29,6 +29,8 @@ def main():
     ap.add_argument("--precision", default="float32", choices=["float32", "bfloat16", "auto"])
     ap.add_argument("--flow-preset", type=int, default=None, help="OpenCV DIS preset (default: the model's)")
     ap.add_argument("--flow-check", type=int, default=None, choices=[0, 1], help="forward-backward check (default: the model's)")
+    ap.add_argument("--flow-min-width", type=int, default=None,
+                    help="DIS on images enlarged to at least this width (default: the model's, 640; 0: as they are)")
     ap.add_argument("--camera", default="physical", choices=["physical", "paper"],
                     help="image formation: the physical model, or the supplement's recipe (r = 8) at unity gain")
     ap.add_argument("--widen", default=None, metavar="MODE:K",
@@ -45,6 +47,7 @@ def main():
     camera = CameraModel.paper(unity_gain=True) if a.camera == "paper" else CameraModel()
     kw = {} if a.flow_preset is None else {"flow_preset": a.flow_preset}
     kw.update({} if a.flow_check is None else {"flow_check": bool(a.flow_check)})
+    kw.update({} if a.flow_min_width is None else {"flow_min_width": a.flow_min_width})
     model = DualExposureStereo.from_pretrained("compact", weights=a.weights, precision=a.precision, fusion=a.fusion, warp=a.warp, **kw)
     res = {}
     vids = split_videos(a)
@@ -55,6 +58,7 @@ def main():
     t = time.time()
     res["camera"], res["fusion"], res["warp"] = a.camera, a.fusion, a.warp
     res["frames"], res["warmup"], res["size"] = a.frames, a.warmup, a.size
+    res["flows"] = {"preset": model.flow_preset, "check": model.flow_check, "min_width": model.flow_min_width}
     res["synthetic_test"] = compare(vids, model, camera=camera, warmup=a.warmup, progress=True)
     res["synthetic_test"]["videos"] = len(vids)
     res["synthetic_test"]["seconds"] = round(time.time() - t, 1)

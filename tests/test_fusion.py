@@ -3,7 +3,8 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from dualexpo.stereo.fusion import flow_between, fuse, resize_flow, warp, weight_map
+from dualexpo.errors import InvalidValueError
+from dualexpo.stereo.fusion import flow_between, flow_upsampling, fuse, resize_flow, warp, weight_map
 
 
 def test_weight_map_is_the_papers_trapezoid():
@@ -55,6 +56,34 @@ def test_dis_flow_sees_a_shift_across_exposures():
     flow = flow_between(img1, img2, 0.0, 1.0)
     inner = flow[20:-20, 20:-20]
     assert np.median(inner[..., 0]) == pytest.approx(3.0, abs=0.3) and abs(np.median(inner[..., 1])) < 0.3
+
+
+def test_flow_upsampling_brings_small_images_to_the_minimum_width():
+    assert [flow_upsampling(w, 640) for w in (320, 300, 640, 1280, 100)] == [2, 3, 1, 1, 4]
+    assert flow_upsampling(320, 0) == 1
+    for bad in (-1, 2.5, True, "640"):
+        with pytest.raises(InvalidValueError, match="flow_min_width"):
+            flow_upsampling(320, bad)
+
+
+def test_dis_on_enlarged_images_gives_the_flow_in_input_pixels():
+    cv2 = pytest.importorskip("cv2")
+    rng = np.random.default_rng(2)
+    tex = cv2.GaussianBlur(rng.random((48, 160)).astype(np.float32), (0, 0), 1.5)
+    rad = (tex - tex.min()) / (tex.max() - tex.min()) * 0.5 + 0.1
+    img1 = (rad * 255).astype(np.uint8)
+    img2 = (np.roll(rad, 3, axis=1) * 255 * 2.0).clip(0, 255).astype(np.uint8)  # 3 px right, one EV brighter
+    for up in (2, 3):
+        flow = flow_between(img1, img2, 0.0, 1.0, preset=2, check=True, upsample=up)
+        assert flow.shape == (48, 160, 2) and flow.dtype == np.float32
+        inner = flow[10:-10, 10:-20]
+        assert np.nanmedian(inner[..., 0]) == pytest.approx(3.0, abs=0.3) and abs(np.nanmedian(inner[..., 1])) < 0.3
+        assert np.isfinite(inner).all(axis=2).mean() > 0.9
+        # Columns that move past the right edge still have no match.
+        assert not np.isfinite(flow[:, -2:]).all(axis=2).any()
+    for bad in (0, 9, 1.5, True):
+        with pytest.raises(InvalidValueError, match="upsample"):
+            flow_between(img1, img2, upsample=bad)
 
 
 def test_consistency_check_marks_what_has_no_match_and_frame_2_then_gets_no_weight():

@@ -108,7 +108,7 @@ def test_api_takes_numpy_and_rejects_bad_images(tmp_path):
 
 
 def test_given_flows_replace_dis_and_are_checked():
-    from dualexpo.stereo.api import FLOW_CHECK, FLOW_PRESET
+    from dualexpo.stereo.api import FLOW_CHECK, FLOW_MIN_WIDTH, FLOW_PRESET
     from dualexpo.stereo.fusion import flow_between
 
     model = DualExposureStereo.from_pretrained(precision="float32")
@@ -116,9 +116,18 @@ def test_given_flows_replace_dis_and_are_checked():
     l1 = rng.integers(20, 200, (48, 96, 3), dtype=np.uint8)
     r1 = np.roll(l1, -3, axis=1)
     l2, r2 = np.roll(l1, 2, axis=1) // 2, np.roll(r1, 2, axis=1) // 2
-    dis = [flow_between(a, b, 0.0, -1.0, FLOW_PRESET, FLOW_CHECK) for a, b in ((l1, l2), (r1, r2))]
+    # The API's own flows: DIS on the images enlarged to >= FLOW_MIN_WIDTH (96 px wide: 4x, the cap).
+    assert FLOW_MIN_WIDTH == 640 and model.flow_min_width == FLOW_MIN_WIDTH
+    dis = [flow_between(a, b, 0.0, -1.0, FLOW_PRESET, FLOW_CHECK, upsample=4) for a, b in ((l1, l2), (r1, r2))]
     base = model(l1, r1, l2, r2, ev1=0.0, ev2=-1.0, iters=2)
     assert np.array_equal(model(l1, r1, l2, r2, ev1=0.0, ev2=-1.0, iters=2, flows=dis), base)
+    # DIS at the input's size (flow_min_width=0, as before) is another flow, another result.
+    native = DualExposureStereo.from_pretrained(precision="float32", flow_min_width=0)
+    dis0 = [flow_between(a, b, 0.0, -1.0, FLOW_PRESET, FLOW_CHECK) for a, b in ((l1, l2), (r1, r2))]
+    assert np.array_equal(native(l1, r1, l2, r2, ev1=0.0, ev2=-1.0, iters=2), native(l1, r1, l2, r2, ev1=0.0, ev2=-1.0, iters=2, flows=dis0))
+    assert not np.array_equal(native(l1, r1, l2, r2, ev1=0.0, ev2=-1.0, iters=2), base)
+    with pytest.raises(InvalidValueError, match="flow_min_width"):
+        DualExposureStereo.from_pretrained(precision="float32", flow_min_width=-5)
     # Other flows change the result: frame 2 shifted by 2 px, or with no match anywhere.
     shift = np.zeros((48, 96, 2), np.float32)
     shift[..., 0] = 2.0

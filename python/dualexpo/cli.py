@@ -112,7 +112,8 @@ def _train(args: argparse.Namespace) -> int:
     cfg = TrainConfig(steps=args.steps, batch=args.batch, crop=(ch, cw), lr=args.lr, iters=args.iters, stage=args.stage,
                       seed=args.seed, checkpoint_every=args.checkpoint_every, gap_ev=gap, contrast_max=args.contrast_max,
                       contrast_mode=args.contrast_mode,
-                      flow_preset=args.flow_preset, flow_check=args.flow_check, still_fraction=args.still_fraction)
+                      flow_preset=args.flow_preset, flow_check=args.flow_check, flow_min_width=args.flow_min_width,
+                      still_fraction=args.still_fraction)
     model_cfg = get_config(args.config).variant(weight_floor=args.weight_floor, warp=args.warp, context=args.context)
     root = Path(args.data)
     if not (root / "train").is_dir() or not any((root / "train").glob("video_*/done.json")):
@@ -256,6 +257,8 @@ def main(argv: Optional[List[str]] = None) -> int:
                          "illumination only (bilateral base layer)")
     tr.add_argument("--flow-preset", type=int, default=1, choices=[0, 1, 2], help="DIS preset of the training flows")
     tr.add_argument("--flow-check", action="store_true", help="forward-backward check of the training flows (as inference)")
+    tr.add_argument("--flow-min-width", type=int, default=0,
+                    help="DIS on frames enlarged by an integer factor to at least this width (inference: 640; 0: as they are)")
     tr.add_argument("--still-fraction", type=float, default=0.0,
                     help="fraction of dual samples whose frame 2 is frame 1 re-captured at e2 (a bracket without motion)")
     tr.add_argument("--weight-floor", type=float, default=0.0,

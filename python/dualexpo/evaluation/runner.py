@@ -120,12 +120,12 @@ def settings_key(cfg: EvalConfig) -> str:
     """Changes when the settings, the shipped weights or the Rust core (controllers, image formation)
     change, so that a stale cache is not reused."""
     from ..neural_ae import weights_path as neural_weights
-    from ..stereo.api import FLOW_CHECK, FLOW_PRESET, WARP, weights_path
+    from ..stereo.api import FLOW_CHECK, FLOW_MIN_WIDTH, FLOW_PRESET, WARP, weights_path
 
     from .. import _native
 
     parts = {"cfg": cfg.as_dict(), "stereo": _file_hash(weights_path(cfg.stereo)), "neural": _file_hash(neural_weights()),
-             "native": _file_hash(Path(_native.__file__)), "flows": [FLOW_PRESET, FLOW_CHECK], "warp": WARP,
+             "native": _file_hash(Path(_native.__file__)), "flows": [FLOW_PRESET, FLOW_CHECK, FLOW_MIN_WIDTH], "warp": WARP,
              "version": 2}
     return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:20]
 

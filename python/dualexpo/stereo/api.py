@@ -11,7 +11,7 @@ import torch
 
 from ..errors import DTypeError, InvalidValueError, ShapeError
 from .config import StereoConfig, get_config
-from .fusion import check_preset, flow_between
+from .fusion import check_preset, flow_between, flow_upsampling
 from .model import RAFTStereo
 
 __all__ = ["DualExposureStereo", "weights_path"]
@@ -32,6 +32,10 @@ FUSIONS = ("feature", "image")
 # validation split (docs/stereo_model.md).
 FLOW_PRESET = 2
 FLOW_CHECK = True
+# DIS runs on images at least this wide: smaller inputs are enlarged by an integer factor first
+# (``fusion.flow_upsampling``; 320x96 -> 640x192), chosen on the validation split (docs/stereo_model.md,
+# "Flows"). 0: DIS at the input's size (as before 2026-12-15).
+FLOW_MIN_WIDTH = 640
 # How the feature fusion compensates motion (``StereoConfig.warp``): frame 2's image warped to frame 1
 # before encoding, instead of the paper's resampling of its features at 1/8 ("features"), chosen on
 # the validation split and the first 8 Middlebury scenes (docs/stereo_model.md). Costs one more
@@ -77,7 +81,8 @@ class DualExposureStereo:
     medium, 1 = fast, 0 = ultrafast), checked forward against backward (``flow_check``): where the
     backward flow does not bring a pixel back, or it leaves the view, frame 2 has no match and gets no
     weight in the fusion (an addition to the paper, which warps every pixel: on the validation split it
-    took ADEC + fusion from 0.357 to 0.340 px with the same weights).
+    took ADEC + fusion from 0.357 to 0.340 px with the same weights). ``flow_min_width``: DIS runs
+    on images enlarged by an integer factor to at least this width (0: at the input's size).
 
     ``precision``: "float32", "bfloat16" (the network's weights and activations in bfloat16; the
     correlation, the fusion's warping and the disparity stay float32) or "auto" (``from_pretrained``'s
@@ -88,8 +93,11 @@ class DualExposureStereo:
     machine."""
 
     def __init__(self, net: RAFTStereo, device: Optional[str] = None, precision: str = "float32",
-                 flow_preset: int = FLOW_PRESET, flow_check: bool = FLOW_CHECK) -> None:
+                 flow_preset: int = FLOW_PRESET, flow_check: bool = FLOW_CHECK,
+                 flow_min_width: int = FLOW_MIN_WIDTH) -> None:
         self.flow_preset, self.flow_check = check_preset(flow_preset), bool(flow_check)
+        flow_upsampling(1, flow_min_width)  # a named error for a bad width
+        self.flow_min_width = int(flow_min_width)
         self.device = torch.device(device or "cpu")
         self.precision = resolve_precision(precision, self.device)
         dtype = torch.bfloat16 if self.precision == "bfloat16" else torch.float32
@@ -101,7 +109,7 @@ class DualExposureStereo:
     def from_pretrained(cls, config: str = "compact", weights: Optional[Union[str, Path]] = None,
                         device: Optional[str] = None, precision: str = "auto",
                         flow_preset: int = FLOW_PRESET, flow_check: bool = FLOW_CHECK,
-                        fusion: str = "feature", weight_floor: Optional[float] = None,
+                        flow_min_width: int = FLOW_MIN_WIDTH, fusion: str = "feature", weight_floor: Optional[float] = None,
                         warp: str = WARP, context: Optional[str] = None) -> "DualExposureStereo":
         """``fusion``: "feature" (the paper, what the weights were trained for) or "image" (Eq. 11 on
         the images, then the single-exposure encoder: on the real Middlebury scenes the shipped
@@ -123,13 +131,14 @@ class DualExposureStereo:
         given = {"weight_floor": weight_floor, "context": context}  # None: as the weights were trained
         net, _ = load_checkpoint(path, expect=cfg.variant(fusion=fusion, warp=warp, **{k: v for k, v in given.items() if v is not None}),
                                  trained=[k for k, v in given.items() if v is None])
-        return cls(net, device, precision, flow_preset, flow_check)
+        return cls(net, device, precision, flow_preset, flow_check, flow_min_width)
 
     def with_variant(self, **changes) -> "DualExposureStereo":
         """The same weights with other fusion switches (the paper's ablations)."""
         net = RAFTStereo(self.cfg.variant(**changes))
         net.load_state_dict({k: v.float() for k, v in self.net.state_dict().items()})
-        return DualExposureStereo(net, str(self.device), self.precision, self.flow_preset, self.flow_check)
+        return DualExposureStereo(net, str(self.device), self.precision, self.flow_preset, self.flow_check,
+                                  self.flow_min_width)
 
     @staticmethod
     def _as_tensor(img, arg: str) -> torch.Tensor:
@@ -207,7 +216,8 @@ class DualExposureStereo:
                                    for t in (l1, l2, r1, r2)))
                 ratio = 2.0 ** (ev2 - ev1) if (ev1 is not None and ev2 is not None) else _exposure_ratio(a8, b8)
                 de = math.log2(max(ratio, 1e-6))
-                fb = lambda x, y: flow_between(x, y, 0.0, de, self.flow_preset, self.flow_check)
+                up = flow_upsampling(a8.shape[1], self.flow_min_width)
+                fb = lambda x, y: flow_between(x, y, 0.0, de, self.flow_preset, self.flow_check, upsample=up)
                 pairs.append(given if given is not None else (fb(a8, b8), fb(c8, d8)))
                 ratios.append(ratio)
             kw = dict(left2=l2.to(self.device), right2=r2.to(self.device),

@@ -7,7 +7,9 @@
   the linear domain, then both gamma-encoded to 8 bits). With ``check``, pixels whose forward flow
   the backward flow does not bring back (occluded next frame, leaving the view, or mismatched) are
   NaN: "no match in frame 2" (an addition to the paper, which warps every pixel; ``flow_validity``
-  turns the NaNs into the zero weight the fusion gives frame 2 there).
+  turns the NaNs into the zero weight the fusion gives frame 2 there). With ``upsample`` (see
+  ``flow_upsampling``), DIS runs on the images enlarged by an integer factor: its patches (8 px,
+  medium's finest scale at half the resolution) are coarse on small images.
 * ``warp``: frame-2 maps (features, weights) resampled at x + flow(x), bilinear, with a validity mask
   for samples that leave the image.
 * ``fuse``: F = (W1 F1 + W2->1 F2->1) / (W1 + W2->1 + eps), per feature scale.
@@ -24,7 +26,8 @@ import torch.nn.functional as F
 
 from ..errors import InvalidValueError
 
-__all__ = ["weight_map", "flow_between", "flow_validity", "check_preset", "warp", "fuse", "resize_flow"]
+__all__ = ["weight_map", "flow_between", "flow_upsampling", "flow_validity", "check_preset", "warp", "fuse",
+           "resize_flow"]
 
 DIS_PRESETS = {0: "ultrafast", 1: "fast", 2: "medium"}
 
@@ -37,6 +40,18 @@ def check_preset(preset) -> int:
     return int(preset)
 
 
+MAX_UPSAMPLE = 4
+
+
+def flow_upsampling(width: int, min_width: int) -> int:
+    """The integer factor that brings an image ``width`` px wide to at least ``min_width`` px (1 where
+    it is already as wide, or ``min_width`` is 0), at most ``MAX_UPSAMPLE`` (tiny images stay small:
+    larger factors gave DIS nothing more on the validation split)."""
+    if isinstance(min_width, bool) or not isinstance(min_width, (int, np.integer)) or min_width < 0:
+        raise InvalidValueError(f"flow_min_width: expected a width in px >= 0 (0: DIS at the input's size), got {min_width!r}")
+    return min(MAX_UPSAMPLE, max(1, -(-int(min_width) // int(width)))) if min_width else 1
+
+
 def weight_map(img: torch.Tensor, a: float = 0.02, b: float = 0.98) -> torch.Tensor:
     """W(I) for intensities in [0, 1]: (B, 1, H, W) from (B, 3, H, W) (the mean over channels) or
     (B, 1, H, W)."""
@@ -45,21 +60,33 @@ def weight_map(img: torch.Tensor, a: float = 0.02, b: float = 0.98) -> torch.Ten
 
 
 def flow_between(img1: np.ndarray, img2: np.ndarray, ev1: float = 0.0, ev2: float = 0.0,
-                 preset: int = 1, check: bool = False, tol_px: float = 1.0, tol_rel: float = 0.1) -> np.ndarray:
+                 preset: int = 1, check: bool = False, tol_px: float = 1.0, tol_rel: float = 0.1,
+                 upsample: int = 1) -> np.ndarray:
     """Flow (H, W, 2) float32 from ``img1`` to ``img2`` (8-bit linear captures at ``ev1``, ``ev2``):
     img1(x) ~ img2(x + flow(x)). DIS (OpenCV, ``preset`` 0/1/2 = ultrafast/fast/medium) on
-    exposure-normalised, gamma-encoded gray images. ``check``: the forward-backward consistency test;
-    where |flow(x) + back(x + flow(x))| > tol_px + tol_rel |flow(x)|, or x + flow(x) leaves the image,
-    the flow is NaN (no match)."""
+    exposure-normalised, gamma-encoded gray images, enlarged ``upsample`` times (bicubic; the flow is
+    shrunk back by area averaging and divided by the factor). ``check``: the forward-backward
+    consistency test at the input's size; where |flow(x) + back(x + flow(x))| > tol_px + tol_rel
+    |flow(x)|, or x + flow(x) leaves the image, the flow is NaN (no match)."""
     import cv2
 
+    if isinstance(upsample, bool) or not isinstance(upsample, (int, np.integer)) or not 1 <= upsample <= 8:
+        raise InvalidValueError(f"upsample: expected an integer factor 1..8, got {upsample!r}")
     dis = cv2.DISOpticalFlow_create(check_preset(preset))
     a, b = _encode(img1, 1.0), _encode(img2, 2.0 ** (ev2 - ev1))  # frame 2 into frame 1's exposure
-    fw = dis.calc(a, b, None).astype(np.float32)
+    h, w = a.shape[:2]
+
+    def calc(x, y):
+        if upsample == 1:
+            return dis.calc(x, y, None).astype(np.float32)
+        size = (w * int(upsample), h * int(upsample))
+        big = dis.calc(cv2.resize(x, size, interpolation=cv2.INTER_CUBIC), cv2.resize(y, size, interpolation=cv2.INTER_CUBIC), None)
+        return (cv2.resize(big, (w, h), interpolation=cv2.INTER_AREA) / float(upsample)).astype(np.float32)
+
+    fw = calc(a, b)
     if not check:
         return fw
-    bw = dis.calc(b, a, None).astype(np.float32)
-    h, w = fw.shape[:2]
+    bw = calc(b, a)
     xs, ys = _grid(h, w)
     fx, fy = cv2.split(fw)
     px, py = xs + fx, ys + fy

@@ -3,8 +3,8 @@
 Samples: two consecutive frames of a stereo video, captured through the image-formation model at
 exposures e1 = 2^U(-2, 2) and e2 = e1 U(0.5, 3) relative to the exposure that puts the scene's
 median at 18% of full scale; the flows of both cameras from frame 1 to frame 2 by DIS
-(``TrainConfig.flow_preset`` and ``flow_check``: set them as inference runs, DIS medium checked
-forward against backward since stage 6); random crops. Loss: the sequence loss over the N iterations with weights
+(``TrainConfig.flow_preset``, ``flow_check`` and ``flow_min_width``: set them as inference runs, DIS
+medium checked forward against backward since stage 6); random crops. Loss: the sequence loss over the N iterations with weights
 gamma^(15 (N - i - 1) / (N - 1)), gamma = 0.9, on pixels with finite ground truth below the band.
 AdamW with a one-cycle schedule; checkpoints hold the model and training configs and resume.
 Stage "single" trains on frame 1 alone (fusion "none"); stage "dual" fine-tunes with fusion.
@@ -30,7 +30,7 @@ from ..errors import InvalidValueError
 from ..formation import CameraModel, capture_stereo
 from ..scenes import WIDEN, base_ev
 from .config import StereoConfig, get_config
-from .fusion import check_preset, flow_between
+from .fusion import check_preset, flow_between, flow_upsampling
 from .model import RAFTStereo
 
 __all__ = ["TrainConfig", "sample_batch", "sequence_loss", "train", "load_checkpoint", "save_checkpoint"]
@@ -62,12 +62,16 @@ class TrainConfig:
     flow_preset: int = 1
     # Forward-backward consistency check of the training flows (NaN = no match in frame 2).
     flow_check: bool = False
+    # DIS on frames enlarged to at least this width (``fusion.flow_upsampling``; 0: at their size, as
+    # every shipped stage was trained; inference enlarges to 640 since 2026-12-15).
+    flow_min_width: int = 0
     # Fraction of dual samples whose frame 2 is frame 1 itself re-captured at e2 (an exposure bracket
     # without motion; the flows are still DIS's): the fusion of two exposures learnt apart from motion.
     still_fraction: float = 0.0
 
     def __post_init__(self) -> None:
         check_preset(self.flow_preset)
+        flow_upsampling(1, self.flow_min_width)
         if self.gap_ev is not None and (len(self.gap_ev) != 2 or not 0.0 <= self.gap_ev[0] <= self.gap_ev[1] < math.inf):
             raise InvalidValueError(f"gap_ev: expected (lo, hi) with 0 <= lo <= hi (EV), got {self.gap_ev!r}")
         if not (1.0 <= self.contrast_max < math.inf):
@@ -110,8 +114,9 @@ def make_sample(video, t: int, rng: np.random.Generator, camera: CameraModel, cr
     out = {"left1": l1, "right1": r1}
     if dual:
         l2, r2 = capture_stereo(rad[2], rad[3], b + e2, camera, seed=seed + 1)
-        out.update(left2=l2, right2=r2, flow_left=flow_between(l1, l2, e1, e2, cfg.flow_preset, cfg.flow_check),
-                   flow_right=flow_between(r1, r2, e1, e2, cfg.flow_preset, cfg.flow_check),
+        up = flow_upsampling(l1.shape[1], cfg.flow_min_width)
+        out.update(left2=l2, right2=r2, flow_left=flow_between(l1, l2, e1, e2, cfg.flow_preset, cfg.flow_check, upsample=up),
+                   flow_right=flow_between(r1, r2, e1, e2, cfg.flow_preset, cfg.flow_check, upsample=up),
                    ratio=np.float32(2.0 ** (e2 - e1)))
     gt = f1.disparity_left
     valid = np.isfinite(gt) & (gt < max_disp)
