@@ -225,6 +225,15 @@ def test_still_samples_bracket_frame_one_and_the_fraction_is_checked():
         TrainConfig(contrast_max=0.5)
     with pytest.raises(InvalidValueError, match="contrast_mode"):
         TrainConfig(contrast_mode="gamma")
+    # The training flows are DIS's on enlarged frames where flow_min_width asks (the same draws, other flows).
+    from dualexpo.stereo.fusion import flow_between
+
+    flows = {mw: make_sample(vid, 0, np.random.default_rng(3), cam, (32, 64), 192, True,
+                             TrainConfig(flow_preset=2, flow_check=True, flow_min_width=mw)) for mw in (0, 256)}
+    a, b = flows[0], flows[256]
+    assert np.array_equal(a["left2"], b["left2"]) and not np.array_equal(a["flow_left"], b["flow_left"], equal_nan=True)
+    with pytest.raises(InvalidValueError, match="flow_min_width"):
+        TrainConfig(flow_min_width=-1)
     # The mode is what widens the contrast: same draws, other images once the augmentation fires.
     draws = {m: [make_sample(vid, 0, np.random.default_rng(s), cam, (32, 64), 192, False,
                              TrainConfig(contrast_max=3.0, contrast_mode=m))["left1"] for s in range(6)] for m in ("power", "illumination")}
@@ -426,5 +435,12 @@ def test_depth_cli_writes_the_apis_disparity_for_both_fusions(tmp_path):
                  "--ev2", "1", "--precision", "float32", "--context", "frame1", "--out", str(pfm)]) == 0
     paper = DualExposureStereo.from_pretrained(precision="float32", context="frame1")
     np.testing.assert_array_equal(read_pfm(pfm), paper(l1, r1, l2, r2, ev1=0.0, ev2=1.0))
+    # --flow-min-width 0: DIS at the images' size, as the API gives it.
+    pfm = tmp_path / "native.pfm"
+    assert main(["depth", "--left1", paths[0], "--right1", paths[1], "--left2", paths[2], "--right2", paths[3], "--ev1", "0",
+                 "--ev2", "1", "--precision", "float32", "--flow-min-width", "0", "--out", str(pfm)]) == 0
+    native = DualExposureStereo.from_pretrained(precision="float32", flow_min_width=0)
+    np.testing.assert_array_equal(read_pfm(pfm), native(l1, r1, l2, r2, ev1=0.0, ev2=1.0))
+    assert not np.array_equal(read_pfm(pfm), out["feature"])
     with pytest.raises(InvalidValueError, match="fusion"):
         DualExposureStereo.from_pretrained(fusion="median")

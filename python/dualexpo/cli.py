@@ -145,7 +145,8 @@ def _depth(args: argparse.Namespace) -> int:
         return img[..., ::-1].copy() if img.ndim == 3 else img
 
     model = DualExposureStereo.from_pretrained(args.config, weights=args.weights, precision=args.precision, fusion=args.fusion,
-                                               warp=args.warp, context=args.context)
+                                               warp=args.warp, context=args.context,
+                                               **({} if args.flow_min_width is None else {"flow_min_width": args.flow_min_width}))
     imgs = [read(p) for p in (args.left1, args.right1, args.left2, args.right2)]
     disp = model(*imgs, ev1=args.ev1, ev2=args.ev2)
     write_pfm(args.out, disp)
@@ -230,6 +231,9 @@ def main(argv: Optional[List[str]] = None) -> int:
     dp.add_argument("--context", default=None, choices=["frame1", "fused"],
                     help="the context encoder's input: frame 1's left image (the paper's form) or the fused left "
                          "images; default: what the weights were trained with (fused for the shipped ones)")
+    dp.add_argument("--flow-min-width", type=int, default=None,
+                    help="DIS on the images enlarged by an integer factor to at least this width (default: the API's, "
+                         "640; 0: as they are)")
     dp.add_argument("--out", default="disparity.pfm")
     dp.add_argument("--vis", default=None, help="also a colour-coded PNG")
     dp.set_defaults(func=_depth)
