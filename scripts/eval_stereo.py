@@ -42,6 +42,9 @@ def main():
     ap.add_argument("--warmup", type=int, default=4,
                     help="first scored frame of the synthetic videos: pairs (t, t + 1) for t = warmup, warmup + 2, ... "
                          "(ADEC opens its gap over ~30 frames; the 8-frame Middlebury videos keep 4)")
+    ap.add_argument("--every", action="store_true",
+                    help="score every pair (t, t + 1) of the synthetic videos, not every other one (frame 1 then "
+                         "alternates between ADEC's darker and brighter exposure, as in the video mode)")
     ap.add_argument("--out", default="docs/stereo_eval.json")
     a = ap.parse_args()
     camera = CameraModel.paper(unity_gain=True) if a.camera == "paper" else CameraModel()
@@ -59,7 +62,8 @@ def main():
     res["camera"], res["fusion"], res["warp"] = a.camera, a.fusion, a.warp
     res["frames"], res["warmup"], res["size"] = a.frames, a.warmup, a.size
     res["flows"] = {"preset": model.flow_preset, "check": model.flow_check, "min_width": model.flow_min_width}
-    res["synthetic_test"] = compare(vids, model, camera=camera, warmup=a.warmup, progress=True)
+    res["every"] = a.every
+    res["synthetic_test"] = compare(vids, model, camera=camera, warmup=a.warmup, progress=True, every=a.every)
     res["synthetic_test"]["videos"] = len(vids)
     res["synthetic_test"]["seconds"] = round(time.time() - t, 1)
     mv = middlebury_videos(a)

@@ -350,6 +350,14 @@ def test_decompose_cross_checks_compare_and_partitions_by_gap(tmp_path):
     assert "gap_ev" not in ref["average_single"] and ref["adec_dual"]["images"] == 2
     later = compare(vids, model, warmup=6)  # t = 6 only
     assert later["adec_dual"]["images"] == 1 and later["no_weights"]["images"] == 1
+    # every=True scores t = 4, 5, 6 (frame 1 alternates between ADEC's exposures); t = 4 and 6 are the
+    # pairs above, so the mean over three images is theirs and t = 5's.
+    every = compare(vids, model, every=True)
+    assert every["adec_dual"]["images"] == 3 and every["average_single"]["images"] == 3
+    # Shares of pairs whose frame 1 is the brighter exposure: t = 5 adds none or one to t = 4 and 6's.
+    added = 3 * every["adec_dual"]["frame1_brighter"] - 2 * ref["adec_dual"]["frame1_brighter"]
+    assert min(abs(added), abs(added - 1.0)) < 1e-3  # (4-decimal means)
+    assert every["no_motion"]["images"] == 3 and every["adec_dual"]["mae_px"] != ref["adec_dual"]["mae_px"]
     for key in ("adec_dual", "adec_gt_flow", "adec_same_frame", "adec_frame1", "single_b", "single_b-1", "single_b+1",
                 "bracket_b-1_b+1"):
         # The bins and the contrasts each partition the images: their weighted means are the overall one.

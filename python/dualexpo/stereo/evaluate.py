@@ -55,26 +55,30 @@ def _sgbm_mertens(l1, r1, l2, r2, max_disp: int) -> np.ndarray:
     return d
 
 
-def _closed_loop(video, camera: CameraModel, seed: int, warmup: int):
+def _closed_loop(video, camera: CameraModel, seed: int, warmup: int, every: bool = False):
     """ADEC's and AverageAE's runs through a video, both from the scene's 18% exposure b (where a
     camera's auto exposure would have left it), and the scored frames: (t, frame, valid, gt, dual run,
-    single run, b) for t = warmup, warmup + 2, ... (each pair (t, t + 1) once)."""
+    single run, b) for t = warmup, warmup + 2, ... (each pair (t, t + 1) once: frame 1 is then the
+    same one of ADEC's two exposures in every pair), or with ``every`` for t = warmup, warmup + 1, ...
+    (every frame's disparity, as the video mode gives it: frame 1 alternates between the two)."""
     b = base_ev(video[0].radiance_left, camera)
     dual = capture.run(video, control.ADEC(e1=b, e2=b), camera, seed=seed)
     single = capture.run(video, control.AverageAE(exposure_ev=b), camera, seed=seed)
-    for t in range(warmup - warmup % 2, len(video) - 1, 2):
+    for t in range(warmup - warmup % 2, len(video) - 1, 1 if every else 2):
         f = video[t]
         valid = f.valid_left()
         yield t, f, valid, np.where(valid, f.disparity_left, 0.0), dual, single, b
 
 
 def compare(videos: Sequence, model, camera: Optional[CameraModel] = None, warmup: int = 4, sgbm: bool = False,
-            seed: int = 0, progress: bool = False) -> Dict[str, Dict[str, float]]:
+            seed: int = 0, progress: bool = False, every: bool = False) -> Dict[str, Dict[str, float]]:
     """Mean metrics per method: adec_dual (the paper), average_single, no_weights, no_motion
     (+ sgbm_mertens), on the pairs (t, t + 1), t = warmup, warmup + 2, ... ``adec_dual`` also has
-    ``gap_ev``: ADEC's mean exposure gap |e1 - e2| [EV] on the scored pairs. ADEC starts both
+    ``gap_ev``: ADEC's mean exposure gap |e1 - e2| [EV] on the scored pairs, and ``frame1_brighter``
+    the share of them whose frame 1 is the brighter exposure. ADEC starts both
     exposures at b and opens the gap by a few tenths of an EV per pair where the scene's DR exceeds
-    the camera's (2-2.6 EV after ~30 frames on the renders): short videos score it before it has."""
+    the camera's (2-2.6 EV after ~30 frames on the renders): short videos score it before it has.
+    ``every``: score every pair (t, t + 1), t >= warmup, instead of every other one (``_closed_loop``)."""
     camera = camera or CameraModel()
     variants = {"no_weights": model.with_variant(weighted=False), "no_motion": model.with_variant(motion=False)}
     rows: Dict[str, List[Dict]] = {k: [] for k in ("adec_dual", "average_single", "no_weights", "no_motion")}
@@ -82,11 +86,11 @@ def compare(videos: Sequence, model, camera: Optional[CameraModel] = None, warmu
         rows["sgbm_mertens"] = []
     it = track(list(enumerate(videos)), progress, desc="evaluate", unit="video")
     for vi, video in it:
-        for t, f, valid, gt, dual, single, _ in _closed_loop(video, camera, seed + vi, warmup):
+        for t, f, valid, gt, dual, single, _ in _closed_loop(video, camera, seed + vi, warmup, every):
             l1, r1, l2, r2 = dual.left[t], dual.right[t], dual.left[t + 1], dual.right[t + 1]
             e1, e2 = dual.exposure_ev[t], dual.exposure_ev[t + 1]
             row = metrics(model(l1, r1, l2, r2, ev1=e1, ev2=e2), gt, valid)
-            rows["adec_dual"].append(dict(row, gap_ev=abs(e1 - e2)) if row else row)
+            rows["adec_dual"].append(dict(row, gap_ev=abs(e1 - e2), frame1_brighter=float(e1 > e2)) if row else row)
             for k, m in variants.items():
                 rows[k].append(metrics(m(l1, r1, l2, r2, ev1=e1, ev2=e2), gt, valid))
             rows["average_single"].append(metrics(model(single.left[t], single.right[t]), gt, valid))
