@@ -7,6 +7,13 @@ from dualexpo.errors import InvalidValueError
 from dualexpo.stereo.fusion import flow_between, flow_upsampling, fuse, resize_flow, warp, weight_map
 
 
+def _texture(seed: int, shape, sigma: float, span: float) -> np.ndarray:
+    """A blurred random radiance in [0.1, 0.1 + span] (what the DIS tests shift between frames)."""
+    cv2 = pytest.importorskip("cv2")
+    tex = cv2.GaussianBlur(np.random.default_rng(seed).random(shape).astype(np.float32), (0, 0), sigma)
+    return (tex - tex.min()) / (tex.max() - tex.min()) * span + 0.1
+
+
 def test_weight_map_is_the_papers_trapezoid():
     i = torch.tensor([0.0, 0.01, 0.02, 0.5, 0.98, 0.99, 1.0]).view(1, 1, 1, -1)
     w = weight_map(i)[0, 0, 0]
@@ -46,10 +53,7 @@ def test_warp_moves_content_by_the_flow_and_masks_what_leaves():
 
 
 def test_dis_flow_sees_a_shift_across_exposures():
-    cv2 = pytest.importorskip("cv2")
-    rng = np.random.default_rng(0)
-    tex = cv2.GaussianBlur(rng.random((120, 160)).astype(np.float32), (0, 0), 2.0)
-    rad = (tex - tex.min()) / (tex.max() - tex.min()) * 0.5 + 0.1
+    rad = _texture(0, (120, 160), 2.0, 0.5)
     img1 = np.clip(rad * 255, 0, 255).astype(np.uint8)
     shifted = np.roll(rad, 3, axis=1)  # frame 2 content moved 3 px right
     img2 = np.clip(shifted * 255 * 2.0, 0, 255).astype(np.uint8)  # one EV brighter
@@ -67,10 +71,7 @@ def test_flow_upsampling_brings_small_images_to_the_minimum_width():
 
 
 def test_dis_on_enlarged_images_gives_the_flow_in_input_pixels():
-    cv2 = pytest.importorskip("cv2")
-    rng = np.random.default_rng(2)
-    tex = cv2.GaussianBlur(rng.random((48, 160)).astype(np.float32), (0, 0), 1.5)
-    rad = (tex - tex.min()) / (tex.max() - tex.min()) * 0.5 + 0.1
+    rad = _texture(2, (48, 160), 1.5, 0.5)
     img1 = (rad * 255).astype(np.uint8)
     img2 = (np.roll(rad, 3, axis=1) * 255 * 2.0).clip(0, 255).astype(np.uint8)  # 3 px right, one EV brighter
     for up in (2, 3):
@@ -81,19 +82,16 @@ def test_dis_on_enlarged_images_gives_the_flow_in_input_pixels():
         assert np.isfinite(inner).all(axis=2).mean() > 0.9
         # Columns that move past the right edge still have no match.
         assert not np.isfinite(flow[:, -2:]).all(axis=2).any()
-    for bad in (0, 9, 1.5, True):
+    for bad in (0, 5, 9, 1.5, True):  # 1..MAX_UPSAMPLE (4)
         with pytest.raises(InvalidValueError, match="upsample"):
             flow_between(img1, img2, upsample=bad)
 
 
 def test_consistency_check_marks_what_has_no_match_and_frame_2_then_gets_no_weight():
-    cv2 = pytest.importorskip("cv2")
     from dualexpo.stereo.config import get_config
     from dualexpo.stereo.model import RAFTStereo
 
-    rng = np.random.default_rng(1)
-    tex = cv2.GaussianBlur(rng.random((96, 160)).astype(np.float32), (0, 0), 2.0)
-    rad = (tex - tex.min()) / (tex.max() - tex.min()) * 0.6 + 0.1
+    rad = _texture(1, (96, 160), 2.0, 0.6)
     img1 = (rad * 255).astype(np.uint8)
     img2 = (np.roll(rad, 4, axis=1) * 255).astype(np.uint8)
     img2[:, :4] = 0  # what enters from the left edge is new content, not the wrapped-round columns

@@ -11,7 +11,7 @@ import torch
 
 from ..errors import DTypeError, InvalidValueError, ShapeError
 from .config import StereoConfig, get_config
-from .fusion import check_preset, flow_between, flow_upsampling
+from .fusion import check_min_width, check_preset, flow_between, flow_upsampling
 from .model import RAFTStereo
 
 __all__ = ["DualExposureStereo", "weights_path"]
@@ -96,8 +96,7 @@ class DualExposureStereo:
                  flow_preset: int = FLOW_PRESET, flow_check: bool = FLOW_CHECK,
                  flow_min_width: int = FLOW_MIN_WIDTH) -> None:
         self.flow_preset, self.flow_check = check_preset(flow_preset), bool(flow_check)
-        flow_upsampling(1, flow_min_width)  # a named error for a bad width
-        self.flow_min_width = int(flow_min_width)
+        self.flow_min_width = check_min_width(flow_min_width)
         self.device = torch.device(device or "cpu")
         self.precision = resolve_precision(precision, self.device)
         dtype = torch.bfloat16 if self.precision == "bfloat16" else torch.float32
@@ -209,6 +208,7 @@ class DualExposureStereo:
                 raise ShapeError(f"left2, right2: expected left1's shape {tuple(l1.shape)}")
             given = None if flows is None else self._given_flows(flows, left1 if numpy_in else None)
             pairs, ratios = [], []
+            up = flow_upsampling(l1.shape[-1], self.flow_min_width)  # one factor for the batch's width
             for b in range(l1.shape[0]):
                 # DIS works on 8-bit images: numpy input is used as given, tensors are quantised back.
                 a8, b8, c8, d8 = ((left1, left2, right1, right2) if numpy_in else
@@ -216,7 +216,6 @@ class DualExposureStereo:
                                    for t in (l1, l2, r1, r2)))
                 ratio = 2.0 ** (ev2 - ev1) if (ev1 is not None and ev2 is not None) else _exposure_ratio(a8, b8)
                 de = math.log2(max(ratio, 1e-6))
-                up = flow_upsampling(a8.shape[1], self.flow_min_width)
                 fb = lambda x, y: flow_between(x, y, 0.0, de, self.flow_preset, self.flow_check, upsample=up)
                 pairs.append(given if given is not None else (fb(a8, b8), fb(c8, d8)))
                 ratios.append(ratio)

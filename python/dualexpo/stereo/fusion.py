@@ -26,8 +26,8 @@ import torch.nn.functional as F
 
 from ..errors import InvalidValueError
 
-__all__ = ["weight_map", "flow_between", "flow_upsampling", "flow_validity", "check_preset", "warp", "fuse",
-           "resize_flow"]
+__all__ = ["weight_map", "flow_between", "flow_upsampling", "flow_validity", "check_preset", "check_min_width", "warp",
+           "fuse", "resize_flow"]
 
 DIS_PRESETS = {0: "ultrafast", 1: "fast", 2: "medium"}
 
@@ -40,16 +40,23 @@ def check_preset(preset) -> int:
     return int(preset)
 
 
+# The largest factor DIS's images are enlarged by (tiny images stay small: larger factors gave DIS
+# nothing more on the validation split).
 MAX_UPSAMPLE = 4
+
+
+def check_min_width(min_width) -> int:
+    """``min_width`` (``flow_min_width``) as an int if it is a width in px >= 0, else a named error."""
+    if isinstance(min_width, bool) or not isinstance(min_width, (int, np.integer)) or min_width < 0:
+        raise InvalidValueError(f"flow_min_width: expected a width in px >= 0 (0: DIS at the input's size), got {min_width!r}")
+    return int(min_width)
 
 
 def flow_upsampling(width: int, min_width: int) -> int:
     """The integer factor that brings an image ``width`` px wide to at least ``min_width`` px (1 where
-    it is already as wide, or ``min_width`` is 0), at most ``MAX_UPSAMPLE`` (tiny images stay small:
-    larger factors gave DIS nothing more on the validation split)."""
-    if isinstance(min_width, bool) or not isinstance(min_width, (int, np.integer)) or min_width < 0:
-        raise InvalidValueError(f"flow_min_width: expected a width in px >= 0 (0: DIS at the input's size), got {min_width!r}")
-    return min(MAX_UPSAMPLE, max(1, -(-int(min_width) // int(width)))) if min_width else 1
+    it is already as wide, or ``min_width`` is 0), at most ``MAX_UPSAMPLE``."""
+    min_width = check_min_width(min_width)
+    return min(MAX_UPSAMPLE, max(1, -(-min_width // int(width)))) if min_width else 1
 
 
 def weight_map(img: torch.Tensor, a: float = 0.02, b: float = 0.98) -> torch.Tensor:
@@ -70,18 +77,18 @@ def flow_between(img1: np.ndarray, img2: np.ndarray, ev1: float = 0.0, ev2: floa
     |flow(x)|, or x + flow(x) leaves the image, the flow is NaN (no match)."""
     import cv2
 
-    if isinstance(upsample, bool) or not isinstance(upsample, (int, np.integer)) or not 1 <= upsample <= 8:
-        raise InvalidValueError(f"upsample: expected an integer factor 1..8, got {upsample!r}")
+    if isinstance(upsample, bool) or not isinstance(upsample, (int, np.integer)) or not 1 <= upsample <= MAX_UPSAMPLE:
+        raise InvalidValueError(f"upsample: expected an integer factor 1..{MAX_UPSAMPLE}, got {upsample!r}")
+    k = int(upsample)
     dis = cv2.DISOpticalFlow_create(check_preset(preset))
     a, b = _encode(img1, 1.0), _encode(img2, 2.0 ** (ev2 - ev1))  # frame 2 into frame 1's exposure
     h, w = a.shape[:2]
+    if k > 1:  # enlarged once, for the forward and the backward flow alike
+        a, b = (cv2.resize(x, (w * k, h * k), interpolation=cv2.INTER_CUBIC) for x in (a, b))
 
     def calc(x, y):
-        if upsample == 1:
-            return dis.calc(x, y, None).astype(np.float32)
-        size = (w * int(upsample), h * int(upsample))
-        big = dis.calc(cv2.resize(x, size, interpolation=cv2.INTER_CUBIC), cv2.resize(y, size, interpolation=cv2.INTER_CUBIC), None)
-        return (cv2.resize(big, (w, h), interpolation=cv2.INTER_AREA) / float(upsample)).astype(np.float32)
+        f = dis.calc(x, y, None)
+        return (f if k == 1 else cv2.resize(f, (w, h), interpolation=cv2.INTER_AREA) / float(k)).astype(np.float32)
 
     fw = calc(a, b)
     if not check:

@@ -30,7 +30,7 @@ from ..errors import InvalidValueError
 from ..formation import CameraModel, capture_stereo
 from ..scenes import WIDEN, base_ev
 from .config import StereoConfig, get_config
-from .fusion import check_preset, flow_between, flow_upsampling
+from .fusion import check_min_width, check_preset, flow_between, flow_upsampling
 from .model import RAFTStereo
 
 __all__ = ["TrainConfig", "sample_batch", "sequence_loss", "train", "load_checkpoint", "save_checkpoint"]
@@ -71,7 +71,7 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         check_preset(self.flow_preset)
-        flow_upsampling(1, self.flow_min_width)
+        check_min_width(self.flow_min_width)
         if self.gap_ev is not None and (len(self.gap_ev) != 2 or not 0.0 <= self.gap_ev[0] <= self.gap_ev[1] < math.inf):
             raise InvalidValueError(f"gap_ev: expected (lo, hi) with 0 <= lo <= hi (EV), got {self.gap_ev!r}")
         if not (1.0 <= self.contrast_max < math.inf):
