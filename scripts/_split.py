@@ -13,11 +13,14 @@ def add_split_arguments(ap, seed: int, data_dir: str, middlebury: int) -> None:
     ap.add_argument("--data", default=data_dir, help="where the split is rendered (resumable) or found")
     ap.add_argument("--middlebury", type=int, default=middlebury, help="Middlebury scenes (0: none)")
     ap.add_argument("--weights", default=None, help="a checkpoint instead of the shipped weights")
+    ap.add_argument("--furniture", type=int, default=1, choices=[0, 1],
+                    help="1: scenes with street furniture (generator version 3, the default); 0: without (version 2)")
 
 
 def split_videos(a):
     """The synthetic split's videos (rendered into ``a.data`` first where missing)."""
-    data.generate(a.data, "test", videos=a.videos, frames=a.frames, size=parse_size(a.size), seed=a.seed, progress=False)
+    data.generate(a.data, "test", videos=a.videos, frames=a.frames, size=parse_size(a.size), seed=a.seed, progress=False,
+                  furniture=bool(a.furniture))
     return list(data.open_dataset(a.data, "test"))[: a.videos]
 
 

@@ -302,3 +302,49 @@ def test_generation_renders_again_what_another_version_or_size_made(tmp_path):
     done = tmp_path / "train" / "video_00000" / "done.json"
     done.write_text('{"frames": 1}')  # an older renderer's marker
     assert data.generate(tmp_path, "train", videos=1, frames=1, size=(64, 16), workers=1, progress=False)["rendered_videos"] == 1
+
+
+def test_street_furniture_adds_kerbside_objects_and_leaves_the_rest_of_the_scene():
+    from dualexpo.data.synthetic import street_furniture
+
+    rig = Rig(width=64, height=32)
+    for seed in range(6):
+        spec = sample_spec(seed, 20, rig.fps)
+        with_f = build_scene(spec, rig)
+        without = build_scene(spec, rig, furniture=False)
+        old = [(tuple(b.lo), tuple(b.hi), b.kind) for b in without.boxes]
+        new = [(tuple(b.lo), tuple(b.hi), b.kind) for b in with_f.boxes]
+        extra = [b for b in new if b not in old]
+        # Every box of the old scene is still there, the additions are furniture on the kerbs.
+        assert all(b in new for b in old) and len(extra) >= 10, (seed, len(extra))
+        assert {b[2] for b in extra} <= {"bollard", "bin", "pedestrian", "sign", "hedge", "kiosk"}
+        for lo, hi, kind in extra:
+            cx = (lo[0] + hi[0]) / 2
+            assert 3.2 <= abs(cx) <= 5.7 and hi[1] == pytest.approx(1.5) or kind == "sign", (lo, hi, kind)
+        # Deterministic: the same seed gives the same furniture.
+        again = street_furniture(spec, 100.0, 18)
+        assert [(b.lo, b.hi) for b in again] == [(b.lo, b.hi) for b in street_furniture(spec, 100.0, 18)]
+    # A video records which scenes it shows, and rendering with furniture changes the depth.
+    a = data.synthetic_video(3, 1, (160, 48))
+    b = data.synthetic_video(3, 1, (160, 48), furniture=False)
+    assert a.labels["furniture"] is True and b.labels["furniture"] is False
+    changed = np.abs(a[0].depth_left - b[0].depth_left) > 0.5
+    assert changed.mean() > 0.005 and np.all(a[0].depth_left[changed] < b[0].depth_left[changed] + 1e-6)
+
+
+def test_generation_keeps_the_scenes_it_was_asked_for(tmp_path):
+    kw = dict(videos=1, frames=1, size=(48, 16), workers=1, progress=False)
+    assert data.generate(tmp_path, "train", **kw)["rendered_videos"] == 1
+    done = tmp_path / "train" / "video_00000" / "done.json"
+    assert json.loads(done.read_text())["furniture"] is True
+    # Asking for the scenes without furniture renders again, and a version-2 render of those is reused.
+    assert data.generate(tmp_path, "train", furniture=False, **kw)["rendered_videos"] == 1
+    d = json.loads(done.read_text())
+    assert d["furniture"] is False
+    d.pop("furniture")
+    d["generator"] = 2
+    done.write_text(json.dumps(d))
+    assert data.generate(tmp_path, "train", furniture=False, **kw)["skipped_videos"] == 1
+    assert data.generate(tmp_path, "train", **kw)["rendered_videos"] == 1
+    with pytest.raises(InvalidValueError, match="furniture"):
+        data.generate(tmp_path, "train", furniture="yes", **kw)

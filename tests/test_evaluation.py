@@ -192,3 +192,11 @@ def test_contrast_video_widens_by_either_mode():
         np.testing.assert_array_equal(w[1].disparity_left, vid[1].disparity_left)  # geometry untouched
     with pytest.raises(InvalidValueError, match="mode"):
         ContrastVideo(vid, 2.0, mode="gamma")
+
+
+def test_the_cache_key_follows_the_scenes(tmp_path):
+    """Results computed on the scenes without street furniture are never reused for those with it."""
+    from dualexpo.evaluation.runner import settings_key
+
+    assert settings_key(EvalConfig.quick()) != settings_key(EvalConfig.quick(furniture=False))
+    assert settings_key(EvalConfig.quick()) == settings_key(EvalConfig.quick(furniture=True))

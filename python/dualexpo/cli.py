@@ -41,7 +41,8 @@ def _dataset_generate(args: argparse.Namespace) -> int:
         print(f"wrote {len(vids)} Middlebury-based videos to {args.out}/middlebury")
         return 0
     st = generate(args.out, args.split, videos=args.videos, frames=args.frames, size=parse_size(args.size),
-                  seed=args.seed, workers=args.workers, progress=not args.no_progress)
+                  seed=args.seed, workers=args.workers, progress=not args.no_progress,
+                  furniture=not args.no_furniture)
     print(f"{st['split']}: {st['rendered_videos']} videos rendered, {st['skipped_videos']} already done, "
           f"{st['wall_s']} s; {st['frames_per_s']} frames/s; {st['bytes_per_frame']} bytes/frame "
           f"({st['size'][0]}x{st['size'][1]}) -> {args.out}/{st['split']}")
@@ -168,6 +169,8 @@ def _eval(args: argparse.Namespace) -> int:
         changes["fps_seconds"] = args.fps_seconds
     if args.size:
         changes["size"] = parse_size(args.size)
+    if args.no_furniture:
+        changes["furniture"] = False
     cfg = (EvalConfig.quick if args.quick else EvalConfig)(split=args.split, **changes)
     res = run(args.out, cfg, data_dir=args.data, engine=args.engine, workers=args.workers, progress=not args.no_progress)
     t1 = res["table1"]
@@ -204,6 +207,8 @@ def main(argv: Optional[List[str]] = None) -> int:
     g.add_argument("--seed", type=int, default=None, help="split seed (default: 0 train, 1 test)")
     g.add_argument("--workers", type=int, default=None, help="parallel processes (default: all CPUs)")
     g.add_argument("--out", default="data_out")
+    g.add_argument("--no-furniture", action="store_true",
+                   help="the scenes without street furniture (generator version 2's)")
     g.add_argument("--no-progress", action="store_true")
     g.set_defaults(func=_dataset_generate)
     sh = dsub.add_parser("show", help="a contact sheet PNG of one frame: radiance, captures, disparity, flow")
@@ -287,6 +292,8 @@ def main(argv: Optional[List[str]] = None) -> int:
     ev.add_argument("--middlebury", type=int, default=None, help="Middlebury-based scenes (0: none; skipped if absent)")
     ev.add_argument("--dr-videos", type=int, default=None, help="videos in the DR-expansion sweep")
     ev.add_argument("--data", default=None, help="where the split is rendered (default: OUT/data)")
+    ev.add_argument("--no-furniture", action="store_true",
+                    help="synthetic scenes without street furniture (generator version 2's)")
     ev.add_argument("--fps-seconds", type=float, default=None, help="time per controller in the FPS measurement (default 1)")
     ev.add_argument("--engine", choices=["process", "serial", "ray"], default="process",
                     help="process pool (default), serial, or a Ray cluster (optional extra)")

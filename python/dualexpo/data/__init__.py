@@ -10,11 +10,12 @@ __all__ = ["SPLITS", "Calib", "Dataset", "Frame", "Video", "generate", "open_dat
            "DataFormatError", "synthetic_video", "middlebury_videos"]
 
 
-def synthetic_video(seed, frames, size=(1280, 384), name=""):
-    """The synthetic video of ``seed`` in memory (see ``dualexpo.data.synthetic``)."""
+def synthetic_video(seed, frames, size=(1280, 384), name="", furniture=True):
+    """The synthetic video of ``seed`` in memory (see ``dualexpo.data.synthetic``; ``furniture=False``:
+    the scenes without street furniture, generator version 2's)."""
     from .videogen import synthetic_video as _sv
 
-    return _sv(seed, frames, size, name)
+    return _sv(seed, frames, size, name, furniture=furniture)
 
 
 def middlebury_videos(root=None, frames=20, seed=0, scenes=None):

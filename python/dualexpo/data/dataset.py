@@ -180,9 +180,10 @@ def open_dataset(path: "str | os.PathLike", split: Optional[str] = None) -> Data
     return Dataset([Video.open(q) for q in dirs if (q / "done.json").exists()], p)
 
 
-# Bumped when the renderer's output for a seed changes (2: cars in the ego lane stay ahead), so that
-# `generate` re-renders videos made by an older version instead of resuming past them.
-GENERATOR_VERSION = 2
+# Bumped when the renderer's output for a seed changes (2: cars in the ego lane stay ahead; 3: street
+# furniture, `generate(furniture=False)` still renders version 2's scenes), so that `generate`
+# re-renders videos made by an older version instead of resuming past them.
+GENERATOR_VERSION = 3
 
 
 def write_video(path: "str | os.PathLike", video: Video, generator: Optional[Dict] = None) -> None:
@@ -229,7 +230,7 @@ def _make_one(args) -> Tuple[int, float, int]:
     """Worker: renders and writes one synthetic video (skipped if already complete)."""
     from .videogen import synthetic_video
 
-    out, index, seed, frames, size = args
+    out, index, seed, frames, size, furniture = args
     d = Path(out) / f"video_{index:05d}"
     if (d / "done.json").exists():
         try:
@@ -237,16 +238,20 @@ def _make_one(args) -> Tuple[int, float, int]:
         except io.DataFormatError:
             done = {}
         # Renders from before the seed was recorded carry none: ``generate`` checks the split's seed.
-        if done.get("generator") == GENERATOR_VERSION and done.get("frames") == frames and \
-                done.get("size") == list(size) and done.get("seed", seed) == seed:
+        # Version 2 made the scenes of furniture=False.
+        same_scenes = (done.get("generator") == GENERATOR_VERSION and done.get("furniture") == furniture) or \
+            (done.get("generator") == 2 and not furniture)
+        if same_scenes and done.get("frames") == frames and done.get("size") == list(size) and \
+                done.get("seed", seed) == seed:
             return index, 0.0, 0
-    if d.exists():  # unfinished, or made by another renderer version, length or size: render again
+    if d.exists():  # unfinished, or made by another renderer version, scenes, length or size: render again
         import shutil
 
         shutil.rmtree(d)
     t = time.perf_counter()
-    video = synthetic_video(seed, frames, size, name=d.name)
-    write_video(d, video, generator={"generator": GENERATOR_VERSION, "size": list(size), "seed": seed})
+    video = synthetic_video(seed, frames, size, name=d.name, furniture=furniture)
+    write_video(d, video, generator={"generator": GENERATOR_VERSION, "size": list(size), "seed": seed,
+                                     "furniture": furniture})
     nbytes = sum(f.stat().st_size for f in d.rglob("*") if f.is_file())
     return index, time.perf_counter() - t, nbytes
 
@@ -268,9 +273,10 @@ def _check_split_seed(root: Path, seed: int) -> None:
 
 def generate(out: "str | os.PathLike", split: str = "train", videos: Optional[int] = None, frames: Optional[int] = None,
              size: Tuple[int, int] = (1280, 384), seed: Optional[int] = None, workers: Optional[int] = None,
-             progress: bool = True) -> Dict:
+             progress: bool = True, furniture: bool = True) -> Dict:
     """Renders a split into ``out/<split>/video_NNNNN``: deterministic per (seed, index), resumable
-    (finished videos are skipped), parallel over videos. Returns timing and size statistics."""
+    (finished videos are skipped), parallel over videos. ``furniture=False`` renders the scenes without
+    street furniture (generator version 2's). Returns timing and size statistics."""
     if split not in SPLITS:
         raise InvalidValueError(f"split: expected one of {sorted(SPLITS)}, got {split!r}")
     cfg = SPLITS[split]
@@ -284,7 +290,9 @@ def generate(out: "str | os.PathLike", split: str = "train", videos: Optional[in
     root = Path(out) / split
     root.mkdir(parents=True, exist_ok=True)
     _check_split_seed(root, seed)
-    jobs = [(str(root), i, _video_seed(seed, i), frames, size) for i in range(videos)]
+    if not isinstance(furniture, (bool, np.bool_)):
+        raise InvalidValueError(f"furniture: expected True or False, got {furniture!r}")
+    jobs = [(str(root), i, _video_seed(seed, i), frames, size, bool(furniture)) for i in range(videos)]
     workers = workers or max(1, min(len(jobs), os.cpu_count() or 1))
     t0 = time.perf_counter()
     done = []
@@ -314,6 +322,7 @@ def generate(out: "str | os.PathLike", split: str = "train", videos: Optional[in
     n_frames = len(made) * frames
     wall = time.perf_counter() - t0
     stats = {"split": split, "videos": videos, "frames_per_video": frames, "size": list(size), "seed": seed,
+             "furniture": bool(furniture),
              "rendered_videos": len(made), "skipped_videos": len(done) - len(made), "wall_s": round(wall, 2),
              "frames_per_s": round(n_frames / wall, 3) if made else None,
              "bytes_per_frame": int(sum(r[2] for r in made) / n_frames) if made else None}

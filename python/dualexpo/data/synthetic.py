@@ -11,6 +11,14 @@ A video is fully determined by its seed. The mix follows the paper's CARLA data:
 * ``street_lamps`` (night): lamps on poles light pools of the road;
 * ``low_sun`` (dusk): the sun disk near the horizon ahead, in view;
 * ``glints`` (day): glossy cars reflect the sun.
+
+Street furniture (``furniture=True``, the default since generator version 3): bollards, bins,
+pedestrians, sign posts, hedges and kiosks along both kerbs, 3-16 m from the camera's path and in front
+of the facades, so that the dark stretches between lamp pools, the shadows and the tunnels hold depth
+structure of their own (edges that only an exposure which lifts them out of the noise shows). Before,
+a black region was a facade or the road, whose depth follows from its outline, and no exposure could
+change a depth map much (``scripts/exposure_sensitivity.py``). The furniture is drawn from a random
+stream of its own, so the rest of a seed's scene is unchanged by it.
 """
 
 from __future__ import annotations
@@ -24,7 +32,7 @@ import numpy as np
 from . import textures
 from .render import Box, PointLight, Pose, Rig, Scene, Sky
 
-__all__ = ["VideoSpec", "sample_spec", "build_scene", "ego_pose", "TIMES"]
+__all__ = ["VideoSpec", "sample_spec", "build_scene", "ego_pose", "street_furniture", "TIMES"]
 
 TIMES = (("night", 0.5), ("day", 0.3), ("dusk", 0.2))
 
@@ -85,8 +93,52 @@ def _sky(tod: str, rng: np.random.Generator) -> Sky:
                horizon=(0.004, 0.004, 0.006), zenith=(0.001, 0.001, 0.002), disk=(0.0, 0.0, 0.0))
 
 
-def build_scene(spec: VideoSpec, rig: Rig) -> Scene:
-    """The 3D scene of one video."""
+# Street furniture: (kind, width x, height y, depth z) ranges in metres, and how often each is drawn.
+_FURNITURE = (
+    ("bollard", (0.15, 0.3), (0.7, 1.1), (0.15, 0.3), 0.25),
+    ("bin", (0.5, 0.8), (0.8, 1.2), (0.5, 0.8), 0.15),
+    ("pedestrian", (0.4, 0.6), (1.5, 1.9), (0.3, 0.45), 0.25),
+    ("sign", (0.06, 0.1), (2.2, 3.0), (0.06, 0.1), 0.15),
+    ("hedge", (0.4, 0.8), (0.6, 1.3), (1.5, 4.0), 0.12),
+    ("kiosk", (1.0, 1.6), (2.0, 2.6), (1.0, 2.0), 0.08),
+)
+
+
+def street_furniture(spec: VideoSpec, length: float, n_textures: int) -> List[Box]:
+    """Objects along both kerbs (|x| = 3.3..5.6 m, one every 1.5-5 m of street), from their own
+    random stream ``[seed, 13]``; about a fifth of the pedestrians walk along the street."""
+    rng = np.random.default_rng([spec.seed, 13])
+    kinds = [k[0] for k in _FURNITURE]
+    probs = np.array([k[4] for k in _FURNITURE])
+    probs = probs / probs.sum()
+    out: List[Box] = []
+    ground = 1.5
+    for side in (-1.0, 1.0):
+        z = float(rng.uniform(2.0, 6.0))
+        while z < length:
+            k = int(rng.choice(len(kinds), p=probs))
+            _, wx, hy, dz, _ = _FURNITURE[k]
+            w, h, d = (float(rng.uniform(*r)) for r in (wx, hy, dz))
+            x = side * float(rng.uniform(3.3, 5.6))
+            lo = [x - w / 2, ground - h, z]
+            hi = [x + w / 2, ground, z + d]
+            v = 0.0
+            if kinds[k] == "pedestrian" and rng.random() < 0.2:
+                v = float(rng.uniform(0.8, 1.8)) / 10.0 * (1 if rng.random() < 0.5 else -1)
+            tex = int(rng.integers(0, n_textures))
+            out.append(Box(lo, hi, texture=tex, tex_scale_m=float(rng.uniform(0.5, 2.0)), velocity=(0.0, 0.0, v),
+                           gloss=0.05, kind=kinds[k]))
+            if kinds[k] == "sign":  # the plate on top of the post
+                pw = float(rng.uniform(0.5, 0.9))
+                out.append(Box([x - pw / 2, ground - h - pw, z - 0.02], [x + pw / 2, ground - h + 0.05, z + 0.06],
+                               texture=int(rng.integers(0, n_textures)), tex_scale_m=0.8, kind="sign"))
+            z += d + float(rng.uniform(1.5, 5.0))
+    return out
+
+
+def build_scene(spec: VideoSpec, rig: Rig, furniture: bool = True) -> Scene:
+    """The 3D scene of one video (``furniture=False``: the scenes of generator versions 1-2, without
+    the street furniture)."""
     rng = np.random.default_rng([spec.seed, 11])
     bank = textures.bank(spec.seed)
     n_proc = len(textures.PROCEDURAL) * 3
@@ -182,6 +234,8 @@ def build_scene(spec: VideoSpec, rig: Rig) -> Scene:
                 boxes.append(Box([-0.4, -3.99, z], [0.4, -3.95, z + 0.3], emission=(150.0, 140.0, 110.0), kind="lamp"))
                 # Dim next to daylight, as real tunnels are (tens of lux against tens of thousands).
                 lights.append(PointLight((0.0, -3.9, z), (6.0, 5.7, 4.5)))
+    if furniture:
+        boxes.extend(street_furniture(spec, length, n_proc))
     # Buildings that would stand inside a tunnel are dropped.
     if shelters:
         keep = []

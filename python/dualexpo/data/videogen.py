@@ -23,8 +23,10 @@ def dynamic_range_db(radiance: np.ndarray, lo_pct: float = 0.1, hi_pct: float = 
     return float(20 * np.log10(hi / lo))
 
 
-def synthetic_video(seed: int, frames: int, size: Tuple[int, int] = (1280, 384), name: str = "") -> Video:
-    """Renders the video of ``seed``: ``frames`` frames at ``size`` = (width, height)."""
+def synthetic_video(seed: int, frames: int, size: Tuple[int, int] = (1280, 384), name: str = "",
+                    furniture: bool = True) -> Video:
+    """Renders the video of ``seed``: ``frames`` frames at ``size`` = (width, height); ``furniture``
+    adds the street furniture (``synthetic.street_furniture``; False: generator version 2's scenes)."""
     from ..errors import InvalidValueError
 
     if len(size) != 2 or not all(16 <= int(s) <= 8192 for s in size):
@@ -33,7 +35,7 @@ def synthetic_video(seed: int, frames: int, size: Tuple[int, int] = (1280, 384),
         raise InvalidValueError(f"frames: expected >= 1, got {frames}")
     rig = Rig(width=size[0], height=size[1])
     spec = sample_spec(seed, frames, rig.fps)
-    scene = build_scene(spec, rig)
+    scene = build_scene(spec, rig, furniture=bool(furniture))
     c = rig.calib()
     calib = Calib(c["width"], c["height"], c["focal_px"], c["baseline_m"], c["cx"], c["cy"], c["fps"], c["hfov_deg"])
     out = []
@@ -43,6 +45,7 @@ def synthetic_video(seed: int, frames: int, size: Tuple[int, int] = (1280, 384),
                          r["flow_left"], r["flow_right"], calib, r["occlusion_left"], r["occlusion_right"],
                          r["flow_occlusion_left"], r["flow_occlusion_right"], f))
     labels = {"name": name, "seed": int(seed), "source": "synthetic", "time_of_day": spec.time_of_day,
+              "furniture": bool(furniture),
               "events": [{"type": t, "frame": f} for t, f in spec.events],
               "speed_mps": round(spec.speed_m_per_frame * rig.fps, 3),
               "dr_db": [round(dynamic_range_db(fr.radiance_left), 2) for fr in out]}

@@ -71,6 +71,8 @@ class EvalConfig:
     fixed_half_gap: float = 1.25
     fps_size: Tuple[int, int] = (1440, 928)
     fps_seconds: float = 1.0
+    # The synthetic scenes with street furniture (generator version 3); False: version 2's scenes.
+    furniture: bool = True
 
     @classmethod
     def quick(cls, **changes: Any) -> "EvalConfig":
@@ -123,8 +125,10 @@ def settings_key(cfg: EvalConfig) -> str:
     from ..stereo.api import FLOW_CHECK, FLOW_MIN_WIDTH, FLOW_PRESET, WARP, weights_path
 
     from .. import _native
+    from ..data.dataset import GENERATOR_VERSION
 
-    parts = {"cfg": cfg.as_dict(), "stereo": _file_hash(weights_path(cfg.stereo)), "neural": _file_hash(neural_weights()),
+    parts = {"generator": GENERATOR_VERSION, "cfg": cfg.as_dict(), "stereo": _file_hash(weights_path(cfg.stereo)),
+             "neural": _file_hash(neural_weights()),
              "native": _file_hash(Path(_native.__file__)), "flows": [FLOW_PRESET, FLOW_CHECK, FLOW_MIN_WIDTH], "warp": WARP,
              "version": 2}
     return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:20]
@@ -457,7 +461,7 @@ def run(out: "str | Path", cfg: Optional[EvalConfig] = None, data_dir: "str | Pa
     data_dir = Path(data_dir) if data_dir else out / "data"
     t0 = time.perf_counter()
     generate(data_dir, cfg.split, videos=cfg.videos, frames=cfg.frames, size=cfg.size, seed=cfg.split_seed,
-             workers=workers, progress=progress)
+             workers=workers, progress=progress, furniture=cfg.furniture)
     key = settings_key(cfg)
     jobs = jobs_for(cfg, data_dir)
     res = _execute(jobs, cfg, cache, key, engine, workers, progress)
