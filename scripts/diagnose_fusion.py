@@ -56,7 +56,7 @@ def main():
     contrasts = [float(c) for c in a.contrasts.split(",")]
     vids = split_videos(a)
     res = {"synthetic": decompose(vids, model, contrasts, warmup=a.warmup, progress=True), "warmup": a.warmup}
-    res["synthetic"].update(seed=a.seed, videos=len(vids))
+    res["synthetic"].update(seed=a.seed, videos=len(vids), furniture=bool(a.furniture))
     print(f"synthetic (seed {a.seed}, {len(vids)} videos, contrasts {contrasts})\n" + table(res["synthetic"]))
     if a.regions:
         res["synthetic_regions"] = by_exposure_region(vids, model, warmup=a.warmup, progress=True)

@@ -24,7 +24,7 @@ from dualexpo.stereo.evaluate import compare, speed
 
 def main():
     ap = argparse.ArgumentParser()
-    add_split_arguments(ap, seed=1, data_dir=".train_data", middlebury=15)
+    add_split_arguments(ap, seed=1, data_dir=".test_data", middlebury=15)
     ap.add_argument("--speed", action="store_true")
     ap.add_argument("--precision", default="float32", choices=["float32", "bfloat16", "auto"])
     ap.add_argument("--flow-preset", type=int, default=None, help="OpenCV DIS preset (default: the model's)")
@@ -63,6 +63,7 @@ def main():
     res["frames"], res["warmup"], res["size"] = a.frames, a.warmup, a.size
     res["flows"] = {"preset": model.flow_preset, "check": model.flow_check, "min_width": model.flow_min_width}
     res["every"] = a.every
+    res["furniture"], res["weights"] = bool(a.furniture), a.weights or "shipped"
     res["synthetic_test"] = compare(vids, model, camera=camera, warmup=a.warmup, progress=True, every=a.every)
     res["synthetic_test"]["videos"] = len(vids)
     res["synthetic_test"]["seconds"] = round(time.time() - t, 1)

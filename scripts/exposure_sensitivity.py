@@ -48,7 +48,8 @@ def main():
     model = DualExposureStereo.from_pretrained("compact", weights=a.weights, precision="float32")
     vids = split_videos(a)
     kw = dict(offsets=OFFSETS, brackets=BRACKETS, fusions=FUSIONS, progress=True)
-    res = {"synthetic": exposure_sensitivity(vids, model, exps, **kw), "seed": a.seed, "videos": len(vids)}
+    res = {"synthetic": exposure_sensitivity(vids, model, exps, **kw), "seed": a.seed, "videos": len(vids),
+           "furniture": bool(a.furniture)}
     print(f"synthetic (seed {a.seed}, {len(vids)} videos)\n" + table(res["synthetic"]))
     mv = middlebury_videos(a)
     if mv:
