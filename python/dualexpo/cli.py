@@ -119,7 +119,8 @@ def _train(args: argparse.Namespace) -> int:
     root = Path(args.data)
     if not (root / "train").is_dir() or not any((root / "train").glob("video_*/done.json")):
         print(f"train: rendering {args.videos} training videos into {root}/train (resumable)")
-    generate(root, "train", videos=args.videos, frames=args.frames, size=parse_size(args.size), progress=not args.no_progress)
+    generate(root, "train", videos=args.videos, frames=args.frames, size=parse_size(args.size), progress=not args.no_progress,
+             furniture=not args.no_furniture)
     videos = list(open_dataset(root, "train"))
     m = train(videos, args.out, model_cfg, cfg, init=args.init, device=args.device, progress=not args.no_progress)
     print(f"train: step {m.get('step')}: loss {m.get('loss', float('nan')):.3f}, EPE {m.get('epe', float('nan')):.3f} px; "
@@ -251,6 +252,8 @@ def main(argv: Optional[List[str]] = None) -> int:
     tr.add_argument("--lr", type=float, default=4e-4)
     tr.add_argument("--iters", type=int, default=6, help="refinement iterations in training")
     tr.add_argument("--data", default="train_data", help="dataset root (its train split is rendered if missing)")
+    tr.add_argument("--no-furniture", action="store_true",
+                    help="render the training videos without street furniture (generator version 2's scenes: stages 1-12)")
     tr.add_argument("--videos", type=int, default=60)
     tr.add_argument("--frames", type=int, default=8)
     tr.add_argument("--size", default="320x96", help="render size of the training videos")

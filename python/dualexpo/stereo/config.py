@@ -40,7 +40,7 @@ class StereoConfig:
     by Eq. 11 at image level, frame 2 warped to frame 1, in the brighter frame's units: once ADEC's
     exposures have diverged, frame 1 is the darker one every other pair, and a context encoder
     that sees only it has little to go on where it is black; an addition to the paper, off in these
-    configurations, on in the shipped stage-12 weights, which ``from_pretrained`` takes it from; see
+    configurations, on in the shipped stage-12 and -13 weights, which ``from_pretrained`` takes it from; see
     docs/stereo_model.md). Checkpoints keep the switches they were trained with.
     """
 
