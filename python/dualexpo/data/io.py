@@ -4,7 +4,7 @@ One folder per video::
 
     video_00042/
         calib.json        {"width", "height", "focal_px", "cx", "cy", "baseline_m", "hfov_deg", "fps"}
-        labels.json       {"seed", "time_of_day", "events": [{"type", "frame"}], "dr_db": [...], ...}
+        labels.json       {"seed", "time_of_day", "furniture", "events": [{"type", "frame"}], "dr_db": [...], ...}
         000000/           one folder per frame
             radiance_left.npy, radiance_right.npy   float16 (H, W, 3) scene-linear RGB
             disparity_left.pfm, disparity_right.pfm  float32 (H, W) px, Middlebury PFM (bottom-up rows,
@@ -12,7 +12,8 @@ One folder per video::
             flow_left.npy, flow_right.npy            float32 (H, W, 2) px, frame t -> t+1 (x, y)
             occlusion_left.png, occlusion_right.png  uint8 (H, W), 255 where the other view cannot see
             flow_occlusion_left.png, ..._right.png   uint8, 255 where the flow's target is hidden at t+1
-        done.json         written last: the video is complete (generation resumes past it)
+        done.json         written last: the video is complete (generation resumes past it); it records
+                          the generator version, size, seed and whether the scenes have street furniture
 
 Every file is written under a temporary name and renamed, so a killed run leaves no partial file.
 """
