@@ -321,9 +321,10 @@ def test_street_furniture_adds_kerbside_objects_and_leaves_the_rest_of_the_scene
         for lo, hi, kind in extra:
             cx = (lo[0] + hi[0]) / 2
             assert 3.2 <= abs(cx) <= 5.7 and hi[1] == pytest.approx(1.5) or kind == "sign", (lo, hi, kind)
-        # Deterministic: the same seed gives the same furniture.
-        again = street_furniture(spec, 100.0, 18)
-        assert [(b.lo, b.hi) for b in again] == [(b.lo, b.hi) for b in street_furniture(spec, 100.0, 18)]
+        # Deterministic per seed (a rebuilt scene has the same furniture), different across seeds.
+        assert new == [(tuple(b.lo), tuple(b.hi), b.kind) for b in build_scene(spec, rig).boxes]
+        other = street_furniture(sample_spec(seed + 100, 20, rig.fps), 100.0, 18)
+        assert [(b.lo, b.hi) for b in other] != [(b.lo, b.hi) for b in street_furniture(spec, 100.0, 18)]
     # A video records which scenes it shows, and rendering with furniture changes the depth.
     a = data.synthetic_video(3, 1, (160, 48))
     b = data.synthetic_video(3, 1, (160, 48), furniture=False)
@@ -346,5 +347,7 @@ def test_generation_keeps_the_scenes_it_was_asked_for(tmp_path):
     done.write_text(json.dumps(d))
     assert data.generate(tmp_path, "train", furniture=False, **kw)["skipped_videos"] == 1
     assert data.generate(tmp_path, "train", **kw)["rendered_videos"] == 1
+    # A bad value is refused before anything is written.
     with pytest.raises(InvalidValueError, match="furniture"):
-        data.generate(tmp_path, "train", furniture="yes", **kw)
+        data.generate(tmp_path / "fresh", "train", furniture="yes", **kw)
+    assert not (tmp_path / "fresh").exists()

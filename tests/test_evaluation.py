@@ -194,7 +194,7 @@ def test_contrast_video_widens_by_either_mode():
         ContrastVideo(vid, 2.0, mode="gamma")
 
 
-def test_the_cache_key_follows_the_scenes(tmp_path):
+def test_the_cache_key_follows_the_scenes():
     """Results computed on the scenes without street furniture are never reused for those with it."""
     from dualexpo.evaluation.runner import settings_key
 

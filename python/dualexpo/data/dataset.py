@@ -226,6 +226,14 @@ def _video_seed(split_seed: int, index: int) -> int:
     return int(np.random.SeedSequence([split_seed, index]).generate_state(1, np.uint64)[0] >> 1)
 
 
+def _scenes_made(done: Dict) -> Optional[bool]:
+    """Whether the scenes a ``done.json`` describes have street furniture; None for a renderer whose
+    scenes differ from both of this version's (version 2's are this version's without furniture)."""
+    if done.get("generator") == GENERATOR_VERSION:
+        return done.get("furniture")
+    return False if done.get("generator") == 2 else None
+
+
 def _make_one(args) -> Tuple[int, float, int]:
     """Worker: renders and writes one synthetic video (skipped if already complete)."""
     from .videogen import synthetic_video
@@ -238,10 +246,7 @@ def _make_one(args) -> Tuple[int, float, int]:
         except io.DataFormatError:
             done = {}
         # Renders from before the seed was recorded carry none: ``generate`` checks the split's seed.
-        # Version 2 made the scenes of furniture=False.
-        same_scenes = (done.get("generator") == GENERATOR_VERSION and done.get("furniture") == furniture) or \
-            (done.get("generator") == 2 and not furniture)
-        if same_scenes and done.get("frames") == frames and done.get("size") == list(size) and \
+        if _scenes_made(done) is furniture and done.get("frames") == frames and done.get("size") == list(size) and \
                 done.get("seed", seed) == seed:
             return index, 0.0, 0
     if d.exists():  # unfinished, or made by another renderer version, scenes, length or size: render again
@@ -287,11 +292,11 @@ def generate(out: "str | os.PathLike", split: str = "train", videos: Optional[in
         raise InvalidValueError(f"videos, frames: expected >= 1, got {videos}, {frames}")
     if len(size) != 2 or not all(16 <= int(s) <= 8192 for s in size):
         raise InvalidValueError(f"size: expected (width, height) of 16..8192 pixels each, got {tuple(size)}")
+    if not isinstance(furniture, (bool, np.bool_)):
+        raise InvalidValueError(f"furniture: expected True or False, got {furniture!r}")
     root = Path(out) / split
     root.mkdir(parents=True, exist_ok=True)
     _check_split_seed(root, seed)
-    if not isinstance(furniture, (bool, np.bool_)):
-        raise InvalidValueError(f"furniture: expected True or False, got {furniture!r}")
     jobs = [(str(root), i, _video_seed(seed, i), frames, size, bool(furniture)) for i in range(videos)]
     workers = workers or max(1, min(len(jobs), os.cpu_count() or 1))
     t0 = time.perf_counter()

@@ -13,8 +13,8 @@ A video is fully determined by its seed. The mix follows the paper's CARLA data:
 * ``glints`` (day): glossy cars reflect the sun.
 
 Street furniture (``furniture=True``, the default since generator version 3): bollards, bins,
-pedestrians, sign posts, hedges and kiosks along both kerbs, 3-16 m from the camera's path and in front
-of the facades, so that the dark stretches between lamp pools, the shadows and the tunnels hold depth
+pedestrians, sign posts, hedges and kiosks along both kerbs (|x| = 3.3-5.6 m, the ego lane at x = 1.8),
+in front of the facades, so that the dark stretches between lamp pools, the shadows and the tunnels hold depth
 structure of their own (edges that only an exposure which lifts them out of the noise shows). Before,
 a black region was a facade or the road, whose depth follows from its outline, and no exposure could
 change a depth map much (``scripts/exposure_sensitivity.py``). The furniture is drawn from a random
