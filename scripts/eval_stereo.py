@@ -18,7 +18,7 @@ from dualexpo.evaluation.runner import ContrastVideo
 from dualexpo.formation import CameraModel
 from dualexpo.stereo import DualExposureStereo
 from dualexpo.stereo.api import FUSIONS, WARP
-from dualexpo.stereo.config import WARPS
+from dualexpo.stereo.config import NOMATCH_FILLS, WARPS
 from dualexpo.stereo.evaluate import compare, speed
 
 
@@ -39,6 +39,8 @@ def main():
     ap.add_argument("--warp", default=WARP, choices=WARPS,
                     help="feature fusion's motion compensation: warp frame 2's images before encoding (the API's "
                          "default) or resample its features (the paper)")
+    ap.add_argument("--nomatch-fill", default=None, choices=NOMATCH_FILLS,
+                    help="what the warped frame 2 holds where it has no match (default: as the weights were trained)")
     ap.add_argument("--warmup", type=int, default=4,
                     help="first scored frame of the synthetic videos: pairs (t, t + 1) for t = warmup, warmup + 2, ... "
                          "(ADEC opens its gap over ~30 frames; the 8-frame Middlebury videos keep 4)")
@@ -51,7 +53,8 @@ def main():
     kw = {} if a.flow_preset is None else {"flow_preset": a.flow_preset}
     kw.update({} if a.flow_check is None else {"flow_check": bool(a.flow_check)})
     kw.update({} if a.flow_min_width is None else {"flow_min_width": a.flow_min_width})
-    model = DualExposureStereo.from_pretrained("compact", weights=a.weights, precision=a.precision, fusion=a.fusion, warp=a.warp, **kw)
+    model = DualExposureStereo.from_pretrained("compact", weights=a.weights, precision=a.precision, fusion=a.fusion, warp=a.warp,
+                                             nomatch_fill=a.nomatch_fill, **kw)
     res = {}
     vids = split_videos(a)
     if a.widen:
@@ -60,6 +63,7 @@ def main():
         res["widen"] = a.widen
     t = time.time()
     res["camera"], res["fusion"], res["warp"] = a.camera, a.fusion, a.warp
+    res["nomatch_fill"] = model.cfg.nomatch_fill
     res["frames"], res["warmup"], res["size"] = a.frames, a.warmup, a.size
     res["flows"] = {"preset": model.flow_preset, "check": model.flow_check, "min_width": model.flow_min_width}
     res["every"] = a.every

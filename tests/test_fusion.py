@@ -192,12 +192,45 @@ def test_image_warp_moves_frame_2_onto_frame_1_before_encoding():
     i2 = torch.roll(i1, 2, dims=-1)
     flow = torch.zeros(1, 2, 8, 16)
     flow[:, 0] = 2.0
-    w_l, w_r, f_l, f_r = net._prewarp(i2, i2, flow, flow)
+    w_l, w_r, f_l, f_r = net._prewarp(i1, i1, i2, i2, flow, flow, None)
     torch.testing.assert_close(w_l[..., :14], i1[..., :14])
     assert bool(torch.isnan(f_l[..., 14:]).all()) and bool((f_l[..., :14] == 0).all())
     torch.testing.assert_close(f_l, f_r, equal_nan=True)
     with pytest.raises(InvalidValueError, match="warp"):
         get_config("compact").variant(warp="flow")
+
+
+def test_nomatch_fill_puts_frame_1_at_exposure_2_where_frame_2_has_no_match():
+    """nomatch_fill="frame1": frame 1 = 0.3 everywhere, frame 2 = 0.8, flow +2 px with a NaN (failed
+    check) at one pixel, r = e2 / e1 = 2: the warped frame 2 is 0.8 where it has a match, 0.6 = 0.3 x 2
+    in the 2 columns that leave the image and at the NaN pixel; a frame-1 value that r takes past 1
+    is clipped (0.7 x 2 -> 1); "none" leaves zeros outside the image. The flows handed on are the
+    same either way."""
+    from dualexpo.errors import InvalidValueError
+    from dualexpo.stereo.config import get_config
+    from dualexpo.stereo.model import RAFTStereo
+
+    cfg = get_config("compact").variant(warp="images")
+    i1 = torch.full((1, 3, 8, 16), 0.3)
+    i1[..., 0, 14] = 0.7
+    i2 = torch.full((1, 3, 8, 16), 0.8)
+    flow = torch.zeros(1, 2, 8, 16)
+    flow[:, 0] = 2.0
+    flow[:, :, 3, 5] = float("nan")
+    ratio = torch.tensor([2.0])
+    filled = RAFTStereo(cfg.variant(nomatch_fill="frame1"))._prewarp(i1, i1, i2, i2, flow, flow, ratio)
+    plain = RAFTStereo(cfg)._prewarp(i1, i1, i2, i2, flow, flow, ratio)
+    want = torch.full_like(i1, 0.8)
+    want[..., 14:] = 0.6
+    want[..., 3, 5] = 0.6
+    want[..., 0, 14] = 1.0
+    torch.testing.assert_close(filled[0], want)
+    torch.testing.assert_close(filled[1], want)
+    assert bool((plain[0][..., 14:] == 0).all()) and float(plain[0][0, 0, 3, 5]) == pytest.approx(0.8)
+    torch.testing.assert_close(filled[2], plain[2], equal_nan=True)
+    assert bool(torch.isnan(filled[2][:, :, 3, 5]).all())
+    with pytest.raises(InvalidValueError, match="nomatch_fill"):
+        cfg.variant(nomatch_fill="zeros")
 
 
 def test_image_warp_video_mode_matches_pairs():

@@ -109,7 +109,8 @@ class DualExposureStereo:
                         device: Optional[str] = None, precision: str = "auto",
                         flow_preset: int = FLOW_PRESET, flow_check: bool = FLOW_CHECK,
                         flow_min_width: int = FLOW_MIN_WIDTH, fusion: str = "feature", weight_floor: Optional[float] = None,
-                        warp: str = WARP, context: Optional[str] = None) -> "DualExposureStereo":
+                        warp: str = WARP, context: Optional[str] = None,
+                        nomatch_fill: Optional[str] = None) -> "DualExposureStereo":
         """``fusion``: "feature" (the paper, what the weights were trained for) or "image" (Eq. 11 on
         the images, then the single-exposure encoder: on the real Middlebury scenes the shipped
         weights do better this way, on the renders worse; docs/stereo_model.md). ``weight_floor``: the
@@ -117,7 +118,8 @@ class DualExposureStereo:
         one the weights were trained with. ``warp``: "features" (the paper: frame 2's features
         resampled by the flow) or "images" (frame 2's image warped before encoding;
         ``StereoConfig.warp``). ``context``: "frame1" (the paper's) or "fused" (``StereoConfig.context``);
-        None takes the one the weights were trained with."""
+        None takes the one the weights were trained with. ``nomatch_fill``: "none" or "frame1"
+        (``StereoConfig.nomatch_fill``); None takes the one the weights were trained with."""
         from .train import load_checkpoint
 
         if fusion not in FUSIONS:
@@ -127,7 +129,7 @@ class DualExposureStereo:
         if not path.exists():
             raise InvalidValueError(f"config: no weights for {config!r} at {path} (only 'compact' ships trained weights;"
                                     f" train others with `dualexpo train --config {config}`)")
-        given = {"weight_floor": weight_floor, "context": context}  # None: as the weights were trained
+        given = {"weight_floor": weight_floor, "context": context, "nomatch_fill": nomatch_fill}  # None: as trained
         net, _ = load_checkpoint(path, expect=cfg.variant(fusion=fusion, warp=warp, **{k: v for k, v in given.items() if v is not None}),
                                  trained=[k for k, v in given.items() if v is None])
         return cls(net, device, precision, flow_preset, flow_check, flow_min_width)

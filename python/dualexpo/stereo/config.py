@@ -5,15 +5,17 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, replace
 from typing import Dict, Tuple
 
-__all__ = ["StereoConfig", "CONFIGS", "SWITCHES", "WARPS", "CONTEXTS", "get_config"]
+__all__ = ["StereoConfig", "CONFIGS", "SWITCHES", "WARPS", "CONTEXTS", "NOMATCH_FILLS", "get_config"]
 
 # The fields that switch how the same weights are used (the dual-exposure fusion and its ablations),
 # as opposed to the layers: a checkpoint loads into any setting of them.
-SWITCHES = ("fusion", "weighted", "motion", "weight_floor", "warp", "context")
+SWITCHES = ("fusion", "weighted", "motion", "weight_floor", "warp", "context", "nomatch_fill")
 # ``StereoConfig.warp``: how the feature fusion compensates motion.
 WARPS = ("features", "images")
 # ``StereoConfig.context``: what the context encoder sees in feature fusion.
 CONTEXTS = ("frame1", "fused")
+# ``StereoConfig.nomatch_fill``: what frame 2's image holds, after ``warp="images"``, where it has no match.
+NOMATCH_FILLS = ("none", "frame1")
 
 
 @dataclass(frozen=True)
@@ -41,7 +43,14 @@ class StereoConfig:
     exposures have diverged, frame 1 is the darker one every other pair, and a context encoder
     that sees only it has little to go on where it is black; an addition to the paper, off in these
     configurations, on in the shipped stage-12 and -13 weights, which ``from_pretrained`` takes it from; see
-    docs/stereo_model.md). Checkpoints keep the switches they were trained with.
+    docs/stereo_model.md); ``nomatch_fill`` (with ``warp="images"``): what the warped frame 2 holds
+    where it has no match (the flow's consistency check failed, or the sample left the image; these
+    pixels have no weight in the fusion either way): "none" (what the bilinear warp leaves: zeros
+    outside the image, the occluder's content inside) or "frame1" (frame 1's image there, brought to
+    frame 2's exposure: times r = e2 / e1, clipped), so that frame 2's stride-8 encoder sees no black
+    holes whose edges spill into its valid neighbours' features (on the furnished renders about a
+    fifth of frame 2's pixels leave the image between frames; an addition to the paper, whose warp
+    resamples features). Checkpoints keep the switches they were trained with.
     """
 
     name: str = "compact"
@@ -62,6 +71,7 @@ class StereoConfig:
     weight_floor: float = 0.0
     warp: str = "features"
     context: str = "frame1"
+    nomatch_fill: str = "none"
 
     def __post_init__(self) -> None:
         from ..errors import InvalidValueError
@@ -72,6 +82,8 @@ class StereoConfig:
             raise InvalidValueError(f"warp: expected features or images, got {self.warp!r}")
         if self.context not in CONTEXTS:
             raise InvalidValueError(f"context: expected one of {CONTEXTS}, got {self.context!r}")
+        if self.nomatch_fill not in NOMATCH_FILLS:
+            raise InvalidValueError(f"nomatch_fill: expected one of {NOMATCH_FILLS}, got {self.nomatch_fill!r}")
         if not (isinstance(self.weight_floor, (int, float)) and 0.0 <= self.weight_floor < 1.0):
             raise InvalidValueError(f"weight_floor: expected a number in [0, 1), got {self.weight_floor!r}")
         if not 2 <= self.n_downsample <= 3:

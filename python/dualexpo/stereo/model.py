@@ -202,16 +202,21 @@ class RAFTStereo(nn.Module):
             out.append(fuse(f1, f2w, w1, w2w * F.adaptive_avg_pool2d(ok, size)))
         return out[0], out[1]
 
-    def _prewarp(self, left2, right2, flow_left, flow_right):
+    def _prewarp(self, left1, right1, left2, right2, flow_left, flow_right, ratio):
         """``warp="images"``: frame 2's images sampled at x + flow(x) at full resolution (bilinear),
         and flows that then say "no motion" where frame 2 has a match and NaN (no match: no weight)
         where the flow had none or the sample left the image; the feature fusion then resamples
-        nothing."""
+        nothing. With ``nomatch_fill="frame1"`` the no-match pixels hold frame 1 times r = e2 / e1
+        (``ratio``; 1 where not given), clipped to 1."""
+        r = None if ratio is None else ratio.view(-1, 1, 1, 1).to(left2.dtype)
         out = []
-        for img, flow in ((left2, flow_left), (right2, flow_right)):
+        for img1, img, flow in ((left1, left2, flow_left), (right1, right2, flow_right)):
             fz, ok = self._motion(flow, img)
             warped, valid = warp(img, fz)
-            out.append((warped, torch.where((ok * valid) > 0, torch.zeros_like(fz), torch.full_like(fz, float("nan")))))
+            match = (ok * valid) > 0
+            if self.cfg.nomatch_fill == "frame1":
+                warped = torch.where(match, warped, img1 if r is None else (img1 * r).clamp(max=1.0))
+            out.append((warped, torch.where(match, torch.zeros_like(fz), torch.full_like(fz, float("nan")))))
         return out[0][0], out[1][0], out[0][1], out[1][1]
 
     def _fused_context(self, left1, left2, flow_left, ratio):
@@ -302,7 +307,8 @@ class RAFTStereo(nn.Module):
             preds = self._run(fl, fr, fl if self.cnet is None else self._prep(left1), iters, final_only)
         elif cfg.fusion == "feature":
             if cfg.warp == "images" and cfg.motion and flow_left is not None:
-                left2, right2, flow_left, flow_right = self._prewarp(left2, right2, flow_left, flow_right)
+                left2, right2, flow_left, flow_right = self._prewarp(left1, right1, left2, right2, flow_left, flow_right,
+                                                                     ratio)
                 if features is not None:  # frame 2's features depend on the flow now: encoded here
                     features = (*tuple(features)[:2], *self._features(self._prep(left2), self._prep(right2)))
             if features is not None:
