@@ -348,6 +348,11 @@ def test_decompose_cross_checks_compare_and_partitions_by_gap(tmp_path):
     # compare's gap is ADEC's on the scored pairs, as decompose bins it.
     assert ref["adec_dual"]["gap_ev"] == pytest.approx(one["gap_ev"], abs=1e-3)
     assert "gap_ev" not in ref["average_single"] and ref["adec_dual"]["images"] == 2
+    # The paired differences are the differences of the means (every image scored), one video.
+    for k in ("average_single", "no_weights", "no_motion"):
+        pair = ref["paired_mae_vs_adec_dual"][k]
+        assert pair["mean"] == pytest.approx(ref[k]["mae_px"] - ref["adec_dual"]["mae_px"], abs=2e-4)
+        assert pair["images"] == 2 and pair["groups"] == 1
     later = compare(vids, model, warmup=6)  # t = 6 only
     assert later["adec_dual"]["images"] == 1 and later["no_weights"]["images"] == 1
     # every=True scores t = 4, 5, 6 (frame 1 alternates between ADEC's exposures); t = 4 and 6 are the
@@ -452,3 +457,23 @@ def test_depth_cli_writes_the_apis_disparity_for_both_fusions(tmp_path):
     assert not np.array_equal(read_pfm(pfm), out["feature"])
     with pytest.raises(InvalidValueError, match="fusion"):
         DualExposureStereo.from_pretrained(fusion="median")
+
+
+def test_paired_difference_resamples_whole_videos():
+    """Video 0's images differ by 1 px (three images), video 1's by 3 (two): the mean over the five
+    images is 9 / 5 = 1.8. Resampling two videos draws {0, 0} (mean 1), {1, 1} (3) or one of each
+    (1.8) with probabilities 1/4, 1/4, 1/2, so the 95% interval is [1, 3]; a constant difference has
+    no spread; the same seed gives the same interval."""
+    from dualexpo.errors import InvalidValueError
+    from dualexpo.stereo.evaluate import paired_difference
+
+    res = paired_difference([1, 1, 1, 3, 3], [0, 0, 0, 1, 1], seed=3)
+    assert res == {"mean": 1.8, "lo": 1.0, "hi": 3.0, "images": 5, "groups": 2}
+    flat = paired_difference([0.25] * 6, [0, 0, 1, 1, 2, 2])
+    assert flat["lo"] == flat["hi"] == flat["mean"] == 0.25
+    spread = [0.1, -0.2, 0.05, 0.3, -0.1, 0.0, 0.2, -0.05]
+    assert paired_difference(spread, range(8), seed=1) == paired_difference(spread, range(8), seed=1)
+    with pytest.raises(InvalidValueError, match="groups"):
+        paired_difference([1.0, 2.0], [0])
+    with pytest.raises(InvalidValueError, match="diff"):
+        paired_difference([], [])

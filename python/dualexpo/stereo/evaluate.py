@@ -21,7 +21,7 @@ from .. import capture, control
 from ..formation import CameraModel
 from ..scenes import WIDEN, base_ev
 
-__all__ = ["metrics", "compare", "decompose", "GAP_BINS", "by_exposure_region", "REGIONS", "exposure_sensitivity", "EXPANSIONS", "speed", "speed_inputs",
+__all__ = ["metrics", "compare", "paired_difference", "decompose", "GAP_BINS", "by_exposure_region", "REGIONS", "exposure_sensitivity", "EXPANSIONS", "speed", "speed_inputs",
            "timing_model"]
 
 
@@ -78,15 +78,19 @@ def compare(videos: Sequence, model, camera: Optional[CameraModel] = None, warmu
     the share of them whose frame 1 is the brighter exposure. ADEC starts both
     exposures at b and opens the gap by a few tenths of an EV per pair where the scene's DR exceeds
     the camera's (2-2.6 EV after ~30 frames on the renders): short videos score it before it has.
-    ``every``: score every pair (t, t + 1), t >= warmup, instead of every other one (``_closed_loop``)."""
+    ``every``: score every pair (t, t + 1), t >= warmup, instead of every other one (``_closed_loop``).
+    ``paired_mae_vs_adec_dual``: per method, its MAE minus ADEC + fusion's, image by image, with a 95%
+    interval by resampling videos (``paired_difference``): whether the images can tell them apart."""
     camera = camera or CameraModel()
     variants = {"no_weights": model.with_variant(weighted=False), "no_motion": model.with_variant(motion=False)}
     rows: Dict[str, List[Dict]] = {k: [] for k in ("adec_dual", "average_single", "no_weights", "no_motion")}
     if sgbm:
         rows["sgbm_mertens"] = []
+    video_of: List[int] = []  # the video of each row
     it = track(list(enumerate(videos)), progress, desc="evaluate", unit="video")
     for vi, video in it:
         for t, f, valid, gt, dual, single, _ in _closed_loop(video, camera, seed + vi, warmup, every):
+            video_of.append(vi)
             l1, r1, l2, r2 = dual.left[t], dual.right[t], dual.left[t + 1], dual.right[t + 1]
             e1, e2 = dual.exposure_ev[t], dual.exposure_ev[t + 1]
             row = metrics(model(l1, r1, l2, r2, ev1=e1, ev2=e2), gt, valid)
@@ -98,10 +102,41 @@ def compare(videos: Sequence, model, camera: Optional[CameraModel] = None, warmu
                 rows["sgbm_mertens"].append(metrics(_sgbm_mertens(l1, r1, l2, r2, model.cfg.max_disp_px), gt, valid))
     out = {}
     for k, rs in rows.items():
-        rs = [r for r in rs if r]
-        out[k] = {m: round(float(np.mean([r[m] for r in rs])), 4) for m in rs[0]} if rs else {}
-        out[k]["images"] = len(rs)
+        kept = [r for r in rs if r]
+        out[k] = {m: round(float(np.mean([r[m] for r in kept])), 4) for m in kept[0]} if kept else {}
+        out[k]["images"] = len(kept)
+    # Every method scores the same pixels of the same images: an image has metrics for all or none.
+    scored = [i for i, r in enumerate(rows["adec_dual"]) if r]
+    if scored:
+        ref = np.array([rows["adec_dual"][i]["mae_px"] for i in scored])
+        groups = [video_of[i] for i in scored]
+        out["paired_mae_vs_adec_dual"] = {
+            k: paired_difference(np.array([rows[k][i]["mae_px"] for i in scored]) - ref, groups, seed=seed)
+            for k in rows if k != "adec_dual"}
     return out
+
+
+def paired_difference(diff: Sequence[float], groups: Sequence[int], n_boot: int = 2000, seed: int = 0,
+                      level: float = 0.95) -> Dict[str, float]:
+    """The mean of per-image differences ``diff`` (another method's MAE minus ADEC + fusion's on the
+    same image: > 0 where ADEC + fusion is better) and its ``level`` confidence interval by a seeded
+    cluster bootstrap: ``n_boot`` resamples of whole groups (videos; the images of one video are not
+    independent), each the mean over the images of the groups drawn. A difference whose interval
+    holds 0 is one these images cannot tell from none."""
+    from ..errors import InvalidValueError
+
+    d = np.asarray(diff, np.float64)
+    g = np.asarray(groups)
+    if d.ndim != 1 or d.shape != g.shape or d.size == 0:
+        raise InvalidValueError(f"diff, groups: expected two non-empty 1-D sequences of one length, got shapes {d.shape} "
+                                f"and {g.shape}")
+    names, idx = np.unique(g, return_inverse=True)
+    sums, counts = np.bincount(idx, weights=d), np.bincount(idx).astype(np.float64)
+    draws = np.random.default_rng(seed).integers(0, len(names), size=(n_boot, len(names)))
+    means = sums[draws].sum(axis=1) / counts[draws].sum(axis=1)
+    lo, hi = np.quantile(means, [(1 - level) / 2, (1 + level) / 2])
+    return {"mean": round(float(d.mean()), 4), "lo": round(float(lo), 4), "hi": round(float(hi), 4),
+            "images": int(d.size), "groups": int(len(names))}
 
 
 # ADEC's exposure gap |e1 - e2| [EV] bins of ``decompose``.
