@@ -1,0 +1,109 @@
+"""What the warp of a moving frame 2 costs, probe by probe, on ADEC's closed-loop pairs (the frames
+``compare`` scores): the same weights with frame 2 warped by DIS or by the ground-truth flow, its
+no-match pixels as the warp leaves them or filled from frame 1 (``StereoConfig.nomatch_fill``), the
+image warp's resampling bilinear (the model's), bicubic or nearest, against frame 1 fused with itself
+re-captured at ADEC's second exposure (aligned: what the second exposure is worth without motion),
+with and without the ground-truth no-match mask. Each column's paired difference to ADEC + fusion
+(DIS) has a 95% interval by resampling videos (``stereo.evaluate.paired_difference``).
+
+    .venv/bin/python scripts/diagnose_warp.py --frames 40 --data .val40f --warmup 20 [--middlebury 8]
+"""
+
+import argparse
+import contextlib
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from _split import add_split_arguments, middlebury_videos, split_videos
+from dualexpo._progress import track
+from dualexpo.formation import CameraModel
+from dualexpo.stereo import DualExposureStereo
+from dualexpo.stereo import model as model_module
+from dualexpo.stereo.evaluate import _closed_loop, _gt_flow, _recapture, metrics, paired_difference
+from dualexpo.stereo.fusion import warp as bilinear_warp
+
+
+@contextlib.contextmanager
+def resampling(mode: str):
+    """The model's frame-2 warp with grid_sample ``mode`` instead of bilinear (images clamped to [0, 1]:
+    bicubic overshoots), for this probe only."""
+    def warp(x, flow):
+        b, _, h, w = x.shape
+        if not bool(torch.any(flow)):
+            return bilinear_warp(x, flow)
+        ys, xs = torch.meshgrid(torch.arange(h, dtype=x.dtype), torch.arange(w, dtype=x.dtype), indexing="ij")
+        px, py = xs + flow[:, 0], ys + flow[:, 1]
+        grid = torch.stack([2 * px / max(w - 1, 1) - 1, 2 * py / max(h - 1, 1) - 1], dim=-1)
+        out = F.grid_sample(x, grid, mode=mode, padding_mode="zeros", align_corners=True).clamp(0.0, 1.0)
+        return out, ((px >= 0) & (px <= w - 1) & (py >= 0) & (py <= h - 1)).unsqueeze(1).to(x.dtype)
+
+    saved = model_module.warp
+    model_module.warp = warp if mode != "bilinear" else saved
+    try:
+        yield
+    finally:
+        model_module.warp = saved
+
+
+def probe(videos, model, warmup: int, resample: bool, progress: bool):
+    cam = CameraModel()
+    fill = model.with_variant(nomatch_fill="frame1")
+    still = model.with_variant(motion=False)
+    rows, groups = [], []
+    for vi, video in track(list(enumerate(videos)), progress, desc="warp probes", unit="video"):
+        for t, f, valid, gt, dual, single, _ in _closed_loop(video, cam, vi, warmup):
+            if not valid.any():
+                continue
+            l1, r1, l2, r2 = dual.left[t], dual.right[t], dual.left[t + 1], dual.right[t + 1]
+            kw = dict(ev1=dual.exposure_ev[t], ev2=dual.exposure_ev[t + 1])
+
+            def mae(pred):
+                return metrics(pred, gt, valid)["mae_px"]
+
+            gt_flows = (_gt_flow(f, "left"), _gt_flow(f, "right"))
+            s1, s2 = _recapture(f, kw["ev2"], cam, 0, vi, t, 1)
+            mask = tuple(np.where(np.isfinite(g), 0.0, np.nan).astype(np.float32) for g in gt_flows)
+            row = {"dis": mae(model(l1, r1, l2, r2, **kw)), "dis_fill": mae(fill(l1, r1, l2, r2, **kw)),
+                   "gt": mae(model(l1, r1, l2, r2, flows=gt_flows, **kw)),
+                   "gt_fill": mae(fill(l1, r1, l2, r2, flows=gt_flows, **kw)),
+                   "aligned": mae(still(l1, r1, s1, s2, **kw)),
+                   "aligned_gt_mask": mae(model(l1, r1, s1, s2, flows=mask, **kw)),
+                   "frame1": mae(model(l1, r1)), "single": mae(model(single.left[t], single.right[t])),
+                   "no_match_share": float(np.mean(~np.isfinite(gt_flows[0][..., 0])))}
+            if resample:
+                for mode in ("bicubic", "nearest"):
+                    with resampling(mode):
+                        row[f"gt_{mode}"] = mae(model(l1, r1, l2, r2, flows=gt_flows, **kw))
+            rows.append(row)
+            groups.append(vi)
+    out = {"images": len(rows), "videos": len(videos)}
+    out["mean"] = {k: round(float(np.mean([r[k] for r in rows])), 4) for k in rows[0]}
+    out["paired_vs_dis"] = {k: paired_difference([r[k] - r["dis"] for r in rows], groups)
+                            for k in rows[0] if k not in ("dis", "no_match_share")}
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    add_split_arguments(ap, seed=2, data_dir=".val_data", middlebury=0)
+    ap.add_argument("--warmup", type=int, default=4, help="first scored frame of the synthetic videos")
+    ap.add_argument("--out", default="docs/warp_diagnosis.json")
+    a = ap.parse_args()
+    model = DualExposureStereo.from_pretrained("compact", weights=a.weights, precision="float32")
+    res = {"weights": a.weights or "shipped", "warmup": a.warmup, "furniture": bool(a.furniture), "frames": a.frames}
+    res["synthetic"] = probe(split_videos(a), model, a.warmup, resample=True, progress=True)
+    print(json.dumps(res["synthetic"], indent=1))
+    mv = middlebury_videos(a)
+    if mv:
+        res["middlebury"] = probe(mv, model, 4, resample=False, progress=True)
+        print(json.dumps(res["middlebury"], indent=1))
+    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(a.out).write_text(json.dumps(res, indent=1))
+
+
+if __name__ == "__main__":
+    main()
