@@ -3,7 +3,8 @@
 no-match pixels as the warp leaves them or filled from frame 1 (``StereoConfig.nomatch_fill``), the
 image warp's resampling bilinear (the model's), bicubic or nearest, against frame 1 fused with itself
 re-captured at ADEC's second exposure (aligned: what the second exposure is worth without motion),
-with and without the ground-truth no-match mask. Each column's paired difference to ADEC + fusion
+with and without the ground-truth no-match mask; the moving and the aligned pair also without the
+intensity weights (W = 1). Each column's paired difference to ADEC + fusion
 (DIS) has a 95% interval by resampling videos (``stereo.evaluate.paired_difference``).
 
     .venv/bin/python scripts/diagnose_warp.py --frames 40 --data .val40f --warmup 20 [--middlebury 8]
@@ -53,6 +54,7 @@ def probe(videos, model, warmup: int, resample: bool, progress: bool):
     cam = CameraModel()
     fill = model.with_variant(nomatch_fill="frame1")
     still = model.with_variant(motion=False)
+    unweighted, still_unweighted = model.with_variant(weighted=False), model.with_variant(motion=False, weighted=False)
     rows, groups = [], []
     for vi, video in track(list(enumerate(videos)), progress, desc="warp probes", unit="video"):
         for t, f, valid, gt, dual, single, _ in _closed_loop(video, cam, vi, warmup):
@@ -70,7 +72,9 @@ def probe(videos, model, warmup: int, resample: bool, progress: bool):
             row = {"dis": mae(model(l1, r1, l2, r2, **kw)), "dis_fill": mae(fill(l1, r1, l2, r2, **kw)),
                    "gt": mae(model(l1, r1, l2, r2, flows=gt_flows, **kw)),
                    "gt_fill": mae(fill(l1, r1, l2, r2, flows=gt_flows, **kw)),
+                   "no_weights": mae(unweighted(l1, r1, l2, r2, **kw)),
                    "aligned": mae(still(l1, r1, s1, s2, **kw)),
+                   "aligned_no_weights": mae(still_unweighted(l1, r1, s1, s2, **kw)),
                    "aligned_gt_mask": mae(model(l1, r1, s1, s2, flows=mask, **kw)),
                    "frame1": mae(model(l1, r1)), "single": mae(model(single.left[t], single.right[t])),
                    "no_match_share": float(np.mean(~np.isfinite(gt_flows[0][..., 0])))}
@@ -84,6 +88,9 @@ def probe(videos, model, warmup: int, resample: bool, progress: bool):
     out["mean"] = {k: round(float(np.mean([r[k] for r in rows])), 4) for k in rows[0]}
     out["paired_vs_dis"] = {k: paired_difference([r[k] - r["dis"] for r in rows], groups)
                             for k in rows[0] if k not in ("dis", "no_match_share")}
+    # What the intensity weights are worth (W = 1 minus Eq. 10's), with the moving and the aligned frame 2.
+    out["weights_worth"] = {"moving": paired_difference([r["no_weights"] - r["dis"] for r in rows], groups),
+                            "aligned": paired_difference([r["aligned_no_weights"] - r["aligned"] for r in rows], groups)}
     return out
 
 
