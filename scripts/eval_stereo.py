@@ -41,6 +41,8 @@ def main():
                          "default) or resample its features (the paper)")
     ap.add_argument("--nomatch-fill", default=None, choices=NOMATCH_FILLS,
                     help="what the warped frame 2 holds where it has no match (default: as the weights were trained)")
+    ap.add_argument("--flow-confidence", type=float, default=None,
+                    help="frame 2's weight times exp(-|flow gradient| / tau), tau in px/px (0: off; default: as trained)")
     ap.add_argument("--weight-floor", type=float, default=None,
                     help="fusion weights f + (1 - f) W (0: Eq. 10 itself; default: as the weights were trained)")
     ap.add_argument("--warmup", type=int, default=4,
@@ -56,7 +58,8 @@ def main():
     kw.update({} if a.flow_check is None else {"flow_check": bool(a.flow_check)})
     kw.update({} if a.flow_min_width is None else {"flow_min_width": a.flow_min_width})
     model = DualExposureStereo.from_pretrained("compact", weights=a.weights, precision=a.precision, fusion=a.fusion, warp=a.warp,
-                                             nomatch_fill=a.nomatch_fill, weight_floor=a.weight_floor, **kw)
+                                             nomatch_fill=a.nomatch_fill, weight_floor=a.weight_floor,
+                                             flow_confidence=a.flow_confidence, **kw)
     res = {}
     vids = split_videos(a)
     if a.widen:
@@ -66,6 +69,7 @@ def main():
     t = time.time()
     res["camera"], res["fusion"], res["warp"] = a.camera, a.fusion, a.warp
     res["nomatch_fill"], res["weight_floor"] = model.cfg.nomatch_fill, model.cfg.weight_floor
+    res["flow_confidence"] = model.cfg.flow_confidence
     res["frames"], res["warmup"], res["size"] = a.frames, a.warmup, a.size
     res["flows"] = {"preset": model.flow_preset, "check": model.flow_check, "min_width": model.flow_min_width}
     res["every"] = a.every

@@ -312,3 +312,61 @@ def test_from_pretrained_takes_the_context_the_weights_were_trained_with(tmp_pat
     paper = shipped.with_variant(context="frame1")
     assert not np.allclose(shipped(l1, r1, l2, r2, ev1=0.0, ev2=1.0), paper(l1, r1, l2, r2, ev1=0.0, ev2=1.0), atol=1e-3)
     assert np.allclose(shipped(l1, r1), paper(l1, r1), atol=1e-5)
+
+
+def test_deformation_confidence_hand_computed():
+    """flow_confidence tau: c = exp(-(|dfx/dx| + |dfx/dy| + |dfy/dx| + |dfy/dy|) / tau), central
+    differences, border rows / columns 0. fx = 0.1 x (an expansion along x): dfx/dx = 0.1 inside, so c
+    = exp(-0.1 / 0.5) there and 1 in the first and last columns. A constant flow (a pure shift) has c
+    = 1 everywhere. A no-match pixel (NaN) counts as flow 0: with a flow of 2 px its left and right
+    neighbours see |dfx/dx| = 1 and those above and below |dfx/dy| = 1. Off (0) or without motion
+    compensation: no confidence."""
+    from dualexpo.errors import InvalidValueError
+    from dualexpo.stereo.config import get_config
+    from dualexpo.stereo.model import RAFTStereo
+
+    cfg = get_config("compact").variant(flow_confidence=0.5)
+    net = RAFTStereo(cfg)
+    flow = torch.zeros(1, 2, 6, 8)
+    flow[:, 0] = 0.1 * torch.arange(8, dtype=torch.float32)
+    c = net._deformation_confidence(flow)
+    want = torch.full((1, 1, 6, 8), float(np.exp(-0.2)))
+    want[..., 0] = want[..., -1] = 1.0
+    torch.testing.assert_close(c, want)
+    shift = torch.full((1, 2, 6, 8), 2.0)
+    torch.testing.assert_close(net._deformation_confidence(shift), torch.ones(1, 1, 6, 8))
+    shift[:, :, 3, 5] = float("nan")
+    c = net._deformation_confidence(shift)[0, 0]
+    e = float(np.exp(-1.0 / 0.5 * 2))  # both components of the flow jump by 2 px: |dfx| + |dfy| = 2 x 1
+    for y, x in ((3, 4), (3, 6), (2, 5), (4, 5)):
+        assert float(c[y, x]) == pytest.approx(e, rel=1e-5)
+    assert float(c[3, 5]) == 1.0 and float(c[0, 0]) == 1.0
+    assert RAFTStereo(get_config("compact"))._deformation_confidence(flow) is None
+    assert RAFTStereo(cfg.variant(motion=False))._deformation_confidence(flow) is None
+    for bad in (-0.1, True, float("inf"), "0.5"):
+        with pytest.raises(InvalidValueError, match="flow_confidence"):
+            cfg.variant(flow_confidence=bad)
+
+
+def test_deformation_confidence_leaves_a_pure_shift_alone():
+    """A constant flow deforms nothing: the disparity with flow_confidence on equals the one without;
+    a flow that stretches the image changes it (frame 2 counts less there)."""
+    from dualexpo.stereo.config import get_config
+    from dualexpo.stereo.model import RAFTStereo
+
+    torch.manual_seed(0)
+    base = RAFTStereo(get_config("compact").variant(warp="images", context="fused")).eval()
+    conf = RAFTStereo(base.cfg.variant(flow_confidence=0.5)).eval()
+    conf.load_state_dict(base.state_dict())
+    imgs = [torch.rand(1, 3, 32, 64) for _ in range(4)]
+    shift = torch.zeros(1, 2, 32, 64)
+    shift[:, 0] = 1.5
+    ratio = torch.tensor([2.0])
+    with torch.no_grad():
+        a = base(*imgs, shift, shift, ratio, iters=2)[-1]
+        b = conf(*imgs, shift, shift, ratio, iters=2)[-1]
+        torch.testing.assert_close(a, b)
+        stretch = shift.clone()
+        stretch[:, 0] += 0.05 * torch.arange(64, dtype=torch.float32)
+        assert not torch.allclose(base(*imgs, stretch, stretch, ratio, iters=2)[-1],
+                                  conf(*imgs, stretch, stretch, ratio, iters=2)[-1])

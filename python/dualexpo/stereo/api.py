@@ -110,7 +110,7 @@ class DualExposureStereo:
                         flow_preset: int = FLOW_PRESET, flow_check: bool = FLOW_CHECK,
                         flow_min_width: int = FLOW_MIN_WIDTH, fusion: str = "feature", weight_floor: Optional[float] = None,
                         warp: str = WARP, context: Optional[str] = None,
-                        nomatch_fill: Optional[str] = None) -> "DualExposureStereo":
+                        nomatch_fill: Optional[str] = None, flow_confidence: Optional[float] = None) -> "DualExposureStereo":
         """``fusion``: "feature" (the paper, what the weights were trained for) or "image" (Eq. 11 on
         the images, then the single-exposure encoder: on the real Middlebury scenes the shipped
         weights do better this way, on the renders worse; docs/stereo_model.md). ``weight_floor``: the
@@ -119,7 +119,8 @@ class DualExposureStereo:
         resampled by the flow) or "images" (frame 2's image warped before encoding;
         ``StereoConfig.warp``). ``context``: "frame1" (the paper's) or "fused" (``StereoConfig.context``);
         None takes the one the weights were trained with. ``nomatch_fill``: "none" or "frame1"
-        (``StereoConfig.nomatch_fill``); None takes the one the weights were trained with."""
+        (``StereoConfig.nomatch_fill``); ``flow_confidence``: the deformation confidence's tau (0: off;
+        ``StereoConfig.flow_confidence``); None for either takes the one the weights were trained with."""
         from .train import load_checkpoint
 
         if fusion not in FUSIONS:
@@ -129,7 +130,8 @@ class DualExposureStereo:
         if not path.exists():
             raise InvalidValueError(f"config: no weights for {config!r} at {path} (only 'compact' ships trained weights;"
                                     f" train others with `dualexpo train --config {config}`)")
-        given = {"weight_floor": weight_floor, "context": context, "nomatch_fill": nomatch_fill}  # None: as trained
+        given = {"weight_floor": weight_floor, "context": context, "nomatch_fill": nomatch_fill,
+                 "flow_confidence": flow_confidence}  # None: as trained
         net, _ = load_checkpoint(path, expect=cfg.variant(fusion=fusion, warp=warp, **{k: v for k, v in given.items() if v is not None}),
                                  trained=[k for k, v in given.items() if v is None])
         return cls(net, device, precision, flow_preset, flow_check, flow_min_width)

@@ -9,7 +9,7 @@ __all__ = ["StereoConfig", "CONFIGS", "SWITCHES", "WARPS", "CONTEXTS", "NOMATCH_
 
 # The fields that switch how the same weights are used (the dual-exposure fusion and its ablations),
 # as opposed to the layers: a checkpoint loads into any setting of them.
-SWITCHES = ("fusion", "weighted", "motion", "weight_floor", "warp", "context", "nomatch_fill")
+SWITCHES = ("fusion", "weighted", "motion", "weight_floor", "warp", "context", "nomatch_fill", "flow_confidence")
 # ``StereoConfig.warp``: how the feature fusion compensates motion.
 WARPS = ("features", "images")
 # ``StereoConfig.context``: what the context encoder sees in feature fusion.
@@ -50,7 +50,13 @@ class StereoConfig:
     frame 2's exposure: times r = e2 / e1, clipped), so that frame 2's stride-8 encoder sees no black
     holes whose edges spill into its valid neighbours' features (on the furnished renders about a
     fifth of frame 2's pixels leave the image between frames; an addition to the paper, whose warp
-    resamples features). Checkpoints keep the switches they were trained with.
+    resamples features); ``flow_confidence`` tau (0: off, the default): frame 2's weight times
+    exp(-sum |d flow / d x| / tau), the flow's local deformation (a pixel whose neighbours move
+    differently: scale changes under forward motion near the camera, occlusion borders, flow errors;
+    no-match pixels count as flow 0, so their neighbours lose weight too), where the warped frame 2 is
+    least like frame 1 at another exposure. It joins the no-match mask, so it applies with and without
+    the intensity weights (W = 1), and not without motion compensation. An addition to the paper; see
+    docs/stereo_model.md. Checkpoints keep the switches they were trained with.
     """
 
     name: str = "compact"
@@ -72,6 +78,7 @@ class StereoConfig:
     warp: str = "features"
     context: str = "frame1"
     nomatch_fill: str = "none"
+    flow_confidence: float = 0.0
 
     def __post_init__(self) -> None:
         from ..errors import InvalidValueError
@@ -84,6 +91,10 @@ class StereoConfig:
             raise InvalidValueError(f"context: expected one of {CONTEXTS}, got {self.context!r}")
         if self.nomatch_fill not in NOMATCH_FILLS:
             raise InvalidValueError(f"nomatch_fill: expected one of {NOMATCH_FILLS}, got {self.nomatch_fill!r}")
+        if isinstance(self.flow_confidence, bool) or not (isinstance(self.flow_confidence, (int, float))
+                                                           and 0.0 <= self.flow_confidence < float("inf")):
+            raise InvalidValueError(f"flow_confidence: expected a tau >= 0 in px of flow per px (0: off), "
+                                    f"got {self.flow_confidence!r}")
         if not (isinstance(self.weight_floor, (int, float)) and 0.0 <= self.weight_floor < 1.0):
             raise InvalidValueError(f"weight_floor: expected a number in [0, 1), got {self.weight_floor!r}")
         if not 2 <= self.n_downsample <= 3:

@@ -186,20 +186,40 @@ class RAFTStereo(nn.Module):
         both, valid = warp(torch.cat([x, w], dim=1), flow)
         return both[:, :-1], both[:, -1:] * valid
 
-    def _fuse_features(self, feats, imgs, flows):
+    def _deformation_confidence(self, flow):
+        """``flow_confidence`` tau > 0: exp(-(|dfx/dx| + |dfx/dy| + |dfy/dx| + |dfy/dy|) / tau) of the
+        flow frame 1 -> frame 2 (B, 2, H, W), central differences on frame 1's grid (the border rows and
+        columns: 0), no-match pixels (NaN) counted as flow 0; None where tau is 0, motion compensation
+        is off or there is no flow."""
+        tau = self.cfg.flow_confidence
+        if not tau or not self.cfg.motion or flow is None:
+            return None
+        f = torch.nan_to_num(flow.float(), nan=0.0)
+        gx, gy = torch.zeros_like(f), torch.zeros_like(f)
+        gx[..., :, 1:-1] = 0.5 * (f[..., :, 2:] - f[..., :, :-2])
+        gy[..., 1:-1, :] = 0.5 * (f[..., 2:, :] - f[..., :-2, :])
+        return torch.exp(-(gx.abs() + gy.abs()).sum(dim=1, keepdim=True) / tau)
+
+    @staticmethod
+    def _soft_match(ok, conf):
+        """The match mask times the deformation confidence (where there is one)."""
+        return ok if conf is None else ok * conf.to(ok.dtype)
+
+    def _fuse_features(self, feats, imgs, flows, confs=(None, None)):
         l1, r1, l2, r2 = (f.float() for f in feats)  # fusion and warping in float32 (sub-pixel positions)
         il1, ir1, il2, ir2 = imgs
         size = l1.shape[-2:]
         out = []
-        for f1, f2, i1, i2, flow in ((l1, l2, il1, il2, flows[0]), (r1, r2, ir1, ir2, flows[1])):
+        for f1, f2, i1, i2, flow, conf in ((l1, l2, il1, il2, flows[0], confs[0]), (r1, r2, ir1, ir2, flows[1], confs[1])):
             w1 = F.adaptive_avg_pool2d(self._weight(i1), size)
             w2 = F.adaptive_avg_pool2d(self._weight(i2), size)
-            # A feature cell keeps the fraction of its pixels that have a match in frame 2.
+            # A feature cell keeps the fraction of its pixels that have a match in frame 2 (each
+            # counted with its deformation confidence, where ``flow_confidence`` is on).
             flow, ok = self._motion(flow, i1)
             # With warp="images" frame 2 is on frame 1's grid already (``_prewarp``: its flows are 0
             # where it has a match), and ``warp`` returns a zero-flow input as it is.
             f2w, w2w = self._warp_with_weight(f2, w2, resize_flow(flow, size))
-            out.append(fuse(f1, f2w, w1, w2w * F.adaptive_avg_pool2d(ok, size)))
+            out.append(fuse(f1, f2w, w1, w2w * F.adaptive_avg_pool2d(self._soft_match(ok, conf), size)))
         return out[0], out[1]
 
     def _prewarp(self, left1, right1, left2, right2, flow_left, flow_right, ratio):
@@ -219,7 +239,7 @@ class RAFTStereo(nn.Module):
             out.append((warped, torch.where(match, torch.zeros_like(fz), torch.full_like(fz, float("nan")))))
         return out[0][0], out[1][0], out[0][1], out[1][1]
 
-    def _fused_context(self, left1, left2, flow_left, ratio):
+    def _fused_context(self, left1, left2, flow_left, ratio, conf=None):
         """``context="fused"``: the context encoder's input, the left images fused by Eq. 11 with
         frame 2 warped to frame 1 (after ``_prewarp`` its flow is 0 where it has a match), both in the
         brighter frame's units: the darker frame times r = e2 / e1 (or frame 2 times 1 / r), clipped
@@ -228,9 +248,10 @@ class RAFTStereo(nn.Module):
         fz, ok = self._motion(flow_left, left1)
         i2w, w2w = self._warp_with_weight(left2, self._weight(left2), fz)
         up1, up2 = torch.clamp(r, min=1.0), torch.clamp(1.0 / r, min=1.0)  # one of them is 1
-        return fuse((left1 * up1).clamp(max=1.0), (i2w * up2).clamp(max=1.0), self._weight(left1), w2w * ok)
+        return fuse((left1 * up1).clamp(max=1.0), (i2w * up2).clamp(max=1.0), self._weight(left1),
+                    w2w * self._soft_match(ok, conf))
 
-    def _fuse_images(self, imgs, flows, ratio):
+    def _fuse_images(self, imgs, flows, ratio, confs=(None, None)):
         """Image-level fusion (the paper's ablation): Eq. 11 on the images, frame 2 divided by the
         exposure ratio r = e2 / e1 (linear levels) and warped to frame 1. The result is in the darker
         frame's units (times min(1, r)), so that it stays in [0, 1] without clipping: a darker frame 2
@@ -241,10 +262,10 @@ class RAFTStereo(nn.Module):
         il1, ir1, il2, ir2 = imgs
         r = il1.new_ones(il1.shape[0], 1, 1, 1) if ratio is None else ratio.view(-1, 1, 1, 1).to(il1.dtype)
         out = []
-        for i1, i2, flow in ((il1, il2, flows[0]), (ir1, ir2, flows[1])):
+        for i1, i2, flow, conf in ((il1, il2, flows[0], confs[0]), (ir1, ir2, flows[1], confs[1])):
             fz, ok = self._motion(flow, i1)
             i2w, w2w = self._warp_with_weight(i2 / r, self._weight(i2), fz)
-            out.append(torch.clamp(r, max=1.0) * fuse(i1, i2w, self._weight(i1), w2w * ok))
+            out.append(torch.clamp(r, max=1.0) * fuse(i1, i2w, self._weight(i1), w2w * self._soft_match(ok, conf)))
         return out[0], out[1]
 
     def _run(self, fmap_l, fmap_r, ctx_src, iters, final_only=False):
@@ -302,6 +323,8 @@ class RAFTStereo(nn.Module):
 
         left1, right1, left2, right2, flow_left, flow_right = map(pad, (left1, right1, left2, right2, flow_left, flow_right))
         dual = left2 is not None and cfg.fusion != "none"
+        # From the flows as given (``_prewarp`` replaces them by 0 / NaN).
+        confs = (self._deformation_confidence(flow_left), self._deformation_confidence(flow_right)) if dual else (None, None)
         if not dual:
             fl, fr = self._features(self._prep(left1), self._prep(right1))
             preds = self._run(fl, fr, fl if self.cnet is None else self._prep(left1), iters, final_only)
@@ -315,11 +338,12 @@ class RAFTStereo(nn.Module):
                 feats = tuple(features)
             else:
                 feats = self._features(self._prep(left1), self._prep(right1), self._prep(left2), self._prep(right2))
-            fl, fr = self._fuse_features(feats, (left1, right1, left2, right2), (flow_left, flow_right))
-            ctx = left1 if cfg.context == "frame1" or self.cnet is None else self._fused_context(left1, left2, flow_left, ratio)
+            fl, fr = self._fuse_features(feats, (left1, right1, left2, right2), (flow_left, flow_right), confs)
+            ctx = left1 if cfg.context == "frame1" or self.cnet is None else \
+                self._fused_context(left1, left2, flow_left, ratio, confs[0])
             preds = self._run(fl, fr, fl if self.cnet is None else self._prep(ctx), iters, final_only)
         elif cfg.fusion == "image":
-            fused = self._fuse_images((left1, right1, left2, right2), (flow_left, flow_right), ratio)
+            fused = self._fuse_images((left1, right1, left2, right2), (flow_left, flow_right), ratio, confs)
             fl, fr = self._features(self._prep(fused[0]), self._prep(fused[1]))
             preds = self._run(fl, fr, fl if self.cnet is None else self._prep(fused[0]), iters, final_only)
         else:  # "disparity": one pass per pair, fused per iteration with the weights of frame 1's left view
@@ -328,6 +352,6 @@ class RAFTStereo(nn.Module):
             w1 = self._weight(left1)
             fz, ok = self._motion(flow_left, left1)
             w2w, valid = warp(self._weight(left2), fz)
-            preds = [fuse(a, warp(b_, fz)[0], w1, w2w * valid * ok) for a, b_ in zip(p1, p2)]
+            preds = [fuse(a, warp(b_, fz)[0], w1, w2w * valid * self._soft_match(ok, confs[0])) for a, b_ in zip(p1, p2)]
             return [p[..., :h, :w] for p in preds]
         return [p[..., :h, :w] for p in preds]
