@@ -45,12 +45,14 @@ class StereoConfig:
     configurations, on in the shipped stage-12 and -13 weights, which ``from_pretrained`` takes it from; see
     docs/stereo_model.md); ``nomatch_fill`` (with ``warp="images"``): what the warped frame 2 holds
     where it has no match (the flow's consistency check failed, or the sample left the image; these
-    pixels have no weight in the fusion either way): "none" (what the bilinear warp leaves: zeros
-    outside the image, the occluder's content inside) or "frame1" (frame 1's image there, brought to
-    frame 2's exposure: times r = e2 / e1, clipped), so that frame 2's stride-8 encoder sees no black
-    holes whose edges spill into its valid neighbours' features (on the furnished renders about a
-    fifth of frame 2's pixels leave the image between frames; an addition to the paper, whose warp
-    resamples features); ``flow_confidence`` tau (0: off, the default): frame 2's weight times
+    pixels have no weight in the fusion either way): "none" (what the warp leaves: frame 2's own
+    pixel where the check removed the flow, which is how DIS's checked flows mark samples that leave
+    the image too; with a given flow, zeros outside the image and the occluder where it hides the
+    point) or "frame1" (frame 1's image there, brought to frame 2's exposure: times r = e2 / e1,
+    clipped), so that frame 2's stride-8 encoder does not see another part of the scene (or zeros)
+    there, which spills into its valid neighbours' features (on the furnished renders a fifth of
+    frame 1's pixels have no match in the next frame; an addition to the paper, whose warp resamples
+    features); ``flow_confidence`` tau (0: off, the default): frame 2's weight times
     exp(-sum |d flow / d x| / tau), the flow's local deformation (a pixel whose neighbours move
     differently: scale changes under forward motion near the camera, occlusion borders, flow errors;
     no-match pixels count as flow 0, so their neighbours lose weight too), where the warped frame 2 is
