@@ -147,7 +147,8 @@ def _depth(args: argparse.Namespace) -> int:
         return img[..., ::-1].copy() if img.ndim == 3 else img
 
     model = DualExposureStereo.from_pretrained(args.config, weights=args.weights, precision=args.precision, fusion=args.fusion,
-                                               warp=args.warp, context=args.context,
+                                               warp=args.warp, context=args.context, nomatch_fill=args.nomatch_fill,
+                                               flow_confidence=args.flow_confidence,
                                                **({} if args.flow_min_width is None else {"flow_min_width": args.flow_min_width}))
     imgs = [read(p) for p in (args.left1, args.right1, args.left2, args.right2)]
     disp = model(*imgs, ev1=args.ev1, ev2=args.ev2)
@@ -240,6 +241,12 @@ def main(argv: Optional[List[str]] = None) -> int:
     dp.add_argument("--flow-min-width", type=int, default=None,
                     help="DIS on the images enlarged by an integer factor to at least this width (default: the API's, "
                          "640; 0: as they are)")
+    dp.add_argument("--nomatch-fill", default=None, choices=["none", "frame1"],
+                    help="what the warped frame 2 holds where it has no match: its own pixel (none) or frame 1 at its "
+                         "exposure; default: as the weights were trained (none)")
+    dp.add_argument("--flow-confidence", type=float, default=None, metavar="TAU",
+                    help="frame 2's weight times exp(-|flow gradient| / TAU) (0: off; default: as trained, off; 0.5 was "
+                         "better on the moving renders, worse on Middlebury: docs/stereo_model.md)")
     dp.add_argument("--out", default="disparity.pfm")
     dp.add_argument("--vis", default=None, help="also a colour-coded PNG")
     dp.set_defaults(func=_depth)
