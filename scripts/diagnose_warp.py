@@ -16,8 +16,6 @@ import json
 from pathlib import Path
 
 import numpy as np
-import torch
-import torch.nn.functional as F
 
 from _split import add_split_arguments, middlebury_videos, split_videos
 from dualexpo._progress import track
@@ -25,7 +23,7 @@ from dualexpo.formation import CameraModel
 from dualexpo.stereo import DualExposureStereo
 from dualexpo.stereo import model as model_module
 from dualexpo.stereo.evaluate import _closed_loop, _gt_flow, _recapture, metrics, paired_difference
-from dualexpo.stereo.fusion import warp as bilinear_warp
+from dualexpo.stereo import fusion
 
 
 @contextlib.contextmanager
@@ -33,14 +31,8 @@ def resampling(mode: str):
     """The model's frame-2 warp with grid_sample ``mode`` instead of bilinear (images clamped to [0, 1]:
     bicubic overshoots), for this probe only."""
     def warp(x, flow):
-        b, _, h, w = x.shape
-        if not bool(torch.any(flow)):
-            return bilinear_warp(x, flow)
-        ys, xs = torch.meshgrid(torch.arange(h, dtype=x.dtype), torch.arange(w, dtype=x.dtype), indexing="ij")
-        px, py = xs + flow[:, 0], ys + flow[:, 1]
-        grid = torch.stack([2 * px / max(w - 1, 1) - 1, 2 * py / max(h - 1, 1) - 1], dim=-1)
-        out = F.grid_sample(x, grid, mode=mode, padding_mode="zeros", align_corners=True).clamp(0.0, 1.0)
-        return out, ((px >= 0) & (px <= w - 1) & (py >= 0) & (py <= h - 1)).unsqueeze(1).to(x.dtype)
+        out, valid = fusion.warp(x, flow, mode=mode)
+        return out.clamp(0.0, 1.0), valid
 
     saved = model_module.warp
     model_module.warp = warp if mode != "bilinear" else saved

@@ -231,6 +231,8 @@ def test_nomatch_fill_puts_frame_1_at_exposure_2_where_frame_2_has_no_match():
     assert bool(torch.isnan(filled[2][:, :, 3, 5]).all())
     with pytest.raises(InvalidValueError, match="nomatch_fill"):
         cfg.variant(nomatch_fill="zeros")
+    with pytest.raises(InvalidValueError, match="nomatch_fill.*warp='images'"):
+        cfg.variant(warp="features", nomatch_fill="frame1")  # the feature warp has no image to fill
 
 
 def test_image_warp_video_mode_matches_pairs():

@@ -93,6 +93,9 @@ class StereoConfig:
             raise InvalidValueError(f"context: expected one of {CONTEXTS}, got {self.context!r}")
         if self.nomatch_fill not in NOMATCH_FILLS:
             raise InvalidValueError(f"nomatch_fill: expected one of {NOMATCH_FILLS}, got {self.nomatch_fill!r}")
+        if self.nomatch_fill != "none" and self.warp != "images":
+            raise InvalidValueError(f"nomatch_fill: {self.nomatch_fill!r} fills the warped frame 2's image, which needs "
+                                    f"warp='images' (got warp={self.warp!r})")
         if isinstance(self.flow_confidence, bool) or not (isinstance(self.flow_confidence, (int, float))
                                                            and 0.0 <= self.flow_confidence < float("inf")):
             raise InvalidValueError(f"flow_confidence: expected a tau >= 0 in px of flow per px (0: off), "

@@ -139,8 +139,9 @@ def resize_flow(flow: torch.Tensor, size: Tuple[int, int]) -> torch.Tensor:
     return out * torch.tensor([size[1] / w, size[0] / h], dtype=flow.dtype, device=flow.device).view(1, 2, 1, 1)
 
 
-def warp(x: torch.Tensor, flow: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
-    """x (B, C, H, W) sampled at p + flow(p) (flow (B, 2, H, W) px): (warped, valid (B, 1, H, W)).
+def warp(x: torch.Tensor, flow: torch.Tensor, mode: str = "bilinear") -> Tuple[torch.Tensor, torch.Tensor]:
+    """x (B, C, H, W) sampled at p + flow(p) (flow (B, 2, H, W) px): (warped, valid (B, 1, H, W));
+    ``mode``: grid_sample's interpolation (the model's is bilinear; bicubic can overshoot the input's range).
     A zero flow gives x itself: grid_sample's identity is off by ~1e-5 (float32 grid coordinates),
     which the GRU amplifies, and a frame already on frame 1's grid (``warp="images"``, or no motion
     compensation) needs no resampling."""
@@ -152,7 +153,7 @@ def warp(x: torch.Tensor, flow: torch.Tensor) -> Tuple[torch.Tensor, torch.Tenso
     px = xs + flow[:, 0]
     py = ys + flow[:, 1]
     grid = torch.stack([2 * px / max(w - 1, 1) - 1, 2 * py / max(h - 1, 1) - 1], dim=-1)
-    out = F.grid_sample(x, grid, mode="bilinear", padding_mode="zeros", align_corners=True)
+    out = F.grid_sample(x, grid, mode=mode, padding_mode="zeros", align_corners=True)
     valid = ((px >= 0) & (px <= w - 1) & (py >= 0) & (py <= h - 1)).unsqueeze(1).to(x.dtype)
     return out, valid
 
