@@ -3,6 +3,7 @@ synthetic test split (seed 1) and the Middlebury-based videos, and speed at 640x
 
     .venv/bin/python scripts/eval_stereo.py [--videos 12] [--frames 10] [--size 320x96] [--camera physical|paper] [--out docs/stereo_eval.json]
     .venv/bin/python scripts/eval_stereo.py --frames 40 --data .test40 --middlebury 0 --warmup 20   # ADEC's steady state
+    .venv/bin/python scripts/eval_stereo.py --videos 0 --middlebury-seeds 0-4   # 5 lightings of each Middlebury scene
 
 ADEC's mean exposure gap on the scored pairs is ``gap_ev`` of ``adec_dual``: on 10-frame videos ADEC
 has barely opened it (0.4-0.5 EV); from t = 20 of 40-frame videos it has (1.4-2 EV).
@@ -61,7 +62,7 @@ def main():
                                              nomatch_fill=a.nomatch_fill, weight_floor=a.weight_floor,
                                              flow_confidence=a.flow_confidence, **kw)
     res = {}
-    vids = split_videos(a)
+    vids = split_videos(a) if a.videos else []
     if a.widen:
         mode, _, k = a.widen.partition(":")
         vids = [ContrastVideo(v, float(k), mode=mode) for v in vids]
@@ -74,13 +75,17 @@ def main():
     res["flows"] = {"preset": model.flow_preset, "check": model.flow_check, "min_width": model.flow_min_width}
     res["every"] = a.every
     res["furniture"], res["weights"] = bool(a.furniture), a.weights or "shipped"
-    res["synthetic_test"] = compare(vids, model, camera=camera, warmup=a.warmup, progress=True, every=a.every)
-    res["synthetic_test"]["videos"] = len(vids)
-    res["synthetic_test"]["seconds"] = round(time.time() - t, 1)
+    if vids:
+        res["synthetic_test"] = compare(vids, model, camera=camera, warmup=a.warmup, progress=True, every=a.every)
+        res["synthetic_test"]["videos"] = len(vids)
+        res["synthetic_test"]["seconds"] = round(time.time() - t, 1)
     mv = middlebury_videos(a)
     if mv:
-        res["middlebury"] = compare(mv, model, camera=camera, sgbm=True, progress=True)  # 8 frames: t = 4, 6
-        res["middlebury"]["videos"] = len(mv)
+        t = time.time()
+        res["middlebury"] = compare(mv, model, camera=camera, warmup=a.middlebury_warmup, sgbm=True, progress=True)
+        res["middlebury"]["videos"], res["middlebury"]["seeds"] = len(mv), a.middlebury_seeds
+        res["middlebury"]["frames"], res["middlebury"]["warmup"] = a.middlebury_frames, a.middlebury_warmup
+        res["middlebury"]["seconds"] = round(time.time() - t, 1)
     if a.speed:
         res["pairs_per_s"] = {f"{c}@{w}x{h}" + ("" if p == "float32" else f"/{p}"): round(speed(c, w, h, precision=p), 3)
                               for p in ("float32", "bfloat16") for c in ("compact", "realtime", "default")

@@ -372,6 +372,23 @@ def test_decompose_cross_checks_compare_and_partitions_by_gap(tmp_path):
             assert pooled == pytest.approx(res["all"][key], abs=2e-4), (key, part)
 
 
+def test_compare_resamples_a_real_scene_as_one_group(tmp_path):
+    """Videos of one real scene (labels["scene"], as the Middlebury videos of several seeds) are one
+    group of the paired intervals; videos without the label are one group each."""
+    from dualexpo import data
+    from dualexpo.stereo.evaluate import compare
+
+    data.generate(tmp_path, "test", videos=1, frames=6, size=(96, 32), seed=5, progress=False)
+    a, b = list(data.open_dataset(tmp_path, "test")) + list(data.open_dataset(tmp_path, "test"))
+    model = DualExposureStereo.from_pretrained(precision="float32")
+    apart = compare([a, b], model)["paired_mae_vs_adec_dual"]["no_weights"]
+    assert apart["images"] == 2 and apart["groups"] == 2  # t = 4 of each video
+    a.labels["scene"] = b.labels["scene"] = "Baby1"
+    one = compare([a, b], model)["paired_mae_vs_adec_dual"]["no_weights"]
+    assert one["images"] == 2 and one["groups"] == 1
+    assert one["lo"] == one["hi"] == one["mean"] == apart["mean"]  # one group: every resample is the mean
+
+
 def test_by_exposure_region_partitions_pixels_and_matches_compare(tmp_path):
     from dualexpo import data
     from dualexpo.stereo.evaluate import REGIONS, by_exposure_region, compare

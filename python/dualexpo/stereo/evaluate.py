@@ -80,17 +80,19 @@ def compare(videos: Sequence, model, camera: Optional[CameraModel] = None, warmu
     the camera's (2-2.6 EV after ~30 frames on the renders): short videos score it before it has.
     ``every``: score every pair (t, t + 1), t >= warmup, instead of every other one (``_closed_loop``).
     ``paired_mae_vs_adec_dual``: per method, its MAE minus ADEC + fusion's, image by image, with a 95%
-    interval by resampling videos (``paired_difference``): whether the images can tell them apart."""
+    interval by resampling videos (``paired_difference``): whether the images can tell them apart. The
+    resampled unit is the video, or its real scene where ``labels["scene"]`` names one (the Middlebury
+    videos of several seeds show one scene under other lights: they are not independent)."""
     camera = camera or CameraModel()
     variants = {"no_weights": model.with_variant(weighted=False), "no_motion": model.with_variant(motion=False)}
     rows: Dict[str, List[Dict]] = {k: [] for k in ("adec_dual", "average_single", "no_weights", "no_motion")}
     if sgbm:
         rows["sgbm_mertens"] = []
-    video_of: List[int] = []  # the video of each row
+    video_of: List[str] = []  # the video (or real scene) of each row
     it = track(list(enumerate(videos)), progress, desc="evaluate", unit="video")
     for vi, video in it:
         for t, f, valid, gt, dual, single, _ in _closed_loop(video, camera, seed + vi, warmup, every):
-            video_of.append(vi)
+            video_of.append(str(getattr(video, "labels", {}).get("scene", f"video {vi}")))
             l1, r1, l2, r2 = dual.left[t], dual.right[t], dual.left[t + 1], dual.right[t + 1]
             e1, e2 = dual.exposure_ev[t], dual.exposure_ev[t + 1]
             row = metrics(model(l1, r1, l2, r2, ev1=e1, ev2=e2), gt, valid)
