@@ -112,7 +112,11 @@ mkdir -p python/dualexpo/stereo/weights
 .venv/bin/python - "$OUT/dual13/final.pt" python/dualexpo/stereo/weights/compact.pt <<'PY'
 import sys, torch
 state = torch.load(sys.argv[1], map_location="cpu", weights_only=True)
-# Ship the weights and configs only (no optimizer state): a few MB.
-torch.save({k: state[k] for k in ("model", "config", "train", "step")}, sys.argv[2])
+# Ship the weights and configs only (no optimizer state): a few MB. "inference": the inference-only
+# switches chosen on validation for these weights (flow_confidence: docs/stereo_model.md, section
+# "Middlebury under several lightings"), which from_pretrained takes where its argument is None.
+out = {k: state[k] for k in ("model", "config", "train", "step")}
+out["inference"] = {"flow_confidence": 0.5}
+torch.save(out, sys.argv[2])
 PY
 echo "wrote python/dualexpo/stereo/weights/compact.pt"

@@ -486,6 +486,29 @@ def test_depth_cli_writes_the_apis_disparity_for_both_fusions(tmp_path):
         DualExposureStereo.from_pretrained(flow_confidence=-1.0)
 
 
+def test_weights_file_inference_entry_sets_the_switches_left_as_none(tmp_path):
+    """A weights file's ``inference`` entry (switches chosen on validation for those weights) is what
+    from_pretrained takes where an argument is None; an explicit argument wins; without the entry the
+    switch is as trained; an entry naming no switch is refused."""
+    import torch
+
+    from dualexpo.stereo.api import weights_path
+
+    shipped = torch.load(weights_path("compact"), weights_only=True)
+    assert shipped["inference"] == {"flow_confidence": 0.5}
+    assert DualExposureStereo.from_pretrained(precision="float32").cfg.flow_confidence == 0.5
+    assert shipped["config"].get("flow_confidence", 0.0) == 0.0  # trained without it
+    for entry, want in (({"flow_confidence": 0.25}, 0.25), ({}, 0.0)):
+        torch.save(dict(shipped, inference=entry), tmp_path / "w.pt")
+        m = DualExposureStereo.from_pretrained(weights=tmp_path / "w.pt", precision="float32")
+        assert m.cfg.flow_confidence == want and m.with_variant(weighted=False).cfg.flow_confidence == want
+        forced = DualExposureStereo.from_pretrained(weights=tmp_path / "w.pt", precision="float32", flow_confidence=1.0)
+        assert forced.cfg.flow_confidence == 1.0
+    torch.save(dict(shipped, inference={"tau": 0.5}), tmp_path / "bad.pt")
+    with pytest.raises(InvalidValueError, match="inference"):
+        DualExposureStereo.from_pretrained(weights=tmp_path / "bad.pt")
+
+
 def test_paired_difference_resamples_whole_videos():
     """Video 0's images differ by 1 px (three images), video 1's by 3 (two): the mean over the five
     images is 9 / 5 = 1.8. Resampling two videos draws {0, 0} (mean 1), {1, 1} (3) or one of each

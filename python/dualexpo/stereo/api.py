@@ -120,7 +120,9 @@ class DualExposureStereo:
         ``StereoConfig.warp``). ``context``: "frame1" (the paper's) or "fused" (``StereoConfig.context``);
         None takes the one the weights were trained with. ``nomatch_fill``: "none" or "frame1"
         (``StereoConfig.nomatch_fill``); ``flow_confidence``: the deformation confidence's tau (0: off;
-        ``StereoConfig.flow_confidence``); None for either takes the one the weights were trained with."""
+        ``StereoConfig.flow_confidence``); None for either takes the weights' own: the one their file
+        chose on validation (the shipped compact weights: ``flow_confidence`` 0.5, docs/stereo_model.md),
+        else the one they were trained with."""
         from .train import load_checkpoint
 
         if fusion not in FUSIONS:
@@ -131,7 +133,7 @@ class DualExposureStereo:
             raise InvalidValueError(f"config: no weights for {config!r} at {path} (only 'compact' ships trained weights;"
                                     f" train others with `dualexpo train --config {config}`)")
         given = {"weight_floor": weight_floor, "context": context, "nomatch_fill": nomatch_fill,
-                 "flow_confidence": flow_confidence}  # None: as trained
+                 "flow_confidence": flow_confidence}  # None: the weights' own (their file's choice, or as trained)
         net, _ = load_checkpoint(path, expect=cfg.variant(fusion=fusion, warp=warp, **{k: v for k, v in given.items() if v is not None}),
                                  trained=[k for k, v in given.items() if v is None])
         return cls(net, device, precision, flow_preset, flow_check, flow_min_width)

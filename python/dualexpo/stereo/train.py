@@ -29,7 +29,7 @@ import torch.nn.functional as F
 from ..errors import InvalidValueError
 from ..formation import CameraModel, capture_stereo
 from ..scenes import WIDEN, base_ev
-from .config import StereoConfig, get_config
+from .config import SWITCHES, StereoConfig, get_config
 from .fusion import check_min_width, check_preset, flow_between, flow_upsampling
 from .model import RAFTStereo
 
@@ -188,8 +188,10 @@ def load_checkpoint(path: "str | Path", expect: Optional[StereoConfig] = None, m
                     trained: Sequence[str] = ()) -> Tuple[RAFTStereo, Dict]:
     """A model from a checkpoint (weights_only: no code in the file runs); a clear error if it is not
     a dualexpo checkpoint or belongs to another configuration. The model has ``expect``'s config
-    (its layers must be the checkpoint's), with the switches named in ``trained`` as the checkpoint
-    was trained with them."""
+    (its layers must be the checkpoint's), with the switches named in ``trained`` as the checkpoint's
+    ``inference`` entry sets them (inference-only settings chosen on validation for these weights,
+    e.g. the shipped ones' ``flow_confidence``; absent in training checkpoints), else as it was
+    trained with them."""
     try:
         state = torch.load(path, map_location=map_location, weights_only=True)
     except FileNotFoundError:
@@ -201,7 +203,11 @@ def load_checkpoint(path: "str | Path", expect: Optional[StereoConfig] = None, m
     cfg = StereoConfig.from_dict(state["config"])
     if expect is not None and cfg.layers() != expect.layers():
         raise InvalidValueError(f"checkpoint: {str(path)!r} is for config {cfg.name!r} with other layers, not {expect.name!r}")
-    model = RAFTStereo(cfg if expect is None else expect.variant(**{k: getattr(cfg, k) for k in trained}))
+    inference = state.get("inference", {})
+    if not isinstance(inference, dict) or not set(inference) <= set(SWITCHES):
+        raise InvalidValueError(f"checkpoint: {str(path)!r} has an inference entry that is not a dict of switches "
+                                f"{SWITCHES}: {inference!r}")
+    model = RAFTStereo(cfg if expect is None else expect.variant(**{k: inference.get(k, getattr(cfg, k)) for k in trained}))
     try:
         model.load_state_dict(state["model"])
     except RuntimeError as e:
