@@ -4,10 +4,12 @@ no-match pixels as the warp leaves them or filled from frame 1 (``StereoConfig.n
 image warp's resampling bilinear (the model's), bicubic or nearest, against frame 1 fused with itself
 re-captured at ADEC's second exposure (aligned: what the second exposure is worth without motion),
 with and without the ground-truth no-match mask; the moving and the aligned pair also without the
-intensity weights (W = 1). Each column's paired difference to ADEC + fusion
-(DIS) has a 95% interval by resampling videos (``stereo.evaluate.paired_difference``).
+intensity weights (W = 1); and frame 2 fused unwarped (no motion). Each column's paired difference to
+ADEC + fusion (DIS) has a 95% interval by resampling videos, or real scenes for the Middlebury-based
+ones (``stereo.evaluate.paired_difference``).
 
     .venv/bin/python scripts/diagnose_warp.py --frames 40 --data .val40f --warmup 20 [--middlebury 8]
+    .venv/bin/python scripts/diagnose_warp.py --videos 0 --middlebury 15 --middlebury-seeds 100-103   # real scenes only
 """
 
 import argparse
@@ -62,6 +64,7 @@ def probe(videos, model, warmup: int, resample: bool, progress: bool):
             s1, s2 = _recapture(f, kw["ev2"], cam, 0, vi, t, 1)
             mask = tuple(np.where(np.isfinite(g), 0.0, np.nan).astype(np.float32) for g in gt_flows)
             row = {"dis": mae(model(l1, r1, l2, r2, **kw)), "dis_fill": mae(fill(l1, r1, l2, r2, **kw)),
+                   "no_motion": mae(still(l1, r1, l2, r2, **kw)),
                    "gt": mae(model(l1, r1, l2, r2, flows=gt_flows, **kw)),
                    "gt_fill": mae(fill(l1, r1, l2, r2, flows=gt_flows, **kw)),
                    "no_weights": mae(unweighted(l1, r1, l2, r2, **kw)),
@@ -75,7 +78,7 @@ def probe(videos, model, warmup: int, resample: bool, progress: bool):
                     with resampling(mode):
                         row[f"gt_{mode}"] = mae(model(l1, r1, l2, r2, flows=gt_flows, **kw))
             rows.append(row)
-            groups.append(vi)
+            groups.append(str(getattr(video, "labels", {}).get("scene", f"video {vi}")))  # as compare's
     out = {"images": len(rows), "videos": len(videos)}
     out["mean"] = {k: round(float(np.mean([r[k] for r in rows])), 4) for k in rows[0]}
     out["paired_vs_dis"] = {k: paired_difference([r[k] - r["dis"] for r in rows], groups)
@@ -93,12 +96,15 @@ def main():
     ap.add_argument("--out", default="docs/warp_diagnosis.json")
     a = ap.parse_args()
     model = DualExposureStereo.from_pretrained("compact", weights=a.weights, precision="float32")
-    res = {"weights": a.weights or "shipped", "warmup": a.warmup, "furniture": bool(a.furniture), "frames": a.frames}
-    res["synthetic"] = probe(split_videos(a), model, a.warmup, resample=True, progress=True)
-    print(json.dumps(res["synthetic"], indent=1))
+    res = {"weights": a.weights or "shipped", "warmup": a.warmup, "furniture": bool(a.furniture), "frames": a.frames,
+           "flow_confidence": model.cfg.flow_confidence}
+    if a.videos:
+        res["synthetic"] = probe(split_videos(a), model, a.warmup, resample=True, progress=True)
+        print(json.dumps(res["synthetic"], indent=1))
     mv = middlebury_videos(a)
     if mv:
         res["middlebury"] = probe(mv, model, 4, resample=False, progress=True)
+        res["middlebury"]["seeds"] = a.middlebury_seeds
         print(json.dumps(res["middlebury"], indent=1))
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(json.dumps(res, indent=1))
