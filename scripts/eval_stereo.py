@@ -43,7 +43,7 @@ def main():
     ap.add_argument("--nomatch-fill", default=None, choices=NOMATCH_FILLS,
                     help="what the warped frame 2 holds where it has no match (default: as the weights were trained)")
     ap.add_argument("--flow-confidence", type=float, default=None,
-                    help="frame 2's weight times exp(-|flow gradient| / tau), tau in px/px (0: off; default: as trained)")
+                    help="frame 2's weight times exp(-|flow gradient| / tau), tau in px/px (0: off; default: the weights' own, 0.5 for the shipped ones)")
     ap.add_argument("--weight-floor", type=float, default=None,
                     help="fusion weights f + (1 - f) W (0: Eq. 10 itself; default: as the weights were trained)")
     ap.add_argument("--warmup", type=int, default=4,

@@ -245,8 +245,8 @@ def main(argv: Optional[List[str]] = None) -> int:
                     help="what the warped frame 2 holds where it has no match: its own pixel (none) or frame 1 at its "
                          "exposure; default: as the weights were trained (none)")
     dp.add_argument("--flow-confidence", type=float, default=None, metavar="TAU",
-                    help="frame 2's weight times exp(-|flow gradient| / TAU) (0: off; default: as trained, off; 0.5 was "
-                         "better on the moving renders, worse on Middlebury: docs/stereo_model.md)")
+                    help="frame 2's weight times exp(-|flow gradient| / TAU) (0: off; default: the weights' own, 0.5 for "
+                         "the shipped ones, chosen on validation: docs/stereo_model.md)")
     dp.add_argument("--out", default="disparity.pfm")
     dp.add_argument("--vis", default=None, help="also a colour-coded PNG")
     dp.set_defaults(func=_depth)

@@ -58,7 +58,10 @@ class StereoConfig:
     no-match pixels count as flow 0, so their neighbours lose weight too), where the warped frame 2 is
     least like frame 1 at another exposure. It joins the no-match mask, so it applies with and without
     the intensity weights (W = 1), and not without motion compensation. An addition to the paper; see
-    docs/stereo_model.md. Checkpoints keep the switches they were trained with.
+    docs/stereo_model.md. Checkpoints keep the switches they were trained with; a weights file may
+    also name inference-only choices (``inference``: the shipped compact weights run with
+    ``flow_confidence`` 0.5, chosen on validation), which ``from_pretrained`` applies where its
+    argument is None.
     """
 
     name: str = "compact"
