@@ -44,6 +44,9 @@ def main():
                     help="what the warped frame 2 holds where it has no match (default: as the weights were trained)")
     ap.add_argument("--flow-confidence", type=float, default=None,
                     help="frame 2's weight times exp(-|flow gradient| / tau), tau in px/px (0: off; default: the weights' own, 0.5 for the shipped ones)")
+    ap.add_argument("--motion-gate", type=float, default=None, metavar="PX",
+                    help="fuse a pair with frame 2 unwarped where both views' 95th percentile of |flow| is below PX "
+                         "(default: the API's, off)")
     ap.add_argument("--weight-floor", type=float, default=None,
                     help="fusion weights f + (1 - f) W (0: Eq. 10 itself; default: as the weights were trained)")
     ap.add_argument("--warmup", type=int, default=4,
@@ -58,6 +61,7 @@ def main():
     kw = {} if a.flow_preset is None else {"flow_preset": a.flow_preset}
     kw.update({} if a.flow_check is None else {"flow_check": bool(a.flow_check)})
     kw.update({} if a.flow_min_width is None else {"flow_min_width": a.flow_min_width})
+    kw.update({} if a.motion_gate is None else {"motion_gate": a.motion_gate})
     model = DualExposureStereo.from_pretrained("compact", weights=a.weights, precision=a.precision, fusion=a.fusion, warp=a.warp,
                                              nomatch_fill=a.nomatch_fill, weight_floor=a.weight_floor,
                                              flow_confidence=a.flow_confidence, **kw)
@@ -72,7 +76,8 @@ def main():
     res["nomatch_fill"], res["weight_floor"] = model.cfg.nomatch_fill, model.cfg.weight_floor
     res["flow_confidence"] = model.cfg.flow_confidence
     res["frames"], res["warmup"], res["size"] = a.frames, a.warmup, a.size
-    res["flows"] = {"preset": model.flow_preset, "check": model.flow_check, "min_width": model.flow_min_width}
+    res["flows"] = {"preset": model.flow_preset, "check": model.flow_check, "min_width": model.flow_min_width,
+                    "motion_gate": model.motion_gate}
     res["every"] = a.every
     res["furniture"], res["weights"] = bool(a.furniture), a.weights or "shipped"
     if vids:

@@ -509,6 +509,46 @@ def test_weights_file_inference_entry_sets_the_switches_left_as_none(tmp_path):
         DualExposureStereo.from_pretrained(weights=tmp_path / "bad.pt")
 
 
+def test_flow_quantile_by_hand_and_the_motion_gate_fuses_small_motions_unwarped():
+    """flow_quantile: |flow| of 3-4-5 triangles, NaN (no match) left out. The gate: a pair moved by
+    2 px (both views' 95th percentile of DIS's |flow| about 2) is fused as with zero flows at
+    motion_gate 4 and as without the gate at motion_gate 1; a pair moved by 12 px is not gated."""
+    from dualexpo.stereo.api import FLOW_CHECK, FLOW_PRESET, MOTION_GATE
+    from dualexpo.stereo.fusion import flow_between, flow_quantile
+
+    f = np.zeros((2, 2, 2), np.float32)
+    f[0, 0], f[0, 1], f[1, 0], f[1, 1] = (3, 4), (6, 8), (0, 0), (np.nan, np.nan)
+    assert flow_quantile(f, 0.5) == pytest.approx(5.0)  # magnitudes 5, 10, 0: the median is 5
+    assert flow_quantile(f, 1.0) == pytest.approx(10.0)
+    assert flow_quantile(np.full((2, 2, 2), np.nan, np.float32)) == 0.0
+    assert MOTION_GATE == 0.0 and DualExposureStereo.from_pretrained(precision="float32").motion_gate == 0.0
+    import cv2
+
+    rng = np.random.default_rng(4)  # a smooth texture: DIS follows a 12 px shift on it
+    n = cv2.GaussianBlur(rng.random((48, 96, 3)).astype(np.float32), (0, 0), 2.0)
+    l1 = (20 + 180 * (n - n.min()) / (n.max() - n.min())).astype(np.uint8)
+    r1 = np.roll(l1, -3, axis=1)
+    zeros = (np.zeros((48, 96, 2), np.float32),) * 2
+    off = DualExposureStereo.from_pretrained(precision="float32")
+    gated = DualExposureStereo.from_pretrained(precision="float32", motion_gate=4)
+    loose = DualExposureStereo.from_pretrained(precision="float32", motion_gate=1)
+    for shift, small in ((2, True), (12, False)):
+        l2, r2 = np.roll(l1, shift, axis=1) // 2, np.roll(r1, shift, axis=1) // 2
+        p95 = [flow_quantile(flow_between(a, b, 0.0, -1.0, FLOW_PRESET, FLOW_CHECK, upsample=4)) for a, b in ((l1, l2), (r1, r2))]
+        assert max(p95) == pytest.approx(shift, abs=0.2) and min(p95) == pytest.approx(shift, abs=0.2)
+        args, kw = (l1, r1, l2, r2), dict(ev1=0.0, ev2=-1.0, iters=2)
+        want = off(*args, **kw, flows=zeros) if small else off(*args, **kw)
+        assert np.array_equal(gated(*args, **kw), want)
+        assert np.array_equal(loose(*args, **kw), off(*args, **kw))
+        assert np.array_equal(gated.with_variant(weighted=False)(*args, **kw),
+                              off.with_variant(weighted=False)(*args, **kw, flows=zeros) if small else
+                              off.with_variant(weighted=False)(*args, **kw))
+    assert not np.array_equal(off(*args, **kw, flows=zeros), off(*args, **kw))  # the gate matters
+    for bad in (-1.0, float("inf"), "4", True):
+        with pytest.raises(InvalidValueError, match="motion_gate"):
+            DualExposureStereo.from_pretrained(motion_gate=bad)
+
+
 def test_paired_difference_resamples_whole_videos():
     """Video 0's images differ by 1 px (three images), video 1's by 3 (two): the mean over the five
     images is 9 / 5 = 1.8. Resampling two videos draws {0, 0} (mean 1), {1, 1} (3) or one of each

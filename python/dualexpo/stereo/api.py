@@ -11,7 +11,7 @@ import torch
 
 from ..errors import DTypeError, InvalidValueError, ShapeError
 from .config import StereoConfig, get_config
-from .fusion import check_min_width, check_preset, flow_between, flow_upsampling
+from .fusion import check_min_width, check_motion_gate, check_preset, flow_between, flow_quantile, flow_upsampling
 from .model import RAFTStereo
 
 __all__ = ["DualExposureStereo", "weights_path"]
@@ -41,6 +41,12 @@ FLOW_MIN_WIDTH = 640
 # the validation split and the first 8 Middlebury scenes (docs/stereo_model.md). Costs one more
 # encoding per pair in video mode (frame 2's features depend on the flow).
 WARP = "images"
+# A pair whose DIS flows are all small (the 95th percentile of |flow| of both views below this many
+# px) is fused with frame 2 unwarped (``motion_gate``; 0: off, the default, the paper's warp of every
+# pair). On Middlebury, whose clips move by 1-2 px, an unwarped frame 2 is a second sampling of the
+# scene for the stride-8 encoder and beats an aligned one (docs/stereo_model.md, "Middlebury under
+# several lightings"); 4 px was probed there, not yet validated as a default.
+MOTION_GATE = 0.0
 
 
 def native_bf16(device: torch.device) -> bool:
@@ -83,6 +89,10 @@ class DualExposureStereo:
     weight in the fusion (an addition to the paper, which warps every pixel: on the validation split it
     took ADEC + fusion from 0.357 to 0.340 px with the same weights). ``flow_min_width``: DIS runs
     on images enlarged by an integer factor to at least this width (0: at the input's size).
+    ``motion_gate`` (px; 0: off, the default): a pair whose DIS flows have their 95th percentile of
+    |flow| below it in both views is fused with frame 2 unwarped (flow 0, every pixel a match), as if
+    the camera had not moved; given ``flows`` are used as given. An addition to the paper, probed on
+    Middlebury (``MOTION_GATE``).
 
     ``precision``: "float32", "bfloat16" (the network's weights and activations in bfloat16; the
     correlation, the fusion's warping and the disparity stay float32) or "auto" (``from_pretrained``'s
@@ -94,9 +104,10 @@ class DualExposureStereo:
 
     def __init__(self, net: RAFTStereo, device: Optional[str] = None, precision: str = "float32",
                  flow_preset: int = FLOW_PRESET, flow_check: bool = FLOW_CHECK,
-                 flow_min_width: int = FLOW_MIN_WIDTH) -> None:
+                 flow_min_width: int = FLOW_MIN_WIDTH, motion_gate: float = MOTION_GATE) -> None:
         self.flow_preset, self.flow_check = check_preset(flow_preset), bool(flow_check)
         self.flow_min_width = check_min_width(flow_min_width)
+        self.motion_gate = check_motion_gate(motion_gate)
         self.device = torch.device(device or "cpu")
         self.precision = resolve_precision(precision, self.device)
         dtype = torch.bfloat16 if self.precision == "bfloat16" else torch.float32
@@ -110,7 +121,8 @@ class DualExposureStereo:
                         flow_preset: int = FLOW_PRESET, flow_check: bool = FLOW_CHECK,
                         flow_min_width: int = FLOW_MIN_WIDTH, fusion: str = "feature", weight_floor: Optional[float] = None,
                         warp: str = WARP, context: Optional[str] = None,
-                        nomatch_fill: Optional[str] = None, flow_confidence: Optional[float] = None) -> "DualExposureStereo":
+                        nomatch_fill: Optional[str] = None, flow_confidence: Optional[float] = None,
+                        motion_gate: float = MOTION_GATE) -> "DualExposureStereo":
         """``fusion``: "feature" (the paper, what the weights were trained for) or "image" (Eq. 11 on
         the images, then the single-exposure encoder: on the real Middlebury scenes the shipped
         weights do better this way, on the renders worse; docs/stereo_model.md). ``weight_floor``: the
@@ -136,14 +148,14 @@ class DualExposureStereo:
                  "flow_confidence": flow_confidence}  # None: the weights' own (their file's choice, or as trained)
         net, _ = load_checkpoint(path, expect=cfg.variant(fusion=fusion, warp=warp, **{k: v for k, v in given.items() if v is not None}),
                                  trained=[k for k, v in given.items() if v is None])
-        return cls(net, device, precision, flow_preset, flow_check, flow_min_width)
+        return cls(net, device, precision, flow_preset, flow_check, flow_min_width, motion_gate)
 
     def with_variant(self, **changes) -> "DualExposureStereo":
         """The same weights with other fusion switches (the paper's ablations)."""
         net = RAFTStereo(self.cfg.variant(**changes))
         net.load_state_dict({k: v.float() for k, v in self.net.state_dict().items()})
         return DualExposureStereo(net, str(self.device), self.precision, self.flow_preset, self.flow_check,
-                                  self.flow_min_width)
+                                  self.flow_min_width, self.motion_gate)
 
     @staticmethod
     def _as_tensor(img, arg: str) -> torch.Tensor:
@@ -223,7 +235,13 @@ class DualExposureStereo:
                 ratio = 2.0 ** (ev2 - ev1) if (ev1 is not None and ev2 is not None) else _exposure_ratio(a8, b8)
                 de = math.log2(max(ratio, 1e-6))
                 fb = lambda x, y: flow_between(x, y, 0.0, de, self.flow_preset, self.flow_check, upsample=up)
-                pairs.append(given if given is not None else (fb(a8, b8), fb(c8, d8)))
+                if given is not None:
+                    fl, fr = given
+                else:
+                    fl, fr = fb(a8, b8), fb(c8, d8)
+                    if self.motion_gate > 0 and max(flow_quantile(fl), flow_quantile(fr)) < self.motion_gate:
+                        fl, fr = np.zeros_like(fl), np.zeros_like(fr)  # frame 2 unwarped, every pixel a match
+                pairs.append((fl, fr))
                 ratios.append(ratio)
             kw = dict(left2=l2.to(self.device), right2=r2.to(self.device),
                       flow_left=torch.from_numpy(np.stack([f[0] for f in pairs])).permute(0, 3, 1, 2).to(self.device),

@@ -27,7 +27,7 @@ import torch.nn.functional as F
 from ..errors import InvalidValueError
 
 __all__ = ["weight_map", "flow_between", "flow_upsampling", "flow_validity", "check_preset", "check_min_width", "warp",
-           "fuse", "resize_flow"]
+           "fuse", "resize_flow", "check_motion_gate", "flow_quantile"]
 
 DIS_PRESETS = {0: "ultrafast", 1: "fast", 2: "medium"}
 
@@ -50,6 +50,19 @@ def check_min_width(min_width) -> int:
     if isinstance(min_width, bool) or not isinstance(min_width, (int, np.integer)) or min_width < 0:
         raise InvalidValueError(f"flow_min_width: expected a width in px >= 0 (0: DIS at the input's size), got {min_width!r}")
     return int(min_width)
+
+
+def check_motion_gate(gate) -> float:
+    """``gate`` (``motion_gate``, px) as a float if it is >= 0 and finite, else a named error."""
+    if isinstance(gate, bool) or not isinstance(gate, (int, float, np.integer, np.floating)) or not 0 <= gate < np.inf:
+        raise InvalidValueError(f"motion_gate: expected a flow magnitude in px >= 0 (0: off), got {gate!r}")
+    return float(gate)
+
+
+def flow_quantile(flow: np.ndarray, q: float = 0.95) -> float:
+    """The ``q`` quantile of |flow| (px) over the pixels with a match (finite flow); 0 where none has."""
+    ok = np.isfinite(flow).all(axis=-1)
+    return float(np.quantile(np.hypot(flow[ok, 0], flow[ok, 1]), q)) if ok.any() else 0.0
 
 
 def flow_upsampling(width: int, min_width: int) -> int:
