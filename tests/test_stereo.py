@@ -480,6 +480,12 @@ def test_depth_cli_writes_the_apis_disparity_for_both_fusions(tmp_path):
     switched = DualExposureStereo.from_pretrained(precision="float32", nomatch_fill="frame1", flow_confidence=0.5)
     assert (switched.cfg.nomatch_fill, switched.cfg.flow_confidence) == ("frame1", 0.5)
     np.testing.assert_array_equal(read_pfm(pfm), switched(l1, r1, l2, r2, ev1=0.0, ev2=1.0))
+    pfm = tmp_path / "gate.pfm"
+    assert main(["depth", "--left1", paths[0], "--right1", paths[1], "--left2", paths[2], "--right2", paths[3], "--ev1", "0",
+                 "--ev2", "1", "--precision", "float32", "--motion-gate", "100", "--out", str(pfm)]) == 0
+    gated = DualExposureStereo.from_pretrained(precision="float32", motion_gate=100.0)
+    np.testing.assert_array_equal(read_pfm(pfm), gated(l1, r1, l2, r2, ev1=0.0, ev2=1.0))
+    assert not np.array_equal(read_pfm(pfm), out["feature"])  # gated: frame 2 unwarped
     with pytest.raises(InvalidValueError, match="fusion"):
         DualExposureStereo.from_pretrained(fusion="median")
     with pytest.raises(InvalidValueError, match="flow_confidence"):

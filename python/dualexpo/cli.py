@@ -148,7 +148,7 @@ def _depth(args: argparse.Namespace) -> int:
 
     model = DualExposureStereo.from_pretrained(args.config, weights=args.weights, precision=args.precision, fusion=args.fusion,
                                                warp=args.warp, context=args.context, nomatch_fill=args.nomatch_fill,
-                                               flow_confidence=args.flow_confidence,
+                                               flow_confidence=args.flow_confidence, motion_gate=args.motion_gate,
                                                **({} if args.flow_min_width is None else {"flow_min_width": args.flow_min_width}))
     imgs = [read(p) for p in (args.left1, args.right1, args.left2, args.right2)]
     disp = model(*imgs, ev1=args.ev1, ev2=args.ev2)
@@ -247,6 +247,9 @@ def main(argv: Optional[List[str]] = None) -> int:
     dp.add_argument("--flow-confidence", type=float, default=None, metavar="TAU",
                     help="frame 2's weight times exp(-|flow gradient| / TAU) (0: off; default: the weights' own, 0.5 for "
                          "the shipped ones, chosen on validation: docs/stereo_model.md)")
+    dp.add_argument("--motion-gate", type=float, default=0.0, metavar="PX",
+                    help="fuse the pair with frame 2 unwarped where both views' 95th percentile of |flow| is below PX "
+                         "(0: off, the default; docs/stereo_model.md)")
     dp.add_argument("--out", default="disparity.pfm")
     dp.add_argument("--vis", default=None, help="also a colour-coded PNG")
     dp.set_defaults(func=_depth)
