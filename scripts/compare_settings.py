@@ -19,7 +19,7 @@ from _split import add_split_arguments, middlebury_videos, split_videos
 from dualexpo._progress import track
 from dualexpo.formation import CameraModel
 from dualexpo.stereo import DualExposureStereo
-from dualexpo.stereo.evaluate import _closed_loop, metrics, paired_difference
+from dualexpo.stereo.evaluate import _closed_loop, metrics, paired_difference, resample_unit
 
 
 def settings(text: str) -> dict:
@@ -56,7 +56,7 @@ def main():
                 if rows[0]:
                     for k in (0, 1):
                         mae[k].append(rows[k]["mae_px"])
-                    groups.append(str(getattr(v, "labels", {}).get("scene", f"video {vi}")))
+                    groups.append(resample_unit(v, vi))
         res[part] = {"videos": len(vids), "a_mae_px": round(float(np.mean(mae[0])), 4),
                      "b_mae_px": round(float(np.mean(mae[1])), 4),
                      "b_minus_a": paired_difference(np.subtract(mae[1], mae[0]), groups)}

@@ -24,7 +24,7 @@ from dualexpo._progress import track
 from dualexpo.formation import CameraModel
 from dualexpo.stereo import DualExposureStereo
 from dualexpo.stereo import model as model_module
-from dualexpo.stereo.evaluate import _closed_loop, _gt_flow, _recapture, metrics, paired_difference
+from dualexpo.stereo.evaluate import _closed_loop, _gt_flow, _recapture, metrics, paired_difference, resample_unit
 from dualexpo.stereo import fusion
 
 
@@ -78,7 +78,7 @@ def probe(videos, model, warmup: int, resample: bool, progress: bool):
                     with resampling(mode):
                         row[f"gt_{mode}"] = mae(model(l1, r1, l2, r2, flows=gt_flows, **kw))
             rows.append(row)
-            groups.append(str(getattr(video, "labels", {}).get("scene", f"video {vi}")))  # as compare's
+            groups.append(resample_unit(video, vi))
     out = {"images": len(rows), "videos": len(videos)}
     out["mean"] = {k: round(float(np.mean([r[k] for r in rows])), 4) for k in rows[0]}
     out["paired_vs_dis"] = {k: paired_difference([r[k] - r["dis"] for r in rows], groups)

@@ -459,33 +459,36 @@ def test_depth_cli_writes_the_apis_disparity_for_both_fusions(tmp_path):
         assert api.cfg.fusion == fusion
         np.testing.assert_array_equal(out[fusion], api(l1, r1, l2, r2, ev1=0.0, ev2=1.0))
     assert not np.allclose(out["feature"], out["image"], atol=1e-3)
+    def depth(name, *flags):
+        """``dualexpo depth`` on the four images with ``flags``: its disparity."""
+        pfm = tmp_path / f"{name}.pfm"
+        assert main(["depth", "--left1", paths[0], "--right1", paths[1], "--left2", paths[2], "--right2", paths[3],
+                     "--ev1", "0", "--ev2", "1", "--precision", "float32", *flags, "--out", str(pfm)]) == 0
+        return read_pfm(pfm)
+
+    def api_of(**kw):
+        return DualExposureStereo.from_pretrained(precision="float32", **kw)(l1, r1, l2, r2, ev1=0.0, ev2=1.0)
+
     # --context frame1: the paper's context encoder input, as the API gives it.
-    pfm = tmp_path / "paper.pfm"
-    assert main(["depth", "--left1", paths[0], "--right1", paths[1], "--left2", paths[2], "--right2", paths[3], "--ev1", "0",
-                 "--ev2", "1", "--precision", "float32", "--context", "frame1", "--out", str(pfm)]) == 0
-    paper = DualExposureStereo.from_pretrained(precision="float32", context="frame1")
-    np.testing.assert_array_equal(read_pfm(pfm), paper(l1, r1, l2, r2, ev1=0.0, ev2=1.0))
+    np.testing.assert_array_equal(depth("paper", "--context", "frame1"), api_of(context="frame1"))
     # --flow-min-width 0: DIS at the images' size, as the API gives it.
-    pfm = tmp_path / "native.pfm"
-    assert main(["depth", "--left1", paths[0], "--right1", paths[1], "--left2", paths[2], "--right2", paths[3], "--ev1", "0",
-                 "--ev2", "1", "--precision", "float32", "--flow-min-width", "0", "--out", str(pfm)]) == 0
-    native = DualExposureStereo.from_pretrained(precision="float32", flow_min_width=0)
-    np.testing.assert_array_equal(read_pfm(pfm), native(l1, r1, l2, r2, ev1=0.0, ev2=1.0))
-    assert not np.array_equal(read_pfm(pfm), out["feature"])
-    # --nomatch-fill / --flow-confidence: the API's switches of the same names.
-    pfm = tmp_path / "switches.pfm"
-    assert main(["depth", "--left1", paths[0], "--right1", paths[1], "--left2", paths[2], "--right2", paths[3], "--ev1", "0",
-                 "--ev2", "1", "--precision", "float32", "--nomatch-fill", "frame1", "--flow-confidence", "0.5",
-                 "--out", str(pfm)]) == 0
-    switched = DualExposureStereo.from_pretrained(precision="float32", nomatch_fill="frame1", flow_confidence=0.5)
-    assert (switched.cfg.nomatch_fill, switched.cfg.flow_confidence) == ("frame1", 0.5)
-    np.testing.assert_array_equal(read_pfm(pfm), switched(l1, r1, l2, r2, ev1=0.0, ev2=1.0))
-    pfm = tmp_path / "gate.pfm"
-    assert main(["depth", "--left1", paths[0], "--right1", paths[1], "--left2", paths[2], "--right2", paths[3], "--ev1", "0",
-                 "--ev2", "1", "--precision", "float32", "--motion-gate", "100", "--out", str(pfm)]) == 0
-    gated = DualExposureStereo.from_pretrained(precision="float32", motion_gate=100.0)
-    np.testing.assert_array_equal(read_pfm(pfm), gated(l1, r1, l2, r2, ev1=0.0, ev2=1.0))
-    assert not np.array_equal(read_pfm(pfm), out["feature"])  # gated: frame 2 unwarped
+    native = depth("native", "--flow-min-width", "0")
+    np.testing.assert_array_equal(native, api_of(flow_min_width=0))
+    assert not np.array_equal(native, out["feature"])
+    # --nomatch-fill / --flow-confidence: the API's switches of the same names (values other than the
+    # shipped weights' own: none and 0.5).
+    assert DualExposureStereo.from_pretrained(precision="float32").cfg.flow_confidence == 0.5
+    switched = DualExposureStereo.from_pretrained(precision="float32", nomatch_fill="frame1", flow_confidence=0.0)
+    assert (switched.cfg.nomatch_fill, switched.cfg.flow_confidence) == ("frame1", 0.0)
+    both = depth("switches", "--nomatch-fill", "frame1", "--flow-confidence", "0")
+    np.testing.assert_array_equal(both, switched(l1, r1, l2, r2, ev1=0.0, ev2=1.0))
+    no_confidence = depth("no_confidence", "--flow-confidence", "0")
+    np.testing.assert_array_equal(no_confidence, api_of(flow_confidence=0.0))
+    assert not np.array_equal(no_confidence, out["feature"])  # the flag reaches the model
+    # --motion-gate: frame 2 unwarped where the flows are small (100 px: always, here).
+    gated = depth("gate", "--motion-gate", "100")
+    np.testing.assert_array_equal(gated, api_of(motion_gate=100.0))
+    assert not np.array_equal(gated, out["feature"])
     with pytest.raises(InvalidValueError, match="fusion"):
         DualExposureStereo.from_pretrained(fusion="median")
     with pytest.raises(InvalidValueError, match="flow_confidence"):

@@ -70,6 +70,13 @@ def _closed_loop(video, camera: CameraModel, seed: int, warmup: int, every: bool
         yield t, f, valid, np.where(valid, f.disparity_left, 0.0), dual, single, b
 
 
+def resample_unit(video, index: int) -> str:
+    """What the paired intervals resample for a video: its real scene where ``labels["scene"]`` names
+    one (the Middlebury videos of several seeds light one scene anew: not independent), else the
+    video itself (its ``index``)."""
+    return str(getattr(video, "labels", {}).get("scene", f"video {index}"))
+
+
 def compare(videos: Sequence, model, camera: Optional[CameraModel] = None, warmup: int = 4, sgbm: bool = False,
             seed: int = 0, progress: bool = False, every: bool = False) -> Dict[str, Dict[str, float]]:
     """Mean metrics per method: adec_dual (the paper), average_single, no_weights, no_motion
@@ -92,7 +99,7 @@ def compare(videos: Sequence, model, camera: Optional[CameraModel] = None, warmu
     it = track(list(enumerate(videos)), progress, desc="evaluate", unit="video")
     for vi, video in it:
         for t, f, valid, gt, dual, single, _ in _closed_loop(video, camera, seed + vi, warmup, every):
-            video_of.append(str(getattr(video, "labels", {}).get("scene", f"video {vi}")))
+            video_of.append(resample_unit(video, vi))
             l1, r1, l2, r2 = dual.left[t], dual.right[t], dual.left[t + 1], dual.right[t + 1]
             e1, e2 = dual.exposure_ev[t], dual.exposure_ev[t + 1]
             row = metrics(model(l1, r1, l2, r2, ev1=e1, ev2=e2), gt, valid)
