@@ -8,7 +8,10 @@ reference: the same weights as a plain float32 NCHW torch model (nn.InstanceNorm
 iteration upsampled, as the sequence loss needs) with the same flows (DIS preset and check of the
 API's defaults). Prints pairs/s and the ratio against the reference, and the flows' share.
 
-    python benches/bench_stereo.py [--quick] [--configs compact,realtime,default]
+    python benches/bench_stereo.py [--quick] [--configs compact,realtime,default] [--precisions auto]
+
+``--precisions auto`` (the default) times float32, and bfloat16 where the CPU has it natively (AMX):
+emulated bfloat16 is several times slower than float32 and no setting of the API picks it there.
 """
 
 from __future__ import annotations
@@ -37,14 +40,27 @@ def reference_net(net: RAFTStereo) -> RAFTStereo:
     return ref.eval()
 
 
+def parse_precisions(text: str, native: bool):
+    """``--precisions``: "auto" -> float32 (+ bfloat16 where ``native``), else the listed ones."""
+    if text == "auto":
+        return ["float32", "bfloat16"] if native else ["float32"]
+    out = [p.strip() for p in text.split(",") if p.strip()]
+    bad = [p for p in out if p not in ("float32", "bfloat16")]
+    if not out or bad:
+        raise SystemExit(f"--precisions: expected auto or a list of float32, bfloat16, got {text!r}")
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="one size, shorter timing")
     ap.add_argument("--configs", default="compact,realtime,default")
+    ap.add_argument("--precisions", default="auto",
+                    help="comma-separated float32 / bfloat16, or auto: float32, and bfloat16 where native (AMX)")
     a = ap.parse_args()
     t = 0.5 if a.quick else 2.0
     sizes = [(640, 384)] if a.quick else [(640, 384), (1280, 384)]
-    precisions = ["float32", "bfloat16"]
+    precisions = parse_precisions(a.precisions, native_bf16(torch.device("cpu")))
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, native bfloat16 (AMX): {native_bf16(torch.device('cpu'))}, "
           f"flows: DIS preset {FLOW_PRESET}, forward-backward check {FLOW_CHECK}")
     for config in a.configs.split(","):

@@ -4,7 +4,10 @@ no-match pixels as the warp leaves them or filled from frame 1 (``StereoConfig.n
 image warp's resampling bilinear (the model's), bicubic or nearest, against frame 1 fused with itself
 re-captured at ADEC's second exposure (aligned: what the second exposure is worth without motion),
 with and without the ground-truth no-match mask; the moving and the aligned pair also without the
-intensity weights (W = 1); and frame 2 fused unwarped (no motion). Each column's paired difference to
+intensity weights (W = 1); frame 2 fused unwarped (no motion), also with DIS's no-match pixels
+without weight (what the check costs where nothing is warped); and frame 2 warped by DIS's flow
+minus the translation both views share (their median flow), every pixel weighted (the part of the
+motion that is not a common shift compensated, the shift left as it is). Each column's paired difference to
 ADEC + fusion (DIS) has a 95% interval by resampling videos, or real scenes for the Middlebury-based
 ones (``stereo.evaluate.paired_difference``).
 
@@ -26,15 +29,19 @@ from dualexpo.stereo import DualExposureStereo
 from dualexpo.stereo import model as model_module
 from dualexpo.stereo.evaluate import _closed_loop, _gt_flow, _recapture, metrics, paired_difference, resample_unit
 from dualexpo.stereo import fusion
+from dualexpo.stereo.fusion import flow_between, flow_upsampling
 
 
 @contextlib.contextmanager
 def resampling(mode: str):
-    """The model's frame-2 warp with grid_sample ``mode`` instead of bilinear (images clamped to [0, 1]:
-    bicubic overshoots), for this probe only."""
+    """The model's frame-2 warp with grid_sample ``mode`` instead of bilinear, for this probe only.
+    Images (with their weight map: at most 4 channels) are clamped to [0, 1], as bicubic overshoots;
+    features (instance-normed, signed) are not: clamping them, as this probe did before 2026-12-18,
+    destroyed frame 2's features in every call and made bicubic and nearest look 0.05 px worse (from the
+    review 01bb50f, after docs/warp_diagnosis_furniture.json was measured, until 2026-12-18)."""
     def warp(x, flow):
         out, valid = fusion.warp(x, flow, mode=mode)
-        return out.clamp(0.0, 1.0), valid
+        return (out.clamp(0.0, 1.0) if x.shape[1] <= 4 else out), valid
 
     saved = model_module.warp
     model_module.warp = warp if mode != "bilinear" else saved
@@ -42,6 +49,23 @@ def resampling(mode: str):
         yield
     finally:
         model_module.warp = saved
+
+
+def dis_flows(model, l1, r1, l2, r2, ev1: float, ev2: float):
+    """Both views' flows frame 1 -> frame 2 as the model computes them (its DIS preset, check and
+    enlargement; NaN = no match)."""
+    up = flow_upsampling(l1.shape[1], model.flow_min_width)
+    return tuple(flow_between(a, b, 0.0, ev2 - ev1, model.flow_preset, model.flow_check, upsample=up)
+                 for a, b in ((l1, l2), (r1, r2)))
+
+
+def without_common_shift(flows):
+    """The flows minus the median flow of both views' matched pixels (the translation they share),
+    no-match pixels as 0 (weighted; frame 2 there sampled at the shift)."""
+    both = np.concatenate([f.reshape(-1, 2) for f in flows])
+    both = both[np.isfinite(both).all(axis=1)]
+    shift = np.median(both, axis=0) if len(both) else np.zeros(2)
+    return tuple(np.where(np.isfinite(f), f - shift.astype(np.float32), 0.0).astype(np.float32) for f in flows)
 
 
 def probe(videos, model, warmup: int, resample: bool, progress: bool):
@@ -63,8 +87,12 @@ def probe(videos, model, warmup: int, resample: bool, progress: bool):
             gt_flows = (_gt_flow(f, "left"), _gt_flow(f, "right"))
             s1, s2 = _recapture(f, kw["ev2"], cam, 0, vi, t, 1)
             mask = tuple(np.where(np.isfinite(g), 0.0, np.nan).astype(np.float32) for g in gt_flows)
+            dis = dis_flows(model, l1, r1, l2, r2, **kw)
+            dis_mask = tuple(np.where(np.isfinite(g), 0.0, np.nan).astype(np.float32) for g in dis)
             row = {"dis": mae(model(l1, r1, l2, r2, **kw)), "dis_fill": mae(fill(l1, r1, l2, r2, **kw)),
                    "no_motion": mae(still(l1, r1, l2, r2, **kw)),
+                   "no_motion_dis_mask": mae(model(l1, r1, l2, r2, flows=dis_mask, **kw)),
+                   "dis_minus_common_shift": mae(model(l1, r1, l2, r2, flows=without_common_shift(dis), **kw)),
                    "gt": mae(model(l1, r1, l2, r2, flows=gt_flows, **kw)),
                    "gt_fill": mae(fill(l1, r1, l2, r2, flows=gt_flows, **kw)),
                    "no_weights": mae(unweighted(l1, r1, l2, r2, **kw)),
@@ -86,6 +114,10 @@ def probe(videos, model, warmup: int, resample: bool, progress: bool):
     # What the intensity weights are worth (W = 1 minus Eq. 10's), with the moving and the aligned frame 2.
     out["weights_worth"] = {"moving": paired_difference([r["no_weights"] - r["dis"] for r in rows], groups),
                             "aligned": paired_difference([r["aligned_no_weights"] - r["aligned"] for r in rows], groups)}
+    # What DIS's no-match mask costs frame 2 unwarped (with the mask minus without), and what the warp
+    # costs given that mask (DIS minus unwarped with DIS's mask).
+    out["dis_mask_worth"] = {"unwarped": paired_difference([r["no_motion_dis_mask"] - r["no_motion"] for r in rows], groups),
+                             "warp_given_the_mask": paired_difference([r["dis"] - r["no_motion_dis_mask"] for r in rows], groups)}
     return out
 
 

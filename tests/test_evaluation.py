@@ -69,6 +69,10 @@ def test_config_errors_name_the_argument():
         EvalConfig(dr_contrasts=(0.0,))
     with pytest.raises(InvalidValueError, match="pair_stride"):
         EvalConfig(pair_stride=0)
+    with pytest.raises(InvalidValueError, match="motion_gate"):
+        EvalConfig(motion_gate=-1.0)
+    with pytest.raises(InvalidValueError, match="flow_confidence"):
+        EvalConfig(flow_confidence=float("nan"))
 
 
 def test_ordering_is_computed_not_assumed():
@@ -130,6 +134,25 @@ def test_eval_writes_the_pinned_results_report_and_figures(reference):
     traces = json.loads((out / "traces.json").read_text())
     assert len(traces["synthetic_00000"]["controllers"]["adec"]) == 4
     assert not list(out.rglob("*.tmp*")), "temporary files left behind"
+
+
+def test_eval_passes_the_stereo_switches_to_the_model(reference):
+    """--motion-gate larger than any flow gates every pair: frame 2 is fused unwarped, so ADEC + fusion
+    is the no-motion ablation exactly; the report and the config name both switches."""
+    out = reference / "gated"
+    r = subprocess.run(_cli(out, reference / "data", "--engine", "serial", "--motion-gate", "1000", "--flow-confidence", "0"),
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    res = json.loads((out / "results.json").read_text())
+    assert res["config"]["motion_gate"] == 1000.0 and res["config"]["flow_confidence"] == 0.0
+    ab = res["ablation"]
+    assert ab["full"]["mae_px"] == ab["no_motion"]["mae_px"]
+    ref = json.loads((reference / "ref" / "results.json").read_text())
+    assert ref["ablation"]["full"]["mae_px"] != ref["ablation"]["no_motion"]["mae_px"]  # not so without the gate
+    assert ref["config"]["motion_gate"] == 0.0 and ref["config"]["flow_confidence"] is None
+    report = (out / "report.md").read_text()
+    assert "flow confidence off, motion gate 1000 px" in report
+    assert "flow confidence as its weights choose, motion gate off" in (reference / "ref" / "report.md").read_text()
 
 
 def test_killed_eval_resumes_to_the_same_result(reference):

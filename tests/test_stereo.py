@@ -318,15 +318,18 @@ def test_train_cli_takes_the_exposure_and_flow_options(tmp_path):
     args = ["train", "--stage", "dual", "--steps", "1", "--data", str(tmp_path / "d"), "--videos", "1", "--frames", "2",
             "--size", "96x32", "--crop", "32x96", "--gap-ev", "0,3", "--contrast-max", "2", "--flow-preset", "2",
             "--flow-check", "--still-fraction", "0.25", "--contrast-mode", "illumination", "--warp", "images",
-            "--context", "fused", "--out", str(out), "--no-progress"]
+            "--context", "fused", "--nomatch-fill", "frame1", "--flow-confidence", "0.5", "--out", str(out), "--no-progress"]
     assert main(args) == 0
     net, state = load_checkpoint(out / "final.pt")
     assert net.cfg.warp == "images" and net.cfg.context == "fused"
+    assert net.cfg.nomatch_fill == "frame1" and net.cfg.flow_confidence == 0.5
     t = state["train"]
     assert t["gap_ev"] == [0.0, 3.0] and t["contrast_max"] == 2.0 and t["flow_preset"] == 2 and t["flow_check"] is True
     assert t["still_fraction"] == 0.25 and t["contrast_mode"] == "illumination"
     assert main(args[:-3] + ["--gap-ev", "3,1", "--no-progress"]) != 0  # a named error, not a traceback
     assert main(args[:-3] + ["--gap-ev", "x", "--no-progress"]) != 0
+    feature_warp = [("features" if a == "images" else a) for a in args]  # the fill needs the image warp
+    assert main(feature_warp) != 0 and main(args[:-3] + ["--flow-confidence", "-1", "--no-progress"]) != 0
 
 
 def test_decompose_cross_checks_compare_and_partitions_by_gap(tmp_path):

@@ -115,7 +115,8 @@ def _train(args: argparse.Namespace) -> int:
                       contrast_mode=args.contrast_mode,
                       flow_preset=args.flow_preset, flow_check=args.flow_check, flow_min_width=args.flow_min_width,
                       still_fraction=args.still_fraction)
-    model_cfg = get_config(args.config).variant(weight_floor=args.weight_floor, warp=args.warp, context=args.context)
+    model_cfg = get_config(args.config).variant(weight_floor=args.weight_floor, warp=args.warp, context=args.context,
+                                                nomatch_fill=args.nomatch_fill, flow_confidence=args.flow_confidence)
     root = Path(args.data)
     if not (root / "train").is_dir() or not any((root / "train").glob("video_*/done.json")):
         print(f"train: rendering {args.videos} training videos into {root}/train (resumable)")
@@ -167,8 +168,9 @@ def _eval(args: argparse.Namespace) -> int:
 
     changes = {k: v for k, v in (("videos", args.videos), ("frames", args.frames), ("middlebury", args.middlebury),
                                  ("dr_videos", args.dr_videos), ("seed", args.seed)) if v is not None}
-    if args.fps_seconds is not None:
-        changes["fps_seconds"] = args.fps_seconds
+    for k in ("fps_seconds", "flow_confidence", "motion_gate"):
+        if getattr(args, k) is not None:
+            changes[k] = getattr(args, k)
     if args.size:
         changes["size"] = parse_size(args.size)
     if args.no_furniture:
@@ -291,6 +293,12 @@ def main(argv: Optional[List[str]] = None) -> int:
     tr.add_argument("--context", choices=("frame1", "fused"), default="frame1",
                     help="the context encoder's input with feature fusion: frame 1's left image (the paper) or "
                          "the left images fused at image level (what the shipped weights use); saved with the weights")
+    tr.add_argument("--nomatch-fill", choices=("none", "frame1"), default="none",
+                    help="with --warp images: what the warped frame 2 holds where it has no match (frame1: frame 1 at "
+                         "frame 2's exposure; default: none, what the warp leaves)")
+    tr.add_argument("--flow-confidence", type=float, default=0.0, metavar="TAU",
+                    help="train with frame 2's weight times exp(-|flow gradient| / TAU) (0: off, the default; the "
+                         "shipped weights apply 0.5 at inference only)")
     tr.add_argument("--no-progress", action="store_true")
     tr.set_defaults(func=_train)
     ev = sub.add_parser("eval", help="the paper's tables and figures: every controller in closed loop, ablations, DR sweep")
@@ -307,6 +315,11 @@ def main(argv: Optional[List[str]] = None) -> int:
     ev.add_argument("--data", default=None, help="where the split is rendered (default: OUT/data)")
     ev.add_argument("--no-furniture", action="store_true",
                     help="synthetic scenes without street furniture (generator version 2's)")
+    ev.add_argument("--flow-confidence", type=float, default=None, metavar="TAU",
+                    help="the stereo model's deformation confidence tau (0: off; default: the weights' own, 0.5)")
+    ev.add_argument("--motion-gate", type=float, default=None, metavar="PX",
+                    help="fuse a pair with frame 2 unwarped where both views' 95th percentile |flow| is below PX "
+                         "(default: off)")
     ev.add_argument("--fps-seconds", type=float, default=None, help="time per controller in the FPS measurement (default 1)")
     ev.add_argument("--engine", choices=["process", "serial", "ray"], default="process",
                     help="process pool (default), serial, or a Ray cluster (optional extra)")

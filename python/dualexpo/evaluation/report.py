@@ -162,6 +162,14 @@ def _table(rows: List[List[str]], head: List[str]) -> str:
     return "\n".join(lines)
 
 
+def _switches(c: Dict[str, Any]) -> str:
+    """The stereo model's inference switches as the report names them (older results lack them)."""
+    fc = c.get("flow_confidence")
+    gate = c.get("motion_gate") or 0
+    return (f"flow confidence {'as its weights choose' if fc is None else ('off' if fc == 0 else f'tau {fc:g}')}, "
+            f"motion gate {'off' if not gate else f'{gate:g} px'}")
+
+
 def write_report(out: "str | Path", res: Dict[str, Any], run_info: Dict[str, Any]) -> Path:
     out = Path(out)
     tr_path = out / "traces.json"
@@ -173,7 +181,7 @@ def write_report(out: "str | Path", res: Dict[str, Any], run_info: Dict[str, Any
     md = [f"# dualexpo evaluation\n",
           f"Split `{c['split']}` (seed {c['split_seed']}): {c['videos']} synthetic videos of {c['frames']} frames at "
           f"{c['size'][0]}x{c['size'][1]}; {c['middlebury']} Middlebury-based videos of {c['middlebury_frames']} frames; "
-          f"stereo model `{c['stereo']}`; every controller starts from the scene's 18% exposure; frame "
+          f"stereo model `{c['stereo']}` ({_switches(c)}); every controller starts from the scene's 18% exposure; frame "
           f"pairs (t, t + 1) at t = {c['warmup']}, {c['warmup'] + 2 * c['pair_stride']}, {c['warmup'] + 4 * c['pair_stride']}, ... Metrics on valid pixels (finite ground truth visible in the right view); the tables "
           f"give the mean of per-image values, `results.json` also the pooled value over all pixels. "
           f"Run: engine {run_info['engine']}, {run_info['workers']} workers, {run_info['wall_s']} s wall.\n",

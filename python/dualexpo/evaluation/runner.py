@@ -73,6 +73,11 @@ class EvalConfig:
     fps_seconds: float = 1.0
     # The synthetic scenes with street furniture (generator version 3); False: version 2's scenes.
     furniture: bool = True
+    # Inference switches of the stereo model (``DualExposureStereo.from_pretrained``): the deformation
+    # confidence's tau (None: the weights' own, 0.5 for the shipped compact ones; 0: off) and the
+    # motion gate in px (0: off, the API's default).
+    flow_confidence: Optional[float] = None
+    motion_gate: float = 0.0
 
     @classmethod
     def quick(cls, **changes: Any) -> "EvalConfig":
@@ -94,6 +99,12 @@ class EvalConfig:
         if self.frames < self.warmup + 2:
             raise InvalidValueError(f"frames: expected at least warmup + 2 = {self.warmup + 2} to evaluate a pair, "
                                     f"got {self.frames}")
+        from ..stereo.fusion import check_motion_gate
+
+        check_motion_gate(self.motion_gate)
+        fc = self.flow_confidence
+        if fc is not None and (isinstance(fc, bool) or not isinstance(fc, (int, float)) or not 0 <= fc < math.inf):
+            raise InvalidValueError(f"flow_confidence: expected a tau >= 0 (0: off) or None (the weights' own), got {fc!r}")
         if any(not (math.isfinite(k) and 0 < k <= 5) for k in self.dr_contrasts):
             raise InvalidValueError(f"dr_contrasts: expected factors in (0, 5], got {self.dr_contrasts}")
 
@@ -157,13 +168,17 @@ def jobs_for(cfg: EvalConfig, data_dir: "str | Path") -> List[Dict[str, Any]]:
 _MODELS: Dict[str, Any] = {}
 
 
-def _models(name: str):
-    if name not in _MODELS:
+def _models(cfg: EvalConfig):
+    """The stereo model of ``cfg`` (its config name and inference switches) and its ablations, built
+    once per process."""
+    key = (cfg.stereo, cfg.flow_confidence, cfg.motion_gate)
+    if key not in _MODELS:
         from ..stereo import DualExposureStereo
 
-        m = DualExposureStereo.from_pretrained(name, precision="float32")  # tables independent of the machine
-        _MODELS[name] = {"full": m, "no_weights": m.with_variant(weighted=False), "no_motion": m.with_variant(motion=False)}
-    return _MODELS[name]
+        m = DualExposureStereo.from_pretrained(cfg.stereo, precision="float32",  # tables independent of the machine
+                                               flow_confidence=cfg.flow_confidence, motion_gate=cfg.motion_gate)
+        _MODELS[key] = {"full": m, "no_weights": m.with_variant(weighted=False), "no_motion": m.with_variant(motion=False)}
+    return _MODELS[key]
 
 
 def _controllers(b: float, half: float) -> Dict[str, Callable[[], Any]]:
@@ -349,7 +364,7 @@ def _compute(job: Dict[str, Any], cfg: EvalConfig) -> Dict[str, Any]:
     seed = _job_seed(job["id"])
     if job["kind"] == "fps":
         return {"fps": _fps(cfg)}
-    models = _models(cfg.stereo)
+    models = _models(cfg)
     if job["kind"] == "synthetic":
         from ..data import Video
 
