@@ -20,7 +20,7 @@ def add_split_arguments(ap, seed: int, data_dir: str, middlebury: int) -> None:
     ap.add_argument("--middlebury-frames", type=int, default=8,
                     help="frames of each Middlebury-based video (its window switches on at the middle one)")
     ap.add_argument("--middlebury-warmup", type=int, default=4,
-                    help="first scored frame of the Middlebury-based videos in eval_stereo.py (pairs t, t + 1 for t = warmup, warmup + 2, ...)")
+                    help="first scored frame of the Middlebury-based videos in eval_stereo.py and diagnose_warp.py (pairs t, t + 1 for t = warmup, warmup + 2, ...)")
     ap.add_argument("--weights", default=None, help="a checkpoint instead of the shipped weights")
     ap.add_argument("--furniture", type=int, default=1, choices=[0, 1],
                     help="1: scenes with street furniture (generator version 3, the default); 0: without (version 2)")

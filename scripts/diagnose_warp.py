@@ -13,6 +13,7 @@ ones (``stereo.evaluate.paired_difference``).
 
     .venv/bin/python scripts/diagnose_warp.py --frames 40 --data .val40f --warmup 20 [--middlebury 8]
     .venv/bin/python scripts/diagnose_warp.py --videos 0 --middlebury 15 --middlebury-seeds 100-103   # real scenes only
+    .venv/bin/python scripts/diagnose_warp.py --videos 0 --middlebury 15 --middlebury-seeds 100-101 --middlebury-frames 24 --middlebury-warmup 14
 """
 
 import argparse
@@ -135,8 +136,9 @@ def main():
         print(json.dumps(res["synthetic"], indent=1))
     mv = middlebury_videos(a)
     if mv:
-        res["middlebury"] = probe(mv, model, 4, resample=False, progress=True)
+        res["middlebury"] = probe(mv, model, a.middlebury_warmup, resample=False, progress=True)
         res["middlebury"]["seeds"] = a.middlebury_seeds
+        res["middlebury"]["frames"], res["middlebury"]["warmup"] = a.middlebury_frames, a.middlebury_warmup
         print(json.dumps(res["middlebury"], indent=1))
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(json.dumps(res, indent=1))
