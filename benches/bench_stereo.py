@@ -25,7 +25,6 @@ from _timing import bench
 
 from dualexpo.stereo.api import FLOW_CHECK, FLOW_PRESET, native_bf16
 from dualexpo.stereo.evaluate import speed_inputs, timing_model
-from dualexpo.stereo.fusion import flow_between
 from dualexpo.stereo.model import InstanceNorm, RAFTStereo
 
 
@@ -76,20 +75,23 @@ def main():
                 n = sum(1 for _ in m.video(frames))
                 row[precision] = (1.0 / pair, n / (time.perf_counter() - t0))
             # The reference: same inputs and flows, plain eager float32 NCHW, every iteration upsampled.
-            ref = reference_net(timing_model(config, "float32").net)
+            api = timing_model(config, "float32")
+            ref = reference_net(api.net)
             tens = [torch.from_numpy(x).permute(2, 0, 1)[None].float() / 255.0 for x in (l1, r1, l2, r2)]
 
+            def flows():  # the API's own DIS flows (preset, check, enlargement)
+                return api.flows(l1, r1, l2, r2, ev1=0.0, ev2=-2.0)
+
             def reference():
-                fl = torch.from_numpy(flow_between(l1, l2, 0.0, -2.0, FLOW_PRESET, FLOW_CHECK)).permute(2, 0, 1)[None]
-                fr = torch.from_numpy(flow_between(r1, r2, 0.0, -2.0, FLOW_PRESET, FLOW_CHECK)).permute(2, 0, 1)[None]
+                fl, fr = (torch.from_numpy(f).permute(2, 0, 1)[None] for f in flows())
                 with torch.no_grad():
                     return ref(*tens, flow_left=fl, flow_right=fr)[-1]
 
             ref_pairs = 1.0 / bench(reference, t, 3)
-            flows = bench(lambda: [flow_between(a_, b_, 0.0, -2.0, FLOW_PRESET, FLOW_CHECK) for a_, b_ in ((l1, l2), (r1, r2))], t, 3)
+            flow_s = bench(flows, t, 3)
             cells = " | ".join(f"{p}: pair {row[p][0]:5.2f} ({row[p][0] / ref_pairs:4.2f}x), video {row[p][1]:5.2f}"
                                for p in precisions)
-            print(f"{config:8s} {w}x{h}: pairs/s reference {ref_pairs:5.2f} | {cells} | both flows {flows * 1e3:.0f} ms")
+            print(f"{config:8s} {w}x{h}: pairs/s reference {ref_pairs:5.2f} | {cells} | both flows {flow_s * 1e3:.0f} ms")
 
 
 if __name__ == "__main__":

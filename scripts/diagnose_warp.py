@@ -30,7 +30,6 @@ from dualexpo.stereo import DualExposureStereo
 from dualexpo.stereo import model as model_module
 from dualexpo.stereo.evaluate import _closed_loop, _gt_flow, _recapture, metrics, paired_difference, resample_unit
 from dualexpo.stereo import fusion
-from dualexpo.stereo.fusion import flow_between, flow_upsampling
 
 
 @contextlib.contextmanager
@@ -50,14 +49,6 @@ def resampling(mode: str):
         yield
     finally:
         model_module.warp = saved
-
-
-def dis_flows(model, l1, r1, l2, r2, ev1: float, ev2: float):
-    """Both views' flows frame 1 -> frame 2 as the model computes them (its DIS preset, check and
-    enlargement; NaN = no match)."""
-    up = flow_upsampling(l1.shape[1], model.flow_min_width)
-    return tuple(flow_between(a, b, 0.0, ev2 - ev1, model.flow_preset, model.flow_check, upsample=up)
-                 for a, b in ((l1, l2), (r1, r2)))
 
 
 def without_common_shift(flows):
@@ -88,7 +79,7 @@ def probe(videos, model, warmup: int, resample: bool, progress: bool):
             gt_flows = (_gt_flow(f, "left"), _gt_flow(f, "right"))
             s1, s2 = _recapture(f, kw["ev2"], cam, 0, vi, t, 1)
             mask = tuple(np.where(np.isfinite(g), 0.0, np.nan).astype(np.float32) for g in gt_flows)
-            dis = dis_flows(model, l1, r1, l2, r2, **kw)
+            dis = model.flows(l1, r1, l2, r2, **kw)
             dis_mask = tuple(np.where(np.isfinite(g), 0.0, np.nan).astype(np.float32) for g in dis)
             row = {"dis": mae(model(l1, r1, l2, r2, **kw)), "dis_fill": mae(fill(l1, r1, l2, r2, **kw)),
                    "no_motion": mae(still(l1, r1, l2, r2, **kw)),

@@ -28,10 +28,7 @@ def panels(files):
             r = res[key]
             d = r["paired_vs_dis"]
             what = "Middlebury" if key == "middlebury" else "renders"
-            if key == "middlebury":  # files before 2026-12-18 (night) did not record these: the split's defaults then
-                frames, warmup = r.get("frames", 8), r.get("warmup", 4)
-            else:
-                frames, warmup = res["frames"], res["warmup"]
+            frames, warmup = (r["frames"], r["warmup"]) if key == "middlebury" else (res["frames"], res["warmup"])
             when = f"{frames} frames from t = {warmup}"
             title = f"{what}, {when} ({r['images']} images; DIS {r['mean']['dis']:.4f} px)"
             out.append((title, [(lab, d[k]["mean"], d[k]["lo"], d[k]["hi"]) for k, lab in PROBES if k in d]))

@@ -546,8 +546,15 @@ def test_flow_quantile_by_hand_and_the_motion_gate_fuses_small_motions_unwarped(
     loose = DualExposureStereo.from_pretrained(precision="float32", motion_gate=1)
     for shift, small in ((2, True), (12, False)):
         l2, r2 = np.roll(l1, shift, axis=1) // 2, np.roll(r1, shift, axis=1) // 2
-        p95 = [flow_quantile(flow_between(a, b, 0.0, -1.0, FLOW_PRESET, FLOW_CHECK, upsample=4)) for a, b in ((l1, l2), (r1, r2))]
+        dis = off.flows(l1, r1, l2, r2, ev1=0.0, ev2=-1.0)  # what the model warps with (DIS enlarged 4x here)
+        for f, view in zip(dis, (l1, r1)):
+            np.testing.assert_array_equal(f, flow_between(view, np.roll(view, shift, axis=1) // 2, 0.0, -1.0, FLOW_PRESET,
+                                                          FLOW_CHECK, upsample=4))
+        p95 = [flow_quantile(f) for f in dis]
         assert max(p95) == pytest.approx(shift, abs=0.2) and min(p95) == pytest.approx(shift, abs=0.2)
+        gated_flows = gated.flows(l1, r1, l2, r2, ev1=0.0, ev2=-1.0)
+        assert all(np.array_equal(g, np.zeros_like(g)) if small else np.array_equal(g, f, equal_nan=True)
+                   for g, f in zip(gated_flows, dis))
         args, kw = (l1, r1, l2, r2), dict(ev1=0.0, ev2=-1.0, iters=2)
         want = off(*args, **kw, flows=zeros) if small else off(*args, **kw)
         assert np.array_equal(gated(*args, **kw), want)
@@ -559,6 +566,10 @@ def test_flow_quantile_by_hand_and_the_motion_gate_fuses_small_motions_unwarped(
     for bad in (-1.0, float("inf"), "4", True):
         with pytest.raises(InvalidValueError, match="motion_gate"):
             DualExposureStereo.from_pretrained(motion_gate=bad)
+    with pytest.raises(DTypeError, match="left2"):
+        off.flows(l1, r1, l2.astype(np.float32), r2)
+    with pytest.raises(ShapeError, match="right2"):
+        off.flows(l1, r1, l2, r2[:, :-1])
 
 
 def test_paired_difference_resamples_whole_videos():

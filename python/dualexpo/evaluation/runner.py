@@ -99,12 +99,11 @@ class EvalConfig:
         if self.frames < self.warmup + 2:
             raise InvalidValueError(f"frames: expected at least warmup + 2 = {self.warmup + 2} to evaluate a pair, "
                                     f"got {self.frames}")
-        from ..stereo.fusion import check_motion_gate
+        from ..stereo.fusion import check_flow_confidence, check_motion_gate
 
         check_motion_gate(self.motion_gate)
-        fc = self.flow_confidence
-        if fc is not None and (isinstance(fc, bool) or not isinstance(fc, (int, float)) or not 0 <= fc < math.inf):
-            raise InvalidValueError(f"flow_confidence: expected a tau >= 0 (0: off) or None (the weights' own), got {fc!r}")
+        if self.flow_confidence is not None:  # None: the weights' own
+            check_flow_confidence(self.flow_confidence)
         if any(not (math.isfinite(k) and 0 < k <= 5) for k in self.dr_contrasts):
             raise InvalidValueError(f"dr_contrasts: expected factors in (0, 5], got {self.dr_contrasts}")
 

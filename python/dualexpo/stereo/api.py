@@ -189,6 +189,34 @@ class DualExposureStereo:
             prev = (left, right, ev, feats)
 
     @staticmethod
+    def _ratio(left1: np.ndarray, left2: np.ndarray, ev1: Optional[float], ev2: Optional[float]) -> float:
+        """e2 / e1: from the exposures where both are given, else estimated from the left images."""
+        return 2.0 ** (ev2 - ev1) if (ev1 is not None and ev2 is not None) else _exposure_ratio(left1, left2)
+
+    def _dis_flows(self, left1, right1, left2, right2, ratio: float, up: int):
+        """Both views' DIS flows frame 1 -> frame 2 (8-bit images, exposure ratio e2 / e1, enlargement
+        ``up``), zero where ``motion_gate`` gates the pair."""
+        de = math.log2(max(ratio, 1e-6))
+        fl, fr = (flow_between(x, y, 0.0, de, self.flow_preset, self.flow_check, upsample=up)
+                  for x, y in ((left1, left2), (right1, right2)))
+        if self.motion_gate > 0 and max(flow_quantile(fl), flow_quantile(fr)) < self.motion_gate:
+            fl, fr = np.zeros_like(fl), np.zeros_like(fr)  # frame 2 unwarped, every pixel a match
+        return fl, fr
+
+    def flows(self, left1, right1, left2, right2, ev1: Optional[float] = None, ev2: Optional[float] = None):
+        """The flows this model warps frame 2 with when none are given: (flow_left, flow_right), each
+        float32 (H, W, 2) px from frame 1 to frame 2, NaN where the check finds no match (DIS with this
+        model's preset, check and enlargement; zero where ``motion_gate`` gates the pair)."""
+        imgs = [np.asarray(x) for x in (left1, right1, left2, right2)]
+        for name, x in zip(("left1", "right1", "left2", "right2"), imgs):
+            if x.dtype != np.uint8:
+                raise DTypeError(f"{name}: expected a uint8 image, got dtype {x.dtype}")
+            if x.shape != imgs[0].shape:
+                raise ShapeError(f"{name}: expected left1's shape {imgs[0].shape}, got {x.shape}")
+        up = flow_upsampling(imgs[0].shape[1], self.flow_min_width)
+        return self._dis_flows(*imgs, self._ratio(imgs[0], imgs[2], ev1, ev2), up)
+
+    @staticmethod
     def _given_flows(flows, left1: Optional[np.ndarray]):
         """``flows`` checked against the numpy image ``left1`` (None: tensors, which take no flows):
         (flow_left, flow_right) float32 (H, W, 2), NaN allowed (no match), no infinities."""
@@ -232,16 +260,8 @@ class DualExposureStereo:
                 a8, b8, c8, d8 = ((left1, left2, right1, right2) if numpy_in else
                                   ((t[b].permute(1, 2, 0).cpu().numpy() * 255).round().astype(np.uint8)
                                    for t in (l1, l2, r1, r2)))
-                ratio = 2.0 ** (ev2 - ev1) if (ev1 is not None and ev2 is not None) else _exposure_ratio(a8, b8)
-                de = math.log2(max(ratio, 1e-6))
-                fb = lambda x, y: flow_between(x, y, 0.0, de, self.flow_preset, self.flow_check, upsample=up)
-                if given is not None:
-                    fl, fr = given
-                else:
-                    fl, fr = fb(a8, b8), fb(c8, d8)
-                    if self.motion_gate > 0 and max(flow_quantile(fl), flow_quantile(fr)) < self.motion_gate:
-                        fl, fr = np.zeros_like(fl), np.zeros_like(fr)  # frame 2 unwarped, every pixel a match
-                pairs.append((fl, fr))
+                ratio = self._ratio(a8, b8, ev1, ev2)
+                pairs.append(given if given is not None else self._dis_flows(a8, c8, b8, d8, ratio, up))
                 ratios.append(ratio)
             kw = dict(left2=l2.to(self.device), right2=r2.to(self.device),
                       flow_left=torch.from_numpy(np.stack([f[0] for f in pairs])).permute(0, 3, 1, 2).to(self.device),

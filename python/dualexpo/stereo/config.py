@@ -87,6 +87,7 @@ class StereoConfig:
 
     def __post_init__(self) -> None:
         from ..errors import InvalidValueError
+        from .fusion import check_flow_confidence
 
         if self.fusion not in ("feature", "image", "disparity", "none"):
             raise InvalidValueError(f"fusion: expected feature, image, disparity or none, got {self.fusion!r}")
@@ -99,10 +100,7 @@ class StereoConfig:
         if self.nomatch_fill != "none" and self.warp != "images":
             raise InvalidValueError(f"nomatch_fill: {self.nomatch_fill!r} fills the warped frame 2's image, which needs "
                                     f"warp='images' (got warp={self.warp!r})")
-        if isinstance(self.flow_confidence, bool) or not (isinstance(self.flow_confidence, (int, float))
-                                                           and 0.0 <= self.flow_confidence < float("inf")):
-            raise InvalidValueError(f"flow_confidence: expected a tau >= 0 in px of flow per px (0: off), "
-                                    f"got {self.flow_confidence!r}")
+        check_flow_confidence(self.flow_confidence)
         if not (isinstance(self.weight_floor, (int, float)) and 0.0 <= self.weight_floor < 1.0):
             raise InvalidValueError(f"weight_floor: expected a number in [0, 1), got {self.weight_floor!r}")
         if not 2 <= self.n_downsample <= 3:

@@ -27,7 +27,7 @@ import torch.nn.functional as F
 from ..errors import InvalidValueError
 
 __all__ = ["weight_map", "flow_between", "flow_upsampling", "flow_validity", "check_preset", "check_min_width", "warp",
-           "fuse", "resize_flow", "check_motion_gate", "flow_quantile"]
+           "fuse", "resize_flow", "check_motion_gate", "check_flow_confidence", "flow_quantile"]
 
 DIS_PRESETS = {0: "ultrafast", 1: "fast", 2: "medium"}
 
@@ -57,6 +57,13 @@ def check_motion_gate(gate) -> float:
     if isinstance(gate, bool) or not isinstance(gate, (int, float, np.integer, np.floating)) or not 0 <= gate < np.inf:
         raise InvalidValueError(f"motion_gate: expected a flow magnitude in px >= 0 (0: off), got {gate!r}")
     return float(gate)
+
+
+def check_flow_confidence(tau) -> float:
+    """``tau`` (``flow_confidence``, px of flow per px) as a float if it is >= 0 and finite, else a named error."""
+    if isinstance(tau, bool) or not isinstance(tau, (int, float, np.integer, np.floating)) or not 0 <= tau < np.inf:
+        raise InvalidValueError(f"flow_confidence: expected a tau >= 0 in px of flow per px (0: off), got {tau!r}")
+    return float(tau)
 
 
 def flow_quantile(flow: np.ndarray, q: float = 0.95) -> float:
