@@ -4,6 +4,7 @@ synthetic test split (seed 1) and the Middlebury-based videos, and speed at 640x
     .venv/bin/python scripts/eval_stereo.py [--videos 12] [--frames 10] [--size 320x96] [--camera physical|paper] [--out docs/stereo_eval.json]
     .venv/bin/python scripts/eval_stereo.py --frames 40 --data .test40 --middlebury 0 --warmup 20   # ADEC's steady state
     .venv/bin/python scripts/eval_stereo.py --videos 0 --middlebury-seeds 0-4   # 5 lightings of each Middlebury scene
+    .venv/bin/python scripts/eval_stereo.py --config realtime --weights train_out/realtime/dual/final.pt   # other weights
 
 ADEC's mean exposure gap on the scored pairs is ``gap_ev`` of ``adec_dual``: on 10-frame videos ADEC
 has barely opened it (0.4-0.5 EV); from t = 20 of 40-frame videos it has (1.4-2 EV).
@@ -19,13 +20,15 @@ from dualexpo.evaluation.runner import ContrastVideo
 from dualexpo.formation import CameraModel
 from dualexpo.stereo import DualExposureStereo
 from dualexpo.stereo.api import FUSIONS, WARP
-from dualexpo.stereo.config import NOMATCH_FILLS, WARPS
+from dualexpo.stereo.config import CONFIGS, NOMATCH_FILLS, WARPS
 from dualexpo.stereo.evaluate import compare, speed
 
 
 def main():
     ap = argparse.ArgumentParser()
     add_split_arguments(ap, seed=1, data_dir=".test_data", middlebury=15)
+    ap.add_argument("--config", default="compact", choices=sorted(CONFIGS),
+                    help="network configuration (only compact ships weights: give others with --weights)")
     ap.add_argument("--speed", action="store_true")
     ap.add_argument("--precision", default="float32", choices=["float32", "bfloat16", "auto"])
     ap.add_argument("--flow-preset", type=int, default=None, help="OpenCV DIS preset (default: the model's)")
@@ -62,7 +65,7 @@ def main():
     kw.update({} if a.flow_check is None else {"flow_check": bool(a.flow_check)})
     kw.update({} if a.flow_min_width is None else {"flow_min_width": a.flow_min_width})
     kw.update({} if a.motion_gate is None else {"motion_gate": a.motion_gate})
-    model = DualExposureStereo.from_pretrained("compact", weights=a.weights, precision=a.precision, fusion=a.fusion, warp=a.warp,
+    model = DualExposureStereo.from_pretrained(a.config, weights=a.weights, precision=a.precision, fusion=a.fusion, warp=a.warp,
                                              nomatch_fill=a.nomatch_fill, weight_floor=a.weight_floor,
                                              flow_confidence=a.flow_confidence, **kw)
     res = {}
@@ -72,7 +75,7 @@ def main():
         vids = [ContrastVideo(v, float(k), mode=mode) for v in vids]
         res["widen"] = a.widen
     t = time.time()
-    res["camera"], res["fusion"], res["warp"] = a.camera, a.fusion, a.warp
+    res["config"], res["camera"], res["fusion"], res["warp"] = a.config, a.camera, a.fusion, a.warp
     res["nomatch_fill"], res["weight_floor"] = model.cfg.nomatch_fill, model.cfg.weight_floor
     res["flow_confidence"] = model.cfg.flow_confidence
     res["frames"], res["warmup"], res["size"] = a.frames, a.warmup, a.size
