@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
 # A CPU-budget training of the `realtime` configuration (RAFT-Stereo's realtime setting: shared
-# backbone, features at 1/8, two GRU levels, slow-fast, 7 iterations; 9.9M parameters), so that its
+# backbone, features at 1/8, two GRU levels, slow-fast, 7 iterations; 4.9M parameters here), so that its
 # accuracy can be stated on this project's 2-core machine: single-exposure training on the furnished
 # 320x96 renders, then dual-exposure fine-tuning on those and the 640x192 renders, as inference runs
 # it (frame 2's image warped before encoding, DIS medium with the forward-backward check, a weight
 # floor of 0.1). A single-exposure step is about 2.5 s here (batch 4, crops 96x320): 1600 + 400 steps are about
-# 1.7 hours, an eighth of compact's 19,200-step recipe for a network 9x its size, so the weights are
+# 1.7 hours, a tenth of compact's 19,200-step recipe for a network 4.6x its size, so the weights are
 # under-trained and do not ship (docs/stereo_model.md, "Realtime configuration"); on a GPU give
 # SINGLE_STEPS / DUAL_STEPS the compact recipe's sizes or more.
 # Resumable: rerun after an interruption.

@@ -311,7 +311,7 @@ def test_every_fusion_mode_runs_in_bfloat16(config, fusion):
     assert len(out) == 1 and out[0].dtype == torch.float32 and torch.isfinite(out[0]).all()
 
 
-def test_train_cli_takes_the_exposure_and_flow_options(tmp_path):
+def test_train_cli_takes_the_exposure_and_flow_options(tmp_path, capsys):
     from dualexpo.cli import main
 
     out = tmp_path / "out"
@@ -326,6 +326,11 @@ def test_train_cli_takes_the_exposure_and_flow_options(tmp_path):
     t = state["train"]
     assert t["gap_ev"] == [0.0, 3.0] and t["contrast_max"] == 2.0 and t["flow_preset"] == 2 and t["flow_check"] is True
     assert t["still_fraction"] == 0.25 and t["contrast_mode"] == "illumination"
+    assert "train: step 1: loss" in capsys.readouterr().out
+    # Rerun on a finished run: it resumes with nothing left to train, says so, and keeps the weights.
+    assert main(args) == 0 and "already has all 1 steps" in capsys.readouterr().out
+    again, _ = load_checkpoint(out / "final.pt")
+    assert all(torch.equal(a, b) for a, b in zip(net.state_dict().values(), again.state_dict().values()))
     assert main(args[:-3] + ["--gap-ev", "3,1", "--no-progress"]) != 0  # a named error, not a traceback
     assert main(args[:-3] + ["--gap-ev", "x", "--no-progress"]) != 0
     feature_warp = [("features" if a == "images" else a) for a in args]  # the fill needs the image warp

@@ -124,8 +124,10 @@ def _train(args: argparse.Namespace) -> int:
              furniture=not args.no_furniture)
     videos = list(open_dataset(root, "train"))
     m = train(videos, args.out, model_cfg, cfg, init=args.init, device=args.device, progress=not args.no_progress)
-    print(f"train: step {m.get('step')}: loss {m.get('loss', float('nan')):.3f}, EPE {m.get('epe', float('nan')):.3f} px; "
-          f"weights in {args.out}/final.pt")
+    if m:
+        print(f"train: step {m['step']}: loss {m['loss']:.3f}, EPE {m['epe']:.3f} px; weights in {args.out}/final.pt")
+    else:  # resumed from a checkpoint that had every step: nothing was trained
+        print(f"train: {args.out}/last.pt already has all {args.steps} steps; weights in {args.out}/final.pt")
     return 0
 
 
