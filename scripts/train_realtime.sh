@@ -4,9 +4,9 @@
 # accuracy can be stated on this project's 2-core machine: single-exposure training on the furnished
 # 320x96 renders, then dual-exposure fine-tuning on those and the 640x192 renders, as inference runs
 # it (frame 2's image warped before encoding, DIS medium with the forward-backward check, a weight
-# floor of 0.1). A single-exposure step is about 2.5 s here (batch 4, crops 96x320): 1600 + 400 steps are about
-# 1.7 hours, a tenth of compact's 19,200-step recipe for a network 4.6x its size, so the weights are
-# under-trained and do not ship (docs/stereo_model.md, "Realtime configuration"); on a GPU give
+# floor of 0.1). A single-exposure step is about 2.5 s here (batch 4, crops 96x320): 1600 + 250 steps are about
+# 1.6 hours, a tenth of compact's 19,200-step recipe for a network 4.6x its size, so the weights are
+# under-trained and do not ship (docs/stereo_model.md, "Realtime configuration on a CPU budget"); on a GPU give
 # SINGLE_STEPS / DUAL_STEPS the compact recipe's sizes or more.
 # Resumable: rerun after an interruption.
 set -euo pipefail
@@ -15,7 +15,7 @@ DATA=${DATA:-.train_f}
 OUT=${OUT:-train_out/realtime}
 .venv/bin/dualexpo train --config realtime --stage single --steps "${SINGLE_STEPS:-1600}" --batch 4 --crop 96x320 \
   --data "$DATA" --out "$OUT/single" --seed 30 --checkpoint-every 100 --no-progress
-.venv/bin/python - "$DATA" "${DATA}2" "$OUT" "${DUAL_STEPS:-400}" <<'PY'
+.venv/bin/python - "$DATA" "${DATA}2" "$OUT" "${DUAL_STEPS:-250}" <<'PY'
 import sys
 from dualexpo import data
 from dualexpo.stereo.config import get_config
