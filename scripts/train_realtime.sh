@@ -11,7 +11,9 @@
 # Resumable: rerun after an interruption.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-DATA=${DATA:-.train_f}
+# The furnished renders of train_compact.sh's stage 13 (${DATA}_f and ${DATA}_f2 there, DATA=.train_data):
+# the same videos (320x96 seed 0, 640x192 seed 10), rendered once for both scripts.
+DATA=${DATA:-.train_data_f}
 OUT=${OUT:-train_out/realtime}
 .venv/bin/dualexpo train --config realtime --stage single --steps "${SINGLE_STEPS:-1600}" --batch 4 --crop 96x320 \
   --data "$DATA" --out "$OUT/single" --seed 30 --checkpoint-every 100 --no-progress

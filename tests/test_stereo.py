@@ -552,9 +552,8 @@ def test_flow_quantile_by_hand_and_the_motion_gate_fuses_small_motions_unwarped(
     for shift, small in ((2, True), (12, False)):
         l2, r2 = np.roll(l1, shift, axis=1) // 2, np.roll(r1, shift, axis=1) // 2
         dis = off.flows(l1, r1, l2, r2, ev1=0.0, ev2=-1.0)  # what the model warps with (DIS enlarged 4x here)
-        for f, view in zip(dis, (l1, r1)):
-            np.testing.assert_array_equal(f, flow_between(view, np.roll(view, shift, axis=1) // 2, 0.0, -1.0, FLOW_PRESET,
-                                                          FLOW_CHECK, upsample=4))
+        for f, (a, b) in zip(dis, ((l1, l2), (r1, r2))):
+            np.testing.assert_array_equal(f, flow_between(a, b, 0.0, -1.0, FLOW_PRESET, FLOW_CHECK, upsample=4))
         p95 = [flow_quantile(f) for f in dis]
         assert max(p95) == pytest.approx(shift, abs=0.2) and min(p95) == pytest.approx(shift, abs=0.2)
         gated_flows = gated.flows(l1, r1, l2, r2, ev1=0.0, ev2=-1.0)
