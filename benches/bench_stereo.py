@@ -8,10 +8,13 @@ reference: the same weights as a plain float32 NCHW torch model (nn.InstanceNorm
 iteration upsampled, as the sequence loss needs) with the same flows (DIS preset and check of the
 API's defaults). Prints pairs/s and the ratio against the reference, and the flows' share.
 
-    python benches/bench_stereo.py [--quick] [--configs compact,realtime,default] [--precisions auto]
+    python benches/bench_stereo.py [--quick] [--configs compact,realtime,default] [--precisions auto] [--compile]
 
 ``--precisions auto`` (the default) times float32, and bfloat16 where the CPU has it natively (AMX):
 emulated bfloat16 is several times slower than float32 and no setting of the API picks it there.
+``--compile`` adds a column: the float32 pair with ``compile=True`` (torch.compile on the encoders,
+GRUs and heads; compiled before timing, the compile time printed), and its largest difference from the
+eager disparity.
 """
 
 from __future__ import annotations
@@ -54,6 +57,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="one size, shorter timing")
     ap.add_argument("--configs", default="compact,realtime,default")
+    ap.add_argument("--compile", action="store_true", help="also time the float32 pair with compile=True")
     ap.add_argument("--precisions", default="auto",
                     help="comma-separated float32 / bfloat16, or auto: float32, and bfloat16 where native (AMX)")
     a = ap.parse_args()
@@ -91,6 +95,15 @@ def main():
             flow_s = bench(flows, t, 3)
             cells = " | ".join(f"{p}: pair {row[p][0]:5.2f} ({row[p][0] / ref_pairs:4.2f}x), video {row[p][1]:5.2f}"
                                for p in precisions)
+            if a.compile:
+                mc = timing_model(config, "float32", compile=True)
+                t0 = time.perf_counter()
+                out = mc(l1, r1, l2, r2, ev1=0.0, ev2=-2.0)  # compiles
+                took = time.perf_counter() - t0
+                diff = float(abs(out - api(l1, r1, l2, r2, ev1=0.0, ev2=-2.0)).max())
+                cp = 1.0 / bench(lambda: mc(l1, r1, l2, r2, ev1=0.0, ev2=-2.0), t, 3)
+                cells += (f" | compiled float32: pair {cp:5.2f} ({cp / ref_pairs:4.2f}x; first call {took:.0f} s,"
+                          f" max |d disp| {diff:.1e} px)")
             print(f"{config:8s} {w}x{h}: pairs/s reference {ref_pairs:5.2f} | {cells} | both flows {flow_s * 1e3:.0f} ms")
 
 

@@ -299,6 +299,32 @@ def test_bfloat16_inference_matches_float32_and_precision_is_checked():
     assert float(np.abs(d16 - d32)[:, 16:].mean()) < 0.1
 
 
+def test_compiled_model_matches_eager_and_compile_is_checked(monkeypatch):
+    import shutil
+
+    with pytest.raises(InvalidValueError, match="compile"):
+        DualExposureStereo.from_pretrained("compact", compile="yes")
+    with monkeypatch.context() as mp:  # no C++ compiler: a clear error, not inductor's deep one
+        mp.setattr(shutil, "which", lambda name: None)
+        with pytest.raises(InvalidValueError, match="C\\+\\+ compiler"):
+            DualExposureStereo.from_pretrained("compact", compile=True)
+    if not any(shutil.which(c) for c in ("g++", "clang++", "c++")):
+        pytest.skip("no C++ compiler for torch.compile's CPU backend")
+    rng = np.random.default_rng(1)
+    tex = np.repeat(np.repeat(rng.integers(40, 200, (16, 40, 3), dtype=np.uint8), 4, axis=0), 4, axis=1)
+    l1, r1 = tex[:, 8:136], tex[:, 14:142]  # left(x) = right(x - 6)
+    l2, r2 = l1 // 2, r1 // 2
+    eager = DualExposureStereo.from_pretrained("compact", precision="float32")
+    comp = DualExposureStereo.from_pretrained("compact", precision="float32", compile=True)
+    # Compiled in place: the same parameters under the same names, and ablations stay compiled.
+    assert comp.compiled and comp.with_variant(motion=False).compiled
+    assert comp.net.state_dict().keys() == eager.net.state_dict().keys()
+    d0, d1 = eager(l1, r1, l2, r2, ev1=0.0, ev2=-1.0), comp(l1, r1, l2, r2, ev1=0.0, ev2=-1.0)
+    assert d1.dtype == np.float32 and d1.shape == d0.shape
+    assert float(np.abs(d1 - d0).max()) < 1e-3
+    assert abs(float(np.median(d1[:, 16:])) - 6.0) < 0.5
+
+
 @pytest.mark.parametrize("config", ["compact", "realtime"])
 @pytest.mark.parametrize("fusion", ["feature", "image", "disparity", "none"])
 def test_every_fusion_mode_runs_in_bfloat16(config, fusion):

@@ -77,6 +77,21 @@ def _exposure_ratio(i1: np.ndarray, i2: np.ndarray) -> float:
     return float(b[ok].mean() / a[ok].mean())
 
 
+def _compile_parts(net: RAFTStereo, device: torch.device) -> None:
+    """``torch.compile`` (in place: the state dict keeps its keys) on the parts of ``net`` where the
+    time goes; the correlation (Rust), the fusion and the iteration loop stay eager."""
+    import shutil
+
+    if device.type == "cpu" and not any(shutil.which(c) for c in ("g++", "clang++", "c++")):
+        raise InvalidValueError("compile: torch.compile's CPU backend needs a C++ compiler (g++ or clang++) on PATH; "
+                                "none was found (install one, or pass compile=False)")
+    parts = [net.fnet, net.motion, net.disp_head, net.mask_head, *net.grus]
+    if net.cnet is not None:
+        parts.append(net.cnet)
+    for part in parts:
+        part.compile(dynamic=False)
+
+
 class DualExposureStereo:
     """Disparity from two successive stereo pairs taken at different exposures (or from one pair).
 
@@ -100,11 +115,19 @@ class DualExposureStereo:
     devices with bf16 support; float32 elsewhere). On this project's 2-core AMX machine bfloat16 is
     about 2x faster at 640x384 with the same accuracy (validation MAE 0.3569 vs 0.3568 px; see
     docs/stereo_model.md). The evaluations pin float32, so that their tables do not depend on the
-    machine."""
+    machine.
+
+    ``compile``: run the convolution-heavy parts (the encoders, the GRUs, the motion encoder and the
+    heads) through ``torch.compile`` (inductor), which fuses each normalisation, activation and
+    residual sum into one pass over memory; the disparities equal the eager ones to float rounding.
+    Off by default: the first call at each input size compiles (about half a minute on 2 cores), so
+    it pays off in a camera loop or a video at a fixed size, not for a few images; on CPUs inductor
+    needs a C++ compiler (g++ or clang++). ``benches/bench_stereo.py --compile`` measures it."""
 
     def __init__(self, net: RAFTStereo, device: Optional[str] = None, precision: str = "float32",
                  flow_preset: int = FLOW_PRESET, flow_check: bool = FLOW_CHECK,
-                 flow_min_width: int = FLOW_MIN_WIDTH, motion_gate: float = MOTION_GATE) -> None:
+                 flow_min_width: int = FLOW_MIN_WIDTH, motion_gate: float = MOTION_GATE,
+                 compile: bool = False) -> None:
         self.flow_preset, self.flow_check = check_preset(flow_preset), bool(flow_check)
         self.flow_min_width = check_min_width(flow_min_width)
         self.motion_gate = check_motion_gate(motion_gate)
@@ -114,6 +137,11 @@ class DualExposureStereo:
         # Channels-last: oneDNN's convolutions run on it without reordering (10x faster in bfloat16).
         self.net = net.to(self.device, dtype=dtype).to(memory_format=torch.channels_last).eval()
         self.cfg: StereoConfig = net.cfg
+        if not isinstance(compile, bool):
+            raise InvalidValueError(f"compile: expected True or False, got {compile!r}")
+        self.compiled = compile
+        if compile:
+            _compile_parts(self.net, self.device)
 
     @classmethod
     def from_pretrained(cls, config: str = "compact", weights: Optional[Union[str, Path]] = None,
@@ -122,7 +150,7 @@ class DualExposureStereo:
                         flow_min_width: int = FLOW_MIN_WIDTH, fusion: str = "feature", weight_floor: Optional[float] = None,
                         warp: str = WARP, context: Optional[str] = None,
                         nomatch_fill: Optional[str] = None, flow_confidence: Optional[float] = None,
-                        motion_gate: float = MOTION_GATE) -> "DualExposureStereo":
+                        motion_gate: float = MOTION_GATE, compile: bool = False) -> "DualExposureStereo":
         """``fusion``: "feature" (the paper, what the weights were trained for) or "image" (Eq. 11 on
         the images, then the single-exposure encoder: on the real Middlebury scenes the shipped
         weights do better this way, on the renders worse; docs/stereo_model.md). ``weight_floor``: the
@@ -134,7 +162,7 @@ class DualExposureStereo:
         (``StereoConfig.nomatch_fill``); ``flow_confidence``: the deformation confidence's tau (0: off;
         ``StereoConfig.flow_confidence``); None for either takes the weights' own: the one their file
         chose on validation (the shipped compact weights: ``flow_confidence`` 0.5, docs/stereo_model.md),
-        else the one they were trained with."""
+        else the one they were trained with. ``compile``: see ``DualExposureStereo``."""
         from .train import load_checkpoint
 
         if fusion not in FUSIONS:
@@ -148,14 +176,14 @@ class DualExposureStereo:
                  "flow_confidence": flow_confidence}  # None: the weights' own (their file's choice, or as trained)
         net, _ = load_checkpoint(path, expect=cfg.variant(fusion=fusion, warp=warp, **{k: v for k, v in given.items() if v is not None}),
                                  trained=[k for k, v in given.items() if v is None])
-        return cls(net, device, precision, flow_preset, flow_check, flow_min_width, motion_gate)
+        return cls(net, device, precision, flow_preset, flow_check, flow_min_width, motion_gate, compile)
 
     def with_variant(self, **changes) -> "DualExposureStereo":
         """The same weights with other fusion switches (the paper's ablations)."""
         net = RAFTStereo(self.cfg.variant(**changes))
         net.load_state_dict({k: v.float() for k, v in self.net.state_dict().items()})
         return DualExposureStereo(net, str(self.device), self.precision, self.flow_preset, self.flow_check,
-                                  self.flow_min_width, self.motion_gate)
+                                  self.flow_min_width, self.motion_gate, self.compiled)
 
     @staticmethod
     def _as_tensor(img, arg: str) -> torch.Tensor:

@@ -356,9 +356,9 @@ def speed_inputs(width: int, height: int):
     return l1, r1, l2, r2
 
 
-def timing_model(config: str, precision: str = "float32"):
+def timing_model(config: str, precision: str = "float32", compile: bool = False):
     """The model a timing runs: the shipped weights where they exist (compact), else seeded random
-    ones (the same speed)."""
+    ones (the same speed); ``compile``: ``DualExposureStereo``'s."""
     import torch
 
     from .api import WARP, DualExposureStereo, weights_path
@@ -366,9 +366,9 @@ def timing_model(config: str, precision: str = "float32"):
     from .model import RAFTStereo
 
     if weights_path(config).exists():
-        return DualExposureStereo.from_pretrained(config, precision=precision)
+        return DualExposureStereo.from_pretrained(config, precision=precision, compile=compile)
     torch.manual_seed(0)
-    return DualExposureStereo(RAFTStereo(get_config(config).variant(warp=WARP)), precision=precision)
+    return DualExposureStereo(RAFTStereo(get_config(config).variant(warp=WARP)), precision=precision, compile=compile)
 
 
 def speed(config: str, width: int, height: int, runs: int = 3, precision: str = "float32") -> float:
