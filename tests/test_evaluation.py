@@ -213,6 +213,9 @@ def test_contrast_video_widens_by_either_mode():
         assert len(w) == 2 and w.m == pytest.approx(m)
         np.testing.assert_array_equal(w[1].radiance_right, fn(vid[1].radiance_right, 2.0, m))
         np.testing.assert_array_equal(w[1].disparity_left, vid[1].disparity_left)  # geometry untouched
+        # The wrapped video's labels and calibration carry through (the intervals resample by scene).
+        assert w.labels["name"] == vid.labels["name"] and w.labels["contrast"] == {"k": 2.0, "mode": mode, "median": w.m}
+        assert w.calib is vid.calib
     with pytest.raises(InvalidValueError, match="mode"):
         ContrastVideo(vid, 2.0, mode="gamma")
 

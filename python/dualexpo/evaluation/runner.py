@@ -211,7 +211,17 @@ class ContrastVideo:
             raise InvalidValueError(f"mode: expected one of {sorted(WIDEN)}, got {mode!r}")
         if median is None:
             median = max(float(np.median(luminance(video[0].radiance_left))), 1e-9)
-        self.video, self.k, self.m, self.widen = video, k, median, WIDEN[mode]
+        self.video, self.k, self.m, self.widen, self.mode = video, k, median, WIDEN[mode], mode
+
+    @property
+    def labels(self) -> dict:
+        """The wrapped video's labels (its name, and its real scene where it has one: the paired
+        intervals resample by it) with the widening added."""
+        return dict(getattr(self.video, "labels", {}), contrast={"k": self.k, "mode": self.mode, "median": self.m})
+
+    @property
+    def calib(self):
+        return self.video.calib
 
     def __len__(self) -> int:
         return len(self.video)
