@@ -96,6 +96,10 @@ def main():
             cells = " | ".join(f"{p}: pair {row[p][0]:5.2f} ({row[p][0] / ref_pairs:4.2f}x), video {row[p][1]:5.2f}"
                                for p in precisions)
             if a.compile:
+                # A fresh dynamo cache for each model: torch recompiles a function (one class's forward,
+                # shared by its instances) at most recompile_limit times per process, then runs it eager,
+                # so the configurations compiled earlier in this process would leave the later ones eager.
+                torch._dynamo.reset()
                 mc = timing_model(config, "float32", compile=True)
                 t0 = time.perf_counter()
                 out = mc(l1, r1, l2, r2, ev1=0.0, ev2=-2.0)  # compiles

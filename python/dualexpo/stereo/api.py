@@ -120,9 +120,16 @@ class DualExposureStereo:
     ``compile``: run the convolution-heavy parts (the encoders, the GRUs, the motion encoder and the
     heads) through ``torch.compile`` (inductor), which fuses each normalisation, activation and
     residual sum into one pass over memory; the disparities equal the eager ones to float rounding.
-    Off by default: the first call at each input size compiles (about half a minute on 2 cores), so
-    it pays off in a camera loop or a video at a fixed size, not for a few images; on CPUs inductor
-    needs a C++ compiler (g++ or clang++). ``benches/bench_stereo.py --compile`` measures it."""
+    Off by default: the first call at each input size compiles (10-35 s on this project's 2 cores),
+    so it pays off in a camera loop or a video at a fixed size, not for a few images. Each size
+    compiles the encoders for each batch they see (4 images in a pair, 2 or 1 in the video mode) and
+    each GRU level for its resolution, and torch compiles one function at most
+    ``torch._dynamo.config.recompile_limit`` times (8) in a process, then runs it eager with a
+    warning: one or two input sizes per process stay compiled. Measured here (2026-12-19, float32,
+    pairs/s at 640x384 / 1280x384, eager API -> compiled): compact 1.50 -> 2.10 / 0.78 -> 1.00,
+    realtime 0.57 -> 0.74 / 0.27 -> 0.35, default 0.19 -> 0.22 / 0.10 -> 0.07 (slower: leave it off
+    there). On CPUs inductor needs a C++ compiler (g++ or clang++). ``benches/bench_stereo.py
+    --compile`` measures it."""
 
     def __init__(self, net: RAFTStereo, device: Optional[str] = None, precision: str = "float32",
                  flow_preset: int = FLOW_PRESET, flow_check: bool = FLOW_CHECK,
