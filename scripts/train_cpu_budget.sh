@@ -4,10 +4,10 @@
 # renders, then dual-exposure fine-tuning on those and the 640x192 renders, as inference runs it (frame
 # 2's image warped before encoding, DIS medium with the forward-backward check, a weight floor of 0.1).
 # Step times here (batch 4, crops 96x320): realtime about 2.5-3.3 s single / 3.7-4.8 s dual, default
-# about 7.3-7.9 s single / 8-12 s dual (2026-12-19: 1.9 hours in all). Both are far below compact's 19,200-step recipe for networks several times its size,
-# so the weights are under-trained and do not ship (docs/stereo_model.md, "Realtime configuration on a
-# CPU budget" and "Default configuration on a CPU budget"); on a GPU give SINGLE_STEPS / DUAL_STEPS the
-# compact recipe's sizes or more.
+# about 7.3-7.9 s single / 8-12 s dual (2026-12-19: 1.9 hours in all). Both are far below compact's
+# 19,200-step recipe for networks several times its size, so the weights are under-trained and do not
+# ship (docs/stereo_model.md, "Realtime configuration on a CPU budget" and "Default configuration on a
+# CPU budget"); on a GPU give SINGLE_STEPS / DUAL_STEPS the compact recipe's sizes or more.
 # Resumable: rerun after an interruption.
 set -euo pipefail
 cd "$(dirname "$0")/.."

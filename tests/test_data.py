@@ -330,9 +330,8 @@ def test_street_furniture_adds_kerbside_objects_and_leaves_the_rest_of_the_scene
     b = data.synthetic_video(3, 1, (160, 48), furniture=False)
     assert a.labels["furniture"] is True and b.labels["furniture"] is False
     da, db = a[0].depth_left, b[0].depth_left
-    # The sky is at infinite depth in both: compare only where the two differ at all (inf - inf is NaN).
-    differ = da != db
-    changed = np.abs(np.subtract(da, db, out=np.zeros_like(da), where=differ)) > 0.5
+    # isclose treats the sky (inf in both) as equal, where a plain difference gives inf - inf = NaN.
+    changed = ~np.isclose(da, db, rtol=0.0, atol=0.5)
     assert changed.mean() > 0.005 and np.all(da[changed] < db[changed] + 1e-6)
 
 

@@ -125,11 +125,10 @@ class DualExposureStereo:
     compiles the encoders for each batch they see (4 images in a pair, 2 or 1 in the video mode) and
     each GRU level for its resolution, and torch compiles one function at most
     ``torch._dynamo.config.recompile_limit`` times (8) in a process, then runs it eager with a
-    warning: one or two input sizes per process stay compiled. Measured here (2026-12-19, float32,
-    pairs/s at 640x384 / 1280x384, eager API -> compiled): compact 1.50 -> 2.10 / 0.78 -> 1.00,
-    realtime 0.57 -> 0.74 / 0.27 -> 0.35, default 0.19 -> 0.22 / 0.10 -> 0.07 (slower: leave it off
-    there). On CPUs inductor needs a C++ compiler (g++ or clang++). ``benches/bench_stereo.py
-    --compile`` measures it."""
+    warning: one or two input sizes per process stay compiled. On this project's CPU it gained
+    1.2-1.7x, except for ``default`` at 1280x384, where it was slower (README, speed table).
+    On CPUs inductor needs a C++ compiler (g++ or clang++). ``benches/bench_stereo.py --compile``
+    measures it."""
 
     def __init__(self, net: RAFTStereo, device: Optional[str] = None, precision: str = "float32",
                  flow_preset: int = FLOW_PRESET, flow_check: bool = FLOW_CHECK,
