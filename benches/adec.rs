@@ -29,7 +29,9 @@ fn frames(h: usize, w: usize) -> (Array2<u8>, Array2<u8>) {
 fn ours(a: &Array2<u8>, b: &Array2<u8>, cfg: &MetricsConfig) -> f64 {
     let m1 = metrics(&Image::Gray(a.view()), cfg).unwrap();
     let m2 = metrics(&Image::Gray(b.view()), cfg).unwrap();
-    adec_step(0.0, 0.0, &m1, &m2, &AdecParams::default()).unwrap().e1
+    adec_step(0.0, 0.0, &m1, &m2, &AdecParams::default())
+        .unwrap()
+        .e1
 }
 
 /// The textbook loop: one histogram table, one thread.
@@ -42,7 +44,15 @@ fn plain_metrics(a: &Array2<u8>) -> Metrics {
 }
 
 fn plain(a: &Array2<u8>, b: &Array2<u8>) -> f64 {
-    adec_step(0.0, 0.0, &plain_metrics(a), &plain_metrics(b), &AdecParams::default()).unwrap().e1
+    adec_step(
+        0.0,
+        0.0,
+        &plain_metrics(a),
+        &plain_metrics(b),
+        &AdecParams::default(),
+    )
+    .unwrap()
+    .e1
 }
 
 fn bench(c: &mut Criterion) {
@@ -51,18 +61,35 @@ fn bench(c: &mut Criterion) {
         let (a, b) = frames(h, w);
         g.throughput(Throughput::Elements((2 * h * w) as u64));
         for stride in [1usize, 2] {
-            let cfg = MetricsConfig { sampling: Sampling { roi: None, stride }, ..Default::default() };
-            g.bench_with_input(BenchmarkId::new(format!("dualexpo_stride{stride}"), format!("{w}x{h}")), &(), |bn, _| {
-                bn.iter(|| ours(black_box(&a), black_box(&b), &cfg))
-            });
+            let cfg = MetricsConfig {
+                sampling: Sampling { roi: None, stride },
+                ..Default::default()
+            };
+            g.bench_with_input(
+                BenchmarkId::new(format!("dualexpo_stride{stride}"), format!("{w}x{h}")),
+                &(),
+                |bn, _| bn.iter(|| ours(black_box(&a), black_box(&b), &cfg)),
+            );
         }
-        g.bench_with_input(BenchmarkId::new("plain_serial", format!("{w}x{h}")), &(), |bn, _| {
-            bn.iter(|| plain(black_box(&a), black_box(&b)))
-        });
+        g.bench_with_input(
+            BenchmarkId::new("plain_serial", format!("{w}x{h}")),
+            &(),
+            |bn, _| bn.iter(|| plain(black_box(&a), black_box(&b))),
+        );
         let c255 = Array2::from_elem((h, w), 255u8);
-        g.bench_with_input(BenchmarkId::new("dualexpo_constant_frames", format!("{w}x{h}")), &(), |bn, _| {
-            bn.iter(|| ours(black_box(&c255), black_box(&c255), &MetricsConfig::default()))
-        });
+        g.bench_with_input(
+            BenchmarkId::new("dualexpo_constant_frames", format!("{w}x{h}")),
+            &(),
+            |bn, _| {
+                bn.iter(|| {
+                    ours(
+                        black_box(&c255),
+                        black_box(&c255),
+                        &MetricsConfig::default(),
+                    )
+                })
+            },
+        );
     }
     g.finish();
 }
@@ -78,18 +105,26 @@ fn per_second(mut f: impl FnMut() -> f64) -> f64 {
 }
 
 fn summary() {
-    println!("\nADEC two-frame step, steps/s (ratio against the plain serial histogram in this run):");
+    println!(
+        "\nADEC two-frame step, steps/s (ratio against the plain serial histogram in this run):"
+    );
     for (h, w) in SIZES {
         let (a, b) = frames(h, w);
         let base = per_second(|| plain(&a, &b));
         for stride in [1usize, 2] {
-            let cfg = MetricsConfig { sampling: Sampling { roi: None, stride }, ..Default::default() };
+            let cfg = MetricsConfig {
+                sampling: Sampling { roi: None, stride },
+                ..Default::default()
+            };
             let fast = per_second(|| ours(&a, &b, &cfg));
             println!("  {w}x{h} stride {stride}: dualexpo {fast:8.0}/s, plain {base:6.0}/s, ratio {:5.1}x", fast / base);
         }
         let c255 = Array2::from_elem((h, w), 255u8);
         let cfg = MetricsConfig::default();
-        println!("  {w}x{h} constant frames: dualexpo {:8.0}/s", per_second(|| ours(&c255, &c255, &cfg)));
+        println!(
+            "  {w}x{h} constant frames: dualexpo {:8.0}/s",
+            per_second(|| ours(&c255, &c255, &cfg))
+        );
     }
     println!("  threads: {}", rayon::current_num_threads());
 }

@@ -14,7 +14,9 @@ use std::time::Instant;
 const SIZES: [(usize, usize); 2] = [(928, 1440), (384, 1280)];
 
 fn radiance(h: usize, w: usize) -> ArrayD<f32> {
-    ArrayD::from_shape_fn(IxDyn(&[h, w, 3]), |i| ((i[0] * 31 + i[1] * 17 + i[2] * 7) % 1000) as f32 / 250.0)
+    ArrayD::from_shape_fn(IxDyn(&[h, w, 3]), |i| {
+        ((i[0] * 31 + i[1] * 17 + i[2] * 7) % 1000) as f32 / 250.0
+    })
 }
 
 fn ours(r: &ArrayD<f32>, cam: &CameraModel) -> u8 {
@@ -25,14 +27,20 @@ fn ours(r: &ArrayD<f32>, cam: &CameraModel) -> u8 {
 /// The model written as a plain loop: one generator, one thread.
 fn plain(r: &ArrayD<f32>, cam: &CameraModel) -> u8 {
     let s = cam.split(0.5).unwrap();
-    let (g, a) = (s.gain as f32, (cam.electrons_per_unit * s.shutter_s / cam.exposure_ref_s) as f32);
+    let (g, a) = (
+        s.gain as f32,
+        (cam.electrons_per_unit * s.shutter_s / cam.exposure_ref_s) as f32,
+    );
     let k = cam.max_level() as f32;
     let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(1);
     let out: Vec<u8> = r
         .iter()
         .map(|&p| {
             let sig = a * p;
-            let sd = (g * g * (cam.sigma_pre as f32).powi(2) + (cam.sigma_post as f32).powi(2) + g * g * sig).sqrt();
+            let sd = (g * g * (cam.sigma_pre as f32).powi(2)
+                + (cam.sigma_post as f32).powi(2)
+                + g * g * sig)
+                .sqrt();
             let z: f32 = StandardNormal.sample(&mut rng);
             let x = (g * sig + sd * z).clamp(0.0, cam.full_well_e as f32);
             (x * k / cam.full_well_e as f32).round().clamp(0.0, k) as u8
@@ -48,8 +56,16 @@ fn bench(c: &mut Criterion) {
     for (h, w) in SIZES {
         let r = radiance(h, w);
         g.throughput(Throughput::Elements((h * w) as u64));
-        g.bench_with_input(BenchmarkId::new("dualexpo", format!("{w}x{h}")), &(), |b, _| b.iter(|| ours(black_box(&r), &cam)));
-        g.bench_with_input(BenchmarkId::new("plain_serial", format!("{w}x{h}")), &(), |b, _| b.iter(|| plain(black_box(&r), &cam)));
+        g.bench_with_input(
+            BenchmarkId::new("dualexpo", format!("{w}x{h}")),
+            &(),
+            |b, _| b.iter(|| ours(black_box(&r), &cam)),
+        );
+        g.bench_with_input(
+            BenchmarkId::new("plain_serial", format!("{w}x{h}")),
+            &(),
+            |b, _| b.iter(|| plain(black_box(&r), &cam)),
+        );
     }
     g.finish();
 }
@@ -74,6 +90,9 @@ fn main() {
     for (h, w) in SIZES {
         let r = radiance(h, w);
         let (fast, base) = (ms(|| ours(&r, &cam)), ms(|| plain(&r, &cam)));
-        println!("  {w}x{h}x3: dualexpo {fast:6.2} ms, plain {base:6.2} ms, ratio {:4.1}x", base / fast);
+        println!(
+            "  {w}x{h}x3: dualexpo {fast:6.2} ms, plain {base:6.2} ms, ratio {:4.1}x",
+            base / fast
+        );
     }
 }

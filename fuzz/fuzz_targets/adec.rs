@@ -7,11 +7,34 @@ fuzz_target!(|data: &[u8]| {
     if data.len() < 8 * 13 {
         return;
     }
-    let f: Vec<f64> = data.chunks_exact(8).take(13).map(|c| f64::from_le_bytes(c.try_into().unwrap_or([0; 8]))).collect();
-    let m = |i: usize| Metrics { skewness: f[i], low_ratio: f[i + 1], high_ratio: f[i + 2], mean: 0.5, n: 1 };
-    let p = AdecParams { alpha: f[8], tau_h: f[9], gap: f[10], bounds: EvBounds { min: f[11], max: f[12] } };
+    let f: Vec<f64> = data
+        .chunks_exact(8)
+        .take(13)
+        .map(|c| f64::from_le_bytes(c.try_into().unwrap_or([0; 8])))
+        .collect();
+    let m = |i: usize| Metrics {
+        skewness: f[i],
+        low_ratio: f[i + 1],
+        high_ratio: f[i + 2],
+        mean: 0.5,
+        n: 1,
+    };
+    let p = AdecParams {
+        alpha: f[8],
+        tau_h: f[9],
+        gap: f[10],
+        bounds: EvBounds {
+            min: f[11],
+            max: f[12],
+        },
+    };
     if let Ok(s) = adec_step(f[0], f[1], &m(2), &m(5), &p) {
         assert!(s.e1.is_finite() && s.e2.is_finite());
-        assert!(s.e1 >= p.bounds.min && s.e1 <= p.bounds.max && s.e2 >= p.bounds.min && s.e2 <= p.bounds.max);
+        assert!(
+            s.e1 >= p.bounds.min
+                && s.e1 <= p.bounds.max
+                && s.e2 >= p.bounds.min
+                && s.e2 <= p.bounds.max
+        );
     }
 });

@@ -5,11 +5,22 @@ use dualexpo_core::metrics::{metrics, MetricsConfig, Thresholds};
 use libfuzzer_sys::fuzz_target;
 
 fn cfg(d: &[u8]) -> MetricsConfig {
-    let roi = (d[5] & 1 == 1).then(|| Roi { y: (d[6] % 9) as usize, x: (d[7] % 9) as usize, height: (d[8] % 40) as usize, width: (d[9] % 40) as usize });
+    let roi = (d[5] & 1 == 1).then(|| Roi {
+        y: (d[6] % 9) as usize,
+        x: (d[7] % 9) as usize,
+        height: (d[8] % 40) as usize,
+        width: (d[9] % 40) as usize,
+    });
     MetricsConfig {
         bits: (d[3] & 0x80 == 0).then_some((d[3] % 20) as u32),
-        sampling: Sampling { roi, stride: (d[4] % 6) as usize },
-        thresholds: Thresholds { low: d[10] as f64 / 200.0, high: d[11] as f64 / 200.0 },
+        sampling: Sampling {
+            roi,
+            stride: (d[4] % 6) as usize,
+        },
+        thresholds: Thresholds {
+            low: d[10] as f64 / 200.0,
+            high: d[11] as f64 / 200.0,
+        },
     }
 }
 
@@ -25,7 +36,9 @@ fuzz_target!(|data: &[u8]| {
     let a8 = ndarray::Array3::from_shape_fn((h, w, c), |(y, x, k)| get((y * w + x) * c + k));
     if let Ok(img) = Image::hwc(a8.view()) {
         if let Ok(m) = metrics(&img, &cfg) {
-            assert!((-1.0..=1.0).contains(&m.skewness) && (0.0..=1.0).contains(&m.low_ratio) && m.n > 0);
+            assert!(
+                (-1.0..=1.0).contains(&m.skewness) && (0.0..=1.0).contains(&m.low_ratio) && m.n > 0
+            );
         }
     }
     let a16 = ndarray::Array3::from_shape_fn((h, w, c), |(y, x, k)| {

@@ -3,8 +3,9 @@
 
 use crate::error::{finite, in_range, positive, Error, Result};
 use crate::image::{Image, Pixel};
-use crate::metrics::{max_level, metrics, MetricsConfig};
 pub use crate::metrics::Metrics;
+use crate::metrics::{max_level, metrics, MetricsConfig};
+use crate::paper;
 use rayon::prelude::*;
 
 /// Bounds on the exposure in EV, e.g. from the camera's shortest shutter and longest shutter x gain.
@@ -17,7 +18,10 @@ pub struct EvBounds {
 impl Default for EvBounds {
     /// Wide enough not to bind within +-8 EV of the reference exposure.
     fn default() -> Self {
-        EvBounds { min: -10.0, max: 10.0 }
+        EvBounds {
+            min: paper::EV_MIN,
+            max: paper::EV_MAX,
+        }
     }
 }
 
@@ -26,7 +30,11 @@ impl EvBounds {
         finite("ev_min", self.min)?;
         finite("ev_max", self.max)?;
         if self.min >= self.max {
-            return Err(Error::value("ev_min", format!("a value below ev_max = {}", self.max), self.min));
+            return Err(Error::value(
+                "ev_min",
+                format!("a value below ev_max = {}", self.max),
+                self.min,
+            ));
         }
         Ok(())
     }
@@ -47,9 +55,9 @@ pub struct AdecParams {
 impl Default for AdecParams {
     fn default() -> Self {
         AdecParams {
-            alpha: 0.5,
-            tau_h: 0.05,
-            gap: 2.5,
+            alpha: paper::ALPHA,
+            tau_h: paper::TAU_H,
+            gap: paper::GAP_EV,
             bounds: EvBounds::default(),
         }
     }
@@ -113,16 +121,28 @@ pub fn adec_step(e1: f64, e2: f64, m1: &Metrics, m2: &Metrics, p: &AdecParams) -
         if (e1 - e2).abs() <= p.gap {
             // Eq. 4: the brighter frame gains alpha*L (its dark pixels), the darker loses alpha*H.
             if e1 > e2 {
-                (e1 + p.alpha * m1.low_ratio, e2 - p.alpha * m2.high_ratio, Branch::Diverge)
+                (
+                    e1 + p.alpha * m1.low_ratio,
+                    e2 - p.alpha * m2.high_ratio,
+                    Branch::Diverge,
+                )
             } else {
-                (e1 - p.alpha * m1.high_ratio, e2 + p.alpha * m2.low_ratio, Branch::Diverge)
+                (
+                    e1 - p.alpha * m1.high_ratio,
+                    e2 + p.alpha * m2.low_ratio,
+                    Branch::Diverge,
+                )
             }
         } else {
             (e1, e2, Branch::Hold)
         }
     } else {
         // Eq. 5.
-        (e1 - p.alpha * m1.skewness, e2 - p.alpha * m2.skewness, Branch::Skewness)
+        (
+            e1 - p.alpha * m1.skewness,
+            e2 - p.alpha * m2.skewness,
+            Branch::Skewness,
+        )
     };
     Ok(AdecStep {
         e1: p.bounds.clamp(n1),
@@ -153,6 +173,49 @@ fn applied_or(arg: &str, applied: Option<f64>, commanded: f64) -> Result<f64> {
     }
 }
 
+/// What every exposure controller does with a frame: the four controllers differ only in `observe`
+/// (their rule); metrics, the applied exposure and the frame count are shared here.
+pub trait Controller {
+    /// The pixels and thresholds its metrics are computed with.
+    fn metrics_config(&self) -> &MetricsConfig;
+    /// The exposure (EV) to capture the next frame with.
+    fn exposure_for_next_frame(&self) -> f64;
+    /// Frames observed so far.
+    fn frame(&self) -> u64;
+    /// Counts one more observed frame.
+    fn advance(&mut self);
+    /// The controller's rule: takes the frame (`img`, its `metrics`, the exposure `used_ev` it was
+    /// captured with) and sets the next exposure; ADEC returns the step it took.
+    fn observe<T: Pixel>(
+        &mut self,
+        img: &Image<T>,
+        metrics: &Metrics,
+        used_ev: f64,
+    ) -> Result<Option<AdecStep>>;
+
+    /// Observes a left image captured with the exposure this controller set (or with `applied_ev`,
+    /// what the camera reports it really used).
+    fn update<T: Pixel>(&mut self, img: &Image<T>, applied_ev: Option<f64>) -> Result<FrameUpdate> {
+        let m = metrics(img, self.metrics_config())?;
+        let used = applied_or("exposure_ev", applied_ev, self.exposure_for_next_frame())?;
+        let step = self.observe(img, &m, used)?;
+        Ok(self.finish(m, used, step))
+    }
+
+    /// The update record of the frame just observed; counts it.
+    fn finish(&mut self, metrics: Metrics, used_ev: f64, step: Option<AdecStep>) -> FrameUpdate {
+        let frame = self.frame();
+        self.advance();
+        FrameUpdate {
+            frame,
+            exposure_ev: used_ev,
+            metrics,
+            next_exposure_ev: self.exposure_for_next_frame(),
+            step,
+        }
+    }
+}
+
 /// ADEC for one camera stream: even frames are captured at e1, odd frames at e2; each completed pair
 /// (frames 2k, 2k + 1) drives one step of Algorithm 1, whose exposures the next pair uses.
 #[derive(Clone, Debug)]
@@ -180,34 +243,25 @@ impl AdecController {
         })
     }
 
-    /// The exposure (EV) for the next frame: e1 on even frames, e2 on odd frames.
-    pub fn exposure_for_next_frame(&self) -> f64 {
-        self.ev[(self.frame % 2) as usize]
-    }
-
     /// The current dual exposure (e1, e2) in EV.
     pub fn exposures(&self) -> (f64, f64) {
         (self.ev[0], self.ev[1])
     }
 
-    pub fn frame(&self) -> u64 {
-        self.frame
-    }
-
-    /// Observes a left image captured with the exposure this controller set (or with `applied_ev`,
-    /// what the camera reports it really used).
-    pub fn update<T: Pixel>(&mut self, img: &Image<T>, applied_ev: Option<f64>) -> Result<FrameUpdate> {
-        let m = metrics(img, &self.metrics)?;
-        self.update_metrics(m, applied_ev)
-    }
-
     /// As `update`, from metrics computed elsewhere.
     pub fn update_metrics(&mut self, m: Metrics, applied_ev: Option<f64>) -> Result<FrameUpdate> {
         check_metrics("metrics", &m)?;
+        let used = applied_or("exposure_ev", applied_ev, self.exposure_for_next_frame())?;
+        let step = self.step_pair(&m, used)?;
+        Ok(self.finish(m, used, step))
+    }
+
+    /// Records frame `m` at `used`; a completed pair (frames 2k, 2k + 1) takes one step.
+    fn step_pair(&mut self, m: &Metrics, used: f64) -> Result<Option<AdecStep>> {
+        check_metrics("metrics", m)?;
         let i = (self.frame % 2) as usize;
-        let used = applied_or("exposure_ev", applied_ev, self.ev[i])?;
-        self.last[i] = Some((used, m));
-        let step = match (i, self.last[0], self.last[1]) {
+        self.last[i] = Some((used, *m));
+        Ok(match (i, self.last[0], self.last[1]) {
             (1, Some((e1, m1)), Some((e2, m2))) => {
                 let s = adec_step(e1, e2, &m1, &m2, &self.params)?;
                 self.ev = [s.e1, s.e2];
@@ -215,16 +269,31 @@ impl AdecController {
                 Some(s)
             }
             _ => None,
-        };
-        let frame = self.frame;
-        self.frame += 1;
-        Ok(FrameUpdate {
-            frame,
-            exposure_ev: used,
-            metrics: m,
-            next_exposure_ev: self.exposure_for_next_frame(),
-            step,
         })
+    }
+}
+
+impl Controller for AdecController {
+    fn metrics_config(&self) -> &MetricsConfig {
+        &self.metrics
+    }
+    /// e1 on even frames, e2 on odd frames.
+    fn exposure_for_next_frame(&self) -> f64 {
+        self.ev[(self.frame % 2) as usize]
+    }
+    fn frame(&self) -> u64 {
+        self.frame
+    }
+    fn advance(&mut self) {
+        self.frame += 1;
+    }
+    fn observe<T: Pixel>(
+        &mut self,
+        _img: &Image<T>,
+        m: &Metrics,
+        used_ev: f64,
+    ) -> Result<Option<AdecStep>> {
+        self.step_pair(m, used_ev)
     }
 }
 
@@ -275,28 +344,37 @@ impl AverageAe {
             frame: 0,
         })
     }
+}
 
-    pub fn exposure_for_next_frame(&self) -> f64 {
+impl Controller for AverageAe {
+    fn metrics_config(&self) -> &MetricsConfig {
+        &self.metrics
+    }
+    fn exposure_for_next_frame(&self) -> f64 {
         self.ev
     }
-
-    pub fn update<T: Pixel>(&mut self, img: &Image<T>, applied_ev: Option<f64>) -> Result<FrameUpdate> {
-        let m = metrics(img, &self.metrics)?;
+    fn frame(&self) -> u64 {
+        self.frame
+    }
+    fn advance(&mut self) {
+        self.frame += 1;
+    }
+    /// e <- e + k log2(target / mean).
+    fn observe<T: Pixel>(
+        &mut self,
+        _img: &Image<T>,
+        m: &Metrics,
+        used_ev: f64,
+    ) -> Result<Option<AdecStep>> {
         let bits = self.metrics.bits.unwrap_or(T::BITS);
-        let used = applied_or("exposure_ev", applied_ev, self.ev)?;
         // A black frame has no finite log ratio: count it as half a level.
         let floor = 0.5 / max_level(bits) as f64;
         let mean = m.mean.max(floor);
-        self.ev = self.params.bounds.clamp(used + self.params.k * (self.params.target / mean).log2());
-        let frame = self.frame;
-        self.frame += 1;
-        Ok(FrameUpdate {
-            frame,
-            exposure_ev: used,
-            metrics: m,
-            next_exposure_ev: self.ev,
-            step: None,
-        })
+        self.ev = self
+            .params
+            .bounds
+            .clamp(used_ev + self.params.k * (self.params.target / mean).log2());
+        Ok(None)
     }
 }
 
@@ -360,7 +438,9 @@ pub fn gradient_scores(levels: &ndarray::Array2<u32>, k: u32, p: &GradientParams
         .anchors
         .par_iter()
         .map(|&gamma| {
-            let lut: Vec<f32> = (0..=k).map(|j| (j as f64 / k as f64).powf(gamma) as f32).collect();
+            let lut: Vec<f32> = (0..=k)
+                .map(|j| (j as f64 / k as f64).powf(gamma) as f32)
+                .collect();
             levels.mapv(|l| lut[l as usize])
         })
         .collect();
@@ -378,8 +458,10 @@ pub fn gradient_scores(levels: &ndarray::Array2<u32>, k: u32, p: &GradientParams
                 let (r0, r1, r2) = (img.row(y - 1), img.row(y), img.row(y + 1));
                 let mut row = 0.0f32;
                 for x in 1..w - 1 {
-                    let gx = (r0[x + 1] + 2.0 * r1[x + 1] + r2[x + 1]) - (r0[x - 1] + 2.0 * r1[x - 1] + r2[x - 1]);
-                    let gy = (r2[x - 1] + 2.0 * r2[x] + r2[x + 1]) - (r0[x - 1] + 2.0 * r0[x] + r0[x + 1]);
+                    let gx = (r0[x + 1] + 2.0 * r1[x + 1] + r2[x + 1])
+                        - (r0[x - 1] + 2.0 * r1[x - 1] + r2[x - 1]);
+                    let gy = (r2[x - 1] + 2.0 * r2[x] + r2[x + 1])
+                        - (r0[x - 1] + 2.0 * r0[x] + r0[x + 1]);
                     let m = (gx * gx + gy * gy).sqrt() / SOBEL_MAX;
                     if m >= delta {
                         row += (lambda * (m - delta) + 1.0).ln();
@@ -402,10 +484,18 @@ pub fn gradient_scores(levels: &ndarray::Array2<u32>, k: u32, p: &GradientParams
 pub fn polyfit(x: &[f64], y: &[f64], degree: usize) -> Result<(Vec<f64>, f64, f64)> {
     let n = degree + 1;
     if x.len() != y.len() || x.len() < n {
-        return Err(Error::value("anchors", format!("at least {n} points"), x.len()));
+        return Err(Error::value(
+            "anchors",
+            format!("at least {n} points"),
+            x.len(),
+        ));
     }
     let c = x.iter().sum::<f64>() / x.len() as f64;
-    let s = x.iter().map(|v| (v - c).abs()).fold(0.0, f64::max).max(1e-12);
+    let s = x
+        .iter()
+        .map(|v| (v - c).abs())
+        .fold(0.0, f64::max)
+        .max(1e-12);
     // Normal equations A^T A a = A^T y, solved by Gaussian elimination with partial pivoting.
     let mut m = vec![vec![0.0f64; n + 1]; n];
     for (&xi, &yi) in x.iter().zip(y) {
@@ -424,7 +514,11 @@ pub fn polyfit(x: &[f64], y: &[f64], degree: usize) -> Result<(Vec<f64>, f64, f6
             .unwrap_or(col);
         m.swap(col, piv);
         if m[col][col].abs() < 1e-300 {
-            return Err(Error::value("anchors", "distinct gamma anchors", "a singular fit"));
+            return Err(Error::value(
+                "anchors",
+                "distinct gamma anchors",
+                "a singular fit",
+            ));
         }
         let pivot = m[col].clone();
         for (r, row) in m.iter_mut().enumerate() {
@@ -495,29 +589,37 @@ impl GradientAe {
             last_gamma: None,
         })
     }
+}
 
-    pub fn exposure_for_next_frame(&self) -> f64 {
+impl Controller for GradientAe {
+    fn metrics_config(&self) -> &MetricsConfig {
+        &self.metrics
+    }
+    fn exposure_for_next_frame(&self) -> f64 {
         self.ev
     }
-
-    pub fn update<T: Pixel>(&mut self, img: &Image<T>, applied_ev: Option<f64>) -> Result<FrameUpdate> {
-        let m = metrics(img, &self.metrics)?;
-        let used = applied_or("exposure_ev", applied_ev, self.ev)?;
+    fn frame(&self) -> u64 {
+        self.frame
+    }
+    fn advance(&mut self) {
+        self.frame += 1;
+    }
+    /// Shim's gamma fit on the frame's gradient information, then the exposure step it implies.
+    fn observe<T: Pixel>(
+        &mut self,
+        img: &Image<T>,
+        _m: &Metrics,
+        used_ev: f64,
+    ) -> Result<Option<AdecStep>> {
         let bits = self.metrics.bits.unwrap_or(T::BITS);
         let levels = crate::image::sampled_levels(img, &self.metrics.sampling)?;
         let scores = gradient_scores(&levels, max_level(bits), &self.params);
         self.last_gamma = gradient_gamma(&scores, &self.params)?;
-        let delta = self.last_gamma.map_or(0.0, |g| gradient_ev_delta(g, &self.params));
-        self.ev = self.params.bounds.clamp(used + delta);
-        let frame = self.frame;
-        self.frame += 1;
-        Ok(FrameUpdate {
-            frame,
-            exposure_ev: used,
-            metrics: m,
-            next_exposure_ev: self.ev,
-            step: None,
-        })
+        let delta = self
+            .last_gamma
+            .map_or(0.0, |g| gradient_ev_delta(g, &self.params));
+        self.ev = self.params.bounds.clamp(used_ev + delta);
+        Ok(None)
     }
 }
 
@@ -538,22 +640,28 @@ impl FixedDual {
             frame: 0,
         })
     }
+}
 
-    pub fn exposure_for_next_frame(&self) -> f64 {
+impl Controller for FixedDual {
+    fn metrics_config(&self) -> &MetricsConfig {
+        &self.metrics
+    }
+    fn exposure_for_next_frame(&self) -> f64 {
         self.ev[(self.frame % 2) as usize]
     }
-
-    pub fn update<T: Pixel>(&mut self, img: &Image<T>, applied_ev: Option<f64>) -> Result<FrameUpdate> {
-        let m = metrics(img, &self.metrics)?;
-        let used = applied_or("exposure_ev", applied_ev, self.exposure_for_next_frame())?;
-        let frame = self.frame;
+    fn frame(&self) -> u64 {
+        self.frame
+    }
+    fn advance(&mut self) {
         self.frame += 1;
-        Ok(FrameUpdate {
-            frame,
-            exposure_ev: used,
-            metrics: m,
-            next_exposure_ev: self.exposure_for_next_frame(),
-            step: None,
-        })
+    }
+    /// The pair never changes.
+    fn observe<T: Pixel>(
+        &mut self,
+        _img: &Image<T>,
+        _m: &Metrics,
+        _used_ev: f64,
+    ) -> Result<Option<AdecStep>> {
+        Ok(None)
     }
 }

@@ -74,11 +74,20 @@ fn dot<F: Float>(a: &[F], b: &[F]) -> F {
 #[inline(always)]
 fn dot_block<F: Float, const FMA: bool>(a: &[F], b: [&[F]; BLOCK]) -> [F; BLOCK] {
     // Four named accumulators (not an array of arrays): LLVM keeps each in a vector register.
-    let (mut s0, mut s1, mut s2, mut s3) = ([F::zero(); LANES], [F::zero(); LANES], [F::zero(); LANES], [F::zero(); LANES]);
+    let (mut s0, mut s1, mut s2, mut s3) = (
+        [F::zero(); LANES],
+        [F::zero(); LANES],
+        [F::zero(); LANES],
+        [F::zero(); LANES],
+    );
     let ca = a.chunks_exact(LANES);
     let tail = ca.remainder().len();
     let [b0, b1, b2, b3] = b;
-    let it = ca.zip(b0.chunks_exact(LANES)).zip(b1.chunks_exact(LANES)).zip(b2.chunks_exact(LANES)).zip(b3.chunks_exact(LANES));
+    let it = ca
+        .zip(b0.chunks_exact(LANES))
+        .zip(b1.chunks_exact(LANES))
+        .zip(b2.chunks_exact(LANES))
+        .zip(b3.chunks_exact(LANES));
     let madd = |acc: F, x: F, y: F| if FMA { x.mul_add(y, acc) } else { acc + x * y };
     for ((((x, y0), y1), y2), y3) in it {
         for k in 0..LANES {
@@ -126,9 +135,18 @@ fn dot_tile<F: Float, const FMA: bool>(a: [&[F]; 4], b: [&[F]; 7]) -> [[F; 4]; 4
     let madd = |acc: F, x: F, y: F| if FMA { x.mul_add(y, acc) } else { acc + x * y };
     let mut i = 0;
     while i < full {
-        let ch = |r: &[F]| -> [F; LANES] { r[i..i + LANES].try_into().unwrap_or([F::zero(); LANES]) };
+        let ch =
+            |r: &[F]| -> [F; LANES] { r[i..i + LANES].try_into().unwrap_or([F::zero(); LANES]) };
         let (x0, x1, x2, x3) = (ch(a[0]), ch(a[1]), ch(a[2]), ch(a[3]));
-        let (y0, y1, y2, y3, y4, y5, y6) = (ch(b[0]), ch(b[1]), ch(b[2]), ch(b[3]), ch(b[4]), ch(b[5]), ch(b[6]));
+        let (y0, y1, y2, y3, y4, y5, y6) = (
+            ch(b[0]),
+            ch(b[1]),
+            ch(b[2]),
+            ch(b[3]),
+            ch(b[4]),
+            ch(b[5]),
+            ch(b[6]),
+        );
         for k in 0..LANES {
             s00[k] = madd(s00[k], x0[k], y3[k]);
             s01[k] = madd(s01[k], x0[k], y2[k]);
@@ -156,18 +174,55 @@ fn dot_tile<F: Float, const FMA: bool>(a: [&[F]; 4], b: [&[F]; 7]) -> [[F; 4]; 4
         }
         hsum(acc, t)
     };
-    [[fin(s00, a[0], b[3]), fin(s01, a[0], b[2]), fin(s02, a[0], b[1]), fin(s03, a[0], b[0])], [fin(s10, a[1], b[4]), fin(s11, a[1], b[3]), fin(s12, a[1], b[2]), fin(s13, a[1], b[1])], [fin(s20, a[2], b[5]), fin(s21, a[2], b[4]), fin(s22, a[2], b[3]), fin(s23, a[2], b[2])], [fin(s30, a[3], b[6]), fin(s31, a[3], b[5]), fin(s32, a[3], b[4]), fin(s33, a[3], b[3])]]
+    [
+        [
+            fin(s00, a[0], b[3]),
+            fin(s01, a[0], b[2]),
+            fin(s02, a[0], b[1]),
+            fin(s03, a[0], b[0]),
+        ],
+        [
+            fin(s10, a[1], b[4]),
+            fin(s11, a[1], b[3]),
+            fin(s12, a[1], b[2]),
+            fin(s13, a[1], b[1]),
+        ],
+        [
+            fin(s20, a[2], b[5]),
+            fin(s21, a[2], b[4]),
+            fin(s22, a[2], b[3]),
+            fin(s23, a[2], b[2]),
+        ],
+        [
+            fin(s30, a[3], b[6]),
+            fin(s31, a[3], b[5]),
+            fin(s32, a[3], b[4]),
+            fin(s33, a[3], b[3]),
+        ],
+    ]
 }
 
 fn check_features<F>(f1: &[F], f2: &[F], d: Dims, max_disp: usize) -> Result<()> {
     if d.is_empty() {
-        return Err(shape_err("fmap1", "non-empty (B, H, W, C) features".into(), format!("{d:?}")));
+        return Err(shape_err(
+            "fmap1",
+            "non-empty (B, H, W, C) features".into(),
+            format!("{d:?}"),
+        ));
     }
     if f1.len() != d.len() {
-        return Err(shape_err("fmap1", format!("{} values for {d:?}", d.len()), format!("{}", f1.len())));
+        return Err(shape_err(
+            "fmap1",
+            format!("{} values for {d:?}", d.len()),
+            format!("{}", f1.len()),
+        ));
     }
     if f2.len() != d.len() {
-        return Err(shape_err("fmap2", format!("fmap1's shape {d:?}"), format!("{} values", f2.len())));
+        return Err(shape_err(
+            "fmap2",
+            format!("fmap1's shape {d:?}"),
+            format!("{} values", f2.len()),
+        ));
     }
     if max_disp == 0 {
         return Err(Error::value("max_disp", "an integer >= 1", 0));
@@ -179,7 +234,15 @@ fn check_features<F>(f1: &[F], f2: &[F], d: Dims, max_disp: usize) -> Result<()>
 /// disparity) where the whole tile is inside the band, blocks of 4 disparities or single dot products at
 /// the edges (same sums either way).
 #[inline(always)]
-fn volume_row<F: Float, const FMA: bool>(o: &mut [F], a: &[F], b: &[F], w: usize, c: usize, max_disp: usize, scale: F) {
+fn volume_row<F: Float, const FMA: bool>(
+    o: &mut [F],
+    a: &[F],
+    b: &[F],
+    w: usize,
+    c: usize,
+    max_disp: usize,
+    scale: F,
+) {
     let row = |x: usize| &a[x * c..(x + 1) * c];
     let rrow = |x: usize| &b[x * c..(x + 1) * c];
     let mut x = 0;
@@ -187,8 +250,10 @@ fn volume_row<F: Float, const FMA: bool>(o: &mut [F], a: &[F], b: &[F], w: usize
         // Tiles k..k+4 need x - k - 3 >= 0 (every right pixel inside the row) and k + 4 <= max_disp.
         let mut k = 0;
         while k + 4 <= max_disp && k + 3 <= x {
-            let t = dot_tile::<F, FMA>([row(x), row(x + 1), row(x + 2), row(x + 3)],
-                                      std::array::from_fn(|m| rrow(x + m - k - 3)));
+            let t = dot_tile::<F, FMA>(
+                [row(x), row(x + 1), row(x + 2), row(x + 3)],
+                std::array::from_fn(|m| rrow(x + m - k - 3)),
+            );
             for (i, ti) in t.iter().enumerate() {
                 for (j, v) in ti.iter().enumerate() {
                     o[(x + i) * max_disp + k + j] = *v * scale;
@@ -211,8 +276,16 @@ fn volume_row<F: Float, const FMA: bool>(o: &mut [F], a: &[F], b: &[F], w: usize
 /// single dot products.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn volume_cells<F: Float, const FMA: bool>(o: &mut [F], fa: &[F], b: &[F], x: usize, k0: usize, c: usize, max_disp: usize,
-                                           scale: F) {
+fn volume_cells<F: Float, const FMA: bool>(
+    o: &mut [F],
+    fa: &[F],
+    b: &[F],
+    x: usize,
+    k0: usize,
+    c: usize,
+    max_disp: usize,
+    scale: F,
+) {
     let od = &mut o[x * max_disp..(x + 1) * max_disp];
     let n = max_disp.min(x + 1);
     let mut k = k0;
@@ -232,8 +305,21 @@ fn volume_cells<F: Float, const FMA: bool>(o: &mut [F], fa: &[F], b: &[F], x: us
 
 /// The float32 row kernel compiled for AVX-512 and AVX2 besides the baseline, picked at run time:
 /// the dot products are the volume's whole cost.
-#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl+fma", "x86_64+avx2+avx+fma", "x86_64+avx2+avx", "x86_64+sse4.1"))]
-fn volume_row_f32(o: &mut [f32], a: &[f32], b: &[f32], w: usize, c: usize, max_disp: usize, scale: f32) {
+#[multiversion::multiversion(targets(
+    "x86_64+avx512f+avx512vl+fma",
+    "x86_64+avx2+avx+fma",
+    "x86_64+avx2+avx",
+    "x86_64+sse4.1"
+))]
+fn volume_row_f32(
+    o: &mut [f32],
+    a: &[f32],
+    b: &[f32],
+    w: usize,
+    c: usize,
+    max_disp: usize,
+    scale: f32,
+) {
     if multiversion::target::selected_target!().supports_feature_str("fma") {
         volume_row::<f32, true>(o, a, b, w, c, max_disp, scale)
     } else {
@@ -244,17 +330,41 @@ fn volume_row_f32(o: &mut [f32], a: &[f32], b: &[f32], w: usize, c: usize, max_d
 /// Float types of the correlation: float32 takes the run-time dispatched kernel, float64 (used for
 /// gradient checks) the portable one.
 pub trait CorrFloat: Float + Send + Sync + 'static {
-    fn volume_row(o: &mut [Self], a: &[Self], b: &[Self], w: usize, c: usize, max_disp: usize, scale: Self);
+    fn volume_row(
+        o: &mut [Self],
+        a: &[Self],
+        b: &[Self],
+        w: usize,
+        c: usize,
+        max_disp: usize,
+        scale: Self,
+    );
 }
 
 impl CorrFloat for f32 {
-    fn volume_row(o: &mut [f32], a: &[f32], b: &[f32], w: usize, c: usize, max_disp: usize, scale: f32) {
+    fn volume_row(
+        o: &mut [f32],
+        a: &[f32],
+        b: &[f32],
+        w: usize,
+        c: usize,
+        max_disp: usize,
+        scale: f32,
+    ) {
         volume_row_f32(o, a, b, w, c, max_disp, scale)
     }
 }
 
 impl CorrFloat for f64 {
-    fn volume_row(o: &mut [f64], a: &[f64], b: &[f64], w: usize, c: usize, max_disp: usize, scale: f64) {
+    fn volume_row(
+        o: &mut [f64],
+        a: &[f64],
+        b: &[f64],
+        w: usize,
+        c: usize,
+        max_disp: usize,
+        scale: f64,
+    ) {
         volume_row::<f64, false>(o, a, b, w, c, max_disp, scale)
     }
 }
@@ -268,7 +378,17 @@ pub fn volume<F: CorrFloat>(f1: &[F], f2: &[F], d: Dims, max_disp: usize) -> Res
 /// `a`, `b` (W, C) from the volume row's gradient `gr` (W, D).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn backward_row<F: Float>(o1: &mut [F], o2: &mut [F], a: &[F], b: &[F], gr: &[F], w: usize, c: usize, max_disp: usize, scale: F) {
+fn backward_row<F: Float>(
+    o1: &mut [F],
+    o2: &mut [F],
+    a: &[F],
+    b: &[F],
+    gr: &[F],
+    w: usize,
+    c: usize,
+    max_disp: usize,
+    scale: F,
+) {
     for x in 0..w {
         let gx = &gr[x * max_disp..(x + 1) * max_disp];
         for (k, &gv) in gx.iter().enumerate().take(max_disp.min(x + 1)) {
@@ -287,7 +407,11 @@ fn backward_row<F: Float>(o1: &mut [F], o2: &mut [F], a: &[F], b: &[F], gr: &[F]
 
 fn check_grad<F>(g: &[F], d: Dims, max_disp: usize) -> Result<()> {
     if g.len() != d.b * d.h * d.w * max_disp {
-        return Err(shape_err("grad", format!("the volume's {} values", d.b * d.h * d.w * max_disp), format!("{}", g.len())));
+        return Err(shape_err(
+            "grad",
+            format!("the volume's {} values", d.b * d.h * d.w * max_disp),
+            format!("{}", g.len()),
+        ));
     }
     Ok(())
 }
@@ -297,7 +421,13 @@ fn inv_sqrt<F: Float>(c: usize) -> F {
 }
 
 /// Gradients of `volume` with respect to both feature maps, given the volume's gradient `g`.
-pub fn volume_backward<F: Float + Send + Sync>(f1: &[F], f2: &[F], g: &[F], d: Dims, max_disp: usize) -> Result<(Vec<F>, Vec<F>)> {
+pub fn volume_backward<F: Float + Send + Sync>(
+    f1: &[F],
+    f2: &[F],
+    g: &[F],
+    d: Dims,
+    max_disp: usize,
+) -> Result<(Vec<F>, Vec<F>)> {
     volume_backward_in(f1, f2, g, d, max_disp, Layout::Last)
 }
 
@@ -341,7 +471,13 @@ pub fn volume_nchw<F: CorrFloat>(f1: &[F], f2: &[F], d: Dims, max_disp: usize) -
 }
 
 /// `volume_backward` of channels-first features: gradients (B, C, H, W).
-pub fn volume_backward_nchw<F: Float + Send + Sync>(f1: &[F], f2: &[F], g: &[F], d: Dims, max_disp: usize) -> Result<(Vec<F>, Vec<F>)> {
+pub fn volume_backward_nchw<F: Float + Send + Sync>(
+    f1: &[F],
+    f2: &[F],
+    g: &[F],
+    d: Dims,
+    max_disp: usize,
+) -> Result<(Vec<F>, Vec<F>)> {
     volume_backward_in(f1, f2, g, d, max_disp, Layout::First)
 }
 
@@ -373,22 +509,37 @@ impl Layout {
     }
 }
 
-fn volume_in<F: CorrFloat>(f1: &[F], f2: &[F], d: Dims, max_disp: usize, layout: Layout) -> Result<Vec<F>> {
+fn volume_in<F: CorrFloat>(
+    f1: &[F],
+    f2: &[F],
+    d: Dims,
+    max_disp: usize,
+    layout: Layout,
+) -> Result<Vec<F>> {
     check_features(f1, f2, d, max_disp)?;
     let scale = inv_sqrt::<F>(d.c);
     let mut out = vec![F::zero(); d.b * d.h * d.w * max_disp];
     out.par_chunks_mut(d.w * max_disp)
         .enumerate()
         .with_min_len(rows_per_task(d))
-        .for_each_init(|| layout.buffers(d), |(ba, bb), (r, o)| {
-            let (a, b) = (layout.row(f1, d, r, ba), layout.row(f2, d, r, bb));
-            F::volume_row(o, a, b, d.w, d.c, max_disp, scale);
-        });
+        .for_each_init(
+            || layout.buffers(d),
+            |(ba, bb), (r, o)| {
+                let (a, b) = (layout.row(f1, d, r, ba), layout.row(f2, d, r, bb));
+                F::volume_row(o, a, b, d.w, d.c, max_disp, scale);
+            },
+        );
     Ok(out)
 }
 
-fn volume_backward_in<F: Float + Send + Sync>(f1: &[F], f2: &[F], g: &[F], d: Dims, max_disp: usize, layout: Layout)
-                                              -> Result<(Vec<F>, Vec<F>)> {
+fn volume_backward_in<F: Float + Send + Sync>(
+    f1: &[F],
+    f2: &[F],
+    g: &[F],
+    d: Dims,
+    max_disp: usize,
+    layout: Layout,
+) -> Result<(Vec<F>, Vec<F>)> {
     check_features(f1, f2, d, max_disp)?;
     check_grad(g, d, max_disp)?;
     let scale = inv_sqrt::<F>(d.c);
@@ -402,10 +553,13 @@ fn volume_backward_in<F: Float + Send + Sync>(f1: &[F], f2: &[F], g: &[F], d: Di
         .zip(g.par_chunks(d.w * max_disp))
         .enumerate()
         .with_min_len(rows_per_task(d))
-        .for_each_init(|| layout.buffers(d), |(ba, bb), (r, ((o1, o2), gr))| {
-            let (a, b) = (layout.row(f1, d, r, ba), layout.row(f2, d, r, bb));
-            backward_row(o1, o2, a, b, gr, d.w, d.c, max_disp, scale);
-        });
+        .for_each_init(
+            || layout.buffers(d),
+            |(ba, bb), (r, ((o1, o2), gr))| {
+                let (a, b) = (layout.row(f1, d, r, ba), layout.row(f2, d, r, bb));
+                backward_row(o1, o2, a, b, gr, d.w, d.c, max_disp, scale);
+            },
+        );
     Ok(match layout {
         Layout::Last => (g1, g2),
         Layout::First => (to_nchw(&g1, d), to_nchw(&g2, d)),
@@ -416,20 +570,26 @@ fn volume_backward_in<F: Float + Send + Sync>(f1: &[F], f2: &[F], g: &[F], d: Di
 fn to_nchw<F: Float + Send + Sync>(v: &[F], d: Dims) -> Vec<F> {
     let plane = d.h * d.w;
     let mut out = vec![F::zero(); v.len()];
-    out.par_chunks_mut(plane.max(1)).enumerate().for_each(|(bc, o)| {
-        let (bi, ch) = (bc / d.c, bc % d.c);
-        let src = &v[bi * plane * d.c..(bi + 1) * plane * d.c];
-        for (p, x) in o.iter_mut().enumerate() {
-            *x = src[p * d.c + ch];
-        }
-    });
+    out.par_chunks_mut(plane.max(1))
+        .enumerate()
+        .for_each(|(bc, o)| {
+            let (bi, ch) = (bc / d.c, bc % d.c);
+            let src = &v[bi * plane * d.c..(bi + 1) * plane * d.c];
+            for (p, x) in o.iter_mut().enumerate() {
+                *x = src[p * d.c + ch];
+            }
+        });
     out
 }
 
 /// Mean of disparity pairs of a `(N, D)` volume (N = B H W): `(N, floor(D / 2))`.
 pub fn pool_pairs<F: Float + Send + Sync>(v: &[F], n: usize, disp: usize) -> Result<Vec<F>> {
     if v.len() != n * disp || disp < 2 {
-        return Err(shape_err("volume", format!("{n} x D values with D >= 2"), format!("{} (D = {disp})", v.len())));
+        return Err(shape_err(
+            "volume",
+            format!("{n} x D values with D >= 2"),
+            format!("{} (D = {disp})", v.len()),
+        ));
     }
     let half = F::from(0.5).unwrap_or(F::one());
     let d2 = disp / 2;
@@ -447,21 +607,31 @@ pub fn pool_pairs<F: Float + Send + Sync>(v: &[F], n: usize, disp: usize) -> Res
 }
 
 /// Gradient of `pool_pairs`: each pair member gets half its mean's gradient (an odd last one, none).
-pub fn pool_pairs_backward<F: Float + Send + Sync>(g: &[F], n: usize, disp: usize) -> Result<Vec<F>> {
+pub fn pool_pairs_backward<F: Float + Send + Sync>(
+    g: &[F],
+    n: usize,
+    disp: usize,
+) -> Result<Vec<F>> {
     let d2 = disp / 2;
     if g.len() != n * d2 || disp < 2 {
-        return Err(shape_err("grad", format!("{n} x {d2} values"), format!("{}", g.len())));
+        return Err(shape_err(
+            "grad",
+            format!("{n} x {d2} values"),
+            format!("{}", g.len()),
+        ));
     }
     let half = F::from(0.5).unwrap_or(F::one());
     let mut out = vec![F::zero(); n * disp];
-    out.par_chunks_mut(disp * 256).zip(g.par_chunks(d2 * 256)).for_each(|(o, gg)| {
-        for (oo, g2) in o.chunks_mut(disp).zip(gg.chunks(d2)) {
-            for k in 0..d2 {
-                oo[2 * k] = g2[k] * half;
-                oo[2 * k + 1] = g2[k] * half;
+    out.par_chunks_mut(disp * 256)
+        .zip(g.par_chunks(d2 * 256))
+        .for_each(|(o, gg)| {
+            for (oo, g2) in o.chunks_mut(disp).zip(gg.chunks(d2)) {
+                for k in 0..d2 {
+                    oo[2 * k] = g2[k] * half;
+                    oo[2 * k + 1] = g2[k] * half;
+                }
             }
-        }
-    });
+        });
     Ok(out)
 }
 
@@ -469,19 +639,42 @@ pub fn pool_pairs_backward<F: Float + Send + Sync>(g: &[F], n: usize, disp: usiz
 /// `disp / 2^l + r - j`, j = 0..=2r (RAFT-Stereo's order: increasing target column), linearly
 /// interpolated (zero outside [0, D_l - 1]); output `(B, L (2r + 1), H, W)`: `lookup_nhwc`'s result
 /// transposed to channel planes.
-pub fn lookup<F: Float + Send + Sync>(vols: &[(&[F], usize)], disp: &[F], b: usize, h: usize, w: usize, radius: usize) -> Result<Vec<F>> {
+pub fn lookup<F: Float + Send + Sync>(
+    vols: &[(&[F], usize)],
+    disp: &[F],
+    b: usize,
+    h: usize,
+    w: usize,
+    radius: usize,
+) -> Result<Vec<F>> {
     let last = lookup_nhwc(vols, disp, b, h, w, radius)?;
-    Ok(to_nchw(&last, Dims { b, h, w, c: (2 * radius + 1) * vols.len() }))
+    Ok(to_nchw(
+        &last,
+        Dims {
+            b,
+            h,
+            w,
+            c: (2 * radius + 1) * vols.len(),
+        },
+    ))
 }
 
 fn check_lookup<F>(vols: &[(&[F], usize)], disp: &[F], b: usize, h: usize, w: usize) -> Result<()> {
     let n = b * h * w;
     if disp.len() != n {
-        return Err(shape_err("disparity", format!("(B, H, W) = {b}x{h}x{w} values"), format!("{}", disp.len())));
+        return Err(shape_err(
+            "disparity",
+            format!("(B, H, W) = {b}x{h}x{w} values"),
+            format!("{}", disp.len()),
+        ));
     }
     for (v, dl) in vols {
         if v.len() != n * dl || *dl == 0 {
-            return Err(shape_err("volumes", format!("{n} x D values per level"), format!("{} (D = {dl})", v.len())));
+            return Err(shape_err(
+                "volumes",
+                format!("{n} x D values per level"),
+                format!("{} (D = {dl})", v.len()),
+            ));
         }
     }
     Ok(())
@@ -491,8 +684,14 @@ fn check_lookup<F>(vols: &[(&[F], usize)], disp: &[F], b: usize, h: usize, w: us
 /// are contiguous, so rows are written in parallel straight into the result (no tile buffer, no
 /// transpose). As a torch tensor it is the (B, C, H, W) lookup in channels-last memory format, the
 /// layout the network's convolutions run in.
-pub fn lookup_nhwc<F: Float + Send + Sync>(vols: &[(&[F], usize)], disp: &[F], b: usize, h: usize, w: usize,
-                                          radius: usize) -> Result<Vec<F>> {
+pub fn lookup_nhwc<F: Float + Send + Sync>(
+    vols: &[(&[F], usize)],
+    disp: &[F],
+    b: usize,
+    h: usize,
+    w: usize,
+    radius: usize,
+) -> Result<Vec<F>> {
     check_lookup(vols, disp, b, h, w)?;
     let taps = 2 * radius + 1;
     let ch = taps * vols.len();
@@ -504,7 +703,11 @@ pub fn lookup_nhwc<F: Float + Send + Sync>(vols: &[(&[F], usize)], disp: &[F], b
             for (l, (v, dl)) in vols.iter().enumerate() {
                 let inv = F::one() / F::from(1u64 << l).unwrap_or(F::one());
                 let at = x * ch + l * taps;
-                sample_taps(&v[p * dl..(p + 1) * dl], disp[p] * inv + r, &mut o[at..at + taps]);
+                sample_taps(
+                    &v[p * dl..(p + 1) * dl],
+                    disp[p] * inv + r,
+                    &mut o[at..at + taps],
+                );
             }
         }
     });
@@ -531,7 +734,13 @@ fn sample_taps<F: Float>(v: &[F], pos: F, out: &mut [F]) {
             *o = lower[taps - 1 - j] * u + upper[taps - 1 - j] * t;
         }
     } else {
-        let at = |i: i64| if i >= 0 && i < dl { v[i as usize] } else { F::zero() };
+        let at = |i: i64| {
+            if i >= 0 && i < dl {
+                v[i as usize]
+            } else {
+                F::zero()
+            }
+        };
         for (j, o) in out.iter_mut().enumerate() {
             let i = i0 - j as i64;
             *o = at(i) * u + at(i + 1) * t;
@@ -558,40 +767,99 @@ fn split<F: Float>(pos: F) -> Option<(i64, F)> {
 /// Gradient of one level's lookup with respect to its volume (the disparity is not differentiated:
 /// RAFT detaches it between iterations).
 #[allow(clippy::too_many_arguments)]
-pub fn lookup_backward<F: Float + Send + Sync>(grad_out: &[F], dl: usize, disp: &[F], b: usize, h: usize, w: usize, level: u32,
-                                           radius: usize, channels: usize, offset: usize) -> Result<Vec<F>> {
+pub fn lookup_backward<F: Float + Send + Sync>(
+    grad_out: &[F],
+    dl: usize,
+    disp: &[F],
+    b: usize,
+    h: usize,
+    w: usize,
+    level: u32,
+    radius: usize,
+    channels: usize,
+    offset: usize,
+) -> Result<Vec<F>> {
     check_offset(radius, channels, offset)?;
     let hw = h * w;
-    lookup_backward_at(grad_out, dl, disp, b, h, w, level, radius, channels, |pix, k| {
-        (pix / hw * channels + offset + k) * hw + pix % hw
-    })
+    lookup_backward_at(
+        grad_out,
+        dl,
+        disp,
+        b,
+        h,
+        w,
+        level,
+        radius,
+        channels,
+        |pix, k| (pix / hw * channels + offset + k) * hw + pix % hw,
+    )
 }
 
 /// `lookup_backward` for a channels-last output gradient `(B, H, W, channels)` (`lookup_nhwc`'s layout).
 #[allow(clippy::too_many_arguments)]
-pub fn lookup_backward_nhwc<F: Float + Send + Sync>(grad_out: &[F], dl: usize, disp: &[F], b: usize, h: usize, w: usize,
-                                                level: u32, radius: usize, channels: usize, offset: usize) -> Result<Vec<F>> {
+pub fn lookup_backward_nhwc<F: Float + Send + Sync>(
+    grad_out: &[F],
+    dl: usize,
+    disp: &[F],
+    b: usize,
+    h: usize,
+    w: usize,
+    level: u32,
+    radius: usize,
+    channels: usize,
+    offset: usize,
+) -> Result<Vec<F>> {
     check_offset(radius, channels, offset)?;
-    lookup_backward_at(grad_out, dl, disp, b, h, w, level, radius, channels, |pix, k| pix * channels + offset + k)
+    lookup_backward_at(
+        grad_out,
+        dl,
+        disp,
+        b,
+        h,
+        w,
+        level,
+        radius,
+        channels,
+        |pix, k| pix * channels + offset + k,
+    )
 }
 
 fn check_offset(radius: usize, channels: usize, offset: usize) -> Result<()> {
     if offset + 2 * radius + 1 > channels {
-        return Err(shape_err("grad", format!("a level's {} taps from channel {offset} within {channels}", 2 * radius + 1),
-                             format!("{channels} channels")));
+        return Err(shape_err(
+            "grad",
+            format!(
+                "a level's {} taps from channel {offset} within {channels}",
+                2 * radius + 1
+            ),
+            format!("{channels} channels"),
+        ));
     }
     Ok(())
 }
 
 /// The backward pass with the output gradient of (pixel, tap k) at `index(pixel, k)`.
 #[allow(clippy::too_many_arguments)]
-fn lookup_backward_at<F: Float + Send + Sync>(grad_out: &[F], dl: usize, disp: &[F], b: usize, h: usize, w: usize, level: u32,
-                                              radius: usize, channels: usize, index: impl Fn(usize, usize) -> usize + Sync)
-                                              -> Result<Vec<F>> {
+fn lookup_backward_at<F: Float + Send + Sync>(
+    grad_out: &[F],
+    dl: usize,
+    disp: &[F],
+    b: usize,
+    h: usize,
+    w: usize,
+    level: u32,
+    radius: usize,
+    channels: usize,
+    index: impl Fn(usize, usize) -> usize + Sync,
+) -> Result<Vec<F>> {
     let n = b * h * w;
     let taps = 2 * radius + 1;
     if grad_out.len() != b * channels * h * w || taps > channels || disp.len() != n {
-        return Err(shape_err("grad", format!("(B, {channels}, H, W) and (B, H, W) disparity"), format!("{}", grad_out.len())));
+        return Err(shape_err(
+            "grad",
+            format!("(B, {channels}, H, W) and (B, H, W) disparity"),
+            format!("{}", grad_out.len()),
+        ));
     }
     let inv = F::one() / F::from(1u64 << level).unwrap_or(F::one());
     let mut gv = vec![F::zero(); n * dl];

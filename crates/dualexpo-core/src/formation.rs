@@ -105,7 +105,11 @@ impl CameraModel {
 
     pub fn validate(&self) -> Result<()> {
         if !(1..=16).contains(&self.bits) {
-            return Err(Error::value("camera.bits", "an integer in [1, 16]", self.bits));
+            return Err(Error::value(
+                "camera.bits",
+                "an integer in [1, 16]",
+                self.bits,
+            ));
         }
         positive("camera.exposure_ref_s", self.exposure_ref_s)?;
         positive("camera.shutter_min_s", self.shutter_min_s)?;
@@ -124,11 +128,20 @@ impl CameraModel {
             Recipe::Physical => {
                 positive("camera.full_well_e", self.full_well_e)?;
                 positive("camera.electrons_per_unit", self.electrons_per_unit)?;
-                in_range("camera.black_level", self.black_level, 0.0, self.max_level() - 1.0)?;
+                in_range(
+                    "camera.black_level",
+                    self.black_level,
+                    0.0,
+                    self.max_level() - 1.0,
+                )?;
             }
             Recipe::Paper => {
                 if !(self.dr_range.is_finite() && self.dr_range > 1.0) {
-                    return Err(Error::value("camera.dr_range", "a finite number > 1", self.dr_range));
+                    return Err(Error::value(
+                        "camera.dr_range",
+                        "a finite number > 1",
+                        self.dr_range,
+                    ));
                 }
             }
         }
@@ -159,9 +172,17 @@ impl CameraModel {
             Recipe::Physical => {
                 let k = self.max_level();
                 if level * k <= self.black_level {
-                    return Err(Error::value("level", format!("above the black level, {} of full scale", self.black_level / k), level));
+                    return Err(Error::value(
+                        "level",
+                        format!(
+                            "above the black level, {} of full scale",
+                            self.black_level / k
+                        ),
+                        level,
+                    ));
                 }
-                let electrons = (level * k - self.black_level) * self.full_well_e / (k - self.black_level);
+                let electrons =
+                    (level * k - self.black_level) * self.full_well_e / (k - self.black_level);
                 electrons / (self.electrons_per_unit * phi) * self.exposure_ref_s
             }
             Recipe::Paper => {
@@ -255,10 +276,18 @@ fn check_radiance(arg: &str, r: &ArrayViewD<f32>) -> Result<()> {
         _ => false,
     };
     if !ok {
-        return Err(Error::shape(arg, "(H, W) or (H, W, 3) float32 radiance", format!("{s:?}")));
+        return Err(Error::shape(
+            arg,
+            "(H, W) or (H, W, 3) float32 radiance",
+            format!("{s:?}"),
+        ));
     }
     if r.is_empty() {
-        return Err(Error::shape(arg, "a non-empty radiance map", format!("{s:?}")));
+        return Err(Error::shape(
+            arg,
+            "a non-empty radiance map",
+            format!("{s:?}"),
+        ));
     }
     Ok(())
 }
@@ -270,7 +299,11 @@ fn bad_radiance(arg: &str, data: &[f32]) -> Error {
         .find(|(_, v)| !(v.is_finite() && **v >= 0.0))
         .map(|(i, v)| (i, *v))
         .unwrap_or((0, f32::NAN));
-    Error::value(arg, "finite radiance >= 0", format!("{v} at flat index {i}"))
+    Error::value(
+        arg,
+        "finite radiance >= 0",
+        format!("{v} at flat index {i}"),
+    )
 }
 
 /// Per-capture constants: signal = a * Phi, x = g signal + sqrt(b + c signal) z, level = off + x s.
@@ -292,7 +325,8 @@ fn affine(cam: &CameraModel, split: &ExposureSplit, phi_max: f32) -> Affine {
             Affine {
                 a: a as f32,
                 gain: g as f32,
-                var0: (g * g * cam.sigma_pre * cam.sigma_pre + cam.sigma_post * cam.sigma_post) as f32,
+                var0: (g * g * cam.sigma_pre * cam.sigma_pre + cam.sigma_post * cam.sigma_post)
+                    as f32,
                 var_signal: if cam.shot_noise { (g * g) as f32 } else { 0.0 },
                 lo: 0.0,
                 hi: cam.full_well_e as f32,
@@ -303,7 +337,9 @@ fn affine(cam: &CameraModel, split: &ExposureSplit, phi_max: f32) -> Affine {
             Affine {
                 a: split.shutter_s as f32,
                 gain: g as f32,
-                var0: ((g * g * cam.sigma_pre * cam.sigma_pre + cam.sigma_post * cam.sigma_post) * hi * hi) as f32,
+                var0: ((g * g * cam.sigma_pre * cam.sigma_pre + cam.sigma_post * cam.sigma_post)
+                    * hi
+                    * hi) as f32,
                 var_signal: 0.0,
                 lo: lo as f32,
                 hi: hi as f32,
@@ -335,7 +371,9 @@ fn clipped_signal(phi: &[f32], out: &mut [f32], aff: Affine, noise: Noise, start
     let mut z = [0f32; BLOCK];
     let z = &mut z[..phi.len()];
     let noisy = normals(z, noise, start);
-    let ok = phi.iter().fold(true, |ok, &p| ok & (p.is_finite() & (p >= 0.0)));
+    let ok = phi
+        .iter()
+        .fold(true, |ok, &p| ok & (p.is_finite() & (p >= 0.0)));
     if noisy {
         for ((o, &p), &z) in out.iter_mut().zip(phi).zip(z.iter()) {
             let s = aff.a * p;
@@ -352,8 +390,19 @@ fn clipped_signal(phi: &[f32], out: &mut [f32], aff: Affine, noise: Noise, start
 
 /// The physical recipe for one block, fused from radiance to levels; false if a radiance is bad.
 #[allow(clippy::too_many_arguments)]
-fn physical_block<L: Level>(phi: &[f32], lv: &mut [L], aff: Affine, noise: Noise, start: usize, black: f32, scale: f32, k: f32) -> bool {
-    let ok = phi.iter().fold(true, |ok, &p| ok & (p.is_finite() & (p >= 0.0)));
+fn physical_block<L: Level>(
+    phi: &[f32],
+    lv: &mut [L],
+    aff: Affine,
+    noise: Noise,
+    start: usize,
+    black: f32,
+    scale: f32,
+    k: f32,
+) -> bool {
+    let ok = phi
+        .iter()
+        .fold(true, |ok, &p| ok & (p.is_finite() & (p >= 0.0)));
     let level = |x: f32| L::quantise((black + x.max(aff.lo).min(aff.hi) * scale).max(0.0).min(k));
     let mut z = [0f32; BLOCK];
     let z = &mut z[..phi.len()];
@@ -401,7 +450,13 @@ pub fn capture_many<L: Level>(
     cam.validate()?;
     let split = cam.split(exposure_ev)?;
     let names = ["radiance", "right"];
-    let arg = |i: usize| if views.len() == 1 { "radiance" } else { names[i.min(1)] };
+    let arg = |i: usize| {
+        if views.len() == 1 {
+            "radiance"
+        } else {
+            names[i.min(1)]
+        }
+    };
     for (i, v) in views.iter().enumerate() {
         check_radiance(arg(i), v)?;
         if v.shape() != views[0].shape() {
@@ -413,7 +468,11 @@ pub fn capture_many<L: Level>(
         }
         if let Noise::Given(z) = noise[i] {
             if z.len() != v.len() {
-                return Err(Error::shape("noise", format!("{} values (one per radiance element)", v.len()), format!("{}", z.len())));
+                return Err(Error::shape(
+                    "noise",
+                    format!("{} values (one per radiance element)", v.len()),
+                    format!("{}", z.len()),
+                ));
             }
         }
     }
@@ -426,7 +485,10 @@ pub fn capture_many<L: Level>(
             for (i, d) in data.iter().enumerate() {
                 let (mx, ok) = d
                     .par_iter()
-                    .fold(|| (0.0f32, true), |(m, ok), &p| (m.max(p), ok & p.is_finite() & (p >= 0.0)))
+                    .fold(
+                        || (0.0f32, true),
+                        |(m, ok), &p| (m.max(p), ok & p.is_finite() & (p >= 0.0)),
+                    )
                     .reduce(|| (0.0f32, true), |(a, x), (b, y)| (a.max(b), x & y));
                 if !ok {
                     return Err(bad_radiance(arg(i), d));
@@ -449,7 +511,9 @@ pub fn capture_many<L: Level>(
                     .par_chunks_mut(BLOCK)
                     .zip(d.par_chunks(BLOCK))
                     .enumerate()
-                    .map(|(b, (lv, phi))| physical_block(phi, lv, aff, noise[i], b * BLOCK, black, scale, k))
+                    .map(|(b, (lv, phi))| {
+                        physical_block(phi, lv, aff, noise[i], b * BLOCK, black, scale, k)
+                    })
                     .reduce(|| true, |a, b| a && b);
                 if !ok {
                     return Err(bad_radiance(arg(i), d));
@@ -472,13 +536,21 @@ pub fn capture_many<L: Level>(
                 }
                 xs.push(x);
             }
-            let (mn, mx) = xs.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), x| {
-                let (c, d) = x
-                    .par_iter()
-                    .fold(|| (f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)))
-                    .reduce(|| (f32::INFINITY, f32::NEG_INFINITY), |(a, b), (c, d)| (a.min(c), b.max(d)));
-                (a.min(c), b.max(d))
-            });
+            let (mn, mx) = xs
+                .iter()
+                .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), x| {
+                    let (c, d) = x
+                        .par_iter()
+                        .fold(
+                            || (f32::INFINITY, f32::NEG_INFINITY),
+                            |(a, b), &v| (a.min(v), b.max(v)),
+                        )
+                        .reduce(
+                            || (f32::INFINITY, f32::NEG_INFINITY),
+                            |(a, b), (c, d)| (a.min(c), b.max(d)),
+                        );
+                    (a.min(c), b.max(d))
+                });
             let span = mx - mn;
             for x in xs {
                 let levels: Vec<L> = x
@@ -495,7 +567,10 @@ pub fn capture_many<L: Level>(
     let shape = IxDyn(views[0].shape());
     let arrays = outs
         .into_iter()
-        .map(|v| ndarray::ArrayD::from_shape_vec(shape.clone(), v).map_err(|e| Error::shape("radiance", "a valid shape", e.to_string())))
+        .map(|v| {
+            ndarray::ArrayD::from_shape_vec(shape.clone(), v)
+                .map_err(|e| Error::shape("radiance", "a valid shape", e.to_string()))
+        })
         .collect::<Result<Vec<_>>>()?;
     Ok((arrays, split))
 }

@@ -97,7 +97,13 @@ impl<'a, T: Pixel> Image<'a, T> {
     /// Calls `f(level)` for the sampled pixels `xs` (step `step`) of row `y`; RGB is reduced to
     /// luminance on the fly, so a colour image is read once.
     #[inline(always)]
-    pub(crate) fn for_each_level<F: FnMut(u32)>(&self, y: usize, xs: Range<usize>, step: usize, mut f: F) {
+    pub(crate) fn for_each_level<F: FnMut(u32)>(
+        &self,
+        y: usize,
+        xs: Range<usize>,
+        step: usize,
+        mut f: F,
+    ) {
         match self {
             Image::Gray(a) => {
                 let row = a.row(y);
@@ -113,9 +119,13 @@ impl<'a, T: Pixel> Image<'a, T> {
                         .chunks_exact(3)
                         .step_by(step)
                         .for_each(|p| f(luma(p[0].level(), p[1].level(), p[2].level()))),
-                    None => xs
-                        .step_by(step)
-                        .for_each(|x| f(luma(row[[x, 0]].level(), row[[x, 1]].level(), row[[x, 2]].level()))),
+                    None => xs.step_by(step).for_each(|x| {
+                        f(luma(
+                            row[[x, 0]].level(),
+                            row[[x, 1]].level(),
+                            row[[x, 2]].level(),
+                        ))
+                    }),
                 }
             }
         }
@@ -157,7 +167,10 @@ pub struct Sampling {
 
 impl Default for Sampling {
     fn default() -> Self {
-        Sampling { roi: None, stride: 1 }
+        Sampling {
+            roi: None,
+            stride: 1,
+        }
     }
 }
 
@@ -218,7 +231,10 @@ impl Sampling {
 }
 
 /// The sampled pixels' levels (luminance for RGB) as a `(rows, cols)` array.
-pub fn sampled_levels<T: Pixel>(img: &Image<T>, sampling: &Sampling) -> Result<ndarray::Array2<u32>> {
+pub fn sampled_levels<T: Pixel>(
+    img: &Image<T>,
+    sampling: &Sampling,
+) -> Result<ndarray::Array2<u32>> {
     let grid = sampling.grid(img.height(), img.width())?;
     let (rows, cols) = (grid.rows(), grid.cols());
     let mut out = Vec::with_capacity(rows * cols);

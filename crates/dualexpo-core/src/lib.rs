@@ -3,6 +3,7 @@
 //! * [`metrics`]: histogram, skewness S and extreme-pixel ratios L, H (paper Eq. 2-3).
 //! * [`control`]: ADEC (Algorithm 1) and the baselines AverageAE, GradientAE and a fixed pair.
 //! * [`formation`]: the image-formation model (Eq. 1) with a physical camera and the paper's recipe.
+//! * [`paper`]: the paper's constants, the defaults of everything above.
 
 pub mod control;
 pub mod correlation;
@@ -10,6 +11,7 @@ pub mod error;
 pub mod formation;
 pub mod image;
 pub mod metrics;
+pub mod paper;
 pub mod raycast;
 pub mod rng;
 

@@ -13,9 +13,12 @@ pub struct Thresholds {
 }
 
 impl Default for Thresholds {
-    /// The paper's 0.05 and 0.95.
+    /// The paper's thresholds.
     fn default() -> Self {
-        Thresholds { low: 0.05, high: 0.95 }
+        Thresholds {
+            low: crate::paper::LOW_THRESHOLD,
+            high: crate::paper::HIGH_THRESHOLD,
+        }
     }
 }
 
@@ -97,7 +100,11 @@ const SERIAL_PIXELS: usize = 1 << 15;
 
 /// Histogram `h(j)`, j = 0..=K, of the sampled pixels (luminance for RGB) of an image of depth `bits`
 /// (None: the pixel type's). Errors if a pixel exceeds K.
-pub fn histogram<T: Pixel>(img: &Image<T>, bits: Option<u32>, sampling: &Sampling) -> Result<Vec<u64>> {
+pub fn histogram<T: Pixel>(
+    img: &Image<T>,
+    bits: Option<u32>,
+    sampling: &Sampling,
+) -> Result<Vec<u64>> {
     let bits = resolve_bits::<T>(bits)?;
     let grid = sampling.grid(img.height(), img.width())?;
     let full = count_levels(img, &grid);
@@ -105,7 +112,9 @@ pub fn histogram<T: Pixel>(img: &Image<T>, bits: Option<u32>, sampling: &Samplin
     if let Some(top) = full[k + 1..].iter().rposition(|&c| c > 0) {
         return Err(Error::value(
             "img",
-            format!("levels in [0, K = {k}] for a {bits}-bit image (pass bits= for the camera's depth)"),
+            format!(
+                "levels in [0, K = {k}] for a {bits}-bit image (pass bits= for the camera's depth)"
+            ),
             format!("a pixel at level {}", k + 1 + top),
         ));
     }
@@ -135,16 +144,13 @@ fn count_levels<T: Pixel>(img: &Image<T>, grid: &Grid) -> Vec<u64> {
     if bands == 1 {
         return band(0);
     }
-    (0..bands)
-        .into_par_iter()
-        .map(band)
-        .reduce(
-            || vec![0u64; nbins],
-            |mut a, b| {
-                a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
-                a
-            },
-        )
+    (0..bands).into_par_iter().map(band).reduce(
+        || vec![0u64; nbins],
+        |mut a, b| {
+            a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
+            a
+        },
+    )
 }
 
 /// Interleaved sub-histograms: a run of equal pixels (a constant or clipped image) then updates
@@ -152,7 +158,12 @@ fn count_levels<T: Pixel>(img: &Image<T>, grid: &Grid) -> Vec<u64> {
 const LANES: usize = 8;
 
 /// One band of sampled rows.
-fn count_band<T: Pixel>(img: &Image<T>, grid: &Grid, rows: std::ops::Range<usize>, nbins: usize) -> Vec<u64> {
+fn count_band<T: Pixel>(
+    img: &Image<T>,
+    grid: &Grid,
+    rows: std::ops::Range<usize>,
+    nbins: usize,
+) -> Vec<u64> {
     let mut out = vec![0u64; nbins];
     let mut fast = [[0u32; 256]; LANES];
     let mut slow: Vec<u32> = Vec::new();
@@ -161,7 +172,9 @@ fn count_band<T: Pixel>(img: &Image<T>, grid: &Grid, rows: std::ops::Range<usize
         let row = img.row_slice(y);
         match row.and_then(|(s, rgb)| T::bytes(s).map(|b| (b, rgb))) {
             Some((b, false)) => count_gray_u8(&b[grid.xs.clone()], grid.step, &mut fast),
-            Some((b, true)) => count_rgb_u8(&b[grid.xs.start * 3..grid.xs.end * 3], grid.step, &mut fast),
+            Some((b, true)) => {
+                count_rgb_u8(&b[grid.xs.start * 3..grid.xs.end * 3], grid.step, &mut fast)
+            }
             None => {
                 if slow.is_empty() {
                     slow = vec![0u32; 2 * nbins];
@@ -244,7 +257,11 @@ pub fn metrics_from_histogram(h: &[u64], thresholds: &Thresholds) -> Result<Metr
     let k = (h.len() - 1) as u32;
     let n: u64 = h.iter().sum();
     if n == 0 {
-        return Err(Error::value("histogram", "at least one counted pixel", "0 pixels"));
+        return Err(Error::value(
+            "histogram",
+            "at least one counted pixel",
+            "0 pixels",
+        ));
     }
     let (t_low, t_high) = clamp_thresholds(k, thresholds);
     let half = k as f64 / 2.0;

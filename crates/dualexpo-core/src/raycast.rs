@@ -55,7 +55,11 @@ fn check(arg: &str, n: usize, got: usize) -> Result<()> {
 /// Origins are one per ray, or a single one shared by all rays (a camera's centre).
 fn origin_of(origins: &[[f32; 3]], n: usize) -> Result<impl Fn(usize) -> [f32; 3] + Sync + '_> {
     if origins.len() != 1 && origins.len() != n {
-        return Err(Error::shape("origins", format!("1 or {n} origins"), format!("{}", origins.len())));
+        return Err(Error::shape(
+            "origins",
+            format!("1 or {n} origins"),
+            format!("{}", origins.len()),
+        ));
     }
     let shared = origins.len() == 1;
     Ok(move |i: usize| if shared { origins[0] } else { origins[i] })
@@ -63,7 +67,13 @@ fn origin_of(origins: &[[f32; 3]], n: usize) -> Result<impl Fn(usize) -> [f32; 3
 
 /// Nearest hit of each ray `o + t d` (t > `t_min`) among `boxes` and, if given, the plane y = plane_y
 /// (hit from either side; its id is `boxes.len()`).
-pub fn cast_first(origins: &[[f32; 3]], dirs: &[[f32; 3]], boxes: &[Aabb], plane_y: Option<f32>, t_min: f32) -> Result<Vec<Hit>> {
+pub fn cast_first(
+    origins: &[[f32; 3]],
+    dirs: &[[f32; 3]],
+    boxes: &[Aabb],
+    plane_y: Option<f32>,
+    t_min: f32,
+) -> Result<Vec<Hit>> {
     let origin = origin_of(origins, dirs.len())?;
     let plane_id = boxes.len() as i32;
     Ok(dirs
@@ -73,11 +83,19 @@ pub fn cast_first(origins: &[[f32; 3]], dirs: &[[f32; 3]], boxes: &[Aabb], plane
         .map(|(i, d)| {
             let o = &origin(i);
             let inv = [1.0 / d[0], 1.0 / d[1], 1.0 / d[2]];
-            let mut best = Hit { t: f32::INFINITY, id: MISS, face: 0 };
+            let mut best = Hit {
+                t: f32::INFINITY,
+                id: MISS,
+                face: 0,
+            };
             if let Some(py) = plane_y {
                 let t = (py - o[1]) / d[1];
                 if t > t_min && t.is_finite() {
-                    best = Hit { t, id: plane_id, face: if d[1] > 0.0 { 2 } else { 3 } };
+                    best = Hit {
+                        t,
+                        id: plane_id,
+                        face: if d[1] > 0.0 { 2 } else { 3 },
+                    };
                 }
             }
             for (i, b) in boxes.iter().enumerate() {
@@ -85,7 +103,11 @@ pub fn cast_first(origins: &[[f32; 3]], dirs: &[[f32; 3]], boxes: &[Aabb], plane
                 if tn <= tf && tn > t_min && tn < best.t {
                     // The face's outward normal opposes the ray along that axis.
                     let positive = d[axis] < 0.0;
-                    best = Hit { t: tn, id: i as i32, face: (axis * 2) as u8 + positive as u8 };
+                    best = Hit {
+                        t: tn,
+                        id: i as i32,
+                        face: (axis * 2) as u8 + positive as u8,
+                    };
                 }
             }
             best
@@ -94,7 +116,13 @@ pub fn cast_first(origins: &[[f32; 3]], dirs: &[[f32; 3]], boxes: &[Aabb], plane
 }
 
 /// Whether each segment `o + t d`, `t_min < t < t_max[i]` (t_max may be infinite), meets a box.
-pub fn cast_any(origins: &[[f32; 3]], dirs: &[[f32; 3]], t_max: &[f32], boxes: &[Aabb], t_min: f32) -> Result<Vec<bool>> {
+pub fn cast_any(
+    origins: &[[f32; 3]],
+    dirs: &[[f32; 3]],
+    t_max: &[f32],
+    boxes: &[Aabb],
+    t_min: f32,
+) -> Result<Vec<bool>> {
     let origin = origin_of(origins, dirs.len())?;
     check("t_max", dirs.len(), t_max.len())?;
     Ok(dirs

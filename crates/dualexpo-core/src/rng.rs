@@ -17,7 +17,9 @@ fn mix(mut z: u64) -> u64 {
 
 /// The generator of block `block` of stream (`seed`, `view`).
 pub fn block_rng(seed: u64, view: u64, block: u64) -> Xoshiro256PlusPlus {
-    let key = mix(mix(seed ^ 0x9e37_79b9_7f4a_7c15).wrapping_add(view.wrapping_mul(0xd1b5_4a32_d192_ed03)) ^ block);
+    let key = mix(mix(seed ^ 0x9e37_79b9_7f4a_7c15)
+        .wrapping_add(view.wrapping_mul(0xd1b5_4a32_d192_ed03))
+        ^ block);
     Xoshiro256PlusPlus::seed_from_u64(key)
 }
 

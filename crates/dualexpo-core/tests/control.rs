@@ -8,7 +8,13 @@ use ndarray::Array2;
 use proptest::prelude::*;
 
 fn m(s: f64, l: f64, h: f64) -> Metrics {
-    Metrics { skewness: s, low_ratio: l, high_ratio: h, mean: 0.5, n: 100 }
+    Metrics {
+        skewness: s,
+        low_ratio: l,
+        high_ratio: h,
+        mean: 0.5,
+        n: 100,
+    }
 }
 
 fn close(a: f64, b: f64) {
@@ -17,7 +23,14 @@ fn close(a: f64, b: f64) {
 
 #[test]
 fn diverge_when_first_frame_is_brighter() {
-    let s = adec_step(1.0, 0.0, &m(0.0, 0.2, 0.1), &m(0.0, 0.06, 0.3), &AdecParams::default()).unwrap();
+    let s = adec_step(
+        1.0,
+        0.0,
+        &m(0.0, 0.2, 0.1),
+        &m(0.0, 0.06, 0.3),
+        &AdecParams::default(),
+    )
+    .unwrap();
     assert_eq!(s.branch, Branch::Diverge);
     close(s.e1, 1.0 + 0.5 * 0.2); // e1 + alpha L1
     close(s.e2, 0.0 - 0.5 * 0.3); // e2 - alpha H2
@@ -25,7 +38,14 @@ fn diverge_when_first_frame_is_brighter() {
 
 #[test]
 fn diverge_from_equal_exposures_takes_the_otherwise_form() {
-    let s = adec_step(0.0, 0.0, &m(0.0, 0.2, 0.1), &m(0.0, 0.06, 0.3), &AdecParams::default()).unwrap();
+    let s = adec_step(
+        0.0,
+        0.0,
+        &m(0.0, 0.2, 0.1),
+        &m(0.0, 0.06, 0.3),
+        &AdecParams::default(),
+    )
+    .unwrap();
     assert_eq!(s.branch, Branch::Diverge);
     close(s.e1, -0.5 * 0.1); // e1 - alpha H1
     close(s.e2, 0.5 * 0.06); // e2 + alpha L2
@@ -45,18 +65,38 @@ fn hold_beyond_the_gap_and_diverge_at_it() {
 #[test]
 fn skewness_branch_when_no_frame_is_clipped_at_both_ends() {
     // Frame 1 is dark-clipped only, frame 2 bright-clipped only: not "wide" (both in one frame).
-    let s = adec_step(0.5, 0.5, &m(0.4, 0.3, 0.01), &m(-0.3, 0.01, 0.3), &AdecParams::default()).unwrap();
+    let s = adec_step(
+        0.5,
+        0.5,
+        &m(0.4, 0.3, 0.01),
+        &m(-0.3, 0.01, 0.3),
+        &AdecParams::default(),
+    )
+    .unwrap();
     assert_eq!(s.branch, Branch::Skewness);
     close(s.e1, 0.5 - 0.5 * 0.4);
     close(s.e2, 0.5 + 0.5 * 0.3);
     // tau_h is strict: L = H = 0.05 is not wide.
-    let s = adec_step(0.0, 0.0, &m(0.1, 0.05, 0.05), &m(0.1, 0.05, 0.05), &AdecParams::default()).unwrap();
+    let s = adec_step(
+        0.0,
+        0.0,
+        &m(0.1, 0.05, 0.05),
+        &m(0.1, 0.05, 0.05),
+        &AdecParams::default(),
+    )
+    .unwrap();
     assert_eq!(s.branch, Branch::Skewness);
 }
 
 #[test]
 fn exposures_are_clamped_to_the_bounds() {
-    let p = AdecParams { bounds: EvBounds { min: -1.0, max: 1.0 }, ..Default::default() };
+    let p = AdecParams {
+        bounds: EvBounds {
+            min: -1.0,
+            max: 1.0,
+        },
+        ..Default::default()
+    };
     let s = adec_step(0.9, 0.0, &m(0.0, 0.9, 0.9), &m(0.0, 0.9, 0.9), &p).unwrap();
     assert_eq!(s.e1, 1.0);
     let s = adec_step(-0.9, -0.9, &m(1.0, 0.0, 0.0), &m(1.0, 0.0, 0.0), &p).unwrap();
@@ -66,13 +106,41 @@ fn exposures_are_clamped_to_the_bounds() {
 #[test]
 fn bad_inputs_are_errors_not_nans() {
     let p = AdecParams::default();
-    assert_eq!(adec_step(f64::NAN, 0.0, &m(0.0, 0.0, 0.0), &m(0.0, 0.0, 0.0), &p).unwrap_err().arg(), "e1");
-    assert_eq!(adec_step(0.0, f64::INFINITY, &m(0.0, 0.0, 0.0), &m(0.0, 0.0, 0.0), &p).unwrap_err().arg(), "e2");
-    assert_eq!(adec_step(0.0, 0.0, &m(0.0, 1.5, 0.0), &m(0.0, 0.0, 0.0), &p).unwrap_err().arg(), "m1.L");
+    assert_eq!(
+        adec_step(f64::NAN, 0.0, &m(0.0, 0.0, 0.0), &m(0.0, 0.0, 0.0), &p)
+            .unwrap_err()
+            .arg(),
+        "e1"
+    );
+    assert_eq!(
+        adec_step(0.0, f64::INFINITY, &m(0.0, 0.0, 0.0), &m(0.0, 0.0, 0.0), &p)
+            .unwrap_err()
+            .arg(),
+        "e2"
+    );
+    assert_eq!(
+        adec_step(0.0, 0.0, &m(0.0, 1.5, 0.0), &m(0.0, 0.0, 0.0), &p)
+            .unwrap_err()
+            .arg(),
+        "m1.L"
+    );
     let bad = AdecParams { alpha: -1.0, ..p };
-    assert_eq!(adec_step(0.0, 0.0, &m(0.0, 0.0, 0.0), &m(0.0, 0.0, 0.0), &bad).unwrap_err().arg(), "alpha");
-    let bad = AdecParams { bounds: EvBounds { min: 1.0, max: 0.0 }, ..p };
-    assert_eq!(AdecController::new(0.0, 0.0, bad, MetricsConfig::default()).unwrap_err().arg(), "ev_min");
+    assert_eq!(
+        adec_step(0.0, 0.0, &m(0.0, 0.0, 0.0), &m(0.0, 0.0, 0.0), &bad)
+            .unwrap_err()
+            .arg(),
+        "alpha"
+    );
+    let bad = AdecParams {
+        bounds: EvBounds { min: 1.0, max: 0.0 },
+        ..p
+    };
+    assert_eq!(
+        AdecController::new(0.0, 0.0, bad, MetricsConfig::default())
+            .unwrap_err()
+            .arg(),
+        "ev_min"
+    );
 }
 
 fn ramp(lo: u8, hi: u8) -> Array2<u8> {
@@ -84,21 +152,46 @@ fn ramp(lo: u8, hi: u8) -> Array2<u8> {
 
 #[test]
 fn controller_steps_once_per_pair_and_matches_the_pure_step() {
-    let mut c = AdecController::new(0.0, 0.0, AdecParams::default(), MetricsConfig::default()).unwrap();
-    let imgs = [ramp(0, 255), ramp(0, 200), ramp(30, 255), ramp(0, 255), ramp(5, 250), ramp(0, 240)];
+    let mut c =
+        AdecController::new(0.0, 0.0, AdecParams::default(), MetricsConfig::default()).unwrap();
+    let imgs = [
+        ramp(0, 255),
+        ramp(0, 200),
+        ramp(30, 255),
+        ramp(0, 255),
+        ramp(5, 250),
+        ramp(0, 240),
+    ];
     let cfg = MetricsConfig::default();
     let mut pair: Vec<(f64, Metrics)> = vec![];
     for (f, img) in imgs.iter().enumerate() {
         let ev = c.exposure_for_next_frame();
-        assert_eq!(ev, if f % 2 == 0 { c.exposures().0 } else { c.exposures().1 });
+        assert_eq!(
+            ev,
+            if f % 2 == 0 {
+                c.exposures().0
+            } else {
+                c.exposures().1
+            }
+        );
         let u = c.update(&Image::gray(img.view()).unwrap(), None).unwrap();
         assert_eq!((u.frame, u.exposure_ev), (f as u64, ev));
-        pair.push((ev, metrics(&Image::gray(img.view()).unwrap(), &cfg).unwrap()));
+        pair.push((
+            ev,
+            metrics(&Image::gray(img.view()).unwrap(), &cfg).unwrap(),
+        ));
         if f % 2 == 0 {
             assert!(u.step.is_none());
             assert_eq!(u.next_exposure_ev, c.exposures().1);
         } else {
-            let want = adec_step(pair[0].0, pair[1].0, &pair[0].1, &pair[1].1, &AdecParams::default()).unwrap();
+            let want = adec_step(
+                pair[0].0,
+                pair[1].0,
+                &pair[0].1,
+                &pair[1].1,
+                &AdecParams::default(),
+            )
+            .unwrap();
             assert_eq!(u.step, Some(want));
             assert_eq!(c.exposures(), (want.e1, want.e2));
             assert_eq!(u.next_exposure_ev, want.e1);
@@ -106,7 +199,9 @@ fn controller_steps_once_per_pair_and_matches_the_pure_step() {
         }
     }
     // The exposure the camera reports is the one used.
-    let u = c.update(&Image::gray(imgs[0].view()).unwrap(), Some(3.25)).unwrap();
+    let u = c
+        .update(&Image::gray(imgs[0].view()).unwrap(), Some(3.25))
+        .unwrap();
     assert_eq!(u.exposure_ev, 3.25);
 }
 
@@ -117,7 +212,9 @@ fn average_ae_moves_by_k_log2_target_over_mean() {
     let u = c.update(&Image::gray(img.view()).unwrap(), None).unwrap();
     close(u.next_exposure_ev, 0.5 * (0.5f64 / 0.2).log2());
     let black = Array2::<u8>::zeros((10, 10));
-    let u = c.update(&Image::gray(black.view()).unwrap(), Some(0.0)).unwrap();
+    let u = c
+        .update(&Image::gray(black.view()).unwrap(), Some(0.0))
+        .unwrap();
     close(u.next_exposure_ev, 0.5 * (0.5f64 / (0.5 / 255.0)).log2()); // half a level, not -inf
 }
 
@@ -140,7 +237,11 @@ fn polyfit_recovers_a_quintic() {
     let (c, mid, s) = polyfit(&xs, &ys, 5).unwrap();
     for x in [0.55, 1.1, 1.8] {
         let u = (x - mid) / s;
-        let v: f64 = c.iter().enumerate().map(|(i, a)| a * u.powi(i as i32)).sum();
+        let v: f64 = c
+            .iter()
+            .enumerate()
+            .map(|(i, a)| a * u.powi(i as i32))
+            .sum();
         assert!((v - f(x)).abs() < 1e-9, "{v} vs {}", f(x));
     }
 }
@@ -155,14 +256,30 @@ fn texture(scale: f64) -> Array2<u8> {
 #[test]
 fn gradient_ae_brightens_dark_and_darkens_saturated_scenes() {
     let mut c = GradientAe::new(0.0, GradientParams::default(), MetricsConfig::default()).unwrap();
-    let u = c.update(&Image::gray(texture(0.15).view()).unwrap(), None).unwrap();
-    assert!(c.last_gamma.unwrap() < 1.0 && u.next_exposure_ev > 0.0, "{:?} {}", c.last_gamma, u.next_exposure_ev);
+    let u = c
+        .update(&Image::gray(texture(0.15).view()).unwrap(), None)
+        .unwrap();
+    assert!(
+        c.last_gamma.unwrap() < 1.0 && u.next_exposure_ev > 0.0,
+        "{:?} {}",
+        c.last_gamma,
+        u.next_exposure_ev
+    );
     let mut c = GradientAe::new(0.0, GradientParams::default(), MetricsConfig::default()).unwrap();
-    let u = c.update(&Image::gray(texture(3.0).view()).unwrap(), None).unwrap();
-    assert!(c.last_gamma.unwrap() > 1.0 && u.next_exposure_ev < 0.0, "{:?} {}", c.last_gamma, u.next_exposure_ev);
+    let u = c
+        .update(&Image::gray(texture(3.0).view()).unwrap(), None)
+        .unwrap();
+    assert!(
+        c.last_gamma.unwrap() > 1.0 && u.next_exposure_ev < 0.0,
+        "{:?} {}",
+        c.last_gamma,
+        u.next_exposure_ev
+    );
     // A flat frame carries no gradient information: the exposure stays.
     let flat = Array2::<u8>::from_elem((20, 20), 255);
-    let u = c.update(&Image::gray(flat.view()).unwrap(), Some(1.0)).unwrap();
+    let u = c
+        .update(&Image::gray(flat.view()).unwrap(), Some(1.0))
+        .unwrap();
     assert_eq!((c.last_gamma, u.next_exposure_ev), (None, 1.0));
 }
 
@@ -171,7 +288,11 @@ fn fixed_dual_alternates_its_pair() {
     let mut c = FixedDual::new(-1.0, 1.5, MetricsConfig::default()).unwrap();
     let img = texture(1.0);
     let evs: Vec<f64> = (0..4)
-        .map(|_| c.update(&Image::gray(img.view()).unwrap(), None).unwrap().exposure_ev)
+        .map(|_| {
+            c.update(&Image::gray(img.view()).unwrap(), None)
+                .unwrap()
+                .exposure_ev
+        })
         .collect();
     assert_eq!(evs, vec![-1.0, 1.5, -1.0, 1.5]);
 }
@@ -221,8 +342,14 @@ fn gradient_scores_reference(levels: &Array2<u32>, k: u32, p: &GradientParams) -
             let mut s = 0.0;
             for y in 1..h - 1 {
                 for x in 1..w - 1 {
-                    let gx = v(y - 1, x + 1) + 2.0 * v(y, x + 1) + v(y + 1, x + 1) - v(y - 1, x - 1) - 2.0 * v(y, x - 1) - v(y + 1, x - 1);
-                    let gy = v(y + 1, x - 1) + 2.0 * v(y + 1, x) + v(y + 1, x + 1) - v(y - 1, x - 1) - 2.0 * v(y - 1, x) - v(y - 1, x + 1);
+                    let gx = v(y - 1, x + 1) + 2.0 * v(y, x + 1) + v(y + 1, x + 1)
+                        - v(y - 1, x - 1)
+                        - 2.0 * v(y, x - 1)
+                        - v(y + 1, x - 1);
+                    let gy = v(y + 1, x - 1) + 2.0 * v(y + 1, x) + v(y + 1, x + 1)
+                        - v(y - 1, x - 1)
+                        - 2.0 * v(y - 1, x)
+                        - v(y - 1, x + 1);
                     let m = (gx * gx + gy * gy).sqrt() / (4.0 * 2f64.sqrt());
                     if m >= p.delta {
                         s += (p.lambda * (m - p.delta) + 1.0).ln() / norm;
@@ -241,17 +368,23 @@ fn gradient_scores_match_the_definition() {
     // for every gamma, since 0^g = 0 and 1^g = 1.
     let step = Array2::from_shape_fn((3, 4), |(_, x)| if x >= 2 { 255 } else { 0 });
     let p = GradientParams::default();
-    let want = 2.0 * (p.lambda * (0.5f64.sqrt() - p.delta) + 1.0).ln() / (p.lambda * (1.0 - p.delta) + 1.0).ln();
+    let want = 2.0 * (p.lambda * (0.5f64.sqrt() - p.delta) + 1.0).ln()
+        / (p.lambda * (1.0 - p.delta) + 1.0).ln();
     for s in gradient_scores(&step, 255, &p) {
         assert!((s - want).abs() < 1e-5, "{s} != {want}");
     }
     // Textured images of several sizes (band edges included): the parallel f32 kernel == the definition.
     for &(h, w) in &[(3usize, 3usize), (33, 7), (70, 101), (129, 64)] {
-        let img = Array2::from_shape_fn((h, w), |(y, x)| ((x * 37 + y * 91 + (x * y) % 17) % 256) as u32);
+        let img = Array2::from_shape_fn((h, w), |(y, x)| {
+            ((x * 37 + y * 91 + (x * y) % 17) % 256) as u32
+        });
         let got = gradient_scores(&img, 255, &p);
         let want = gradient_scores_reference(&img, 255, &p);
         for (g, r) in got.iter().zip(&want) {
-            assert!((g - r).abs() <= 1e-4 * r.abs().max(1.0), "{h}x{w}: {g} != {r}");
+            assert!(
+                (g - r).abs() <= 1e-4 * r.abs().max(1.0),
+                "{h}x{w}: {g} != {r}"
+            );
         }
     }
 }

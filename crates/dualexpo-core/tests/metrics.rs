@@ -2,7 +2,9 @@
 #![allow(clippy::unwrap_used)] // tests and benches fail loudly by design
 
 use dualexpo_core::image::{luma, Image, Roi, Sampling};
-use dualexpo_core::metrics::{clamp_thresholds, histogram, metrics, metrics_from_histogram, MetricsConfig, Thresholds};
+use dualexpo_core::metrics::{
+    clamp_thresholds, histogram, metrics, metrics_from_histogram, MetricsConfig, Thresholds,
+};
 use dualexpo_core::Error;
 use ndarray::{arr2, Array2, Array3, ShapeBuilder};
 
@@ -35,13 +37,24 @@ fn skewness_and_ratios_of_four_pixels() {
 fn thresholds_are_inclusive_at_their_levels() {
     // 10-bit levels in u16: T_low = 51 and T_high = 971 count, 52 and 970 do not.
     let img = arr2(&[[51u16, 52, 971, 970]]);
-    let cfg = MetricsConfig { bits: Some(10), ..Default::default() };
+    let cfg = MetricsConfig {
+        bits: Some(10),
+        ..Default::default()
+    };
     let m = metrics(&Image::gray(img.view()).unwrap(), &cfg).unwrap();
     close(m.low_ratio, 0.25);
     close(m.high_ratio, 0.25);
-    let h = histogram(&Image::gray(img.view()).unwrap(), Some(10), &Sampling::default()).unwrap();
+    let h = histogram(
+        &Image::gray(img.view()).unwrap(),
+        Some(10),
+        &Sampling::default(),
+    )
+    .unwrap();
     assert_eq!(h.len(), 1024);
-    assert_eq!((h[51], h[52], h[970], h[971], h.iter().sum::<u64>()), (1, 1, 1, 1, 4));
+    assert_eq!(
+        (h[51], h[52], h[970], h[971], h.iter().sum::<u64>()),
+        (1, 1, 1, 1, 4)
+    );
 }
 
 #[test]
@@ -60,12 +73,20 @@ fn symmetric_histogram_has_zero_skewness() {
 #[test]
 fn all_dark_and_all_bright() {
     let dark = Array2::<u8>::zeros((37, 53));
-    let m = metrics(&Image::gray(dark.view()).unwrap(), &MetricsConfig::default()).unwrap();
+    let m = metrics(
+        &Image::gray(dark.view()).unwrap(),
+        &MetricsConfig::default(),
+    )
+    .unwrap();
     close(m.skewness, -1.0);
     close(m.low_ratio, 1.0);
     close(m.high_ratio, 0.0);
     let bright = Array2::<u8>::from_elem((300, 301), 255);
-    let m = metrics(&Image::gray(bright.view()).unwrap(), &MetricsConfig::default()).unwrap();
+    let m = metrics(
+        &Image::gray(bright.view()).unwrap(),
+        &MetricsConfig::default(),
+    )
+    .unwrap();
     close(m.skewness, 1.0);
     close(m.high_ratio, 1.0);
     assert_eq!(m.n, 300 * 301);
@@ -90,15 +111,34 @@ fn rgb_is_reduced_to_rec709_luminance() {
 #[test]
 fn roi_and_stride_select_pixels() {
     let img = Array2::from_shape_fn((4, 4), |(y, x)| (y * 4 + x) as u8);
-    let roi = Sampling { roi: Some(Roi { y: 1, x: 1, height: 2, width: 2 }), stride: 1 };
+    let roi = Sampling {
+        roi: Some(Roi {
+            y: 1,
+            x: 1,
+            height: 2,
+            width: 2,
+        }),
+        stride: 1,
+    };
     let h = histogram(&Image::gray(img.view()).unwrap(), None, &roi).unwrap();
     let hit: Vec<usize> = (0..256).filter(|&j| h[j] > 0).collect();
     assert_eq!(hit, vec![5, 6, 9, 10]);
-    let strided = Sampling { roi: None, stride: 2 };
+    let strided = Sampling {
+        roi: None,
+        stride: 2,
+    };
     let h = histogram(&Image::gray(img.view()).unwrap(), None, &strided).unwrap();
     let hit: Vec<usize> = (0..256).filter(|&j| h[j] > 0).collect();
     assert_eq!(hit, vec![0, 2, 8, 10]);
-    let both = Sampling { roi: Some(Roi { y: 1, x: 0, height: 3, width: 4 }), stride: 2 };
+    let both = Sampling {
+        roi: Some(Roi {
+            y: 1,
+            x: 0,
+            height: 3,
+            width: 4,
+        }),
+        stride: 2,
+    };
     let h = histogram(&Image::gray(img.view()).unwrap(), None, &both).unwrap();
     let hit: Vec<usize> = (0..256).filter(|&j| h[j] > 0).collect();
     assert_eq!(hit, vec![4, 6, 12, 14]);
@@ -109,12 +149,20 @@ fn strided_views_match_contiguous_copies() {
     // A Fortran-order image and a transposed view take the slow path; the counts must not change.
     let big = Array2::from_shape_fn((611, 333), |(y, x)| ((y * 7 + x * 13) % 256) as u8);
     let f = Array2::from_shape_fn((611, 333).f(), |(y, x)| big[[y, x]]);
-    let c = histogram(&Image::gray(big.view()).unwrap(), None, &Sampling::default()).unwrap();
+    let c = histogram(
+        &Image::gray(big.view()).unwrap(),
+        None,
+        &Sampling::default(),
+    )
+    .unwrap();
     let fo = histogram(&Image::gray(f.view()).unwrap(), None, &Sampling::default()).unwrap();
     assert_eq!(c, fo);
     let t = big.t();
     let tc = t.to_owned();
-    let s = Sampling { roi: None, stride: 3 };
+    let s = Sampling {
+        roi: None,
+        stride: 3,
+    };
     assert_eq!(
         histogram(&Image::gray(t).unwrap(), None, &s).unwrap(),
         histogram(&Image::gray(tc.view()).unwrap(), None, &s).unwrap()
@@ -124,7 +172,12 @@ fn strided_views_match_contiguous_copies() {
 #[test]
 fn large_images_count_every_pixel_in_parallel() {
     let img = Array2::from_shape_fn((928, 1440), |(y, x)| ((y ^ x) & 0xff) as u8);
-    let h = histogram(&Image::gray(img.view()).unwrap(), None, &Sampling::default()).unwrap();
+    let h = histogram(
+        &Image::gray(img.view()).unwrap(),
+        None,
+        &Sampling::default(),
+    )
+    .unwrap();
     let mut want = vec![0u64; 256];
     img.iter().for_each(|&v| want[v as usize] += 1);
     assert_eq!(h, want);
@@ -133,21 +186,73 @@ fn large_images_count_every_pixel_in_parallel() {
 #[test]
 fn bad_inputs_name_their_argument() {
     let img = arr2(&[[0u8, 200]]);
-    let e = histogram(&Image::gray(img.view()).unwrap(), Some(4), &Sampling::default()).unwrap_err();
+    let e = histogram(
+        &Image::gray(img.view()).unwrap(),
+        Some(4),
+        &Sampling::default(),
+    )
+    .unwrap_err();
     assert_eq!(e.arg(), "img");
     assert!(e.to_string().contains("K = 15"), "{e}");
-    let e = histogram(&Image::gray(img.view()).unwrap(), Some(9), &Sampling::default()).unwrap_err();
+    let e = histogram(
+        &Image::gray(img.view()).unwrap(),
+        Some(9),
+        &Sampling::default(),
+    )
+    .unwrap_err();
     assert_eq!(e.arg(), "bits");
-    let e = histogram(&Image::gray(img.view()).unwrap(), None, &Sampling { roi: None, stride: 0 }).unwrap_err();
+    let e = histogram(
+        &Image::gray(img.view()).unwrap(),
+        None,
+        &Sampling {
+            roi: None,
+            stride: 0,
+        },
+    )
+    .unwrap_err();
     assert_eq!(e.arg(), "stride");
-    let roi = Sampling { roi: Some(Roi { y: 0, x: 1, height: 1, width: 2 }), stride: 1 };
-    assert_eq!(histogram(&Image::gray(img.view()).unwrap(), None, &roi).unwrap_err().arg(), "roi");
+    let roi = Sampling {
+        roi: Some(Roi {
+            y: 0,
+            x: 1,
+            height: 1,
+            width: 2,
+        }),
+        stride: 1,
+    };
+    assert_eq!(
+        histogram(&Image::gray(img.view()).unwrap(), None, &roi)
+            .unwrap_err()
+            .arg(),
+        "roi"
+    );
     let empty = Array2::<u8>::zeros((0, 4));
-    assert!(matches!(Image::gray(empty.view()), Err(Error::Shape { .. })));
+    assert!(matches!(
+        Image::gray(empty.view()),
+        Err(Error::Shape { .. })
+    ));
     let two = Array3::<u8>::zeros((2, 2, 2));
     assert!(matches!(Image::hwc(two.view()), Err(Error::Shape { .. })));
-    assert_eq!(metrics_from_histogram(&[0u64; 256], &Thresholds::default()).unwrap_err().arg(), "histogram");
-    assert_eq!(metrics_from_histogram(&[1u64; 100], &Thresholds::default()).unwrap_err().arg(), "histogram");
-    let bad = Thresholds { low: 0.6, high: 0.5 };
-    assert_eq!(metrics_from_histogram(&[1u64; 256], &bad).unwrap_err().arg(), "low_threshold");
+    assert_eq!(
+        metrics_from_histogram(&[0u64; 256], &Thresholds::default())
+            .unwrap_err()
+            .arg(),
+        "histogram"
+    );
+    assert_eq!(
+        metrics_from_histogram(&[1u64; 100], &Thresholds::default())
+            .unwrap_err()
+            .arg(),
+        "histogram"
+    );
+    let bad = Thresholds {
+        low: 0.6,
+        high: 0.5,
+    };
+    assert_eq!(
+        metrics_from_histogram(&[1u64; 256], &bad)
+            .unwrap_err()
+            .arg(),
+        "low_threshold"
+    );
 }

@@ -1,0 +1,108 @@
+//! Ray casting against axis-aligned boxes and a ground plane (the synthetic videos' geometry).
+
+use crate::errors::{core_err, dtype_err, OrRaise};
+use crate::pool::pooled;
+use dualexpo_core::Error as CoreError;
+use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
+use pyo3::prelude::*;
+
+fn rays3<'py>(arg: &str, obj: &Bound<'py, PyAny>) -> PyResult<Vec<[f32; 3]>> {
+    let a: numpy::PyReadonlyArray2<f32> = obj
+        .extract()
+        .map_err(|_| dtype_err(arg, "a float32 array of shape (N, 3)", obj))?;
+    let v = a.as_array();
+    if v.ncols() != 3 {
+        return Err(core_err(CoreError::shape(
+            arg,
+            "(N, 3)",
+            format!("{:?}", v.shape()),
+        )));
+    }
+    Ok(v.outer_iter().map(|r| [r[0], r[1], r[2]]).collect())
+}
+
+fn boxes6<'py>(obj: &Bound<'py, PyAny>) -> PyResult<Vec<dualexpo_core::raycast::Aabb>> {
+    let a: numpy::PyReadonlyArray2<f32> = obj.extract().map_err(|_| {
+        dtype_err(
+            "boxes",
+            "a float32 array of shape (M, 6): lo xyz, hi xyz",
+            obj,
+        )
+    })?;
+    let v = a.as_array();
+    if v.ncols() != 6 {
+        return Err(core_err(CoreError::shape(
+            "boxes",
+            "(M, 6)",
+            format!("{:?}", v.shape()),
+        )));
+    }
+    Ok(v.outer_iter()
+        .map(|r| dualexpo_core::raycast::Aabb {
+            lo: [r[0], r[1], r[2]],
+            hi: [r[3], r[4], r[5]],
+        })
+        .collect())
+}
+
+/// (t, id, face) per ray.
+type Hits<'py> = (
+    Bound<'py, PyArray1<f32>>,
+    Bound<'py, PyArray1<i32>>,
+    Bound<'py, PyArray1<u8>>,
+);
+
+/// Nearest hits: (t, id, face) arrays; id -1 = miss, M = the plane.
+#[pyfunction]
+#[pyo3(signature = (origins, dirs, boxes, plane_y=None, t_min=1e-4))]
+pub fn cast_first<'py>(
+    py: Python<'py>,
+    origins: &Bound<'py, PyAny>,
+    dirs: &Bound<'py, PyAny>,
+    boxes: &Bound<'py, PyAny>,
+    plane_y: Option<f32>,
+    t_min: f32,
+) -> PyResult<Hits<'py>> {
+    let (o, d, b) = (
+        rays3("origins", origins)?,
+        rays3("dirs", dirs)?,
+        boxes6(boxes)?,
+    );
+    let hits = py
+        .detach(|| pooled(|| dualexpo_core::raycast::cast_first(&o, &d, &b, plane_y, t_min)))
+        .or_raise("origins")?;
+    let t: Vec<f32> = hits.iter().map(|h| h.t).collect();
+    let id: Vec<i32> = hits.iter().map(|h| h.id).collect();
+    let face: Vec<u8> = hits.iter().map(|h| h.face).collect();
+    Ok((
+        t.into_pyarray(py),
+        id.into_pyarray(py),
+        face.into_pyarray(py),
+    ))
+}
+
+/// Whether each segment o + t d, t_min < t < t_max, meets a box.
+#[pyfunction]
+#[pyo3(signature = (origins, dirs, t_max, boxes, t_min=1e-4))]
+pub fn cast_any<'py>(
+    py: Python<'py>,
+    origins: &Bound<'py, PyAny>,
+    dirs: &Bound<'py, PyAny>,
+    t_max: &Bound<'py, PyAny>,
+    boxes: &Bound<'py, PyAny>,
+    t_min: f32,
+) -> PyResult<Bound<'py, PyArray1<bool>>> {
+    let (o, d, b) = (
+        rays3("origins", origins)?,
+        rays3("dirs", dirs)?,
+        boxes6(boxes)?,
+    );
+    let tm: PyReadonlyArray1<f32> = t_max
+        .extract()
+        .map_err(|_| dtype_err("t_max", "a float32 array of shape (N,)", t_max))?;
+    let tm = tm.as_array().to_vec();
+    let hit = py
+        .detach(|| pooled(|| dualexpo_core::raycast::cast_any(&o, &d, &tm, &b, t_min)))
+        .or_raise("origins")?;
+    Ok(hit.into_pyarray(py))
+}
