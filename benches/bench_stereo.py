@@ -26,14 +26,40 @@ import torch
 
 from _timing import bench
 
-from dualexpo.stereo.api import FLOW_CHECK, FLOW_PRESET, native_bf16
-from dualexpo.stereo.evaluate import speed_inputs, timing_model
+import numpy as np
+
+from dualexpo.stereo.api import native_bf16
+from dualexpo.stereo.config import PRESETS
+
+
+def speed_inputs(width: int, height: int):
+    """The timing pair: a textured scene (left, right at 8 px) and the same scene 2 EV darker and
+    3 px to the left as the second frame, uint8 (H, W, 3) x 4."""
+    rng = np.random.default_rng(0)
+    l1 = rng.integers(30, 220, (height, width, 3), dtype=np.uint8)
+    r1 = np.roll(l1, -8, axis=1)
+    l2, r2 = (np.roll(x, -3, axis=1) // 4 for x in (l1, r1))
+    return l1, r1, l2, r2
+
+
+def timing_model(config: str, precision: str = "float32", compile: bool = False):
+    """The model a timing runs: the shipped weights where they exist (compact), else seeded random
+    ones with the shipped fusion switches (the same speed)."""
+    from dualexpo.stereo import DualExposureStereo
+    from dualexpo.stereo.api import weights_path
+    from dualexpo.stereo.config import PRESETS, get_config
+    from dualexpo.stereo.model import RAFTStereo
+
+    if weights_path(config).exists():
+        return DualExposureStereo.from_pretrained(config, precision=precision, compile=compile)
+    torch.manual_seed(0)
+    return DualExposureStereo(RAFTStereo(get_config(config), PRESETS["shipped"]), precision=precision, compile=compile)
 from dualexpo.stereo.model import InstanceNorm, RAFTStereo
 
 
 def reference_net(net: RAFTStereo) -> RAFTStereo:
     """The same weights as a plain eager float32 NCHW model with torch's own instance norm."""
-    ref = RAFTStereo(net.cfg)
+    ref = RAFTStereo(net.cfg, net.fcfg)
     ref.load_state_dict({k: v.float() for k, v in net.state_dict().items()})
     for mod in list(ref.modules()):
         for name, child in list(mod.named_children()):
@@ -65,7 +91,7 @@ def main():
     sizes = [(640, 384)] if a.quick else [(640, 384), (1280, 384)]
     precisions = parse_precisions(a.precisions, native_bf16(torch.device("cpu")))
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, native bfloat16 (AMX): {native_bf16(torch.device('cpu'))}, "
-          f"flows: DIS preset {FLOW_PRESET}, forward-backward check {FLOW_CHECK}")
+          f"flows: DIS preset {PRESETS['shipped'].flow_preset}, forward-backward check {PRESETS['shipped'].flow_check}")
     for config in a.configs.split(","):
         for (w, h) in sizes:
             l1, r1, l2, r2 = speed_inputs(w, h)

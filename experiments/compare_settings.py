@@ -2,9 +2,9 @@
 pairs ``compare`` scores, same seeds): B's MAE minus A's, image by image, with a 95% interval from
 resampling whole videos (real scenes for the Middlebury-based ones; ``paired_difference``).
 
-    .venv/bin/python scripts/compare_settings.py --a '{"flow_confidence": 0}' --b '{"flow_confidence": 0.5}' \\
+    .venv/bin/python experiments/compare_settings.py --a '{"flow_confidence": 0}' --b '{"flow_confidence": 0.5}' \\
         --seed 2 --data .val40fx48 --videos 48 --frames 40 --warmup 20 --middlebury 0
-    .venv/bin/python scripts/compare_settings.py --a '{"flow_confidence": 0}' --b '{"flow_confidence": 0.5}' \\
+    .venv/bin/python experiments/compare_settings.py --a '{"flow_confidence": 0}' --b '{"flow_confidence": 0.5}' \\
         --videos 0 --middlebury 15 --middlebury-seeds 100-103     # the Middlebury validation videos
 
 Settings are ``DualExposureStereo.from_pretrained`` keyword arguments (JSON)."""
@@ -15,11 +15,12 @@ from pathlib import Path
 
 import numpy as np
 
+from stamp import write_result
 from _split import add_split_arguments, middlebury_videos, split_videos
 from dualexpo._progress import track
 from dualexpo.formation import CameraModel
 from dualexpo.stereo import DualExposureStereo
-from dualexpo.stereo.evaluate import _closed_loop, metrics, paired_difference, resample_unit
+from probes import _closed_loop, metrics, paired_difference, resample_unit
 
 
 def settings(text: str) -> dict:
@@ -66,7 +67,7 @@ def main():
             res[part].update(seeds=a.middlebury_seeds, frames=a.middlebury_frames, warmup=warm)
     if a.out:
         Path(a.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(a.out).write_text(json.dumps(res, indent=1))
+        write_result(a.out, res, a.weights)
     print(json.dumps(res, indent=1))
 
 

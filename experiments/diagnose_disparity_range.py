@@ -3,8 +3,8 @@ percentiles of training splits and of the Middlebury scenes, and the single-expo
 the raw 8-bit Middlebury pairs (no image formation, no exposure) by ground-truth disparity, at full
 size and downscaled (the disparities shrink with the image; the prediction is upscaled back).
 
-    .venv/bin/python scripts/diagnose_disparity_range.py [--data .train_data .train_data2] [--weights W]
-        [--scales 1,0.5] [--out docs/disparity_range.json]
+    .venv/bin/python experiments/diagnose_disparity_range.py [--data .train_data .train_data2] [--weights W]
+        [--scales 1,0.5] [--out experiments/results/disparity_range.json]
 """
 
 import argparse
@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from stamp import write_result
 from dualexpo import data
 from dualexpo.data import middlebury
 from dualexpo.stereo import DualExposureStereo
@@ -68,7 +69,7 @@ def main():
     ap.add_argument("--weights", default=None, help="a checkpoint instead of the shipped weights")
     ap.add_argument("--scales", default="1,0.5")
     ap.add_argument("--middlebury", type=int, default=15)
-    ap.add_argument("--out", default="docs/disparity_range.json")
+    ap.add_argument("--out", default="experiments/results/disparity_range.json")
     a = ap.parse_args()
     res = {"training": {r: training_disparities(r, a.videos) for r in a.data if (Path(r) / "train").is_dir()}}
     if a.middlebury and middlebury.scene_names():
@@ -77,7 +78,7 @@ def main():
     else:
         print("Middlebury data absent (../shared/data): training percentiles only")
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(a.out).write_text(json.dumps(res, indent=1))
+    write_result(a.out, res, a.weights)
     print(json.dumps(res, indent=1))
 
 

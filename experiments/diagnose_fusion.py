@@ -1,10 +1,10 @@
-"""Where the dual-exposure model gains or loses against a single exposure (``stereo.evaluate.decompose``):
+"""Where the dual-exposure model gains or loses against a single exposure (``probes.decompose``):
 the closed-loop result split into what motion, flow and the second exposure each contribute, by ADEC's
 exposure gap, on a synthetic split (validation by default: seed 2) and the Middlebury-based videos;
 with ``--regions``, also by pixel class: where frame 1 is badly exposed, where frame 2 only is, where
-both are well exposed (``stereo.evaluate.by_exposure_region``).
+both are well exposed (``probes.by_exposure_region``).
 
-    .venv/bin/python scripts/diagnose_fusion.py [--seed 2] [--videos 12] [--contrasts 1,1.5,2,2.5] [--middlebury 8]
+    .venv/bin/python experiments/diagnose_fusion.py [--seed 2] [--videos 12] [--contrasts 1,1.5,2,2.5] [--middlebury 8]
         [--frames 40 --warmup 20 --regions]
 """
 
@@ -12,9 +12,10 @@ import argparse
 import json
 from pathlib import Path
 
+from stamp import write_result
 from _split import add_split_arguments, middlebury_videos, split_videos
 from dualexpo.stereo import DualExposureStereo
-from dualexpo.stereo.evaluate import REGIONS, by_exposure_region, decompose
+from probes import REGIONS, by_exposure_region, decompose
 
 COLUMNS = (("adec_dual", "ADEC + fusion"), ("adec_gt_flow", "same, GT flow"), ("adec_same_frame", "frame 1 + itself at e2"),
            ("adec_frame1", "ADEC frame 1 alone"), ("average_single", "AverageAE single"), ("single_b", "single at b"),
@@ -50,7 +51,7 @@ def main():
     ap.add_argument("--contrasts", default="1,1.5,2,2.5")
     ap.add_argument("--warmup", type=int, default=4, help="first scored frame (ADEC opens its gap over ~30 frames)")
     ap.add_argument("--regions", action="store_true", help="also the errors by pixel class (frame 1 / frame 2 badly exposed)")
-    ap.add_argument("--out", default="docs/fusion_diagnosis.json")
+    ap.add_argument("--out", default="experiments/results/fusion_diagnosis.json")
     a = ap.parse_args()
     model = DualExposureStereo.from_pretrained("compact", weights=a.weights, precision="float32")
     contrasts = [float(c) for c in a.contrasts.split(",")]
@@ -70,7 +71,7 @@ def main():
             res["middlebury_regions"] = by_exposure_region(mv, model, progress=True)
             print(f"\nMiddlebury by pixel class, absolute error px\n" + region_table(res["middlebury_regions"]))
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(a.out).write_text(json.dumps(res, indent=1))
+    write_result(a.out, res, a.weights)
 
 
 if __name__ == "__main__":

@@ -1,6 +1,5 @@
 """What the warp of a moving frame 2 costs, probe by probe, on ADEC's closed-loop pairs (the frames
-``compare`` scores): the same weights with frame 2 warped by DIS or by the ground-truth flow, its
-no-match pixels as the warp leaves them or filled from frame 1 (``StereoConfig.nomatch_fill``), the
+``compare`` scores): the same weights with frame 2 warped by DIS or by the ground-truth flow, the
 image warp's resampling bilinear (the model's), bicubic or nearest, against frame 1 fused with itself
 re-captured at ADEC's second exposure (aligned: what the second exposure is worth without motion),
 with and without the ground-truth no-match mask; the moving and the aligned pair also without the
@@ -9,11 +8,11 @@ without weight (what the check costs where nothing is warped); and frame 2 warpe
 minus the translation both views share (their median flow), every pixel weighted (the part of the
 motion that is not a common shift compensated, the shift left as it is). Each column's paired difference to
 ADEC + fusion (DIS) has a 95% interval by resampling videos, or real scenes for the Middlebury-based
-ones (``stereo.evaluate.paired_difference``).
+ones (``probes.paired_difference``).
 
-    .venv/bin/python scripts/diagnose_warp.py --frames 40 --data .val40f --warmup 20 [--middlebury 8]
-    .venv/bin/python scripts/diagnose_warp.py --videos 0 --middlebury 15 --middlebury-seeds 100-103   # real scenes only
-    .venv/bin/python scripts/diagnose_warp.py --videos 0 --middlebury 15 --middlebury-seeds 100-101 --middlebury-frames 24 --middlebury-warmup 14
+    .venv/bin/python experiments/diagnose_warp.py --frames 40 --data .val40f --warmup 20 [--middlebury 8]
+    .venv/bin/python experiments/diagnose_warp.py --videos 0 --middlebury 15 --middlebury-seeds 100-103   # real scenes only
+    .venv/bin/python experiments/diagnose_warp.py --videos 0 --middlebury 15 --middlebury-seeds 100-101 --middlebury-frames 24 --middlebury-warmup 14
 """
 
 import argparse
@@ -23,12 +22,13 @@ from pathlib import Path
 
 import numpy as np
 
+from stamp import write_result
 from _split import add_split_arguments, middlebury_videos, split_videos
 from dualexpo._progress import track
 from dualexpo.formation import CameraModel
 from dualexpo.stereo import DualExposureStereo
 from dualexpo.stereo import model as model_module
-from dualexpo.stereo.evaluate import _closed_loop, _gt_flow, _recapture, metrics, paired_difference, resample_unit
+from probes import _closed_loop, _gt_flow, _recapture, metrics, paired_difference, resample_unit
 from dualexpo.stereo import fusion
 
 
@@ -62,7 +62,6 @@ def without_common_shift(flows):
 
 def probe(videos, model, warmup: int, resample: bool, progress: bool):
     cam = CameraModel()
-    fill = model.with_variant(nomatch_fill="frame1")
     still = model.with_variant(motion=False)
     unweighted, still_unweighted = model.with_variant(weighted=False), model.with_variant(motion=False, weighted=False)
     rows, groups = [], []
@@ -81,12 +80,11 @@ def probe(videos, model, warmup: int, resample: bool, progress: bool):
             mask = tuple(np.where(np.isfinite(g), 0.0, np.nan).astype(np.float32) for g in gt_flows)
             dis = model.flows(l1, r1, l2, r2, **kw)
             dis_mask = tuple(np.where(np.isfinite(g), 0.0, np.nan).astype(np.float32) for g in dis)
-            row = {"dis": mae(model(l1, r1, l2, r2, **kw)), "dis_fill": mae(fill(l1, r1, l2, r2, **kw)),
+            row = {"dis": mae(model(l1, r1, l2, r2, **kw)),
                    "no_motion": mae(still(l1, r1, l2, r2, **kw)),
                    "no_motion_dis_mask": mae(model(l1, r1, l2, r2, flows=dis_mask, **kw)),
                    "dis_minus_common_shift": mae(model(l1, r1, l2, r2, flows=without_common_shift(dis), **kw)),
                    "gt": mae(model(l1, r1, l2, r2, flows=gt_flows, **kw)),
-                   "gt_fill": mae(fill(l1, r1, l2, r2, flows=gt_flows, **kw)),
                    "no_weights": mae(unweighted(l1, r1, l2, r2, **kw)),
                    "aligned": mae(still(l1, r1, s1, s2, **kw)),
                    "aligned_no_weights": mae(still_unweighted(l1, r1, s1, s2, **kw)),
@@ -117,7 +115,7 @@ def main():
     ap = argparse.ArgumentParser()
     add_split_arguments(ap, seed=2, data_dir=".val_data", middlebury=0)
     ap.add_argument("--warmup", type=int, default=4, help="first scored frame of the synthetic videos")
-    ap.add_argument("--out", default="docs/warp_diagnosis.json")
+    ap.add_argument("--out", default="experiments/results/warp_diagnosis.json")
     a = ap.parse_args()
     model = DualExposureStereo.from_pretrained("compact", weights=a.weights, precision="float32")
     res = {"weights": a.weights or "shipped", "warmup": a.warmup, "furniture": bool(a.furniture), "frames": a.frames,
@@ -132,7 +130,7 @@ def main():
         res["middlebury"]["frames"], res["middlebury"]["warmup"] = a.middlebury_frames, a.middlebury_warmup
         print(json.dumps(res["middlebury"], indent=1))
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(a.out).write_text(json.dumps(res, indent=1))
+    write_result(a.out, res, a.weights)
 
 
 if __name__ == "__main__":

@@ -1,20 +1,21 @@
-"""Does exposure matter on this data, for this model? (``stereo.evaluate.exposure_sensitivity``): the
+"""Does exposure matter on this data, for this model? (``probes.exposure_sensitivity``): the
 same frames without motion, captured at the scene's 18% exposure b and b +- 1..3 EV, through the
 single-exposure path, and aligned brackets fused at feature level (the paper) and at image level; on a
 synthetic split (validation by default: seed 2), its DR widened by the power law or by illumination
 only, and on the Middlebury-based videos. Run it before training for the dual-exposure ordering: the
 paper's gain needs data where a bracket beats the best single exposure.
 
-    .venv/bin/python scripts/exposure_sensitivity.py [--seed 2] [--videos 12] [--expansions power:1,power:2.5,illumination:2,illumination:3] [--middlebury 8]
+    .venv/bin/python experiments/exposure_sensitivity.py [--seed 2] [--videos 12] [--expansions power:1,power:2.5,illumination:2,illumination:3] [--middlebury 8]
 """
 
 import argparse
 import json
 from pathlib import Path
 
+from stamp import write_result
 from _split import add_split_arguments, middlebury_videos, split_videos
 from dualexpo.stereo import DualExposureStereo
-from dualexpo.stereo.evaluate import exposure_sensitivity
+from probes import exposure_sensitivity
 
 OFFSETS = (-3, -2, -1, 0, 1, 2, 3)
 BRACKETS = ((-1, 1), (-2, 2), (0, 2))
@@ -39,7 +40,7 @@ def main():
     add_split_arguments(ap, seed=2, data_dir=".val_data", middlebury=8)
     ap.add_argument("--expansions", default="power:1,power:2.5,illumination:2,illumination:3",
                     help="mode:k pairs, mode power (scenes.scale_contrast) or illumination (scenes.expand_illumination)")
-    ap.add_argument("--out", default="docs/exposure_sensitivity.json")
+    ap.add_argument("--out", default="experiments/results/exposure_sensitivity.json")
     a = ap.parse_args()
     exps = []
     for item in a.expansions.split(","):
@@ -56,7 +57,7 @@ def main():
         res["middlebury"] = exposure_sensitivity(mv, model, (("power", 1.0),), frames=(4, 6), **kw)
         print(f"\nMiddlebury ({len(mv)} videos)\n" + table(res["middlebury"]))
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(a.out).write_text(json.dumps(res, indent=1))
+    write_result(a.out, res, a.weights)
 
 
 if __name__ == "__main__":

@@ -1,15 +1,16 @@
-"""A figure of the warp probes (``scripts/diagnose_warp.py``): each probe's MAE minus ADEC + fusion with
+"""A figure of the warp probes (``experiments/diagnose_warp.py``): each probe's MAE minus ADEC + fusion with
 DIS, with its 95% interval (videos, or real scenes, resampled), one panel per result file.
 
-    .venv/bin/python scripts/plot_warp_probes.py [--out docs/warp_probes.png] [FILE ...]
+    .venv/bin/python experiments/plot_warp_probes.py [--out experiments/results/warp_probes.png] [FILE ...]
 """
 
 import argparse
 import json
 from pathlib import Path
 
-DEFAULT = ["docs/warp_diagnosis_middlebury_validation.json", "docs/warp_diagnosis_middlebury_validation_24_frames.json",
-           "docs/warp_diagnosis_furniture_tau05.json"]
+DEFAULT = ["experiments/results/warp_diagnosis_middlebury_validation.json",
+           "experiments/results/warp_diagnosis_middlebury_validation_24_frames.json",
+           "experiments/results/warp_diagnosis_furniture_tau05.json"]
 # The probes drawn, in this order, with their labels.
 PROBES = [("no_motion", "frame 2 unwarped (no motion)"), ("no_motion_dis_mask", "unwarped, DIS's no-match mask"),
           ("dis_minus_common_shift", "DIS minus the common shift, all weighted"), ("gt", "ground-truth flow"),
@@ -38,7 +39,7 @@ def panels(files):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("files", nargs="*", default=DEFAULT)
-    ap.add_argument("--out", default="docs/warp_probes.png")
+    ap.add_argument("--out", default="experiments/results/warp_probes.png")
     a = ap.parse_args()
     import matplotlib
 

@@ -1,4 +1,5 @@
-"""Accuracy of the stereo model in closed loop with the exposure controllers, and its speed.
+"""Probes of the stereo model in closed loop (the experiments' shared code, not the product's API:
+the product's evaluation is ``dualexpo.evaluation``).
 
 ``compare(videos, model)``: for each video, ADEC drives dual exposures through the image-formation
 model and the dual-exposure network estimates frame 2k's disparity from frames (2k, 2k + 1);
@@ -16,43 +17,22 @@ from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
-from .._progress import track
-from .. import capture, control
-from ..formation import CameraModel
-from ..scenes import WIDEN, base_ev
+from dualexpo._progress import track
+from dualexpo.evaluation.closed_loop import ContrastVideo, resample_unit, run_controllers, scored_frames
+from dualexpo.evaluation.paired import paired_difference
+from dualexpo.evaluation.sgbm import sgbm_mertens
+from dualexpo.formation import CameraModel
+from dualexpo.scenes import WIDEN, base_ev
 
-__all__ = ["metrics", "compare", "paired_difference", "decompose", "GAP_BINS", "by_exposure_region", "REGIONS", "exposure_sensitivity", "EXPANSIONS", "speed", "speed_inputs",
-           "timing_model"]
+__all__ = ["metrics", "compare", "paired_difference", "resample_unit", "decompose", "GAP_BINS", "by_exposure_region",
+           "REGIONS", "exposure_sensitivity", "EXPANSIONS"]
 
 
 def metrics(pred: np.ndarray, gt: np.ndarray, valid: np.ndarray) -> Dict[str, float]:
     """MAE, EPE, bad-1/2/3 and D1 of one image (``dualexpo.evaluation.metrics``)."""
-    from ..evaluation.metrics import image_values
+    from dualexpo.evaluation.metrics import image_values
 
     return image_values(pred, gt, valid)
-
-
-def _sgbm_mertens(l1, r1, l2, r2, max_disp: int) -> np.ndarray:
-    import cv2
-
-    merge = cv2.createMergeMertens()
-
-    def fused(a, b):
-        m = merge.process([a[..., ::-1].copy(), b[..., ::-1].copy()])
-        return np.clip(m * 255, 0, 255).astype(np.uint8)
-
-    fl, fr = fused(l1, l2), fused(r1, r2)
-    nd = int(np.ceil(max_disp / 16) * 16)
-    sgbm = cv2.StereoSGBM_create(minDisparity=0, numDisparities=nd, blockSize=5, P1=8 * 3 * 25, P2=32 * 3 * 25,
-                                 uniquenessRatio=5, speckleWindowSize=50, speckleRange=2, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
-    d = sgbm.compute(cv2.cvtColor(fl, cv2.COLOR_RGB2GRAY), cv2.cvtColor(fr, cv2.COLOR_RGB2GRAY)).astype(np.float32) / 16
-    # Pixels SGBM leaves unmatched get the nearest valid disparity in the row (scored, not dropped).
-    bad = d < 0
-    if bad.any():
-        idx = np.where(~bad, np.arange(d.shape[1])[None, :], 0)
-        np.maximum.accumulate(idx, axis=1, out=idx)
-        d = np.take_along_axis(np.where(bad, 0, d), idx, axis=1)
-    return d
 
 
 def _closed_loop(video, camera: CameraModel, seed: int, warmup: int, every: bool = False):
@@ -61,20 +41,12 @@ def _closed_loop(video, camera: CameraModel, seed: int, warmup: int, every: bool
     single run, b) for t = warmup, warmup + 2, ... (each pair (t, t + 1) once: frame 1 is then the
     same one of ADEC's two exposures in every pair), or with ``every`` for t = warmup, warmup + 1, ...
     (every frame's disparity, as the video mode gives it: frame 1 alternates between the two)."""
-    b = base_ev(video[0].radiance_left, camera)
-    dual = capture.run(video, control.ADEC(e1=b, e2=b), camera, seed=seed)
-    single = capture.run(video, control.AverageAE(exposure_ev=b), camera, seed=seed)
-    for t in range(warmup - warmup % 2, len(video) - 1, 1 if every else 2):
+    b, caps = run_controllers(video, ("adec", "average"), camera, seed, 1.25)
+    dual, single = caps["adec"], caps["average"]
+    for t in scored_frames(len(video), warmup, 1 if every else 2):
         f = video[t]
         valid = f.valid_left()
         yield t, f, valid, np.where(valid, f.disparity_left, 0.0), dual, single, b
-
-
-def resample_unit(video, index: int) -> str:
-    """What the paired intervals resample for a video: its real scene where ``labels["scene"]`` names
-    one (the Middlebury videos of several seeds light one scene anew: not independent), else the
-    video itself (its ``index``)."""
-    return str(getattr(video, "labels", {}).get("scene", f"video {index}"))
 
 
 def compare(videos: Sequence, model, camera: Optional[CameraModel] = None, warmup: int = 4, sgbm: bool = False,
@@ -108,7 +80,7 @@ def compare(videos: Sequence, model, camera: Optional[CameraModel] = None, warmu
                 rows[k].append(metrics(m(l1, r1, l2, r2, ev1=e1, ev2=e2), gt, valid))
             rows["average_single"].append(metrics(model(single.left[t], single.right[t]), gt, valid))
             if sgbm:
-                rows["sgbm_mertens"].append(metrics(_sgbm_mertens(l1, r1, l2, r2, model.cfg.max_disp_px), gt, valid))
+                rows["sgbm_mertens"].append(metrics(sgbm_mertens(l1, r1, l2, r2, model.cfg.max_disp_px), gt, valid))
     out = {}
     for k, rs in rows.items():
         kept = [r for r in rs if r]
@@ -125,29 +97,6 @@ def compare(videos: Sequence, model, camera: Optional[CameraModel] = None, warmu
     return out
 
 
-def paired_difference(diff: Sequence[float], groups: Sequence[int], n_boot: int = 2000, seed: int = 0,
-                      level: float = 0.95) -> Dict[str, float]:
-    """The mean of per-image differences ``diff`` (another method's MAE minus ADEC + fusion's on the
-    same image: > 0 where ADEC + fusion is better) and its ``level`` confidence interval by a seeded
-    cluster bootstrap: ``n_boot`` resamples of whole groups (videos; the images of one video are not
-    independent), each the mean over the images of the groups drawn. A difference whose interval
-    holds 0 is one these images cannot tell from none."""
-    from ..errors import InvalidValueError
-
-    d = np.asarray(diff, np.float64)
-    g = np.asarray(groups)
-    if d.ndim != 1 or d.shape != g.shape or d.size == 0:
-        raise InvalidValueError(f"diff, groups: expected two non-empty 1-D sequences of one length, got shapes {d.shape} "
-                                f"and {g.shape}")
-    names, idx = np.unique(g, return_inverse=True)
-    sums, counts = np.bincount(idx, weights=d), np.bincount(idx).astype(np.float64)
-    draws = np.random.default_rng(seed).integers(0, len(names), size=(n_boot, len(names)))
-    means = sums[draws].sum(axis=1) / counts[draws].sum(axis=1)
-    lo, hi = np.quantile(means, [(1 - level) / 2, (1 + level) / 2])
-    return {"mean": round(float(d.mean()), 4), "lo": round(float(lo), 4), "hi": round(float(hi), 4),
-            "images": int(d.size), "groups": int(len(names))}
-
-
 # ADEC's exposure gap |e1 - e2| [EV] bins of ``decompose``.
 GAP_BINS = ((0.0, 0.5), (0.5, 1.0), (1.0, 1.5), (1.5, 99.0))
 
@@ -155,7 +104,7 @@ GAP_BINS = ((0.0, 0.5), (0.5, 1.0), (1.0, 1.5), (1.5, 99.0))
 def _recapture(frame, ev: float, camera: CameraModel, seed: int, vi: int, t: int, s: int):
     """Frame ``t`` of video ``vi`` captured again (both views) at ``ev``, without motion: the
     seed-``s``-th extra capture of that frame (``decompose``, ``exposure_sensitivity``)."""
-    from ..formation import capture_stereo
+    from dualexpo.formation import capture_stereo
 
     return capture_stereo(frame.radiance_left, frame.radiance_right, ev, camera, seed=seed + 7919 * (vi + 1) + 31 * t + s)
 
@@ -194,8 +143,6 @@ def decompose(videos: Sequence, model, contrasts: Sequence[float] = (1.0,), came
       exposure b), ``single_b-1``, ``single_b+1``, ``bracket_b-1_b+1`` (fused).
 
     Returns the mean of each per ADEC gap bin (``GAP_BINS``) and over all, with the image counts."""
-    from ..evaluation.runner import ContrastVideo
-
     camera = camera or CameraModel()
     still = model.with_variant(motion=False)
     rows: List[Dict[str, float]] = []
@@ -250,7 +197,7 @@ def by_exposure_region(videos: Sequence, model, camera: Optional[CameraModel] = 
     ``fraction``: its share of the valid pixels; ``all`` pools every class."""
     import torch
 
-    from .fusion import weight_map
+    from dualexpo.stereo.fusion import weight_map
 
     camera = camera or CameraModel()
     nw = model.with_variant(weighted=False)
@@ -310,9 +257,7 @@ def exposure_sensitivity(videos: Sequence, model, expansions: Sequence = (("powe
     ``expansions`` is (mode, k), mode in ``EXPANSIONS``, the videos' DR widened by k about their first
     left view's median luminance. Returns, per expansion "mode:k", the mean of each over the images,
     and their count. The paper's gain needs data where a bracket beats the best single exposure."""
-    from ..errors import InvalidValueError
-    from ..evaluation.runner import ContrastVideo
-
+    from dualexpo.errors import InvalidValueError
     for mode, k in expansions:
         if mode not in EXPANSIONS or not (float(k) > 0):
             raise InvalidValueError(f"expansions: expected (mode in {EXPANSIONS}, k > 0) pairs, got {(mode, k)!r}")
@@ -344,40 +289,3 @@ def exposure_sensitivity(videos: Sequence, model, expansions: Sequence = (("powe
                     row[f"bracket_{o1:+g}/{o2:+g}_{fu}"] = metrics(m(l1, r1, l2, r2, ev1=b + o1, ev2=b + o2), gt, valid)["mae_px"]
             rows[f"{mode}:{k:g}"].append(row)
     return {key: _means(rs) for key, rs in rows.items()}
-
-
-def speed_inputs(width: int, height: int):
-    """The timing pair: a textured scene (left, right at 8 px) and the same scene 2 EV darker and
-    3 px to the left as the second frame, uint8 (H, W, 3) x 4."""
-    rng = np.random.default_rng(0)
-    l1 = rng.integers(30, 220, (height, width, 3), dtype=np.uint8)
-    r1 = np.roll(l1, -8, axis=1)
-    l2, r2 = (np.roll(x, -3, axis=1) // 4 for x in (l1, r1))
-    return l1, r1, l2, r2
-
-
-def timing_model(config: str, precision: str = "float32", compile: bool = False):
-    """The model a timing runs: the shipped weights where they exist (compact), else seeded random
-    ones (the same speed); ``compile``: ``DualExposureStereo``'s."""
-    import torch
-
-    from .api import WARP, DualExposureStereo, weights_path
-    from .config import get_config
-    from .model import RAFTStereo
-
-    if weights_path(config).exists():
-        return DualExposureStereo.from_pretrained(config, precision=precision, compile=compile)
-    torch.manual_seed(0)
-    return DualExposureStereo(RAFTStereo(get_config(config).variant(warp=WARP)), precision=precision, compile=compile)
-
-
-def speed(config: str, width: int, height: int, runs: int = 3, precision: str = "float32") -> float:
-    """Pairs per second of a dual-exposure pair through the API on this machine (DIS flows included),
-    with ``timing_model``."""
-    model = timing_model(config, precision)
-    l1, r1, l2, r2 = speed_inputs(width, height)
-    model(l1, r1, l2, r2, ev1=0.0, ev2=-2.0)
-    t0 = time.perf_counter()
-    for _ in range(runs):
-        model(l1, r1, l2, r2, ev1=0.0, ev2=-2.0)
-    return runs / (time.perf_counter() - t0)

@@ -18,7 +18,9 @@ OUT=${OUT:-train_out}
 .venv/bin/python - "$DATA" "${DATA}2" "$OUT" "${STAGE3_STEPS:-1200}" <<'PY'
 import sys
 from dualexpo import data
-from dualexpo.stereo.config import get_config
+from dualexpo.stereo.config import FusionConfig, get_config
+FLOWS = FusionConfig(flow_preset=2, flow_check=True)  # the inference flows (stages 6 on)
+AS_INFERENCE = FLOWS.variant(warp="images", context="fused", weight_floor=0.1)  # stages 12 and 13
 from dualexpo.stereo.train import TrainConfig, train
 small, large, out, steps = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])
 data.generate(large, "train", videos=60, frames=8, size=(640, 192), seed=10, progress=False, furniture=False)
@@ -30,7 +32,9 @@ PY
 .venv/bin/python - "$DATA" "${DATA}2" "$OUT" "${STAGE4_STEPS:-1000}" <<'PY'
 import sys
 from dualexpo import data
-from dualexpo.stereo.config import get_config
+from dualexpo.stereo.config import FusionConfig, get_config
+FLOWS = FusionConfig(flow_preset=2, flow_check=True)  # the inference flows (stages 6 on)
+AS_INFERENCE = FLOWS.variant(warp="images", context="fused", weight_floor=0.1)  # stages 12 and 13
 from dualexpo.stereo.train import TrainConfig, train
 small, large, out, steps = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])
 vids = list(data.open_dataset(small, "train")) + list(data.open_dataset(large, "train"))
@@ -41,7 +45,9 @@ PY
 .venv/bin/python - "$DATA" "${DATA}2" "$OUT" "${STAGE5_STEPS:-3000}" <<'PY'
 import sys
 from dualexpo import data
-from dualexpo.stereo.config import get_config
+from dualexpo.stereo.config import FusionConfig, get_config
+FLOWS = FusionConfig(flow_preset=2, flow_check=True)  # the inference flows (stages 6 on)
+AS_INFERENCE = FLOWS.variant(warp="images", context="fused", weight_floor=0.1)  # stages 12 and 13
 from dualexpo.stereo.train import TrainConfig, train
 small, large, out, steps = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])
 vids = list(data.open_dataset(small, "train")) + list(data.open_dataset(large, "train"))
@@ -55,12 +61,14 @@ for st in 6 7; do
   .venv/bin/python - "$DATA" "${DATA}2" "$OUT" "${STAGE67_STEPS:-1000}" "$st" "$prev" <<'PY'
 import sys
 from dualexpo import data
-from dualexpo.stereo.config import get_config
+from dualexpo.stereo.config import FusionConfig, get_config
+FLOWS = FusionConfig(flow_preset=2, flow_check=True)  # the inference flows (stages 6 on)
+AS_INFERENCE = FLOWS.variant(warp="images", context="fused", weight_floor=0.1)  # stages 12 and 13
 from dualexpo.stereo.train import TrainConfig, train
 small, large, out, steps, st, prev = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4]), int(sys.argv[5]), sys.argv[6]
 vids = list(data.open_dataset(small, "train")) + list(data.open_dataset(large, "train"))
 train(vids, f"{out}/dual{st}", get_config("compact"), TrainConfig(steps=steps, batch=4, crop=(96, 320), stage="dual",
-      lr=1e-4, seed=st, gap_ev=(0.0, 3.0), contrast_max=2.5, flow_preset=2, flow_check=True),
+      lr=1e-4, seed=st, gap_ev=(0.0, 3.0), contrast_max=2.5, fusion=FLOWS),
       init=f"{out}/{prev}/final.pt", progress=False)
 PY
 done
@@ -71,7 +79,9 @@ done
 .venv/bin/python - "$DATA" "${DATA}2" "${DATA}3" "$OUT" "${STAGE8_STEPS:-2000}" "${STAGE9_STEPS:-1000}" "${STAGE10_STEPS:-1000}" "${STAGE12_STEPS:-1000}" <<'PY'
 import sys
 from dualexpo import data
-from dualexpo.stereo.config import get_config
+from dualexpo.stereo.config import FusionConfig, get_config
+FLOWS = FusionConfig(flow_preset=2, flow_check=True)  # the inference flows (stages 6 on)
+AS_INFERENCE = FLOWS.variant(warp="images", context="fused", weight_floor=0.1)  # stages 12 and 13
 from dualexpo.stereo.train import TrainConfig, train
 small, large, wide, out = sys.argv[1:5]
 steps8, steps9, steps10, steps12 = (int(v) for v in sys.argv[5:9])
@@ -81,42 +91,45 @@ for st, steps, lr, prev, mix in ((8, steps8, 1e-4, "dual7", small + large + big 
                                  (9, steps9, 5e-5, "dual8", small + large + big),
                                  (10, steps10, 3e-5, "dual9", small + small + large + big)):
     train(mix, f"{out}/dual{st}", get_config("compact"), TrainConfig(steps=steps, batch=4, crop=(96, 320), stage="dual",
-          lr=lr, seed=st + 3, gap_ev=(0.0, 3.0), contrast_max=2.5, flow_preset=2, flow_check=True),
+          lr=lr, seed=st + 3, gap_ev=(0.0, 3.0), contrast_max=2.5, fusion=FLOWS),
           init=f"{out}/{prev}/final.pt", progress=False)
 # Stage 12: the stage-10 recipe as inference runs it: frame 2's image warped before encoding, the
-# context encoder fed the fused left images (StereoConfig.context = "fused") and a floor of 0.1 on the
+# context encoder fed the fused left images (FusionConfig.context = "fused") and a floor of 0.1 on the
 # fusion weights, 1000 steps from stage 10. (Stage 11, shipped before it, was the same with no floor
 # and seed 15.)
 train(small + small + large + big, f"{out}/dual12",
-      get_config("compact").variant(warp="images", context="fused", weight_floor=0.1),
+      get_config("compact"),
       TrainConfig(steps=steps12, batch=4, crop=(96, 320), stage="dual", lr=3e-5, seed=16, gap_ev=(0.0, 3.0),
-                  contrast_max=2.5, flow_preset=2, flow_check=True), init=f"{out}/dual10/final.pt", progress=False)
+                  contrast_max=2.5, fusion=AS_INFERENCE), init=f"{out}/dual10/final.pt", progress=False)
 PY
 # Stage 13: the stage-12 variant on the same three sets rendered with street furniture (generator
 # version 3; about 36 minutes to render), 1500 steps at 6e-5 from stage 12 (about 47 minutes).
 .venv/bin/python - "${DATA}_f" "${DATA}_f2" "${DATA}_f3" "$OUT" "${STAGE13_STEPS:-1500}" <<'PY'
 import sys
 from dualexpo import data
-from dualexpo.stereo.config import get_config
+from dualexpo.stereo.config import FusionConfig, get_config
+FLOWS = FusionConfig(flow_preset=2, flow_check=True)  # the inference flows (stages 6 on)
+AS_INFERENCE = FLOWS.variant(warp="images", context="fused", weight_floor=0.1)  # stages 12 and 13
 from dualexpo.stereo.train import TrainConfig, train
 small, large, wide, out, steps = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4], int(sys.argv[5])
 for d, n, size, seed in ((small, 60, (320, 96), 0), (large, 60, (640, 192), 10), (wide, 48, (1280, 384), 12)):
     data.generate(d, "train", videos=n, frames=8, size=size, seed=seed, progress=False)
 small, large, big = (list(data.open_dataset(d, "train")) for d in (small, large, wide))
 train(small + small + large + big, f"{out}/dual13",
-      get_config("compact").variant(warp="images", context="fused", weight_floor=0.1),
+      get_config("compact"),
       TrainConfig(steps=steps, batch=4, crop=(96, 320), stage="dual", lr=6e-5, seed=19, gap_ev=(0.0, 3.0),
-                  contrast_max=2.5, flow_preset=2, flow_check=True), init=f"{out}/dual12/final.pt", progress=False)
+                  contrast_max=2.5, fusion=AS_INFERENCE), init=f"{out}/dual12/final.pt", progress=False)
 PY
 mkdir -p python/dualexpo/stereo/weights
 .venv/bin/python - "$OUT/dual13/final.pt" python/dualexpo/stereo/weights/compact.pt <<'PY'
 import sys, torch
 state = torch.load(sys.argv[1], map_location="cpu", weights_only=True)
-# Ship the weights and configs only (no optimizer state): a few MB. "inference": the inference-only
-# switches chosen on validation for these weights (flow_confidence: docs/stereo_model.md, section
-# "Middlebury under several lightings"), which from_pretrained takes where its argument is None.
+# Ship the weights and configs only (no optimizer state): a few MB. "fusion": the switches these weights
+# run with, the shipped preset (training's plus the inference-only choices: flow confidence 0.5 and
+# DIS on images enlarged to 640 px; docs/models/compact.md).
+from dualexpo.stereo.config import PRESETS
 out = {k: state[k] for k in ("model", "config", "train", "step")}
-out["inference"] = {"flow_confidence": 0.5}
+out["fusion"] = PRESETS["shipped"].as_dict()
 torch.save(out, sys.argv[2])
 PY
 echo "wrote python/dualexpo/stereo/weights/compact.pt"

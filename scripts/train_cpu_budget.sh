@@ -26,14 +26,15 @@ OUT=${OUT:-train_out/$CONFIG}
 .venv/bin/python - "$DATA" "${DATA}2" "$OUT" "${DUAL_STEPS:-$dual_steps}" "$CONFIG" "$((seed + 1))" "${CHECKPOINT_EVERY:-100}" <<'PY'
 import sys
 from dualexpo import data
-from dualexpo.stereo.config import get_config
+from dualexpo.stereo.config import FusionConfig, get_config
+FLOWS = FusionConfig(warp="images", weight_floor=0.1, flow_preset=2, flow_check=True)
 from dualexpo.stereo.train import TrainConfig, train
 small, large, out, steps, config, seed, every = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4]), sys.argv[5], int(sys.argv[6]), int(sys.argv[7])
 data.generate(large, "train", videos=60, frames=8, size=(640, 192), seed=10, progress=False)
 vids = list(data.open_dataset(small, "train")) + list(data.open_dataset(large, "train"))
-train(vids, f"{out}/dual", get_config(config).variant(warp="images", weight_floor=0.1),
+train(vids, f"{out}/dual", get_config(config),
       TrainConfig(steps=steps, batch=4, crop=(96, 320), stage="dual", lr=1e-4, seed=seed, gap_ev=(0.0, 3.0),
-                  contrast_max=2.5, flow_preset=2, flow_check=True, checkpoint_every=every),
+                  contrast_max=2.5, fusion=FLOWS, checkpoint_every=every),
       init=f"{out}/single/final.pt", progress=False)
 PY
 echo "wrote $OUT/dual/final.pt"

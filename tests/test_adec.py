@@ -162,3 +162,27 @@ def test_exposure_ev_override_is_what_the_step_uses():
     assert u.step.e2 == pytest.approx(1.0 + 0.5 * 13 / 256)  # e2 + alpha L2
     with pytest.raises(InvalidValueError, match="exposure_ev"):
         ctl.update(img, exposure_ev=math.nan)
+
+
+def test_linear_domain_is_the_papers_literal_form():
+    """domain="linear": Algorithm 1 on e = 2^EV. e = 2 and 1, both frames clipped at both ends:
+    e1' = 2 + 0.5 x 0.2 = 2.1, e2' = 1 - 0.5 x 0.3 = 0.85 (returned in EV); the default (EV) steps
+    the stops themselves; the controller takes the same switch; anything else is a named error."""
+    import math
+
+    from dualexpo import adec
+    from dualexpo.errors import InvalidValueError
+
+    lin = adec.step_from_metrics(1.0, 0.0, (0.0, 0.2, 0.1), (0.0, 0.06, 0.3), domain="linear")
+    assert lin.branch == "diverge"
+    assert 2**lin.e1 == pytest.approx(2.1, abs=1e-12) and 2**lin.e2 == pytest.approx(0.85, abs=1e-12)
+    ev = adec.step_from_metrics(1.0, 0.0, (0.0, 0.2, 0.1), (0.0, 0.06, 0.3))
+    assert (ev.e1, ev.e2) == pytest.approx((1.1, -0.15))
+    ctl = adec.ADEC(e1=1.0, e2=0.0, domain="linear")
+    dark_and_bright = np.zeros((8, 8), np.uint8)
+    dark_and_bright[:, 4:] = 255
+    ctl.update(dark_and_bright)
+    upd = ctl.update(dark_and_bright)  # a pair: L = H = 0.5 in both frames
+    assert upd.branch == "diverge" and math.isclose(2 ** upd.step.e1, 2.25) and math.isclose(2 ** upd.step.e2, 0.75)
+    with pytest.raises(InvalidValueError, match="domain"):
+        adec.ADEC(domain="log")

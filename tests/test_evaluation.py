@@ -13,8 +13,9 @@ import numpy as np
 import pytest
 
 from dualexpo.errors import InvalidValueError, ShapeError
-from dualexpo.evaluation import EvalConfig, aggregate, image_row
-from dualexpo.evaluation.merge import ordering
+from dualexpo.evaluation import PROTOCOLS, EvalConfig, aggregate, image_row, protocol
+from dualexpo.evaluation.merge import _paired
+from dualexpo.evaluation.paired import verdict
 
 
 def test_metrics_by_hand():
@@ -69,21 +70,60 @@ def test_config_errors_name_the_argument():
         EvalConfig(dr_contrasts=(0.0,))
     with pytest.raises(InvalidValueError, match="pair_stride"):
         EvalConfig(pair_stride=0)
-    with pytest.raises(InvalidValueError, match="motion_gate"):
-        EvalConfig(motion_gate=-1.0)
     with pytest.raises(InvalidValueError, match="flow_confidence"):
-        EvalConfig(flow_confidence=float("nan"))
+        EvalConfig(fusion=(("flow_confidence", float("nan")),))
+    with pytest.raises(InvalidValueError, match="not a fusion switch"):
+        EvalConfig(fusion=(("motion_gate", 4.0),))
+    with pytest.raises(InvalidValueError, match="ablation"):
+        EvalConfig(fusion=(("weighted", False),))
+    with pytest.raises(InvalidValueError, match="preset"):
+        EvalConfig(preset="authors")
+    with pytest.raises(InvalidValueError, match="controllers"):
+        EvalConfig(controllers=("average",))  # ADEC is every comparison's reference
+    with pytest.raises(InvalidValueError, match="protocol"):
+        protocol("fast")
+    with pytest.raises(InvalidValueError, match="middlebury_frames"):
+        EvalConfig(middlebury_frames=8, middlebury_warmup=8)
 
 
-def test_ordering_is_computed_not_assumed():
-    res = {"table1": {"average": {"mae_px": 1.0}, "adec": {"mae_px": 2.0}},
-           "ablation": {"no_weights": {"mae_px": 3.0}, "no_motion": {"mae_px": 1.5}, "full": {"mae_px": 2.0}}}
-    o = ordering(res)
-    assert o["adec_lowest_mae"] is False and o["best_table1"] == "average"
-    assert o["ablations_worse_than_full"] == {"no_weights": True, "no_motion": False}
+def test_protocols_are_configs_and_score_after_the_warm_up():
+    """Every named protocol is an EvalConfig; the default scores from frame 20 (ADEC's gap open), and
+    a config survives its results.json form."""
+    for name in PROTOCOLS:
+        cfg = protocol(name)
+        assert cfg.protocol == name and EvalConfig.from_dict(cfg.as_dict()) == cfg
+    assert EvalConfig().warmup == 20 and EvalConfig.quick() == protocol("quick")
+    acc = protocol("acceptance")
+    assert acc.sgbm and acc.middlebury == 15 and acc.middlebury_ablations and set(acc.controllers) == {"average", "adec"}
+    from dualexpo.evaluation.closed_loop import scored_frames
+
+    assert scored_frames(40, 20, 8) == [20, 28, 36] and scored_frames(10, 3, 2) == [4, 6, 8]
 
 
-TINY = ["--videos", "2", "--frames", "4", "--size", "96x48", "--middlebury", "0", "--dr-videos", "1", "--fps-seconds", "0.2"]
+def _row(err):
+    """image_row of a one-pixel image whose error is ``err`` px."""
+    return image_row(np.array([[10.0 + err]]), np.array([[10.0]]))
+
+
+def test_paired_differences_and_verdicts_are_computed_not_assumed():
+    """Two videos of two images: AverageAE is 1 px worse than ADEC on every image (the interval
+    excludes 0: "worse"), no weights 0.5 px better ("better"), no motion +1 on one video and -1 on the
+    other ("level"); an image without valid pixels is left out of every difference."""
+    jobs = [{"id": f"synthetic_{i}", "kind": "synthetic",
+             "rows": {"adec": [_row(1.0), _row(2.0)], "average": [_row(2.0), _row(3.0)],
+                      "no_weights": [_row(0.5), _row(1.5)], "no_motion": [_row(1.0 + s), _row(2.0 + s)]}}
+            for i, s in enumerate((1.0, -1.0))]
+    jobs[1]["rows"]["average"][1] = {}
+    p = _paired(jobs, "synthetic")
+    assert p["average"]["mean"] == 1.0 and p["average"]["images"] == 3 and p["average"]["verdict"] == "worse"
+    assert p["no_weights"]["mean"] == -0.5 and p["no_weights"]["verdict"] == "better"
+    assert p["no_motion"]["mean"] == 0.0 and p["no_motion"]["lo"] < 0 < p["no_motion"]["hi"]
+    assert p["no_motion"]["verdict"] == "level" and p["no_motion"]["groups"] == 2
+    assert verdict({"lo": 0.0, "hi": 0.1}) == "level" and verdict({"lo": -0.2, "hi": -0.01}) == "better"
+
+
+TINY = ["--videos", "2", "--frames", "4", "--size", "96x48", "--middlebury", "0", "--dr-videos", "1", "--fps-seconds", "0.2",
+        "--warmup", "0"]
 
 
 def _cli(out, data, *extra):
@@ -125,8 +165,18 @@ def test_eval_writes_the_pinned_results_report_and_figures(reference):
     # Raising the contrast raises the scene's DR (by the factor, in dB).
     dr = [p["scene_dr_db"] for p in pts]
     assert dr == sorted(dr) and dr[-1] / dr[1] == pytest.approx(2.5, rel=0.05)
-    assert res["ordering"]["best_table1"] in res["table1"]
+    paired = res["paired_vs_adec"]["synthetic"]
+    assert set(paired) == {"average", "gradient", "neural", "fixed_dual", "no_weights", "no_motion", "adec_gap_1.5",
+                           "adec_reduced_rate", "adec_unequal_start"}
+    for m, d in paired.items():
+        assert d["images"] == 2 and d["groups"] == 2 and d["lo"] <= d["mean"] <= d["hi"], m
+        assert d["verdict"] == verdict(d)
+        # The mean paired difference is the difference of the per-image means (every image scored).
+        mine = res["table1"].get(m) or res["ablation"].get(m) or {}
+        if mine.get("mae_px") is not None:
+            assert d["mean"] == pytest.approx(mine["mae_px"] - res["table1"]["adec"]["mae_px"], abs=2e-4), m
     report = (out / "report.md").read_text()
+    assert "Paired differences to ADEC + fusion" in report and "95% interval" in report
     assert "Table 1" in report and "paper" in report and "2.823" in report
     for f in ("table1.png", "dr_expansion.png", "panel_synthetic_00000.png", "traces_synthetic_00000.png"):
         assert (out / f).stat().st_size > 10_000, f
@@ -137,22 +187,19 @@ def test_eval_writes_the_pinned_results_report_and_figures(reference):
 
 
 def test_eval_passes_the_stereo_switches_to_the_model(reference):
-    """--motion-gate larger than any flow gates every pair: frame 2 is fused unwarped, so ADEC + fusion
-    is the no-motion ablation exactly; the report and the config name both switches."""
-    out = reference / "gated"
-    r = subprocess.run(_cli(out, reference / "data", "--engine", "serial", "--motion-gate", "1000", "--flow-confidence", "0"),
+    """--preset paper and --flow-confidence reach the model: other numbers than the weights' own
+    switches, and the config and the report name them."""
+    out = reference / "paper"
+    r = subprocess.run(_cli(out, reference / "data", "--engine", "serial", "--preset", "paper", "--flow-confidence", "0.5"),
                        capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
     res = json.loads((out / "results.json").read_text())
-    assert res["config"]["motion_gate"] == 1000.0 and res["config"]["flow_confidence"] == 0.0
-    ab = res["ablation"]
-    assert ab["full"]["mae_px"] == ab["no_motion"]["mae_px"]
+    assert res["config"]["preset"] == "paper" and res["config"]["fusion"] == {"flow_confidence": 0.5}
     ref = json.loads((reference / "ref" / "results.json").read_text())
-    assert ref["ablation"]["full"]["mae_px"] != ref["ablation"]["no_motion"]["mae_px"]  # not so without the gate
-    assert ref["config"]["motion_gate"] == 0.0 and ref["config"]["flow_confidence"] is None
-    report = (out / "report.md").read_text()
-    assert "flow confidence off, motion gate 1000 px" in report
-    assert "flow confidence as its weights choose, motion gate off" in (reference / "ref" / "report.md").read_text()
+    assert res["ablation"]["full"]["mae_px"] != ref["ablation"]["full"]["mae_px"]
+    assert ref["config"]["preset"] is None and ref["config"]["fusion"] == {}
+    assert "preset paper, flow_confidence = 0.5" in (out / "report.md").read_text()
+    assert "the weights' own fusion switches" in (reference / "ref" / "report.md").read_text()
 
 
 def test_killed_eval_resumes_to_the_same_result(reference):

@@ -1,3 +1,4 @@
+from dualexpo.stereo.config import FusionConfig
 import numpy as np
 import pytest
 
@@ -106,7 +107,7 @@ def test_consistency_check_marks_what_has_no_match_and_frame_2_then_gets_no_weig
     # A flow with no match anywhere leaves frame 1 alone: the dual result is the single-frame one.
     torch.manual_seed(0)
     net = RAFTStereo(get_config("compact")).eval()
-    single = RAFTStereo(get_config("compact").variant(fusion="none")).eval()
+    single = RAFTStereo(get_config("compact"), FusionConfig(fusion="none")).eval()
     single.load_state_dict(net.state_dict())
     x1, x2 = torch.rand(1, 3, 48, 96) * 0.6 + 0.2, torch.rand(1, 3, 48, 96) * 0.6 + 0.2
     nan = torch.full((1, 2, 48, 96), float("nan"))
@@ -126,7 +127,7 @@ def test_image_fusion_keeps_the_highlights_of_a_darker_frame_2():
     from dualexpo.stereo.config import get_config
     from dualexpo.stereo.model import RAFTStereo
 
-    net = RAFTStereo(get_config("compact").variant(fusion="image"))
+    net = RAFTStereo(get_config("compact"), FusionConfig(fusion="image"))
     torch.manual_seed(0)
     dark = torch.empty(1, 3, 8, 16)
     dark[..., :8] = 0.1 + 0.1 * torch.rand(1, 3, 8, 8)
@@ -150,15 +151,15 @@ def test_weight_floor_by_hand_and_the_paper_form_by_default():
 
     i = torch.tensor([0.0, 0.01, 0.5, 0.99, 1.0]).view(1, 1, 1, -1)
     paper = RAFTStereo(get_config("compact"))
-    assert get_config("compact").weight_floor == 0.0
+    assert FusionConfig().weight_floor == 0.0
     torch.testing.assert_close(paper._weight(i), weight_map(i))
-    floored = RAFTStereo(get_config("compact").variant(weight_floor=0.5))
+    floored = RAFTStereo(get_config("compact"), FusionConfig(weight_floor=0.5))
     torch.testing.assert_close(floored._weight(i)[0, 0, 0], torch.tensor([0.5, 0.75, 1.0, 0.75, 0.5]))
-    flat = RAFTStereo(get_config("compact").variant(weight_floor=0.5, weighted=False))
+    flat = RAFTStereo(get_config("compact"), FusionConfig(weight_floor=0.5, weighted=False))
     torch.testing.assert_close(flat._weight(i), torch.ones_like(i))
     for bad in (-0.1, 1.0, float("nan"), "0.2"):
         with pytest.raises(InvalidValueError, match="weight_floor"):
-            get_config("compact").variant(weight_floor=bad)
+            FusionConfig(weight_floor=bad)
 
 
 def test_from_pretrained_takes_the_weight_floor_the_weights_were_trained_with(tmp_path):
@@ -168,12 +169,12 @@ def test_from_pretrained_takes_the_weight_floor_the_weights_were_trained_with(tm
     from dualexpo.stereo.train import TrainConfig, save_checkpoint
 
     torch.manual_seed(0)
-    net = RAFTStereo(get_config("compact").variant(weight_floor=0.2))
+    net = RAFTStereo(get_config("compact"), FusionConfig(weight_floor=0.2))
     path = tmp_path / "floor.pt"
     save_checkpoint(path, net, 1, TrainConfig(stage="dual"))
-    assert DualExposureStereo.from_pretrained(weights=path, precision="float32").cfg.weight_floor == 0.2
+    assert DualExposureStereo.from_pretrained(weights=path, precision="float32").fusion.weight_floor == 0.2
     m = DualExposureStereo.from_pretrained(weights=path, precision="float32", weight_floor=0.0)
-    assert m.cfg.weight_floor == 0.0
+    assert m.fusion.weight_floor == 0.0
     ref = net.state_dict()
     assert all(torch.equal(v, ref[k]) for k, v in m.net.state_dict().items())
 
@@ -187,52 +188,17 @@ def test_image_warp_moves_frame_2_onto_frame_1_before_encoding():
     from dualexpo.stereo.model import RAFTStereo
 
     torch.manual_seed(0)
-    net = RAFTStereo(get_config("compact").variant(warp="images"))
+    net = RAFTStereo(get_config("compact"), FusionConfig(warp="images"))
     i1 = torch.rand(1, 3, 8, 16)
     i2 = torch.roll(i1, 2, dims=-1)
     flow = torch.zeros(1, 2, 8, 16)
     flow[:, 0] = 2.0
-    w_l, w_r, f_l, f_r = net._prewarp(i1, i1, i2, i2, flow, flow, None)
+    w_l, w_r, f_l, f_r = net._prewarp(i2, i2, flow, flow)
     torch.testing.assert_close(w_l[..., :14], i1[..., :14])
     assert bool(torch.isnan(f_l[..., 14:]).all()) and bool((f_l[..., :14] == 0).all())
     torch.testing.assert_close(f_l, f_r, equal_nan=True)
     with pytest.raises(InvalidValueError, match="warp"):
-        get_config("compact").variant(warp="flow")
-
-
-def test_nomatch_fill_puts_frame_1_at_exposure_2_where_frame_2_has_no_match():
-    """nomatch_fill="frame1": frame 1 = 0.3 everywhere, frame 2 = 0.8, flow +2 px with a NaN (failed
-    check) at one pixel, r = e2 / e1 = 2: the warped frame 2 is 0.8 where it has a match, 0.6 = 0.3 x 2
-    in the 2 columns that leave the image and at the NaN pixel; a frame-1 value that r takes past 1
-    is clipped (0.7 x 2 -> 1); "none" leaves zeros outside the image. The flows handed on are the
-    same either way."""
-    from dualexpo.errors import InvalidValueError
-    from dualexpo.stereo.config import get_config
-    from dualexpo.stereo.model import RAFTStereo
-
-    cfg = get_config("compact").variant(warp="images")
-    i1 = torch.full((1, 3, 8, 16), 0.3)
-    i1[..., 0, 14] = 0.7
-    i2 = torch.full((1, 3, 8, 16), 0.8)
-    flow = torch.zeros(1, 2, 8, 16)
-    flow[:, 0] = 2.0
-    flow[:, :, 3, 5] = float("nan")
-    ratio = torch.tensor([2.0])
-    filled = RAFTStereo(cfg.variant(nomatch_fill="frame1"))._prewarp(i1, i1, i2, i2, flow, flow, ratio)
-    plain = RAFTStereo(cfg)._prewarp(i1, i1, i2, i2, flow, flow, ratio)
-    want = torch.full_like(i1, 0.8)
-    want[..., 14:] = 0.6
-    want[..., 3, 5] = 0.6
-    want[..., 0, 14] = 1.0
-    torch.testing.assert_close(filled[0], want)
-    torch.testing.assert_close(filled[1], want)
-    assert bool((plain[0][..., 14:] == 0).all()) and float(plain[0][0, 0, 3, 5]) == pytest.approx(0.8)
-    torch.testing.assert_close(filled[2], plain[2], equal_nan=True)
-    assert bool(torch.isnan(filled[2][:, :, 3, 5]).all())
-    with pytest.raises(InvalidValueError, match="nomatch_fill"):
-        cfg.variant(nomatch_fill="zeros")
-    with pytest.raises(InvalidValueError, match="nomatch_fill.*warp='images'"):
-        cfg.variant(warp="features", nomatch_fill="frame1")  # the feature warp has no image to fill
+        FusionConfig(warp="flow")
 
 
 def test_image_warp_video_mode_matches_pairs():
@@ -242,7 +208,7 @@ def test_image_warp_video_mode_matches_pairs():
     from dualexpo.stereo import DualExposureStereo
 
     model = DualExposureStereo.from_pretrained(precision="float32")
-    assert model.cfg.warp == "images"  # the API's default (api.WARP)
+    assert model.fusion.warp == "images"  # the shipped weights' own
     rng = np.random.default_rng(4)
     base = rng.integers(0, 200, (40, 72, 3), dtype=np.uint8)
     frames = [(np.roll(base, k, axis=1), np.roll(base, k - 3, axis=1), ev) for k, ev in ((0, 0.0), (2, 1.0), (4, 0.0))]
@@ -266,8 +232,8 @@ def test_fused_context_by_hand():
     from dualexpo.stereo.config import get_config
     from dualexpo.stereo.model import RAFTStereo
 
-    net = RAFTStereo(get_config("compact").variant(context="fused"))
-    assert get_config("compact").context == "frame1"
+    net = RAFTStereo(get_config("compact"), FusionConfig(context="fused"))
+    assert FusionConfig().context == "frame1"
     f1 = torch.tensor([0.1, 0.0, 0.2, 0.3]).view(1, 1, 1, 4).expand(1, 3, 2, 4).contiguous()
     f2 = torch.tensor([0.5, 0.6, 1.0, 0.3]).view(1, 1, 1, 4).expand(1, 3, 2, 4).contiguous()
     zero = torch.zeros(1, 2, 2, 4)
@@ -277,7 +243,7 @@ def test_fused_context_by_hand():
     torch.testing.assert_close(ctx, expect, atol=1e-5, rtol=0)
     swapped = net._fused_context(f2, f1, zero, torch.tensor([0.25]))  # frame 1 the brighter: frame 2 x 4
     torch.testing.assert_close(swapped, expect, atol=1e-5, rtol=0)
-    flat = RAFTStereo(get_config("compact").variant(context="fused", weighted=False))
+    flat = RAFTStereo(get_config("compact"), FusionConfig(context="fused", weighted=False))
     mean = torch.tensor([0.45, 0.3, 0.9, 0.65]).view(1, 1, 1, 4).expand(1, 3, 2, 4)
     torch.testing.assert_close(flat._fused_context(f1, f2, zero, torch.tensor([4.0])), mean, atol=1e-5, rtol=0)
     # A flow with no match (NaN) leaves frame 1 alone there (x 4, clipped).
@@ -286,7 +252,7 @@ def test_fused_context_by_hand():
     assert torch.isfinite(alone).all()
     torch.testing.assert_close(alone[0, 0, 0, [0, 2, 3]], torch.tensor([0.4, 0.8, 1.0]), atol=1e-5, rtol=0)
     with pytest.raises(InvalidValueError, match="context"):
-        get_config("compact").variant(context="frame2")
+        FusionConfig(context="frame2")
 
 
 def test_from_pretrained_takes_the_context_the_weights_were_trained_with(tmp_path):
@@ -299,13 +265,13 @@ def test_from_pretrained_takes_the_context_the_weights_were_trained_with(tmp_pat
     torch.manual_seed(0)
     path = tmp_path / "paper.pt"
     save_checkpoint(path, RAFTStereo(get_config("compact")), 1, TrainConfig(stage="dual"))
-    assert DualExposureStereo.from_pretrained(weights=path, precision="float32").cfg.context == "frame1"
+    assert DualExposureStereo.from_pretrained(weights=path, precision="float32").fusion.context == "frame1"
     m = DualExposureStereo.from_pretrained(weights=path, precision="float32", context="fused")
-    assert m.cfg.context == "fused"
+    assert m.fusion.context == "fused"
     with pytest.raises(InvalidValueError, match="context"):
         DualExposureStereo.from_pretrained(weights=path, precision="float32", context="left")
     shipped = DualExposureStereo.from_pretrained(precision="float32")
-    assert shipped.cfg.context == "fused" and shipped.cfg.weight_floor == 0.1  # stage 12 was trained with both
+    assert shipped.fusion.context == "fused" and shipped.fusion.weight_floor == 0.1  # stage 12 was trained with both
     # The context changes the result of a dual pair, not of a single one.
     rng = np.random.default_rng(1)
     l1 = rng.integers(0, 120, (32, 64, 3), dtype=np.uint8)
@@ -327,8 +293,8 @@ def test_deformation_confidence_hand_computed():
     from dualexpo.stereo.config import get_config
     from dualexpo.stereo.model import RAFTStereo
 
-    cfg = get_config("compact").variant(flow_confidence=0.5)
-    net = RAFTStereo(cfg)
+    cfg = FusionConfig(flow_confidence=0.5)
+    net = RAFTStereo(get_config("compact"), cfg)
     flow = torch.zeros(1, 2, 6, 8)
     flow[:, 0] = 0.1 * torch.arange(8, dtype=torch.float32)
     c = net._deformation_confidence(flow)
@@ -344,7 +310,7 @@ def test_deformation_confidence_hand_computed():
         assert float(c[y, x]) == pytest.approx(e, rel=1e-5)
     assert float(c[3, 5]) == 1.0 and float(c[0, 0]) == 1.0
     assert RAFTStereo(get_config("compact"))._deformation_confidence(flow) is None
-    assert RAFTStereo(cfg.variant(motion=False))._deformation_confidence(flow) is None
+    assert RAFTStereo(get_config("compact"), cfg.variant(motion=False))._deformation_confidence(flow) is None
     for bad in (-0.1, True, float("inf"), "0.5"):
         with pytest.raises(InvalidValueError, match="flow_confidence"):
             cfg.variant(flow_confidence=bad)
@@ -357,8 +323,8 @@ def test_deformation_confidence_leaves_a_pure_shift_alone():
     from dualexpo.stereo.model import RAFTStereo
 
     torch.manual_seed(0)
-    base = RAFTStereo(get_config("compact").variant(warp="images", context="fused")).eval()
-    conf = RAFTStereo(base.cfg.variant(flow_confidence=0.5)).eval()
+    base = RAFTStereo(get_config("compact"), FusionConfig(warp="images", context="fused")).eval()
+    conf = RAFTStereo(base.cfg, base.fcfg.variant(flow_confidence=0.5)).eval()
     conf.load_state_dict(base.state_dict())
     imgs = [torch.rand(1, 3, 32, 64) for _ in range(4)]
     shift = torch.zeros(1, 2, 32, 64)

@@ -7,6 +7,7 @@ torch = pytest.importorskip("torch")
 
 from dualexpo.errors import DTypeError, InvalidValueError, ShapeError
 from dualexpo.stereo import CONFIGS, DualExposureStereo, get_config
+from dualexpo.stereo.config import PRESETS, FusionConfig
 from dualexpo.stereo.model import RAFTStereo
 from dualexpo.stereo.train import load_checkpoint, save_checkpoint, sequence_loss, TrainConfig
 
@@ -14,7 +15,7 @@ from dualexpo.stereo.train import load_checkpoint, save_checkpoint, sequence_los
 @pytest.mark.parametrize("fusion", ["feature", "image", "disparity", "none"])
 def test_any_size_and_every_fusion_mode(fusion):
     torch.manual_seed(0)
-    net = RAFTStereo(get_config("compact").variant(fusion=fusion)).eval()
+    net = RAFTStereo(get_config("compact"), FusionConfig(fusion=fusion)).eval()
     x = torch.rand(1, 3, 37, 61)
     fl = torch.zeros(1, 2, 37, 61)
     with torch.no_grad():
@@ -26,7 +27,7 @@ def test_configs_and_parameter_counts():
     n = {k: sum(p.numel() for p in RAFTStereo(c).parameters()) for k, c in CONFIGS.items()}
     assert 0.8e6 < n["compact"] < 2e6 < n["realtime"] < n["default"]
     with pytest.raises(InvalidValueError, match="fusion"):
-        get_config("compact").variant(fusion="median")
+        FusionConfig(fusion="median")
     with pytest.raises(InvalidValueError, match="config"):
         get_config("huge")
 
@@ -77,7 +78,7 @@ def test_training_steps_reduce_the_loss_on_one_batch():
     left, right = tex[:, 8:], tex[:, :-8]  # a fronto-parallel plane at 8 px disparity
     sample = {"left1": left, "right1": right, "disparity": np.full((h, w), 8.0, np.float32), "valid": np.ones((h, w), bool)}
     batch = to_batch([sample], "cpu")
-    net = RAFTStereo(get_config("compact").variant(fusion="none"))
+    net = RAFTStereo(get_config("compact"), FusionConfig(fusion="none"))
     opt = torch.optim.AdamW(net.parameters(), lr=5e-4)
     losses = []
     for _ in range(15):
@@ -108,20 +109,21 @@ def test_api_takes_numpy_and_rejects_bad_images(tmp_path):
 
 
 def test_given_flows_replace_dis_and_are_checked():
-    from dualexpo.stereo.api import FLOW_CHECK, FLOW_MIN_WIDTH, FLOW_PRESET
     from dualexpo.stereo.fusion import flow_between
 
+    shipped = PRESETS["shipped"]
+    FLOW_PRESET, FLOW_CHECK, FLOW_MIN_WIDTH = shipped.flow_preset, shipped.flow_check, shipped.flow_min_width
     model = DualExposureStereo.from_pretrained(precision="float32")
     rng = np.random.default_rng(2)
     l1 = rng.integers(20, 200, (48, 96, 3), dtype=np.uint8)
     r1 = np.roll(l1, -3, axis=1)
     l2, r2 = np.roll(l1, 2, axis=1) // 2, np.roll(r1, 2, axis=1) // 2
     # The API's own flows: DIS on the images enlarged to >= FLOW_MIN_WIDTH (96 px wide: 4x, the cap).
-    assert FLOW_MIN_WIDTH == 640 and model.flow_min_width == FLOW_MIN_WIDTH
+    assert FLOW_MIN_WIDTH == 640 and model.fusion.flow_min_width == FLOW_MIN_WIDTH
     dis = [flow_between(a, b, 0.0, -1.0, FLOW_PRESET, FLOW_CHECK, upsample=4) for a, b in ((l1, l2), (r1, r2))]
     base = model(l1, r1, l2, r2, ev1=0.0, ev2=-1.0, iters=2)
     assert np.array_equal(model(l1, r1, l2, r2, ev1=0.0, ev2=-1.0, iters=2, flows=dis), base)
-    # DIS at the input's size (flow_min_width=0, as before) is another flow, another result.
+    # DIS at the input's size (flow_min_width=0) is another flow, another result.
     native = DualExposureStereo.from_pretrained(precision="float32", flow_min_width=0)
     dis0 = [flow_between(a, b, 0.0, -1.0, FLOW_PRESET, FLOW_CHECK) for a, b in ((l1, l2), (r1, r2))]
     assert np.array_equal(native(l1, r1, l2, r2, ev1=0.0, ev2=-1.0, iters=2), native(l1, r1, l2, r2, ev1=0.0, ev2=-1.0, iters=2, flows=dis0))
@@ -229,11 +231,12 @@ def test_still_samples_bracket_frame_one_and_the_fraction_is_checked():
     from dualexpo.stereo.fusion import flow_between
 
     flows = {mw: make_sample(vid, 0, np.random.default_rng(3), cam, (32, 64), 192, True,
-                             TrainConfig(flow_preset=2, flow_check=True, flow_min_width=mw)) for mw in (0, 256)}
+                             TrainConfig(fusion=FusionConfig(flow_preset=2, flow_check=True, flow_min_width=mw)))
+             for mw in (0, 256)}
     a, b = flows[0], flows[256]
     assert np.array_equal(a["left2"], b["left2"]) and not np.array_equal(a["flow_left"], b["flow_left"], equal_nan=True)
     with pytest.raises(InvalidValueError, match="flow_min_width"):
-        TrainConfig(flow_min_width=-1)
+        FusionConfig(flow_min_width=-1)
     # The mode is what widens the contrast: same draws, other images once the augmentation fires.
     draws = {m: [make_sample(vid, 0, np.random.default_rng(s), cam, (32, 64), 192, False,
                              TrainConfig(contrast_max=3.0, contrast_mode=m))["left1"] for s in range(6)] for m in ("power", "illumination")}
@@ -283,7 +286,7 @@ def test_bfloat16_inference_matches_float32_and_precision_is_checked():
     with pytest.raises(InvalidValueError, match="flow_preset"):
         DualExposureStereo.from_pretrained("compact", flow_preset=3)
     with pytest.raises(InvalidValueError, match="flow_preset"):
-        TrainConfig(flow_preset=-1)
+        FusionConfig(flow_preset=-1)
     assert resolve_precision("auto", torch.device("cpu")) in ("float32", "bfloat16")
     # A textured plane at 6 px, the second frame 1 EV darker: both precisions agree, float32 out.
     rng = np.random.default_rng(0)
@@ -329,7 +332,7 @@ def test_compiled_model_matches_eager_and_compile_is_checked(monkeypatch):
 @pytest.mark.parametrize("fusion", ["feature", "image", "disparity", "none"])
 def test_every_fusion_mode_runs_in_bfloat16(config, fusion):
     torch.manual_seed(0)
-    net = RAFTStereo(get_config(config).variant(fusion=fusion)).to(torch.bfloat16).to(memory_format=torch.channels_last).eval()
+    net = RAFTStereo(get_config(config), FusionConfig(fusion=fusion)).to(torch.bfloat16).to(memory_format=torch.channels_last).eval()
     x = torch.rand(1, 3, 37, 61)
     fl = torch.rand(1, 2, 37, 61)
     with torch.no_grad():
@@ -344,13 +347,17 @@ def test_train_cli_takes_the_exposure_and_flow_options(tmp_path, capsys):
     args = ["train", "--stage", "dual", "--steps", "1", "--data", str(tmp_path / "d"), "--videos", "1", "--frames", "2",
             "--size", "96x32", "--crop", "32x96", "--gap-ev", "0,3", "--contrast-max", "2", "--flow-preset", "2",
             "--flow-check", "--still-fraction", "0.25", "--contrast-mode", "illumination", "--warp", "images",
-            "--context", "fused", "--nomatch-fill", "frame1", "--flow-confidence", "0.5", "--out", str(out), "--no-progress"]
+            "--context", "fused", "--flow-confidence", "0.5", "--out", str(out), "--no-progress"]
     assert main(args) == 0
     net, state = load_checkpoint(out / "final.pt")
-    assert net.cfg.warp == "images" and net.cfg.context == "fused"
-    assert net.cfg.nomatch_fill == "frame1" and net.cfg.flow_confidence == 0.5
+    net = load_checkpoint(out / "final.pt")[0]
+    assert net.fcfg.warp == "images" and net.fcfg.context == "fused" and net.fcfg.flow_confidence == 0.5
     t = state["train"]
-    assert t["gap_ev"] == [0.0, 3.0] and t["contrast_max"] == 2.0 and t["flow_preset"] == 2 and t["flow_check"] is True
+    assert t["gap_ev"] == [0.0, 3.0] and t["contrast_max"] == 2.0
+    assert t["fusion"]["flow_preset"] == 2 and t["fusion"]["flow_check"] is True and state["fusion"] == t["fusion"]
+    # What inference reads from that file: the switches training used.
+    m = DualExposureStereo.from_pretrained(weights=out / "final.pt", precision="float32")
+    assert (m.fusion.warp, m.fusion.context, m.fusion.flow_preset, m.fusion.flow_check) == ("images", "fused", 2, True)
     assert t["still_fraction"] == 0.25 and t["contrast_mode"] == "illumination"
     assert "train: step 1: loss" in capsys.readouterr().out
     # Rerun on a finished run: it resumes with nothing left to train, says so, and keeps the weights.
@@ -359,113 +366,7 @@ def test_train_cli_takes_the_exposure_and_flow_options(tmp_path, capsys):
     assert all(torch.equal(a, b) for a, b in zip(net.state_dict().values(), again.state_dict().values()))
     assert main(args[:-3] + ["--gap-ev", "3,1", "--no-progress"]) != 0  # a named error, not a traceback
     assert main(args[:-3] + ["--gap-ev", "x", "--no-progress"]) != 0
-    feature_warp = [("features" if a == "images" else a) for a in args]  # the fill needs the image warp
-    assert main(feature_warp) != 0 and main(args[:-3] + ["--flow-confidence", "-1", "--no-progress"]) != 0
-
-
-def test_decompose_cross_checks_compare_and_partitions_by_gap(tmp_path):
-    from dualexpo import data
-    from dualexpo.stereo.evaluate import GAP_BINS, compare, decompose
-
-    data.generate(tmp_path, "test", videos=1, frames=8, size=(128, 48), seed=5, progress=False)
-    vids = list(data.open_dataset(tmp_path, "test"))
-    model = DualExposureStereo.from_pretrained(precision="float32")
-    res = decompose(vids, model, contrasts=(1.0, 2.0))
-    assert res["all"]["images"] == 2 * 2  # frames 4 and 6 of one video at two contrasts
-    assert sum(b["images"] for b in res["by_gap"].values()) == res["all"]["images"]
-    assert set(res["by_gap"]) == {f"{lo}-{hi}" for lo, hi in GAP_BINS}
-    one = res["by_contrast"]["1.0"]
-    # The closed-loop rows are compare's (same seeds, same frames).
-    ref = compare(vids, model)
-    assert one["adec_dual"] == pytest.approx(ref["adec_dual"]["mae_px"], abs=1e-4)
-    assert one["average_single"] == pytest.approx(ref["average_single"]["mae_px"], abs=1e-4)
-    # compare's gap is ADEC's on the scored pairs, as decompose bins it.
-    assert ref["adec_dual"]["gap_ev"] == pytest.approx(one["gap_ev"], abs=1e-3)
-    assert "gap_ev" not in ref["average_single"] and ref["adec_dual"]["images"] == 2
-    # The paired differences are the differences of the means (every image scored), one video.
-    for k in ("average_single", "no_weights", "no_motion"):
-        pair = ref["paired_mae_vs_adec_dual"][k]
-        assert pair["mean"] == pytest.approx(ref[k]["mae_px"] - ref["adec_dual"]["mae_px"], abs=2e-4)
-        assert pair["images"] == 2 and pair["groups"] == 1
-    later = compare(vids, model, warmup=6)  # t = 6 only
-    assert later["adec_dual"]["images"] == 1 and later["no_weights"]["images"] == 1
-    # every=True scores t = 4, 5, 6 (frame 1 alternates between ADEC's exposures); t = 4 and 6 are the
-    # pairs above, so the mean over three images is theirs and t = 5's.
-    every = compare(vids, model, every=True)
-    assert every["adec_dual"]["images"] == 3 and every["average_single"]["images"] == 3
-    # Shares of pairs whose frame 1 is the brighter exposure: t = 5 adds none or one to t = 4 and 6's.
-    added = 3 * every["adec_dual"]["frame1_brighter"] - 2 * ref["adec_dual"]["frame1_brighter"]
-    assert min(abs(added), abs(added - 1.0)) < 1e-3  # (4-decimal means)
-    assert every["no_motion"]["images"] == 3 and every["adec_dual"]["mae_px"] != ref["adec_dual"]["mae_px"]
-    for key in ("adec_dual", "adec_gt_flow", "adec_same_frame", "adec_frame1", "single_b", "single_b-1", "single_b+1",
-                "bracket_b-1_b+1"):
-        # The bins and the contrasts each partition the images: their weighted means are the overall one.
-        for part in ("by_gap", "by_contrast"):
-            groups = [g for g in res[part].values() if g["images"]]
-            pooled = sum(g[key] * g["images"] for g in groups) / res["all"]["images"]
-            assert pooled == pytest.approx(res["all"][key], abs=2e-4), (key, part)
-
-
-def test_compare_resamples_a_real_scene_as_one_group(tmp_path):
-    """Videos of one real scene (labels["scene"], as the Middlebury videos of several seeds) are one
-    group of the paired intervals; videos without the label are one group each."""
-    from dualexpo import data
-    from dualexpo.stereo.evaluate import compare
-
-    data.generate(tmp_path, "test", videos=1, frames=6, size=(96, 32), seed=5, progress=False)
-    a, b = list(data.open_dataset(tmp_path, "test")) + list(data.open_dataset(tmp_path, "test"))
-    model = DualExposureStereo.from_pretrained(precision="float32")
-    apart = compare([a, b], model)["paired_mae_vs_adec_dual"]["no_weights"]
-    assert apart["images"] == 2 and apart["groups"] == 2  # t = 4 of each video
-    a.labels["scene"] = b.labels["scene"] = "Baby1"
-    one = compare([a, b], model)["paired_mae_vs_adec_dual"]["no_weights"]
-    assert one["images"] == 2 and one["groups"] == 1
-    assert one["lo"] == one["hi"] == one["mean"] == apart["mean"]  # one group: every resample is the mean
-
-
-def test_by_exposure_region_partitions_pixels_and_matches_compare(tmp_path):
-    from dualexpo import data
-    from dualexpo.stereo.evaluate import REGIONS, by_exposure_region, compare
-
-    data.generate(tmp_path, "test", videos=1, frames=8, size=(128, 48), seed=5, progress=False)
-    vids = list(data.open_dataset(tmp_path, "test"))
-    model = DualExposureStereo.from_pretrained(precision="float32")
-    res = by_exposure_region(vids, model, warmup=6)  # one scored image: t = 6
-    f = vids[0][6]
-    assert res["all"]["pixels"] == int(f.valid_left().sum()) == sum(res[r]["pixels"] for r in REGIONS)
-    assert sum(res[r]["fraction"] for r in REGIONS) == pytest.approx(1.0, abs=1e-3)
-    # With one image the pixel mean is compare's image mean.
-    ref = compare(vids, model, warmup=6)
-    for key in ("adec_dual", "no_weights", "average_single"):
-        assert res["all"][key] == pytest.approx(ref[key]["mae_px"], abs=1e-3), key
-        pooled = sum(res[r][key] * res[r]["pixels"] for r in REGIONS if res[r]["pixels"]) / res["all"]["pixels"]
-        assert pooled == pytest.approx(res["all"][key], abs=1e-3), key
-    assert {"adec_gt_flow", "no_weights_gt_flow"} <= set(res["all"])
-    empty = [r for r in REGIONS if res[r]["pixels"] == 0]
-    assert all(res[r]["adec_dual"] is None for r in empty)  # no pixels: no number, not NaN
-
-
-def test_exposure_sensitivity_scores_offsets_and_brackets(tmp_path):
-    from dualexpo import data
-    from dualexpo.stereo.evaluate import exposure_sensitivity
-
-    data.generate(tmp_path, "test", videos=1, frames=8, size=(128, 48), seed=5, progress=False)
-    vids = list(data.open_dataset(tmp_path, "test"))
-    model = DualExposureStereo.from_pretrained(precision="float32")
-    res = exposure_sensitivity(vids, model, (("power", 1.0), ("illumination", 2.0)), offsets=(-2, 0, 2),
-                               brackets=((-2, 2),), frames=(4, 6, 99))
-    assert set(res) == {"power:1", "illumination:2"}
-    for r in res.values():
-        assert r["images"] == 2  # frames 4 and 6 (the video has no frame 99)
-        # Longer exposures: fewer dark pixels, more clipped ones.
-        assert r["dark_%_-2"] >= r["dark_%_+0"] >= r["dark_%_+2"]
-        assert r["clipped_%_-2"] <= r["clipped_%_+0"] <= r["clipped_%_+2"]
-        assert all(math.isfinite(r[k]) and r[k] >= 0 for k in ("single_+0", "bracket_-2/+2_feature", "bracket_-2/+2_image"))
-    # Widening the illumination about the median pushes more of the scene out of b's range.
-    wide, plain = res["illumination:2"], res["power:1"]
-    assert wide["dark_%_+0"] + wide["clipped_%_+0"] > plain["dark_%_+0"] + plain["clipped_%_+0"]
-    with pytest.raises(InvalidValueError, match="expansions"):
-        exposure_sensitivity(vids, model, (("gamma", 2.0),))
+    assert main(args[:-3] + ["--flow-confidence", "-1", "--no-progress"]) != 0
 
 
 def test_depth_cli_writes_the_apis_disparity_for_both_fusions(tmp_path):
@@ -490,7 +391,7 @@ def test_depth_cli_writes_the_apis_disparity_for_both_fusions(tmp_path):
         assert main(args) == 0 and png.exists()
         out[fusion] = read_pfm(pfm)
         api = DualExposureStereo.from_pretrained(precision="float32", fusion=fusion)
-        assert api.cfg.fusion == fusion
+        assert api.fusion.fusion == fusion
         np.testing.assert_array_equal(out[fusion], api(l1, r1, l2, r2, ev1=0.0, ev2=1.0))
     assert not np.allclose(out["feature"], out["image"], atol=1e-3)
     def depth(name, *flags):
@@ -509,93 +410,74 @@ def test_depth_cli_writes_the_apis_disparity_for_both_fusions(tmp_path):
     native = depth("native", "--flow-min-width", "0")
     np.testing.assert_array_equal(native, api_of(flow_min_width=0))
     assert not np.array_equal(native, out["feature"])
-    # --nomatch-fill / --flow-confidence: the API's switches of the same names (values other than the
-    # shipped weights' own: none and 0.5).
-    assert DualExposureStereo.from_pretrained(precision="float32").cfg.flow_confidence == 0.5
-    switched = DualExposureStereo.from_pretrained(precision="float32", nomatch_fill="frame1", flow_confidence=0.0)
-    assert (switched.cfg.nomatch_fill, switched.cfg.flow_confidence) == ("frame1", 0.0)
-    both = depth("switches", "--nomatch-fill", "frame1", "--flow-confidence", "0")
-    np.testing.assert_array_equal(both, switched(l1, r1, l2, r2, ev1=0.0, ev2=1.0))
+    # --flow-confidence: the API's switch of the same name (the shipped weights' own is 0.5).
+    assert DualExposureStereo.from_pretrained(precision="float32").fusion.flow_confidence == 0.5
     no_confidence = depth("no_confidence", "--flow-confidence", "0")
     np.testing.assert_array_equal(no_confidence, api_of(flow_confidence=0.0))
     assert not np.array_equal(no_confidence, out["feature"])  # the flag reaches the model
-    # --motion-gate: frame 2 unwarped where the flows are small (100 px: always, here).
-    gated = depth("gate", "--motion-gate", "100")
-    np.testing.assert_array_equal(gated, api_of(motion_gate=100.0))
-    assert not np.array_equal(gated, out["feature"])
+    # --preset paper: every switch the paper's, over what the weights file records; a switch given
+    # beside it still wins.
+    paper = depth("paper_preset", "--preset", "paper")
+    np.testing.assert_array_equal(paper, api_of(preset="paper"))
+    assert DualExposureStereo.from_pretrained(precision="float32", preset="paper").fusion == FusionConfig()
+    assert not np.array_equal(paper, out["feature"])
+    mixed = depth("paper_fused", "--preset", "paper", "--context", "fused")
+    np.testing.assert_array_equal(mixed, api_of(preset="paper", context="fused"))
+    with pytest.raises(InvalidValueError, match="preset"):
+        DualExposureStereo.from_pretrained(preset="authors")
+    with pytest.raises(InvalidValueError, match="not a fusion switch"):
+        DualExposureStereo.from_pretrained(motion_gate=4.0)
     with pytest.raises(InvalidValueError, match="fusion"):
         DualExposureStereo.from_pretrained(fusion="median")
     with pytest.raises(InvalidValueError, match="flow_confidence"):
         DualExposureStereo.from_pretrained(flow_confidence=-1.0)
 
 
-def test_weights_file_inference_entry_sets_the_switches_left_as_none(tmp_path):
-    """A weights file's ``inference`` entry (switches chosen on validation for those weights) is what
-    from_pretrained takes where an argument is None; an explicit argument wins; without the entry the
-    switch is as trained; an entry naming no switch is refused."""
+def test_weights_file_records_the_switches_in_the_one_precedence(tmp_path):
+    """What a weights file records sets the switches no argument sets: the shipped file's ``inference``
+    entry (written before the ``fusion`` entry existed) and a new file's ``fusion`` entry alike; a
+    switch the file does not record comes from the shipped preset; an argument wins over the file, a
+    preset over the file, a switch over the preset; an entry naming no switch is refused."""
     import torch
 
     from dualexpo.stereo.api import weights_path
 
     shipped = torch.load(weights_path("compact"), weights_only=True)
-    assert shipped["inference"] == {"flow_confidence": 0.5}
-    assert DualExposureStereo.from_pretrained(precision="float32").cfg.flow_confidence == 0.5
-    assert shipped["config"].get("flow_confidence", 0.0) == 0.0  # trained without it
-    for entry, want in (({"flow_confidence": 0.25}, 0.25), ({}, 0.0)):
-        torch.save(dict(shipped, inference=entry), tmp_path / "w.pt")
-        m = DualExposureStereo.from_pretrained(weights=tmp_path / "w.pt", precision="float32")
-        assert m.cfg.flow_confidence == want and m.with_variant(weighted=False).cfg.flow_confidence == want
-        forced = DualExposureStereo.from_pretrained(weights=tmp_path / "w.pt", precision="float32", flow_confidence=1.0)
-        assert forced.cfg.flow_confidence == 1.0
+    assert shipped["inference"] == {"flow_confidence": 0.5} and "flow_confidence" not in shipped["config"]
+    assert DualExposureStereo.from_pretrained(precision="float32").fusion == PRESETS["shipped"]
+    path = tmp_path / "w.pt"
+    for state, want in ((dict(shipped, inference={"flow_confidence": 0.25}), 0.25),
+                        (dict(shipped, inference={}), PRESETS["shipped"].flow_confidence),  # not recorded
+                        (dict(shipped, fusion=PRESETS["shipped"].variant(flow_confidence=0.0, flow_preset=1).as_dict()), 0.0)):
+        torch.save(state, path)
+        m = DualExposureStereo.from_pretrained(weights=path, precision="float32")
+        assert m.fusion.flow_confidence == want and m.with_variant(weighted=False).fusion.flow_confidence == want
+        assert DualExposureStereo.from_pretrained(weights=path, precision="float32", flow_confidence=1.0).fusion.flow_confidence == 1.0
+    assert m.fusion.flow_preset == 1  # the new entry's own flows
+    paper = DualExposureStereo.from_pretrained(weights=path, precision="float32", preset="paper", flow_check=True)
+    assert paper.fusion == FusionConfig(flow_check=True)
     torch.save(dict(shipped, inference={"tau": 0.5}), tmp_path / "bad.pt")
     with pytest.raises(InvalidValueError, match="inference"):
         DualExposureStereo.from_pretrained(weights=tmp_path / "bad.pt")
+    torch.save(dict(shipped, fusion={"gate": 4}), tmp_path / "bad2.pt")
+    with pytest.raises(InvalidValueError, match="fusion entry"):
+        DualExposureStereo.from_pretrained(weights=tmp_path / "bad2.pt")
 
 
-def test_flow_quantile_by_hand_and_the_motion_gate_fuses_small_motions_unwarped():
-    """flow_quantile: |flow| of 3-4-5 triangles, NaN (no match) left out. The gate: a pair moved by
-    2 px (both views' 95th percentile of DIS's |flow| about 2) is fused as with zero flows at
-    motion_gate 4 and as without the gate at motion_gate 1; a pair moved by 12 px is not gated."""
-    from dualexpo.stereo.api import FLOW_CHECK, FLOW_PRESET, MOTION_GATE
-    from dualexpo.stereo.fusion import flow_between, flow_quantile
+def test_flows_are_the_models_own_dis_flows_and_checked():
+    """``flows()`` gives what the model warps with: DIS with its preset and check on the images
+    enlarged to its flow_min_width (96 px wide: 4x); bad images are named errors."""
+    from dualexpo.stereo.fusion import flow_between
 
-    f = np.zeros((2, 2, 2), np.float32)
-    f[0, 0], f[0, 1], f[1, 0], f[1, 1] = (3, 4), (6, 8), (0, 0), (np.nan, np.nan)
-    assert flow_quantile(f, 0.5) == pytest.approx(5.0)  # magnitudes 5, 10, 0: the median is 5
-    assert flow_quantile(f, 1.0) == pytest.approx(10.0)
-    assert flow_quantile(np.full((2, 2, 2), np.nan, np.float32)) == 0.0
-    assert MOTION_GATE == 0.0 and DualExposureStereo.from_pretrained(precision="float32").motion_gate == 0.0
-    import cv2
-
-    rng = np.random.default_rng(4)  # a smooth texture: DIS follows a 12 px shift on it
-    n = cv2.GaussianBlur(rng.random((48, 96, 3)).astype(np.float32), (0, 0), 2.0)
-    l1 = (20 + 180 * (n - n.min()) / (n.max() - n.min())).astype(np.uint8)
+    rng = np.random.default_rng(4)
+    l1 = rng.integers(20, 200, (48, 96, 3), dtype=np.uint8)
     r1 = np.roll(l1, -3, axis=1)
-    zeros = (np.zeros((48, 96, 2), np.float32),) * 2
+    l2, r2 = np.roll(l1, 2, axis=1) // 2, np.roll(r1, 2, axis=1) // 2
     off = DualExposureStereo.from_pretrained(precision="float32")
-    gated = DualExposureStereo.from_pretrained(precision="float32", motion_gate=4)
-    loose = DualExposureStereo.from_pretrained(precision="float32", motion_gate=1)
-    for shift, small in ((2, True), (12, False)):
-        l2, r2 = np.roll(l1, shift, axis=1) // 2, np.roll(r1, shift, axis=1) // 2
-        dis = off.flows(l1, r1, l2, r2, ev1=0.0, ev2=-1.0)  # what the model warps with (DIS enlarged 4x here)
-        for f, (a, b) in zip(dis, ((l1, l2), (r1, r2))):
-            np.testing.assert_array_equal(f, flow_between(a, b, 0.0, -1.0, FLOW_PRESET, FLOW_CHECK, upsample=4))
-        p95 = [flow_quantile(f) for f in dis]
-        assert max(p95) == pytest.approx(shift, abs=0.2) and min(p95) == pytest.approx(shift, abs=0.2)
-        gated_flows = gated.flows(l1, r1, l2, r2, ev1=0.0, ev2=-1.0)
-        assert all(np.array_equal(g, np.zeros_like(g)) if small else np.array_equal(g, f, equal_nan=True)
-                   for g, f in zip(gated_flows, dis))
-        args, kw = (l1, r1, l2, r2), dict(ev1=0.0, ev2=-1.0, iters=2)
-        want = off(*args, **kw, flows=zeros) if small else off(*args, **kw)
-        assert np.array_equal(gated(*args, **kw), want)
-        assert np.array_equal(loose(*args, **kw), off(*args, **kw))
-        assert np.array_equal(gated.with_variant(weighted=False)(*args, **kw),
-                              off.with_variant(weighted=False)(*args, **kw, flows=zeros) if small else
-                              off.with_variant(weighted=False)(*args, **kw))
-    assert not np.array_equal(off(*args, **kw, flows=zeros), off(*args, **kw))  # the gate matters
-    for bad in (-1.0, float("inf"), "4", True):
-        with pytest.raises(InvalidValueError, match="motion_gate"):
-            DualExposureStereo.from_pretrained(motion_gate=bad)
+    fu = off.fusion
+    dis = off.flows(l1, r1, l2, r2, ev1=0.0, ev2=-1.0)
+    for f, (a, b) in zip(dis, ((l1, l2), (r1, r2))):
+        np.testing.assert_array_equal(f, flow_between(a, b, 0.0, -1.0, fu.flow_preset, fu.flow_check, upsample=4))
     with pytest.raises(DTypeError, match="left2"):
         off.flows(l1, r1, l2.astype(np.float32), r2)
     with pytest.raises(ShapeError, match="right2"):
@@ -608,7 +490,7 @@ def test_paired_difference_resamples_whole_videos():
     (1.8) with probabilities 1/4, 1/4, 1/2, so the 95% interval is [1, 3]; a constant difference has
     no spread; the same seed gives the same interval."""
     from dualexpo.errors import InvalidValueError
-    from dualexpo.stereo.evaluate import paired_difference
+    from dualexpo.evaluation.paired import paired_difference
 
     res = paired_difference([1, 1, 1, 3, 3], [0, 0, 0, 1, 1], seed=3)
     assert res == {"mean": 1.8, "lo": 1.0, "hi": 3.0, "images": 5, "groups": 2}

@@ -1,6 +1,6 @@
 //! One ADEC step on arbitrary exposures, metrics and parameters (NaN, inf and huge values included).
 #![no_main]
-use dualexpo_core::control::{adec_step, AdecParams, EvBounds, Metrics};
+use dualexpo_core::control::{adec_step, AdecParams, Domain, EvBounds, Metrics};
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
@@ -26,6 +26,12 @@ fuzz_target!(|data: &[u8]| {
         bounds: EvBounds {
             min: f[11],
             max: f[12],
+        },
+        // The lowest bit of e1 picks the domain (both must give finite, in-bounds exposures).
+        domain: if f[0].to_bits() & 1 == 1 {
+            Domain::Linear
+        } else {
+            Domain::Ev
         },
     };
     if let Ok(s) = adec_step(f[0], f[1], &m(2), &m(5), &p) {

@@ -8,6 +8,9 @@ quantities. Parameters, with the paper's values as defaults:
   ``gap = 2.5``: tau_de, the largest gap |e1 - e2| from which exposures still diverge;
 * ``ev_min = -10``, ``ev_max = 10``: bounds the exposures are clamped to (a camera's own:
   ``CameraModel.ev_bounds()``);
+* ``domain = "ev"``: the steps and the gap in EV; ``"linear"`` is the paper's literal form, on the
+  linear exposure e = 2^EV (e' = e + alpha L, gap |e1 - e2| <= tau_de in units of the reference
+  exposure), with exposures still given and returned in EV (docs/departures.md);
 * metrics: ``bits``, ``roi``, ``stride``, ``low_threshold = 0.05``, ``high_threshold = 0.95``
   (see ``dualexpo.metrics``).
 
@@ -29,7 +32,7 @@ __all__ = ["Step", "Update", "step", "step_from_metrics", "ADEC", "BRANCHES"]
 
 BRANCHES = ("diverge", "hold", "skewness")
 
-_STEP_KEYS = ("alpha", "tau_h", "gap", "ev_min", "ev_max")
+_STEP_KEYS = ("alpha", "tau_h", "gap", "ev_min", "ev_max", "domain")
 _METRIC_KEYS = ("bits", "roi", "stride", "low_threshold", "high_threshold")
 
 

@@ -9,6 +9,38 @@ from typing import List, Optional
 from . import __version__
 
 
+def _add_fusion_arguments(p: argparse.ArgumentParser, ablations: bool = True) -> None:
+    """``--preset`` and one option per ``FusionConfig`` field, built from the dataclass (its help and
+    choices), each None unless given, so that the one precedence applies (an option, then the preset,
+    then the weights file, then the shipped preset)."""
+    from dataclasses import fields
+
+    from .stereo.config import CONTEXTS, FUSIONS, PRESETS, WARPS, FusionConfig
+
+    p.add_argument("--preset", choices=sorted(PRESETS), default=None,
+                   help="all fusion switches at once: paper (Sec. 5 as written) or shipped (what the shipped weights "
+                        "run with); default: what the weights file records, else shipped")
+    choices = {"fusion": FUSIONS, "warp": WARPS, "context": CONTEXTS, "flow_preset": (0, 1, 2)}
+    for f in fields(FusionConfig):
+        if not ablations and f.name in FusionConfig.ABLATIONS:
+            continue
+        flag = "--" + f.name.replace("_", "-")
+        shipped = getattr(PRESETS["shipped"], f.name)
+        text = f"{f.metadata['help']} (shipped: {shipped}; paper: {f.default})"
+        if isinstance(f.default, bool):
+            p.add_argument(flag, action=argparse.BooleanOptionalAction, default=None, help=text)
+        else:
+            p.add_argument(flag, type=type(f.default), default=None, choices=choices.get(f.name), help=text,
+                           metavar=None if f.name in choices else f.name.upper())
+
+
+def _fusion_switches(args: argparse.Namespace) -> dict:
+    """The ``FusionConfig`` fields given on the command line."""
+    from .stereo.config import FusionConfig
+
+    return {k: getattr(args, k) for k in FusionConfig.names() if getattr(args, k, None) is not None}
+
+
 def _demo(args: argparse.Namespace) -> int:
     from .demo import run_demo
     from .formation import CameraModel
@@ -110,13 +142,14 @@ def _train(args: argparse.Namespace) -> int:
         raise InvalidValueError(f"gap-ev: expected LO,HI in EV, got {args.gap_ev!r}") from None
     ch, cw = (int(v) for v in args.crop.lower().split("x"))
     # Checked before any rendering: a bad option is a named error at once.
+    from .stereo.config import FusionConfig
+
+    base = FusionConfig.preset(args.preset) if args.preset else FusionConfig()  # training's default: the paper's form
     cfg = TrainConfig(steps=args.steps, batch=args.batch, crop=(ch, cw), lr=args.lr, iters=args.iters, stage=args.stage,
                       seed=args.seed, checkpoint_every=args.checkpoint_every, gap_ev=gap, contrast_max=args.contrast_max,
-                      contrast_mode=args.contrast_mode,
-                      flow_preset=args.flow_preset, flow_check=args.flow_check, flow_min_width=args.flow_min_width,
-                      still_fraction=args.still_fraction)
-    model_cfg = get_config(args.config).variant(weight_floor=args.weight_floor, warp=args.warp, context=args.context,
-                                                nomatch_fill=args.nomatch_fill, flow_confidence=args.flow_confidence)
+                      contrast_mode=args.contrast_mode, still_fraction=args.still_fraction,
+                      fusion=base.variant(**_fusion_switches(args)))
+    model_cfg = get_config(args.config)
     root = Path(args.data)
     if not (root / "train").is_dir() or not any((root / "train").glob("video_*/done.json")):
         print(f"train: rendering {args.videos} training videos into {root}/train (resumable)")
@@ -149,10 +182,8 @@ def _depth(args: argparse.Namespace) -> int:
             raise InvalidValueError(f"image: expected an 8-bit image, got {img.dtype} in {p!r}")
         return img[..., ::-1].copy() if img.ndim == 3 else img
 
-    model = DualExposureStereo.from_pretrained(args.config, weights=args.weights, precision=args.precision, fusion=args.fusion,
-                                               warp=args.warp, context=args.context, nomatch_fill=args.nomatch_fill,
-                                               flow_confidence=args.flow_confidence, motion_gate=args.motion_gate,
-                                               **({} if args.flow_min_width is None else {"flow_min_width": args.flow_min_width}))
+    model = DualExposureStereo.from_pretrained(args.config, weights=args.weights, precision=args.precision,
+                                               preset=args.preset, **_fusion_switches(args))
     imgs = [read(p) for p in (args.left1, args.right1, args.left2, args.right2)]
     disp = model(*imgs, ev1=args.ev1, ev2=args.ev2)
     write_pfm(args.out, disp)
@@ -166,29 +197,32 @@ def _depth(args: argparse.Namespace) -> int:
 
 def _eval(args: argparse.Namespace) -> int:
     from .data.dataset import parse_size
-    from .evaluation import EvalConfig, run
+    from .evaluation import protocol, run
 
-    changes = {k: v for k, v in (("videos", args.videos), ("frames", args.frames), ("middlebury", args.middlebury),
-                                 ("dr_videos", args.dr_videos), ("seed", args.seed)) if v is not None}
-    for k in ("fps_seconds", "flow_confidence", "motion_gate"):
-        if getattr(args, k) is not None:
-            changes[k] = getattr(args, k)
+    changes = {k: getattr(args, k) for k in ("videos", "frames", "middlebury", "dr_videos", "seed", "warmup",
+                                             "middlebury_warmup", "fps_seconds") if getattr(args, k) is not None}
     if args.size:
         changes["size"] = parse_size(args.size)
     if args.no_furniture:
         changes["furniture"] = False
-    cfg = (EvalConfig.quick if args.quick else EvalConfig)(split=args.split, **changes)
+    fusion = tuple(sorted(_fusion_switches(args).items()))
+    name = "quick" if args.quick else args.protocol
+    cfg = protocol(name, split=args.split, preset=args.preset, fusion=fusion, **changes)
     res = run(args.out, cfg, data_dir=args.data, engine=args.engine, workers=args.workers, progress=not args.no_progress)
-    t1 = res["table1"]
-    for c, v in t1.items():
+    for c, v in res["table1"].items():
         print(f"{c:>11}: MAE {v['mae_px']} px, bad-2 {v['bad2']} %, FPS {v['fps']}"
               + (f", depth MAE {v['depth_mae_m']} m" if v.get("depth_mae_m") is not None else ""))
     print("ablation: " + ", ".join(f"{k} {v['mae_px']}" for k, v in res["ablation"].items()))
+    for kind, p in (res.get("paired_vs_adec") or {}).items():
+        print(f"{kind}, minus ADEC + fusion [95%]: " + ", ".join(
+            f"{m} {d['mean']:+.4f} [{d['lo']:+.4f}, {d['hi']:+.4f}]" for m, d in p.items()))
     print(f"wrote {args.out}/report.md, results.json, traces.json and figures")
     return 0
 
 
 def main(argv: Optional[List[str]] = None) -> int:
+    from .evaluation.runner import PROTOCOLS
+
     ap = argparse.ArgumentParser(prog="dualexpo", description="Dual-exposure stereo: ADEC exposure control and more.")
     ap.add_argument("--version", action="version", version=f"dualexpo {__version__}")
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -234,26 +268,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     dp.add_argument("--weights", default=None, help="a checkpoint instead of the shipped weights")
     dp.add_argument("--precision", default="auto", choices=["float32", "bfloat16", "auto"],
                     help="auto (default): bfloat16 where the hardware multiplies it (CPUs with AMX), else float32")
-    dp.add_argument("--fusion", default="feature", choices=["feature", "image"],
-                    help="feature (the paper; default) or image level (Eq. 11 on the images)")
-    dp.add_argument("--warp", default="images", choices=["images", "features"],
-                    help="motion compensation of the feature fusion: warp frame 2's images before encoding "
-                         "(default) or resample its features (the paper's form)")
-    dp.add_argument("--context", default=None, choices=["frame1", "fused"],
-                    help="the context encoder's input: frame 1's left image (the paper's form) or the fused left "
-                         "images; default: what the weights were trained with (fused for the shipped ones)")
-    dp.add_argument("--flow-min-width", type=int, default=None,
-                    help="DIS on the images enlarged by an integer factor to at least this width (default: the API's, "
-                         "640; 0: as they are)")
-    dp.add_argument("--nomatch-fill", default=None, choices=["none", "frame1"],
-                    help="what the warped frame 2 holds where it has no match: its own pixel (none) or frame 1 at its "
-                         "exposure; default: as the weights were trained (none)")
-    dp.add_argument("--flow-confidence", type=float, default=None, metavar="TAU",
-                    help="frame 2's weight times exp(-|flow gradient| / TAU) (0: off; default: the weights' own, 0.5 for "
-                         "the shipped ones, chosen on validation: docs/stereo_model.md)")
-    dp.add_argument("--motion-gate", type=float, default=0.0, metavar="PX",
-                    help="fuse the pair with frame 2 unwarped where both views' 95th percentile of |flow| is below PX "
-                         "(0: off, the default; docs/stereo_model.md)")
+    _add_fusion_arguments(dp)
     dp.add_argument("--out", default="disparity.pfm")
     dp.add_argument("--vis", default=None, help="also a colour-coded PNG")
     dp.set_defaults(func=_depth)
@@ -281,33 +296,18 @@ def main(argv: Optional[List[str]] = None) -> int:
     tr.add_argument("--contrast-mode", choices=("power", "illumination"), default="power",
                     help="what the contrast augmentation widens: luminance to the power (texture too) or the "
                          "illumination only (bilateral base layer)")
-    tr.add_argument("--flow-preset", type=int, default=1, choices=[0, 1, 2], help="DIS preset of the training flows")
-    tr.add_argument("--flow-check", action="store_true", help="forward-backward check of the training flows (as inference)")
-    tr.add_argument("--flow-min-width", type=int, default=0,
-                    help="DIS on frames enlarged by an integer factor to at least this width (inference: 640; 0: as they are)")
     tr.add_argument("--still-fraction", type=float, default=0.0,
                     help="fraction of dual samples whose frame 2 is frame 1 re-captured at e2 (a bracket without motion)")
-    tr.add_argument("--weight-floor", type=float, default=0.0,
-                    help="fusion weights f + (1 - f) W (0: the paper's Eq. 10); saved with the weights")
-    tr.add_argument("--warp", choices=("features", "images"), default="features",
-                    help="motion compensation of the feature fusion: frame 2's features resampled (the paper) "
-                         "or its image warped before encoding (the API's default at inference)")
-    tr.add_argument("--context", choices=("frame1", "fused"), default="frame1",
-                    help="the context encoder's input with feature fusion: frame 1's left image (the paper) or "
-                         "the left images fused at image level (what the shipped weights use); saved with the weights")
-    tr.add_argument("--nomatch-fill", choices=("none", "frame1"), default="none",
-                    help="with --warp images: what the warped frame 2 holds where it has no match (frame1: frame 1 at "
-                         "frame 2's exposure; default: none, what the warp leaves)")
-    tr.add_argument("--flow-confidence", type=float, default=0.0, metavar="TAU",
-                    help="train with frame 2's weight times exp(-|flow gradient| / TAU) (0: off, the default; the "
-                         "shipped weights apply 0.5 at inference only)")
+    _add_fusion_arguments(tr, ablations=False)  # training's default: the paper's form (--preset shipped: the shipped)
     tr.add_argument("--no-progress", action="store_true")
     tr.set_defaults(func=_train)
     ev = sub.add_parser("eval", help="the paper's tables and figures: every controller in closed loop, ablations, DR sweep")
     ev.add_argument("--split", default="test", choices=["test", "train"], help="synthetic split (default: test, seed 1)")
     ev.add_argument("--out", default="eval_out", help="output folder (report.md, results.json, figures, cache/)")
-    ev.add_argument("--quick", action="store_true", help="a size that finishes in minutes (12 videos of 40 frames at "
-                    "320x96, every 4th pair, 4 Middlebury scenes); default: the full size (200 x 100 frames at 1280x384)")
+    ev.add_argument("--protocol", default="full", choices=sorted(PROTOCOLS),
+                    help="quick (minutes), acceptance (ADEC + fusion against single, ablations and SGBM, renders and "
+                         "Middlebury), middlebury, or full (the paper's test split; default)")
+    ev.add_argument("--quick", action="store_true", help="the same as --protocol quick")
     ev.add_argument("--videos", type=int, default=None)
     ev.add_argument("--frames", type=int, default=None)
     ev.add_argument("--size", default=None, help="WIDTHxHEIGHT of the synthetic videos")
@@ -317,11 +317,9 @@ def main(argv: Optional[List[str]] = None) -> int:
     ev.add_argument("--data", default=None, help="where the split is rendered (default: OUT/data)")
     ev.add_argument("--no-furniture", action="store_true",
                     help="synthetic scenes without street furniture (generator version 2's)")
-    ev.add_argument("--flow-confidence", type=float, default=None, metavar="TAU",
-                    help="the stereo model's deformation confidence tau (0: off; default: the weights' own, 0.5)")
-    ev.add_argument("--motion-gate", type=float, default=None, metavar="PX",
-                    help="fuse a pair with frame 2 unwarped where both views' 95th percentile |flow| is below PX "
-                         "(default: off)")
+    ev.add_argument("--warmup", type=int, default=None, help="first scored frame of the synthetic videos")
+    ev.add_argument("--middlebury-warmup", type=int, default=None, help="first scored frame of the Middlebury videos")
+    _add_fusion_arguments(ev, ablations=False)
     ev.add_argument("--fps-seconds", type=float, default=None, help="time per controller in the FPS measurement (default 1)")
     ev.add_argument("--engine", choices=["process", "serial", "ray"], default="process",
                     help="process pool (default), serial, or a Ray cluster (optional extra)")

@@ -125,7 +125,7 @@ def _depth_part(out: Path, seed: int, camera: CameraModel, plot: bool) -> Dict:
     from .data import synthetic_video
     from .data.synthetic import sample_spec
     from .stereo import DualExposureStereo
-    from .stereo.evaluate import metrics
+    from .evaluation.metrics import image_values as metrics
     from .scenes import base_ev
 
     try:

@@ -43,13 +43,48 @@ impl EvBounds {
     }
 }
 
-/// ADEC's constants (paper Sec. 4): step alpha, extreme-pixel threshold tau_h, maximum gap tau_de.
+/// The quantity Algorithm 1's steps and gap are taken in. The exposures going in and out are EV
+/// either way.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Domain {
+    /// EV = log2(e / e_ref): a step of alpha L is a fraction of a stop wherever the exposure is.
+    #[default]
+    Ev,
+    /// The paper's literal form: the linear exposure e = 2^EV (units of the reference exposure),
+    /// e' = e + alpha L etc., gap |e1 - e2| <= tau_de in those units.
+    Linear,
+}
+
+impl Domain {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Domain::Ev => "ev",
+            Domain::Linear => "linear",
+        }
+    }
+
+    pub fn parse(name: &str) -> Result<Self> {
+        match name {
+            "ev" => Ok(Domain::Ev),
+            "linear" => Ok(Domain::Linear),
+            other => Err(Error::value(
+                "domain",
+                "'ev' or 'linear'",
+                format!("{other:?}"),
+            )),
+        }
+    }
+}
+
+/// ADEC's constants (paper Sec. 4): step alpha, extreme-pixel threshold tau_h, maximum gap tau_de,
+/// and the domain the steps are taken in.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct AdecParams {
     pub alpha: f64,
     pub tau_h: f64,
     pub gap: f64,
     pub bounds: EvBounds,
+    pub domain: Domain,
 }
 
 impl Default for AdecParams {
@@ -59,6 +94,7 @@ impl Default for AdecParams {
             tau_h: paper::TAU_H,
             gap: paper::GAP_EV,
             bounds: EvBounds::default(),
+            domain: Domain::Ev,
         }
     }
 }
@@ -116,34 +152,45 @@ pub fn adec_step(e1: f64, e2: f64, m1: &Metrics, m2: &Metrics, p: &AdecParams) -
     finite("e2", e2)?;
     check_metrics("m1", m1)?;
     check_metrics("m2", m2)?;
+    // Algorithm 1 on the exposures x1, x2 of the chosen domain.
+    let (x1, x2) = match p.domain {
+        Domain::Ev => (e1, e2),
+        Domain::Linear => (e1.exp2(), e2.exp2()),
+    };
     let wide = |m: &Metrics| m.low_ratio > p.tau_h && m.high_ratio > p.tau_h;
-    let (n1, n2, branch) = if wide(m1) || wide(m2) {
-        if (e1 - e2).abs() <= p.gap {
+    let (y1, y2, branch) = if wide(m1) || wide(m2) {
+        if (x1 - x2).abs() <= p.gap {
             // Eq. 4: the brighter frame gains alpha*L (its dark pixels), the darker loses alpha*H.
-            if e1 > e2 {
+            if x1 > x2 {
                 (
-                    e1 + p.alpha * m1.low_ratio,
-                    e2 - p.alpha * m2.high_ratio,
+                    x1 + p.alpha * m1.low_ratio,
+                    x2 - p.alpha * m2.high_ratio,
                     Branch::Diverge,
                 )
             } else {
                 (
-                    e1 - p.alpha * m1.high_ratio,
-                    e2 + p.alpha * m2.low_ratio,
+                    x1 - p.alpha * m1.high_ratio,
+                    x2 + p.alpha * m2.low_ratio,
                     Branch::Diverge,
                 )
             }
         } else {
-            (e1, e2, Branch::Hold)
+            (x1, x2, Branch::Hold)
         }
     } else {
         // Eq. 5.
         (
-            e1 - p.alpha * m1.skewness,
-            e2 - p.alpha * m2.skewness,
+            x1 - p.alpha * m1.skewness,
+            x2 - p.alpha * m2.skewness,
             Branch::Skewness,
         )
     };
+    // A linear exposure stepped to or below 0 takes the lowest one the bounds allow.
+    let to_ev = |y: f64| match p.domain {
+        Domain::Ev => y,
+        Domain::Linear => y.max(p.bounds.min.exp2()).log2(),
+    };
+    let (n1, n2) = (to_ev(y1), to_ev(y2));
     Ok(AdecStep {
         e1: p.bounds.clamp(n1),
         e2: p.bounds.clamp(n2),

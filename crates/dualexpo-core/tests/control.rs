@@ -388,3 +388,36 @@ fn gradient_scores_match_the_definition() {
         }
     }
 }
+
+#[test]
+fn linear_domain_is_the_papers_literal_form_by_hand() {
+    // e1 = 2^1 = 2, e2 = 2^0 = 1 (linear units of the reference exposure), both frames clipped at both
+    // ends: diverge, e1' = 2 + 0.5 x 0.2 = 2.1, e2' = 1 - 0.5 x 0.3 = 0.85, returned as EV.
+    let p = AdecParams {
+        domain: Domain::Linear,
+        ..Default::default()
+    };
+    let s = adec_step(1.0, 0.0, &m(0.0, 0.2, 0.1), &m(0.0, 0.06, 0.3), &p).unwrap();
+    assert_eq!(s.branch, Branch::Diverge);
+    close(s.e1, 2.1f64.log2());
+    close(s.e2, 0.85f64.log2());
+    // The gap is linear too: e = 4 and 1 differ by 3 > 2.5 (hold), though only 2 EV apart (EV: diverge).
+    let wide = m(0.0, 0.2, 0.2);
+    assert_eq!(
+        adec_step(2.0, 0.0, &wide, &wide, &p).unwrap().branch,
+        Branch::Hold
+    );
+    assert_eq!(
+        adec_step(2.0, 0.0, &wide, &wide, &AdecParams::default())
+            .unwrap()
+            .branch,
+        Branch::Diverge
+    );
+    // Skewness: e' = e - alpha S = 0.5 - 0.5 x 0.4 = 0.3; a step to or below 0 takes the lowest bound.
+    let s = adec_step(-1.0, -1.0, &m(0.4, 0.0, 0.0), &m(1.0, 0.0, 0.0), &p).unwrap();
+    assert_eq!(s.branch, Branch::Skewness);
+    close(s.e1, 0.3f64.log2());
+    close(s.e2, p.bounds.min);
+    assert_eq!(Domain::parse("linear").unwrap(), Domain::Linear);
+    assert!(Domain::parse("log").is_err());
+}

@@ -5,15 +5,22 @@ use crate::errors::OrRaise;
 use crate::image::{extract_image, from_mtuple, metrics_config, mtuple, MetricsTuple};
 use crate::with_image;
 use dualexpo_core::control::{
-    adec_step, AdecController, AdecParams, AverageAe, AverageParams, Controller, EvBounds,
+    adec_step, AdecController, AdecParams, AverageAe, AverageParams, Controller, Domain, EvBounds,
     FixedDual, FrameUpdate, GradientAe, GradientParams, Metrics,
 };
 use dualexpo_core::metrics as cm;
 use dualexpo_core::paper::{ALPHA, EV_MAX, EV_MIN, GAP_EV, HIGH_THRESHOLD, LOW_THRESHOLD, TAU_H};
 use pyo3::prelude::*;
 
-fn adec_params(alpha: f64, tau_h: f64, gap: f64, ev_min: f64, ev_max: f64) -> AdecParams {
-    AdecParams {
+fn adec_params(
+    alpha: f64,
+    tau_h: f64,
+    gap: f64,
+    ev_min: f64,
+    ev_max: f64,
+    domain: &str,
+) -> PyResult<AdecParams> {
+    Ok(AdecParams {
         alpha,
         tau_h,
         gap,
@@ -21,7 +28,8 @@ fn adec_params(alpha: f64, tau_h: f64, gap: f64, ev_min: f64, ev_max: f64) -> Ad
             min: ev_min,
             max: ev_max,
         },
-    }
+        domain: Domain::parse(domain).or_raise("domain")?,
+    })
 }
 
 type StepTuple = (f64, f64, &'static str);
@@ -29,7 +37,7 @@ type StepTuple = (f64, f64, &'static str);
 /// One ADEC step from two images: (e1, e2, branch, metrics1, metrics2).
 #[pyfunction]
 #[pyo3(signature = (e1, e2, img1, img2, alpha=ALPHA, tau_h=TAU_H, gap=GAP_EV, ev_min=EV_MIN, ev_max=EV_MAX,
-                    bits=None, roi=None, stride=1, low_threshold=LOW_THRESHOLD, high_threshold=HIGH_THRESHOLD))]
+                    domain="ev", bits=None, roi=None, stride=1, low_threshold=LOW_THRESHOLD, high_threshold=HIGH_THRESHOLD))]
 #[allow(clippy::too_many_arguments)]
 pub fn adec_step_images(
     py: Python<'_>,
@@ -42,13 +50,14 @@ pub fn adec_step_images(
     gap: f64,
     ev_min: f64,
     ev_max: f64,
+    domain: &str,
     bits: Option<u32>,
     roi: Option<(usize, usize, usize, usize)>,
     stride: usize,
     low_threshold: f64,
     high_threshold: f64,
 ) -> PyResult<(f64, f64, &'static str, MetricsTuple, MetricsTuple)> {
-    let p = adec_params(alpha, tau_h, gap, ev_min, ev_max);
+    let p = adec_params(alpha, tau_h, gap, ev_min, ev_max, domain)?;
     py.detach(|| p.validate()).or_raise("params")?;
     let cfg = metrics_config(bits, roi, stride, low_threshold, high_threshold);
     let a1 = extract_image("img1", img1)?;
@@ -61,7 +70,7 @@ pub fn adec_step_images(
 
 /// One ADEC step from metrics (S, L, H) of the two frames: (e1, e2, branch).
 #[pyfunction]
-#[pyo3(signature = (e1, e2, m1, m2, alpha=ALPHA, tau_h=TAU_H, gap=GAP_EV, ev_min=EV_MIN, ev_max=EV_MAX))]
+#[pyo3(signature = (e1, e2, m1, m2, alpha=ALPHA, tau_h=TAU_H, gap=GAP_EV, ev_min=EV_MIN, ev_max=EV_MAX, domain="ev"))]
 #[allow(clippy::too_many_arguments)]
 pub fn adec_step_metrics(
     e1: f64,
@@ -73,8 +82,9 @@ pub fn adec_step_metrics(
     gap: f64,
     ev_min: f64,
     ev_max: f64,
+    domain: &str,
 ) -> PyResult<StepTuple> {
-    let p = adec_params(alpha, tau_h, gap, ev_min, ev_max);
+    let p = adec_params(alpha, tau_h, gap, ev_min, ev_max, domain)?;
     let s = adec_step(e1, e2, &from_mtuple(m1), &from_mtuple(m2), &p).or_raise("m")?;
     Ok((s.e1, s.e2, s.branch.name()))
 }
@@ -126,7 +136,7 @@ pub struct PyAdec {
 #[pymethods]
 impl PyAdec {
     #[new]
-    #[pyo3(signature = (e1=0.0, e2=0.0, alpha=ALPHA, tau_h=TAU_H, gap=GAP_EV, ev_min=EV_MIN, ev_max=EV_MAX,
+    #[pyo3(signature = (e1=0.0, e2=0.0, alpha=ALPHA, tau_h=TAU_H, gap=GAP_EV, ev_min=EV_MIN, ev_max=EV_MAX, domain="ev",
                         bits=None, roi=None, stride=1, low_threshold=LOW_THRESHOLD, high_threshold=HIGH_THRESHOLD))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -137,6 +147,7 @@ impl PyAdec {
         gap: f64,
         ev_min: f64,
         ev_max: f64,
+        domain: &str,
         bits: Option<u32>,
         roi: Option<(usize, usize, usize, usize)>,
         stride: usize,
@@ -146,7 +157,7 @@ impl PyAdec {
         let inner = AdecController::new(
             e1,
             e2,
-            adec_params(alpha, tau_h, gap, ev_min, ev_max),
+            adec_params(alpha, tau_h, gap, ev_min, ev_max, domain)?,
             metrics_config(bits, roi, stride, low_threshold, high_threshold),
         )
         .or_raise("params")?;

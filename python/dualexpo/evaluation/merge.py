@@ -13,7 +13,7 @@ import numpy as np
 
 from .metrics import KEYS, aggregate
 
-__all__ = ["merge", "PAPER", "ABLATION", "EXPOSURE_ABLATION_NAMES"]
+__all__ = ["merge", "traces", "PAPER", "ABLATION", "EXPOSURE_ABLATION_NAMES"]
 
 # The seed paper's numbers (method notes; the authors' PDF has a later version with other values).
 PAPER = {
@@ -47,6 +47,33 @@ def _entry(rows: List[Dict]) -> Dict[str, Any]:
     return e
 
 
+def _paired(results: Sequence[Dict], kind: str, reference: str = "adec") -> Dict[str, Any]:
+    """Per method, its MAE minus ``reference``'s on the same images (``paired.paired_difference``:
+    > 0 where the reference is better), resampling the jobs (videos, or Middlebury scenes), with the
+    verdict that interval allows."""
+    from .metrics import _values
+    from .paired import paired_difference, verdict
+
+    diffs: Dict[str, List[float]] = {}
+    groups: Dict[str, List[str]] = {}
+    for r in results:
+        if r["kind"] != kind or reference not in r["rows"]:
+            continue
+        ref = r["rows"][reference]
+        for m, rs in r["rows"].items():
+            if m == reference:
+                continue
+            for a, b in zip(rs, ref):
+                if a and b:
+                    diffs.setdefault(m, []).append(_values(a)["mae_px"] - _values(b)["mae_px"])
+                    groups.setdefault(m, []).append(r["id"])
+    out = {}
+    for m in diffs:
+        d = paired_difference(diffs[m], groups[m])
+        out[m] = dict(d, verdict=verdict(d))
+    return out
+
+
 def merge(results: Sequence[Dict], cfg) -> Dict[str, Any]:
     """The merged results (``results`` sorted by job id)."""
     from ..formation import CameraModel
@@ -58,6 +85,8 @@ def merge(results: Sequence[Dict], cfg) -> Dict[str, Any]:
     out: Dict[str, Any] = {"config": cfg.as_dict()}
     t1: Dict[str, Any] = {}
     for c in TABLE1:
+        if c not in cfg.controllers:
+            continue
         e = _entry(syn.get(c, []))
         e["fps"] = fps.get(c)
         if mb.get(c):
@@ -66,8 +95,15 @@ def merge(results: Sequence[Dict], cfg) -> Dict[str, Any]:
             e["middlebury"] = {**{k: a["per_image"].get(k) for k in (*KEYS, "depth_mae_m")}, "images": a["images"]}
         t1[c] = e
     out["table1"] = t1
-    out["ablation"] = {v: _entry(syn.get(src, [])) for v, src in ABLATION.items()}
-    out["exposure_ablation"] = {v: _entry(syn.get(src, [])) for v, src in EXPOSURE_ABLATION_NAMES.items()}
+    out["ablation"] = {v: _entry(syn.get(src, [])) for v, src in ABLATION.items() if src in syn or src == "adec"}
+    out["exposure_ablation"] = {v: _entry(syn.get(src, [])) for v, src in EXPOSURE_ABLATION_NAMES.items()
+                                if src in cfg.controllers}
+    extra = {m: _entry(rows) for m, rows in (("synthetic", syn.get("sgbm_mertens")), ("middlebury", mb.get("sgbm_mertens")))
+             if rows}
+    if extra:
+        out["sgbm_mertens"] = extra
+    if any(k in mb for k in ("no_weights", "no_motion")):
+        out["middlebury_ablation"] = {v: _entry(mb.get(src, [])) for v, src in ABLATION.items() if src in mb}
     # DR expansion: per contrast factor, averaged over the DR videos.
     k_max = CameraModel().max_level
     native = 20.0 * math.log10(k_max)
@@ -85,26 +121,17 @@ def merge(results: Sequence[Dict], cfg) -> Dict[str, Any]:
                        "expansion_pct": round(100.0 * eff / native, 1),
                        "mae_px": {m: aggregate(rows.get(m, []))["per_image"].get("mae_px") for m in DR_METHODS}})
     out["dr_expansion"] = {"native_dr_db": round(native, 2), "points": points}
+    gaps = [r["adec_gap_ev"] for r in results if r["kind"] == "synthetic" and r.get("adec_gap_ev") is not None]
+    out["adec_gap_ev"] = round(float(np.mean(gaps)), 4) if gaps else None
     out["per_video"] = {r["id"]: {"time_of_day": (r.get("labels") or {}).get("time_of_day"),
                                   "dr_db": round(float(np.mean((r.get("labels") or {}).get("dr_db") or [np.nan])), 1),
                                   "events": [e["type"] for e in (r.get("labels") or {}).get("events") or []],
-                                  "mae_px": {c: aggregate(r["rows"].get(c, []))["per_image"].get("mae_px") for c in TABLE1}}
+                                  "mae_px": {c: aggregate(r["rows"].get(c, []))["per_image"].get("mae_px")
+                                             for c in TABLE1 if c in cfg.controllers}}
                         for r in results if r["kind"] == "synthetic"}
-    out["ordering"] = ordering(out)
+    out["paired_vs_adec"] = {k: p for k, p in (("synthetic", _paired(results, "synthetic")),
+                                               ("middlebury", _paired(results, "middlebury"))) if p}
     out["paper"] = PAPER
-    return out
-
-
-def ordering(res: Dict[str, Any]) -> Dict[str, Any]:
-    """Whether the paper's ordering holds: ADEC lowest in table 1; each ablation worse than full."""
-    t1 = {c: v["mae_px"] for c, v in res["table1"].items() if v.get("mae_px") is not None}
-    ab = {c: v["mae_px"] for c, v in res["ablation"].items() if v.get("mae_px") is not None}
-    out: Dict[str, Any] = {}
-    if "adec" in t1:
-        out["adec_lowest_mae"] = all(t1["adec"] < v for c, v in t1.items() if c != "adec")
-        out["best_table1"] = min(t1, key=t1.get)
-    if "full" in ab:
-        out["ablations_worse_than_full"] = {c: bool(v > ab["full"]) for c, v in ab.items() if c != "full"}
     return out
 
 

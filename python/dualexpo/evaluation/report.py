@@ -15,7 +15,9 @@ __all__ = ["write_report", "figures"]
 LABEL = {"average": "AverageAE", "gradient": "GradientAE", "neural": "NeuralAE", "fixed_dual": "Fixed dual exposure",
          "adec": "ADEC (ours, dual-exposure fusion)", "no_adec": "w/o ADEC (fixed pair)", "no_weights": "w/o weighted fusion",
          "no_motion": "w/o motion compensation", "full": "full", "gap_2.5": "gap 2.5 (full)", "gap_1.5": "gap 1.5",
-         "reduced_rate": "reduced rate (alpha 0.25)", "unequal_start": "unequal start (b -/+ 1.25)"}
+         "reduced_rate": "reduced rate (alpha 0.25)", "unequal_start": "unequal start (b -/+ 1.25)",
+         "adec_gap_1.5": "ADEC gap 1.5", "adec_reduced_rate": "ADEC reduced rate", "adec_unequal_start": "ADEC unequal start",
+         "sgbm_mertens": "OpenCV SGBM on Mertens-fused exposures"}
 BRANCH_COLOR = {"diverge": "tab:red", "hold": "tab:orange", "skewness": "tab:blue", None: "tab:gray"}
 
 
@@ -163,11 +165,11 @@ def _table(rows: List[List[str]], head: List[str]) -> str:
 
 
 def _switches(c: Dict[str, Any]) -> str:
-    """The stereo model's inference switches as the report names them (older results lack them)."""
-    fc = c.get("flow_confidence")
-    gate = c.get("motion_gate") or 0
-    return (f"flow confidence {'as its weights choose' if fc is None else ('off' if fc == 0 else f'tau {fc:g}')}, "
-            f"motion gate {'off' if not gate else f'{gate:g} px'}")
+    """The stereo model's fusion switches as the report names them."""
+    given = c.get("fusion") or {}
+    preset = c.get("preset")
+    base = f"preset {preset}" if preset else "the weights' own fusion switches"
+    return base + "".join(f", {k} = {v}" for k, v in sorted(given.items()))
 
 
 def write_report(out: "str | Path", res: Dict[str, Any], run_info: Dict[str, Any]) -> Path:
@@ -178,11 +180,14 @@ def write_report(out: "str | Path", res: Dict[str, Any], run_info: Dict[str, Any
     c = res["config"]
     t1 = res["table1"]
     pt = PAPER["table1"]
-    md = [f"# dualexpo evaluation\n",
+    md = [f"# dualexpo evaluation: protocol `{c.get('protocol', 'full')}`\n",
           f"Split `{c['split']}` (seed {c['split_seed']}): {c['videos']} synthetic videos of {c['frames']} frames at "
           f"{c['size'][0]}x{c['size'][1]}; {c['middlebury']} Middlebury-based videos of {c['middlebury_frames']} frames; "
-          f"stereo model `{c['stereo']}` ({_switches(c)}); every controller starts from the scene's 18% exposure; frame "
-          f"pairs (t, t + 1) at t = {c['warmup']}, {c['warmup'] + 2 * c['pair_stride']}, {c['warmup'] + 4 * c['pair_stride']}, ... Metrics on valid pixels (finite ground truth visible in the right view); the tables "
+          f"stereo model `{c['stereo']}` ({_switches(c)}); every controller starts from the scene's 18% exposure; "
+          f"scored: frame pairs (t, t + 1) from the first even t >= {c['warmup']} (synthetic) and "
+          f">= {c.get('middlebury_warmup', c['warmup'])} (Middlebury), every {c['pair_stride']}. pair; ADEC's mean "
+          f"exposure gap on the scored synthetic pairs: {_f(res.get('adec_gap_ev'), 2)} EV. Metrics on valid pixels "
+          f"(finite ground truth visible in the right view); the tables "
           f"give the mean of per-image values, `results.json` also the pooled value over all pixels. "
           f"Run: engine {run_info['engine']}, {run_info['workers']} workers, {run_info['wall_s']} s wall.\n",
           "## Table 1: controllers\n"]
@@ -202,6 +207,13 @@ def write_report(out: "str | Path", res: Dict[str, Any], run_info: Dict[str, Any
     ab = res["ablation"]
     md.append(_table([[LABEL[k], _f(v.get("mae_px")), _f(PAPER["ablation"].get(k)), _f(v.get("bad3"), 2)]
                       for k, v in ab.items()], ["variant", "MAE px (ours)", "MAE px (paper)", "bad-3 %"]))
+    if res.get("middlebury_ablation"):
+        md.append("\nOn the Middlebury-based videos:\n")
+        md.append(_table([[LABEL[k], _f(v.get("mae_px")), _f(v.get("bad2"), 2), _f(v.get("bad3"), 2)]
+                          for k, v in res["middlebury_ablation"].items()], ["variant", "MAE px", "bad-2 %", "bad-3 %"]))
+    for kind, e in (res.get("sgbm_mertens") or {}).items():
+        md.append(f"\n{LABEL['sgbm_mertens']}, {kind}: MAE {_f(e.get('mae_px'))} px, bad-2 {_f(e.get('bad2'), 2)} %, "
+                  f"bad-3 {_f(e.get('bad3'), 2)} % ({e.get('images')} images).\n")
     md.append("\nExposure-control ablation:\n")
     ea = res["exposure_ablation"]
     md.append(_table([[LABEL[k], _f(v.get("mae_px")), _f(PAPER["exposure_ablation"].get(k)), _f(v.get("bad3"), 2)]
@@ -233,7 +245,9 @@ def write_report(out: "str | Path", res: Dict[str, Any], run_info: Dict[str, Any
         wins = sum(1 for v in pv.values() if v["mae_px"].get("adec") is not None and
                    v["mae_px"]["adec"] <= min(x for x in v["mae_px"].values() if x is not None))
         md.append(f"\nADEC is best on {wins} of {len(pv)} videos.\n")
-    md.append("## How this compares with the paper\n")
+    md.append("## Paired differences to ADEC + fusion\n")
+    md.extend(_paired_table(res))
+    md.append("\n## How this compares with the paper\n")
     md.extend(_words(res))
     md.append("\n## Figures\n")
     md.extend(f"![{f}]({f})\n" for f in files if f != "dr_expansion.png")
@@ -245,24 +259,48 @@ def write_report(out: "str | Path", res: Dict[str, Any], run_info: Dict[str, Any
     return out / "report.md"
 
 
+def _paired_table(res: Dict[str, Any]) -> List[str]:
+    """Every method minus ADEC + fusion, image by image, with its 95% interval and what it allows."""
+    md: List[str] = []
+    for kind, title in (("synthetic", "synthetic test videos"), ("middlebury", "Middlebury-based videos")):
+        p = (res.get("paired_vs_adec") or {}).get(kind)
+        if not p:
+            continue
+        word = {"worse": "ADEC + fusion better", "better": "ADEC + fusion worse", "level": "not told apart"}
+        md.append(f"\n{title} ({next(iter(p.values()))['images']} images, "
+                  f"{next(iter(p.values()))['groups']} resampled units):\n")
+        md.append(_table([[LABEL.get(m, m), f"{d['mean']:+.4f}", f"[{d['lo']:+.4f}, {d['hi']:+.4f}]", word[d["verdict"]]]
+                          for m, d in p.items()],
+                         ["method", "MAE minus ADEC + fusion [px]", "95% interval", "verdict"]))
+    return md
+
+
 def _words(res: Dict[str, Any]) -> List[str]:
-    o = res["ordering"]
-    t1, ab = res["table1"], res["ablation"]
-    w = []
-    if "adec_lowest_mae" in o:
-        if o["adec_lowest_mae"]:
-            w.append(f"- The paper's ordering holds in Table 1: ADEC with fusion has the lowest disparity MAE "
-                     f"({_f(t1['adec']['mae_px'])} px).")
-        else:
-            w.append(f"- The paper's ordering does **not** hold in Table 1: {LABEL[o['best_table1']]} has the lowest "
-                     f"disparity MAE ({_f(t1[o['best_table1']]['mae_px'])} px) against ADEC's {_f(t1['adec']['mae_px'])} px.")
-    for k, worse in (o.get("ablations_worse_than_full") or {}).items():
-        w.append(f"- {LABEL[k]}: {_f(ab[k]['mae_px'])} px vs full {_f(ab['full']['mae_px'])} px: "
-                 f"{'worse than the full model, as in the paper' if worse else '**not** worse than the full model (the paper has it worse)'}.")
-    w.append("- Absolute numbers differ from the paper's by construction: our synthetic scenes (ray-cast boxes, "
-             "procedural textures, sizes above) and our compact CPU-trained network are not the paper's CARLA videos "
-             "and RAFT-Stereo trained on GPUs; the depth MAE is on Middlebury-based scenes with a synthetic illumination, "
-             "not the paper's real rig. Compare orderings, not values.")
-    w.append("- FPS: our ADEC and baselines run in the Rust core, so they are orders of magnitude faster than the "
-             "paper's Python implementations; NeuralAE (torch, small network) is far faster than the paper's 0.25 FPS.")
+    """What the numbers say, computed from them: "holds" only where a paired interval excludes 0."""
+    w: List[str] = []
+    p = (res.get("paired_vs_adec") or {}).get("synthetic", {})
+    if p:
+        held = [m for m, d in p.items() if d["verdict"] == "worse"]
+        lost = [m for m, d in p.items() if d["verdict"] == "better"]
+        level = [m for m, d in p.items() if d["verdict"] == "level"]
+        if held:
+            w.append("- ADEC + fusion beats, outside the 95% interval: " + ", ".join(LABEL.get(m, m) for m in held) + ".")
+        if lost:
+            w.append("- ADEC + fusion is **beaten**, outside the interval, by: " + ", ".join(LABEL.get(m, m) for m in lost)
+                     + ".")
+        if level:
+            w.append("- Not told apart from ADEC + fusion (the interval holds 0; the paper has ADEC ahead): "
+                     + ", ".join(LABEL.get(m, m) for m in level) + ".")
+    fps = {c: v.get("fps") for c, v in res["table1"].items() if v.get("fps") is not None}
+    paper = {c: v.get("fps") for c, v in PAPER["table1"].items()}
+    faster = [c for c in fps if paper.get(c) and fps[c] > paper[c]]
+    slower = [c for c in fps if paper.get(c) and fps[c] <= paper[c]]
+    if fps:
+        w.append("- FPS of the exposure modules on this machine against the paper's: "
+                 + ", ".join(f"{_short(c)} {fps[c]:.1f} vs {paper[c]:.2f}" for c in fps if paper.get(c))
+                 + (f"; faster than the paper's: {', '.join(_short(c) for c in faster)}" if faster else "")
+                 + (f"; not faster: {', '.join(_short(c) for c in slower)}" if slower else "") + ".")
+    w.append("- Absolute numbers differ from the paper's by construction: our synthetic scenes and our compact "
+             "CPU-trained network are not the paper's CARLA videos and GPU-trained RAFT-Stereo; compare orderings "
+             "with their intervals, not values.")
     return w

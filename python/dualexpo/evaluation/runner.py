@@ -1,20 +1,17 @@
-"""The evaluation: every controller in closed loop on the same videos, the stereo model on what each
-captured, merged into the paper's tables.
+"""The evaluation: exposure controllers in closed loop on the same videos, the stereo model on what
+each captured, merged into tables with paired intervals. One runner for every named protocol
+(``PROTOCOLS``: ``quick``, ``acceptance``, ``middlebury``, ``full``).
 
 The unit of work is one video (a controller carries state from frame to frame). Jobs:
 
-* ``synthetic_NNNNN``: a video of the synthetic split. Every controller runs in closed loop with the
-  image-formation model from the same start, the scene's 18% exposure b (where a camera's auto
-  exposure would have left it): ADEC, AverageAE, GradientAE, NeuralAE, the fixed pair (b -/+ 1.25,
-  the paper's largest gap tau_de = 2.5 around b) and the exposure-control ablations (ADEC with gap
-  1.5, with half the step alpha = 0.25, from the unequal start b -/+ 1.25). Single-exposure
-  controllers feed the single-exposure backbone with frame t; dual controllers feed the
-  dual-exposure model with frames (t, t + 1); the fusion ablations (no weights, no motion
-  compensation) reuse ADEC's captures. Evaluated: the pairs (t, t + 1), t = warmup, warmup + 2 s, ...
-  (s = ``pair_stride``; warmup 0 by default: the controllers' first steps count, as the
-  exposure-control ablations are about them).
-* ``middlebury_NAME``: the same table-1 controllers on a Middlebury-based video (real images and
-  disparities), with depth errors from f B / d.
+* ``synthetic_NNNNN``: a video of the synthetic split. ``EvalConfig.controllers`` run in closed loop
+  with the image-formation model from the same start (``closed_loop``). Single-exposure controllers
+  feed the single-exposure path with frame t; dual controllers feed the dual-exposure model with
+  frames (t, t + 1); the fusion ablations (no weights, no motion compensation) and SGBM on
+  Mertens-fused exposures reuse ADEC's captures. Scored: the pairs (t, t + 1) from the first even
+  t >= ``warmup``, every ``pair_stride``-th pair (ADEC opens its gap over its first ~20-30 frames).
+* ``middlebury_NAME``: the Table-1 controllers on a Middlebury-based video (real images and
+  disparities), with depth errors from f B / d; scored from ``middlebury_warmup``.
 * ``dr_NNNNN_kK``: a synthetic video whose log-luminance contrast about its median is scaled by K
   (Y' = m (Y / m)^K, colours kept): the scene's DR in dB grows by the factor K. ADEC's gap gives the
   dynamic range its two exposures cover: native + 20 log10(2^gap) dB.
@@ -33,77 +30,88 @@ import json
 import math
 import os
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
 from ..errors import InvalidValueError
+from .closed_loop import CONTROLLERS, DUAL, ContrastVideo, run_controllers, scored_frames
 
-__all__ = ["EvalConfig", "run", "jobs_for", "run_job", "TABLE1", "EXPOSURE_ABLATION"]
+__all__ = ["EvalConfig", "PROTOCOLS", "protocol", "run", "jobs_for", "run_job", "TABLE1", "EXPOSURE_ABLATION",
+           "ContrastVideo"]
 
 TABLE1 = ("average", "gradient", "neural", "fixed_dual", "adec")
 EXPOSURE_ABLATION = ("adec", "adec_gap_1.5", "adec_reduced_rate", "adec_unequal_start")
 DR_METHODS = ("average", "gradient", "neural", "adec")
-DUAL = {"adec", "fixed_dual", "adec_gap_1.5", "adec_reduced_rate", "adec_unequal_start"}
 ENGINES = ("process", "serial", "ray")
 
 
 @dataclass(frozen=True)
 class EvalConfig:
-    """What to evaluate. The defaults are the full size (the paper's test split: 200 videos of 100
-    frames at 1280x384, all 15 Middlebury scenes); ``EvalConfig.quick()`` finishes in minutes here."""
+    """What to evaluate. The defaults are the ``full`` protocol (the paper's test split: 200 videos
+    of 100 frames at 1280x384, all 15 Middlebury scenes); ``PROTOCOLS`` names the others."""
 
     split: str = "test"
     videos: int = 200
     frames: int = 100
     size: Tuple[int, int] = (1280, 384)
     seed: Optional[int] = None
-    warmup: int = 0
+    warmup: int = 20
     pair_stride: int = 1
     middlebury: int = 15
     middlebury_frames: int = 20
+    middlebury_warmup: int = 4
+    middlebury_ablations: bool = False
     dr_videos: int = 20
     dr_contrasts: Tuple[float, ...] = (0.75, 1.0, 1.5, 2.0, 2.5)
     panels: int = 2
     stereo: str = "compact"
+    controllers: Tuple[str, ...] = CONTROLLERS
+    sgbm: bool = False
     fixed_half_gap: float = 1.25
     fps_size: Tuple[int, int] = (1440, 928)
     fps_seconds: float = 1.0
+    fps: bool = True
     # The synthetic scenes with street furniture (generator version 3); False: version 2's scenes.
     furniture: bool = True
-    # Inference switches of the stereo model (``DualExposureStereo.from_pretrained``): the deformation
-    # confidence's tau (None: the weights' own, 0.5 for the shipped compact ones; 0: off) and the
-    # motion gate in px (0: off, the API's default).
-    flow_confidence: Optional[float] = None
-    motion_gate: float = 0.0
+    # The stereo model's fusion switches: a preset ("paper", "shipped"; None: the weights' own) and
+    # single ``FusionConfig`` fields over it, as (name, value) pairs.
+    preset: Optional[str] = None
+    fusion: Tuple[Tuple[str, Any], ...] = ()
+    protocol: str = "full"
 
     @classmethod
     def quick(cls, **changes: Any) -> "EvalConfig":
-        base = dict(videos=12, frames=40, size=(320, 96), pair_stride=4, middlebury=4, middlebury_frames=16, dr_videos=4)
-        base.update(changes)
-        return cls(**base)
+        return protocol("quick", **changes)
 
     def __post_init__(self) -> None:
         from ..data.dataset import SPLITS
+        from ..stereo.config import FusionConfig, resolve_fusion
 
         if self.split not in SPLITS:
             raise InvalidValueError(f"split: expected one of {sorted(SPLITS)}, got {self.split!r}")
-        for k in ("videos", "frames", "middlebury_frames", "pair_stride"):
+        for k in ("frames", "middlebury_frames", "pair_stride"):
             if int(getattr(self, k)) < 1:
                 raise InvalidValueError(f"{k}: expected >= 1, got {getattr(self, k)}")
-        for k in ("middlebury", "dr_videos", "panels", "warmup"):
+        for k in ("videos", "middlebury", "dr_videos", "panels", "warmup", "middlebury_warmup"):
             if int(getattr(self, k)) < 0:
                 raise InvalidValueError(f"{k}: expected >= 0, got {getattr(self, k)}")
         if self.frames < self.warmup + 2:
             raise InvalidValueError(f"frames: expected at least warmup + 2 = {self.warmup + 2} to evaluate a pair, "
                                     f"got {self.frames}")
-        from ..stereo.fusion import check_flow_confidence, check_motion_gate
-
-        check_motion_gate(self.motion_gate)
-        if self.flow_confidence is not None:  # None: the weights' own
-            check_flow_confidence(self.flow_confidence)
+        if self.middlebury and self.middlebury_frames < self.middlebury_warmup + 2:
+            raise InvalidValueError(f"middlebury_frames: expected at least middlebury_warmup + 2 = "
+                                    f"{self.middlebury_warmup + 2}, got {self.middlebury_frames}")
+        bad = [c for c in self.controllers if c not in CONTROLLERS]
+        if bad or "adec" not in self.controllers:
+            raise InvalidValueError(f"controllers: expected names from {CONTROLLERS}, adec among them, "
+                                    f"got {self.controllers!r}")
+        resolve_fusion(None, self.preset, **dict(self.fusion))  # a bad switch is a named error now
+        if any(k in FusionConfig.ABLATIONS for k, _ in self.fusion):
+            raise InvalidValueError("fusion: the ablation switches (fusion, weighted, motion) are the evaluation's "
+                                    "own rows, not settings")
         if any(not (math.isfinite(k) and 0 < k <= 5) for k in self.dr_contrasts):
             raise InvalidValueError(f"dr_contrasts: expected factors in (0, 5], got {self.dr_contrasts}")
 
@@ -116,8 +124,38 @@ class EvalConfig:
     def as_dict(self) -> Dict[str, Any]:
         d = asdict(self)
         d["size"], d["fps_size"], d["dr_contrasts"] = list(self.size), list(self.fps_size), list(self.dr_contrasts)
+        d["controllers"], d["fusion"] = list(self.controllers), dict(self.fusion)
         d["split_seed"] = self.split_seed
         return d
+
+    @classmethod
+    def from_dict(cls, d: Dict[str, Any]) -> "EvalConfig":
+        names = {f.name for f in fields(cls)}
+        kw = {k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items() if k in names}
+        kw["fusion"] = tuple(sorted(dict(d.get("fusion") or {}).items()))
+        return cls(**kw)
+
+
+# The named protocols. quick: the paper's tables in minutes; acceptance: ADEC + fusion against the
+# single exposure, the ablations and SGBM on the rendered test videos and all Middlebury scenes, once
+# ADEC's gap has opened; middlebury: its Middlebury half alone; full: the paper's test split.
+PROTOCOLS: Dict[str, Dict[str, Any]] = {
+    "quick": dict(videos=12, frames=40, size=(320, 96), pair_stride=4, middlebury=4, middlebury_frames=16,
+                  dr_videos=4),
+    "acceptance": dict(videos=12, frames=40, size=(320, 96), pair_stride=1, middlebury=15, middlebury_frames=16,
+                       middlebury_warmup=8, middlebury_ablations=True, dr_videos=0, panels=2,
+                       controllers=("average", "adec"), sgbm=True, fps=False),
+    "middlebury": dict(videos=0, middlebury=15, middlebury_frames=16, middlebury_warmup=8, middlebury_ablations=True,
+                       dr_videos=0, panels=0, controllers=("average", "adec"), sgbm=True, fps=False),
+    "full": {},
+}
+
+
+def protocol(name: str, **changes: Any) -> EvalConfig:
+    """The ``EvalConfig`` of a named protocol, with ``changes`` over it."""
+    if name not in PROTOCOLS:
+        raise InvalidValueError(f"protocol: expected one of {sorted(PROTOCOLS)}, got {name!r}")
+    return EvalConfig(**{**PROTOCOLS[name], "protocol": name, **changes})
 
 
 def _file_hash(p: Path) -> str:
@@ -131,16 +169,15 @@ def _file_hash(p: Path) -> str:
 def settings_key(cfg: EvalConfig) -> str:
     """Changes when the settings, the shipped weights or the Rust core (controllers, image formation)
     change, so that a stale cache is not reused."""
-    from ..neural_ae import weights_path as neural_weights
-    from ..stereo.api import FLOW_CHECK, FLOW_MIN_WIDTH, FLOW_PRESET, WARP, weights_path
-
     from .. import _native
     from ..data.dataset import GENERATOR_VERSION
+    from ..neural_ae import weights_path as neural_weights
+    from ..stereo.api import weights_path
+    from ..stereo.config import PRESETS
 
     parts = {"generator": GENERATOR_VERSION, "cfg": cfg.as_dict(), "stereo": _file_hash(weights_path(cfg.stereo)),
-             "neural": _file_hash(neural_weights()),
-             "native": _file_hash(Path(_native.__file__)), "flows": [FLOW_PRESET, FLOW_CHECK, FLOW_MIN_WIDTH], "warp": WARP,
-             "version": 2}
+             "neural": _file_hash(neural_weights()), "native": _file_hash(Path(_native.__file__)),
+             "presets": {k: v.as_dict() for k, v in PRESETS.items()}, "version": 3}
     return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:20]
 
 
@@ -160,100 +197,41 @@ def jobs_for(cfg: EvalConfig, data_dir: "str | Path") -> List[Dict[str, Any]]:
         for k in cfg.dr_contrasts:
             jobs.append({"id": f"dr_{i:05d}_k{k:g}", "kind": "dr", "path": str(root / f"video_{i:05d}"), "index": i,
                          "contrast": float(k)})
-    jobs.append({"id": "fps", "kind": "fps"})
+    if cfg.fps:
+        jobs.append({"id": "fps", "kind": "fps"})
     return jobs
 
 
-_MODELS: Dict[str, Any] = {}
+_MODELS: Dict[Any, Any] = {}
 
 
 def _models(cfg: EvalConfig):
-    """The stereo model of ``cfg`` (its config name and inference switches) and its ablations, built
-    once per process."""
-    key = (cfg.stereo, cfg.flow_confidence, cfg.motion_gate)
+    """The stereo model of ``cfg`` (its config name and fusion switches) and its ablations, built once
+    per process."""
+    key = (cfg.stereo, cfg.preset, cfg.fusion)
     if key not in _MODELS:
         from ..stereo import DualExposureStereo
 
         m = DualExposureStereo.from_pretrained(cfg.stereo, precision="float32",  # tables independent of the machine
-                                               flow_confidence=cfg.flow_confidence, motion_gate=cfg.motion_gate)
+                                               preset=cfg.preset, **dict(cfg.fusion))
         _MODELS[key] = {"full": m, "no_weights": m.with_variant(weighted=False), "no_motion": m.with_variant(motion=False)}
     return _MODELS[key]
-
-
-def _controllers(b: float, half: float) -> Dict[str, Callable[[], Any]]:
-    from .. import control
-
-    return {
-        "adec": lambda: control.ADEC(e1=b, e2=b),
-        "fixed_dual": lambda: control.FixedDual(e1=b - half, e2=b + half),
-        "average": lambda: control.AverageAE(exposure_ev=b),
-        "gradient": lambda: control.GradientAE(exposure_ev=b),
-        "neural": lambda: control.NeuralAE(exposure_ev=b),
-        "adec_gap_1.5": lambda: control.ADEC(e1=b, e2=b, gap=1.5),
-        "adec_reduced_rate": lambda: control.ADEC(e1=b, e2=b, alpha=0.25),
-        "adec_unequal_start": lambda: control.ADEC(e1=b - half, e2=b + half),
-    }
 
 
 def _job_seed(job_id: str) -> int:
     return int(hashlib.sha256(job_id.encode()).hexdigest()[:8], 16)
 
 
-class ContrastVideo:
-    """A video whose DR about ``median`` (default: its first left view's luminance, at least 1e-9) is
-    widened by ``k`` (``scenes.WIDEN[mode]``: "power", the luminance raised to the power k, as the DR
-    sweep's scenes of wider dynamic range; "illumination", the base layer only, textures kept)."""
-
-    def __init__(self, video, k: float, median: Optional[float] = None, mode: str = "power") -> None:
-        from ..scenes import WIDEN, luminance
-
-        if mode not in WIDEN:
-            raise InvalidValueError(f"mode: expected one of {sorted(WIDEN)}, got {mode!r}")
-        if median is None:
-            median = max(float(np.median(luminance(video[0].radiance_left))), 1e-9)
-        self.video, self.k, self.m, self.widen, self.mode = video, k, median, WIDEN[mode], mode
-
-    @property
-    def labels(self) -> dict:
-        """The wrapped video's labels (its name, and its real scene where it has one: the paired
-        intervals resample by it) with the widening added."""
-        return dict(getattr(self.video, "labels", {}), contrast={"k": self.k, "mode": self.mode, "median": self.m})
-
-    @property
-    def calib(self):
-        return self.video.calib
-
-    def __len__(self) -> int:
-        return len(self.video)
-
-    def _map(self, rad: np.ndarray) -> np.ndarray:
-        return self.widen(rad, self.k, self.m)
-
-    def __getitem__(self, i):
-        f = self.video[i]
-        return replace(f, radiance_left=self._map(f.radiance_left), radiance_right=self._map(f.radiance_right))
-
-
-def _eval_frames(cfg: EvalConfig, n: int) -> List[int]:
-    """First frames of the evaluated pairs: every ``pair_stride``-th pair (2k, 2k + 1) from ``warmup``."""
-    return list(range(cfg.warmup + cfg.warmup % 2, n - 1, 2 * cfg.pair_stride))
-
-
-def _closed_loop(video, names: Sequence[str], cfg: EvalConfig, seed: int, models, calib=None,
+def _closed_loop(video, names: Sequence[str], cfg: EvalConfig, seed: int, models, warmup: int, calib=None,
                  panel: bool = False, ablations: bool = False) -> Dict[str, Any]:
-    from .. import capture
-    from ..formation import CameraModel
     from ..data.videogen import dynamic_range_db
-    from ..scenes import base_ev
+    from ..formation import CameraModel
     from .metrics import image_row
 
-    cam = CameraModel()
-    b = base_ev(video[0].radiance_left, cam)
-    ctl = _controllers(b, cfg.fixed_half_gap)
-    caps = capture.run_many(video, {n: ctl[n]() for n in names}, cam, seed=seed)
+    b, caps = run_controllers(video, names, CameraModel(), seed, cfg.fixed_half_gap)
     rows: Dict[str, List[Dict]] = {}
     preds_first: Dict[str, np.ndarray] = {}
-    frames = _eval_frames(cfg, len(video))
+    frames = scored_frames(len(video), warmup, 2 * cfg.pair_stride)
     gaps, dr = [], []
     panel_gt = None
     fb = dict(focal_px=calib.focal_px, baseline_m=calib.baseline_m) if calib is not None else {}
@@ -281,6 +259,10 @@ def _closed_loop(video, names: Sequence[str], cfg: EvalConfig, seed: int, models
                     if ablations:
                         add("no_weights", models["no_weights"](*args, **kw))
                         add("no_motion", models["no_motion"](*args, **kw))
+                    if cfg.sgbm:
+                        from .sgbm import sgbm_mertens
+
+                        add("sgbm_mertens", sgbm_mertens(*args, models["full"].cfg.max_disp_px))
             else:
                 add(n, models["full"](c.left[t], c.right[t]))
     out: Dict[str, Any] = {"rows": rows, "base_ev": b, "adec_gap_ev": float(np.mean(gaps)) if gaps else None,
@@ -289,10 +271,11 @@ def _closed_loop(video, names: Sequence[str], cfg: EvalConfig, seed: int, models
                                            "branch": r["branch"], "S": round(r["S"], 4), "L": round(r["L"], 4),
                                            "H": round(r["H"], 4)} for r in caps[n].table()]
                                       for n in names if n in TABLE1}}
-    if panel:
+    if panel and frames:
         t = frames[0]
+        single = "average" if "average" in caps else None
         out["_panel"] = {"adec_1": caps["adec"].left[t], "adec_2": caps["adec"].left[t + 1],
-                         "average": caps["average"].left[t], "gt": panel_gt,
+                         **({"average": caps[single].left[t]} if single else {}), "gt": panel_gt,
                          **{f"pred_{k}": v for k, v in preds_first.items()}}
     return out
 
@@ -308,7 +291,9 @@ def _fps(cfg: EvalConfig) -> Dict[str, float]:
     rad = generated(height=h, width=w)
     img = capture(rad, base_ev(rad, cam), cam, seed=0)
     out = {}
-    for name, make in _controllers(0.0, cfg.fixed_half_gap).items():
+    from .closed_loop import controllers
+
+    for name, make in controllers(0.0, cfg.fixed_half_gap).items():
         if name not in TABLE1:
             continue
         c = make()
@@ -350,7 +335,7 @@ def run_job(job: Dict[str, Any], cfg_dict: Dict[str, Any], cache_dir: str, key: 
                 return cached
         except (OSError, json.JSONDecodeError):
             pass  # a damaged cache entry is recomputed
-    cfg = EvalConfig(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in cfg_dict.items() if k != "split_seed"})
+    cfg = EvalConfig.from_dict(cfg_dict)
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # one thread per job: results do not depend on the engine
     t0 = time.perf_counter()
@@ -378,8 +363,8 @@ def _compute(job: Dict[str, Any], cfg: EvalConfig) -> Dict[str, Any]:
         from ..data import Video
 
         video = Video.open(job["path"])
-        names = tuple(_controllers(0, 0))
-        res = _closed_loop(video, names, cfg, seed, models, panel=job["index"] < cfg.panels, ablations=True)
+        res = _closed_loop(video, cfg.controllers, cfg, seed, models, cfg.warmup, panel=job["index"] < cfg.panels,
+                           ablations=True)
         res["labels"] = {k: video.labels.get(k) for k in ("time_of_day", "events", "dr_db")}
         return res
     if job["kind"] == "middlebury":
@@ -389,12 +374,15 @@ def _compute(job: Dict[str, Any], cfg: EvalConfig) -> Dict[str, Any]:
         if not vids:
             raise InvalidValueError(f"middlebury: scene {job['scene']!r} is not in shared/data")
         v = vids[0]
-        return _closed_loop(v, TABLE1, cfg, seed, models, calib=v.calib)
+        names = tuple(c for c in TABLE1 if c in cfg.controllers)
+        return _closed_loop(v, names, cfg, seed, models, cfg.middlebury_warmup, calib=v.calib,
+                            ablations=cfg.middlebury_ablations)
     if job["kind"] == "dr":
         from ..data import Video
 
         video = ContrastVideo(Video.open(job["path"]), job["contrast"])
-        res = _closed_loop(video, DR_METHODS, cfg, seed, models)
+        names = tuple(c for c in DR_METHODS if c in cfg.controllers)
+        res = _closed_loop(video, names, cfg, seed, models, cfg.warmup)
         res["contrast"] = job["contrast"]
         res.pop("traces")
         return res
@@ -484,8 +472,9 @@ def run(out: "str | Path", cfg: Optional[EvalConfig] = None, data_dir: "str | Pa
     atomic_path.remove_stale(cache)
     data_dir = Path(data_dir) if data_dir else out / "data"
     t0 = time.perf_counter()
-    generate(data_dir, cfg.split, videos=cfg.videos, frames=cfg.frames, size=cfg.size, seed=cfg.split_seed,
-             workers=workers, progress=progress, furniture=cfg.furniture)
+    if cfg.videos:
+        generate(data_dir, cfg.split, videos=cfg.videos, frames=cfg.frames, size=cfg.size, seed=cfg.split_seed,
+                 workers=workers, progress=progress, furniture=cfg.furniture)
     key = settings_key(cfg)
     jobs = jobs_for(cfg, data_dir)
     res = _execute(jobs, cfg, cache, key, engine, workers, progress)

@@ -1,68 +1,47 @@
-"""Configurations of the dual-exposure stereo network (frozen; saved inside every checkpoint)."""
+"""Configurations of the dual-exposure stereo network, one object per concern (frozen; both saved in
+every checkpoint):
+
+* ``StereoConfig``: the layers (what a weights file is for).
+* ``FusionConfig``: how the two exposures are fused and the flows between them (what the same
+  weights can be run with). ``FusionConfig()`` is the paper's form; ``FusionConfig.preset("shipped")``
+  what the shipped weights run with. docs/departures.md says where and why the two differ.
+
+One precedence for every fusion switch, in the API, the CLI, the evaluation and training: an
+argument (a switch, or a preset naming them all), then the weights file, then the ``shipped`` preset.
+"""
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, replace
-from typing import Dict, Tuple
+from dataclasses import asdict, dataclass, field, fields, replace
+from typing import Any, Dict, Mapping, Optional, Tuple
 
-__all__ = ["StereoConfig", "CONFIGS", "SWITCHES", "WARPS", "CONTEXTS", "NOMATCH_FILLS", "get_config"]
+__all__ = [
+    "StereoConfig",
+    "FusionConfig",
+    "CONFIGS",
+    "PRESETS",
+    "FUSIONS",
+    "WARPS",
+    "CONTEXTS",
+    "get_config",
+    "resolve_fusion",
+]
 
-# The fields that switch how the same weights are used (the dual-exposure fusion and its ablations),
-# as opposed to the layers: a checkpoint loads into any setting of them.
-SWITCHES = ("fusion", "weighted", "motion", "weight_floor", "warp", "context", "nomatch_fill", "flow_confidence")
-# ``StereoConfig.warp``: how the feature fusion compensates motion.
+# ``FusionConfig.fusion``: where the two exposures meet.
+FUSIONS = ("feature", "image", "disparity", "none")
+# ``FusionConfig.warp``: how the feature fusion compensates motion.
 WARPS = ("features", "images")
-# ``StereoConfig.context``: what the context encoder sees in feature fusion.
+# ``FusionConfig.context``: what the context encoder sees in feature fusion.
 CONTEXTS = ("frame1", "fused")
-# ``StereoConfig.nomatch_fill``: what frame 2's image holds, after ``warp="images"``, where it has no match.
-NOMATCH_FILLS = ("none", "frame1")
 
 
 @dataclass(frozen=True)
 class StereoConfig:
-    """A RAFT-Stereo architecture and the dual-exposure switches.
-
-    Architecture: encoder widths (stem + stages), feature and context channels, ``n_downsample``
-    (features at 1/2^n), GRU ``hidden_dims`` (finest first; one entry per GRU level), correlation
-    pyramid ``corr_levels`` x radius ``corr_radius`` over a band of ``max_disp_px`` pixels,
-    ``iters`` refinement steps, ``shared_backbone`` (context from the feature encoder).
-
-    Dual exposure (paper Sec. 5 and its ablations): ``fusion`` = "feature" (the paper), "image",
-    "disparity" or "none" (single exposure: frame 1 only); ``weighted`` (the trapezoid weights, else
-    W = 1); ``motion`` (warp frame 2 by optical flow, else flow = 0); ``weight_floor`` f: the weights
-    used are f + (1 - f) W (0, the default, is the paper's Eq. 10; with f > 0 a clipped or black input
-    keeps a little weight, so the fused feature does not switch between the two frames' features at
-    every clip boundary: an addition to the paper, off by default); ``warp``: how feature fusion
-    compensates motion: "features" (the paper: frame 2's features and weights resampled at every
-    feature scale) or "images" (frame 2's image warped to frame 1 at full resolution before it is
-    encoded, then fused without resampling: a stride-8 encoder is not shift-equivariant below a cell,
-    so resampling features at 1/8 costs accuracy; see docs/stereo_model.md); ``context``: what the
-    context encoder (the GRU's initial state and its per-iteration inputs) sees with feature fusion:
-    "frame1" (RAFT-Stereo's, the paper's: frame 1's left image) or "fused" (the two left images fused
-    by Eq. 11 at image level, frame 2 warped to frame 1, in the brighter frame's units: once ADEC's
-    exposures have diverged, frame 1 is the darker one every other pair, and a context encoder
-    that sees only it has little to go on where it is black; an addition to the paper, off in these
-    configurations, on in the shipped stage-12 and -13 weights, which ``from_pretrained`` takes it from; see
-    docs/stereo_model.md); ``nomatch_fill`` (with ``warp="images"``): what the warped frame 2 holds
-    where it has no match (the flow's consistency check failed, or the sample left the image; these
-    pixels have no weight in the fusion either way): "none" (what the warp leaves: frame 2's own
-    pixel where the check removed the flow, which is how DIS's checked flows mark samples that leave
-    the image too; with a given flow, zeros outside the image and the occluder where it hides the
-    point) or "frame1" (frame 1's image there, brought to frame 2's exposure: times r = e2 / e1,
-    clipped), so that frame 2's stride-8 encoder does not see another part of the scene (or zeros)
-    there, which spills into its valid neighbours' features (on the furnished renders a fifth of
-    frame 1's pixels have no match in the next frame; an addition to the paper, whose warp resamples
-    features); ``flow_confidence`` tau (0: off, the default): frame 2's weight times
-    exp(-sum |d flow / d x| / tau), the flow's local deformation (a pixel whose neighbours move
-    differently: scale changes under forward motion near the camera, occlusion borders, flow errors;
-    no-match pixels count as flow 0, so their neighbours lose weight too), where the warped frame 2 is
-    least like frame 1 at another exposure. It joins the no-match mask, so it applies with and without
-    the intensity weights (W = 1), and not without motion compensation. An addition to the paper; see
-    docs/stereo_model.md. Checkpoints keep the switches they were trained with; a weights file may
-    also name inference-only choices (``inference``: the shipped compact weights run with
-    ``flow_confidence`` 0.5, chosen on validation), which ``from_pretrained`` applies where its
-    argument is None.
-    """
+    """A RAFT-Stereo architecture: encoder widths (stem + stages), feature and context channels,
+    ``n_downsample`` (features at 1/2^n), GRU ``hidden_dims`` (finest first; one entry per GRU level),
+    correlation pyramid ``corr_levels`` x radius ``corr_radius`` over a band of ``max_disp_px``
+    pixels, ``iters`` refinement steps at inference, ``shared_backbone`` (context from the feature
+    encoder), ``slow_fast`` (RAFT-Stereo's slow-fast GRU schedule)."""
 
     name: str = "compact"
     widths: Tuple[int, ...] = (32, 32, 48, 64)
@@ -76,44 +55,23 @@ class StereoConfig:
     iters: int = 6
     shared_backbone: bool = False
     slow_fast: bool = False
-    fusion: str = "feature"
-    weighted: bool = True
-    motion: bool = True
-    weight_floor: float = 0.0
-    warp: str = "features"
-    context: str = "frame1"
-    nomatch_fill: str = "none"
-    flow_confidence: float = 0.0
 
     def __post_init__(self) -> None:
         from ..errors import InvalidValueError
-        from .fusion import check_flow_confidence
 
-        if self.fusion not in ("feature", "image", "disparity", "none"):
-            raise InvalidValueError(f"fusion: expected feature, image, disparity or none, got {self.fusion!r}")
-        if self.warp not in WARPS:
-            raise InvalidValueError(f"warp: expected features or images, got {self.warp!r}")
-        if self.context not in CONTEXTS:
-            raise InvalidValueError(f"context: expected one of {CONTEXTS}, got {self.context!r}")
-        if self.nomatch_fill not in NOMATCH_FILLS:
-            raise InvalidValueError(f"nomatch_fill: expected one of {NOMATCH_FILLS}, got {self.nomatch_fill!r}")
-        if self.nomatch_fill != "none" and self.warp != "images":
-            raise InvalidValueError(f"nomatch_fill: {self.nomatch_fill!r} fills the warped frame 2's image, which needs "
-                                    f"warp='images' (got warp={self.warp!r})")
-        check_flow_confidence(self.flow_confidence)
-        if not (isinstance(self.weight_floor, (int, float)) and 0.0 <= self.weight_floor < 1.0):
-            raise InvalidValueError(f"weight_floor: expected a number in [0, 1), got {self.weight_floor!r}")
         if not 2 <= self.n_downsample <= 3:
             raise InvalidValueError(f"n_downsample: expected 2 or 3, got {self.n_downsample}")
         if len(self.widths) != 4 or not self.hidden_dims or self.iters < 1:
             raise InvalidValueError("widths: expected 4 encoder widths, at least one GRU level and iters >= 1")
-        band = self.max_disp_px // 2 ** self.n_downsample
+        band = self.max_disp_px // 2**self.n_downsample
         if band < 2 ** (self.corr_levels - 1):
-            raise InvalidValueError(f"max_disp_px: a band of {band} feature px is too narrow for {self.corr_levels} levels")
+            raise InvalidValueError(
+                f"max_disp_px: a band of {band} feature px is too narrow for {self.corr_levels} levels"
+            )
 
     @property
     def factor(self) -> int:
-        return 2 ** self.n_downsample
+        return 2**self.n_downsample
 
     @property
     def band(self) -> int:
@@ -125,28 +83,160 @@ class StereoConfig:
         return d
 
     @classmethod
-    def from_dict(cls, d: Dict) -> "StereoConfig":
-        d = dict(d)
+    def from_dict(cls, d: Mapping) -> "StereoConfig":
+        """From a checkpoint's ``config`` entry; keys that are not layers (the fusion switches that
+        older checkpoints kept here) are left to ``FusionConfig.from_checkpoint``."""
+        names = {f.name for f in fields(cls)}
+        d = {k: v for k, v in d.items() if k in names}
         d["widths"], d["hidden_dims"] = tuple(d["widths"]), tuple(d["hidden_dims"])
         return cls(**d)
 
-    def layers(self) -> Dict:
-        """``as_dict`` without the ``SWITCHES``: equal for configurations that share weights."""
-        return {k: v for k, v in self.as_dict().items() if k not in SWITCHES}
-
     def variant(self, **changes) -> "StereoConfig":
         return replace(self, **changes)
+
+
+def _switch(default, help: str):
+    return field(default=default, metadata={"help": help})
+
+
+@dataclass(frozen=True)
+class FusionConfig:
+    """How the same weights fuse two exposures (paper Sec. 5), with the paper's form as defaults.
+
+    ``fusion``, ``weighted`` and ``motion`` are the paper's ablations: the evaluator's choice, never
+    taken from a weights file. The others describe what the weights were trained for (a weights file
+    records them) or how the flows are computed."""
+
+    fusion: str = _switch("feature", "where the exposures are fused: feature (the paper), image, disparity, or none "
+                                     "(frame 1 alone)")
+    weighted: bool = _switch(True, "the trapezoid intensity weights of Eq. 10 (off: W = 1, the ablation)")
+    motion: bool = _switch(True, "warp frame 2 to frame 1 by the optical flow (off: flow 0, the ablation)")
+    weight_floor: float = _switch(0.0, "fusion weights f + (1 - f) W, f in [0, 1) (0: Eq. 10 itself)")
+    warp: str = _switch("features", "motion compensation of the feature fusion: resample frame 2's features (the "
+                                    "paper) or warp its images before encoding")
+    context: str = _switch("frame1", "the context encoder's input: frame 1's left image (the paper) or the left "
+                                     "images fused at image level")
+    flow_confidence: float = _switch(0.0, "frame 2's weight times exp(-|flow gradient| / TAU) (0: off)")
+    flow_preset: int = _switch(1, "OpenCV DIS preset of the flows between the frames: 0 ultrafast, 1 fast, 2 medium")
+    flow_check: bool = _switch(False, "forward-backward check of the flows: frame 2 gets no weight where it fails")
+    flow_min_width: int = _switch(0, "DIS on the images enlarged by an integer factor to at least this width "
+                                     "(0: as they are)")
+
+    def __post_init__(self) -> None:
+        from ..errors import InvalidValueError
+        from .fusion import check_flow_confidence, check_min_width, check_preset
+
+        if self.fusion not in FUSIONS:
+            raise InvalidValueError(f"fusion: expected one of {FUSIONS}, got {self.fusion!r}")
+        if self.warp not in WARPS:
+            raise InvalidValueError(f"warp: expected one of {WARPS}, got {self.warp!r}")
+        if self.context not in CONTEXTS:
+            raise InvalidValueError(f"context: expected one of {CONTEXTS}, got {self.context!r}")
+        for name in ("weighted", "motion", "flow_check"):
+            if not isinstance(getattr(self, name), bool):
+                raise InvalidValueError(f"{name}: expected True or False, got {getattr(self, name)!r}")
+        check_flow_confidence(self.flow_confidence)
+        check_preset(self.flow_preset)
+        check_min_width(self.flow_min_width)
+        floor = self.weight_floor
+        if isinstance(floor, bool) or not (isinstance(floor, (int, float)) and 0.0 <= floor < 1.0):
+            raise InvalidValueError(f"weight_floor: expected a number in [0, 1), got {floor!r}")
+
+    # The ablation switches: a weights file never sets them.
+    ABLATIONS = ("fusion", "weighted", "motion")
+
+    @classmethod
+    def names(cls) -> Tuple[str, ...]:
+        return tuple(f.name for f in fields(cls))
+
+    @classmethod
+    def preset(cls, name: str) -> "FusionConfig":
+        """``"paper"`` (Sec. 5 as written, with DIS for the paper's flow network) or ``"shipped"``
+        (what the shipped weights were trained and chosen for)."""
+        from ..errors import InvalidValueError
+
+        if name not in PRESETS:
+            raise InvalidValueError(f"preset: expected one of {sorted(PRESETS)}, got {name!r}")
+        return PRESETS[name]
+
+    def as_dict(self) -> Dict[str, Any]:
+        return asdict(self)
+
+    def variant(self, **changes) -> "FusionConfig":
+        return replace(self, **changes)
+
+    @classmethod
+    def from_checkpoint(cls, state: Mapping) -> Dict[str, Any]:
+        """The switches a checkpoint records (no ablation switch): its ``fusion`` entry, or, in
+        checkpoints written before that entry existed, the switch keys of its ``config`` overridden
+        by its ``inference`` entry. Only the keys the file has."""
+        from ..errors import InvalidValueError
+
+        names = set(cls.names()) - set(cls.ABLATIONS)
+        if "fusion" in state:
+            rec = state["fusion"]
+            if not isinstance(rec, Mapping) or not set(rec) <= set(cls.names()):
+                raise InvalidValueError(f"checkpoint: its fusion entry is not a dict of {cls.names()}: {rec!r}")
+            return {k: v for k, v in rec.items() if k in names}
+        old = {k: v for k, v in state.get("config", {}).items() if k in names}
+        inference = state.get("inference", {})
+        if not isinstance(inference, Mapping) or not set(inference) <= set(cls.names()):
+            raise InvalidValueError(f"checkpoint: its inference entry is not a dict of switches {cls.names()}: "
+                                    f"{inference!r}")
+        old.update({k: v for k, v in inference.items() if k in names})
+        if state.get("config", {}).get("nomatch_fill", "none") != "none":
+            raise InvalidValueError("checkpoint: it was trained with nomatch_fill, which this version no longer has")
+        return old
+
+
+PRESETS: Dict[str, FusionConfig] = {
+    "paper": FusionConfig(),
+    "shipped": FusionConfig(weight_floor=0.1, warp="images", context="fused", flow_confidence=0.5, flow_preset=2,
+                            flow_check=True, flow_min_width=640),
+}
+
+
+def resolve_fusion(recorded: Optional[Mapping] = None, preset: Optional[str] = None, **given) -> FusionConfig:
+    """The one precedence: ``given`` switches (None: not given), then the named ``preset`` if one is
+    given (it names every switch, so the weights file's record is not consulted), then ``recorded``
+    (``FusionConfig.from_checkpoint``), then the ``shipped`` preset."""
+    from ..errors import InvalidValueError
+
+    unknown = set(given) - set(FusionConfig.names())
+    if unknown:
+        raise InvalidValueError(f"{sorted(unknown)[0]}: not a fusion switch (expected one of {FusionConfig.names()})")
+    if preset is not None:
+        base = FusionConfig.preset(preset)
+    else:
+        base = PRESETS["shipped"].variant(**dict(recorded or {}))
+    return base.variant(**{k: v for k, v in given.items() if v is not None})
 
 
 CONFIGS = {
     # Made for CPUs: narrow encoders, features at 1/8, one small GRU, few iterations.
     "compact": StereoConfig(),
     # RAFT-Stereo's realtime setting: shared backbone, 1/8, two GRU levels, slow-fast, 7 iterations.
-    "realtime": StereoConfig(name="realtime", widths=(64, 64, 96, 128), feat_dim=256, context_dim=128,
-                             hidden_dims=(128, 128), n_downsample=3, iters=7, shared_backbone=True, slow_fast=True),
-    # RAFT-Stereo's default: features at 1/4, three GRU levels, 32 iterations in training.
-    "default": StereoConfig(name="default", widths=(64, 64, 96, 128), feat_dim=256, context_dim=128,
-                            hidden_dims=(128, 128, 128), n_downsample=2, iters=12),
+    "realtime": StereoConfig(
+        name="realtime",
+        widths=(64, 64, 96, 128),
+        feat_dim=256,
+        context_dim=128,
+        hidden_dims=(128, 128),
+        n_downsample=3,
+        iters=7,
+        shared_backbone=True,
+        slow_fast=True,
+    ),
+    # RAFT-Stereo's default: features at 1/4, three GRU levels.
+    "default": StereoConfig(
+        name="default",
+        widths=(64, 64, 96, 128),
+        feat_dim=256,
+        context_dim=128,
+        hidden_dims=(128, 128, 128),
+        n_downsample=2,
+        iters=12,
+    ),
 }
 
 

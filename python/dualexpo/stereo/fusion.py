@@ -27,7 +27,7 @@ import torch.nn.functional as F
 from ..errors import InvalidValueError
 
 __all__ = ["weight_map", "flow_between", "flow_upsampling", "flow_validity", "check_preset", "check_min_width", "warp",
-           "fuse", "resize_flow", "check_motion_gate", "check_flow_confidence", "flow_quantile"]
+           "fuse", "resize_flow", "check_flow_confidence"]
 
 DIS_PRESETS = {0: "ultrafast", 1: "fast", 2: "medium"}
 
@@ -52,24 +52,11 @@ def check_min_width(min_width) -> int:
     return int(min_width)
 
 
-def check_motion_gate(gate) -> float:
-    """``gate`` (``motion_gate``, px) as a float if it is >= 0 and finite, else a named error."""
-    if isinstance(gate, bool) or not isinstance(gate, (int, float, np.integer, np.floating)) or not 0 <= gate < np.inf:
-        raise InvalidValueError(f"motion_gate: expected a flow magnitude in px >= 0 (0: off), got {gate!r}")
-    return float(gate)
-
-
 def check_flow_confidence(tau) -> float:
     """``tau`` (``flow_confidence``, px of flow per px) as a float if it is >= 0 and finite, else a named error."""
     if isinstance(tau, bool) or not isinstance(tau, (int, float, np.integer, np.floating)) or not 0 <= tau < np.inf:
         raise InvalidValueError(f"flow_confidence: expected a tau >= 0 in px of flow per px (0: off), got {tau!r}")
     return float(tau)
-
-
-def flow_quantile(flow: np.ndarray, q: float = 0.95) -> float:
-    """The ``q`` quantile of |flow| (px) over the pixels with a match (finite flow); 0 where none has."""
-    ok = np.isfinite(flow).all(axis=-1)
-    return float(np.quantile(np.hypot(flow[ok, 0], flow[ok, 1]), q)) if ok.any() else 0.0
 
 
 def flow_upsampling(width: int, min_width: int) -> int:

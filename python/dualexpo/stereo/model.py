@@ -16,7 +16,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from .config import StereoConfig
+from .config import FusionConfig, StereoConfig
 from .corr import CorrPyramid
 from .fusion import flow_validity, fuse, resize_flow, warp, weight_map
 
@@ -117,9 +117,13 @@ def _interp(x, like):
 
 
 class RAFTStereo(nn.Module):
-    def __init__(self, cfg: StereoConfig) -> None:
+    """The network of the layers ``cfg``, fusing two exposures as ``fusion`` says (the paper's form
+    by default)."""
+
+    def __init__(self, cfg: StereoConfig, fusion: Optional[FusionConfig] = None) -> None:
         super().__init__()
         self.cfg = cfg
+        self.fcfg = fusion if fusion is not None else FusionConfig()
         hd = cfg.hidden_dims
         self.fnet = Encoder(cfg.widths, cfg.feat_dim, "instance", cfg.n_downsample)
         ctx_out = hd[0] + cfg.context_dim
@@ -166,7 +170,7 @@ class RAFTStereo(nn.Module):
     def _motion(self, flow, like):
         """(flow, match (B, 1, H, W)) for warping frame 2: the flow with NaN (no match: the consistency
         check) as 0 and match 0 there; zero flow and full match without motion compensation."""
-        if self.cfg.motion and flow is not None:
+        if self.fcfg.motion and flow is not None:
             return flow_validity(flow)
         b, _, h, w = like.shape
         return like.new_zeros(b, 2, h, w), like.new_ones(b, 1, h, w)
@@ -174,9 +178,9 @@ class RAFTStereo(nn.Module):
     def _weight(self, img):
         """The paper's intensity weight of an image (B, 1, H, W) (raised to f + (1 - f) W by the
         config's ``weight_floor`` f), or 1 without weighted fusion."""
-        if not self.cfg.weighted:
+        if not self.fcfg.weighted:
             return torch.ones_like(img[:, :1])
-        f = self.cfg.weight_floor
+        f = self.fcfg.weight_floor
         return f + (1.0 - f) * weight_map(img)  # f = 0: W itself, bit for bit
 
     @staticmethod
@@ -191,8 +195,8 @@ class RAFTStereo(nn.Module):
         flow frame 1 -> frame 2 (B, 2, H, W), central differences on frame 1's grid (the border rows and
         columns: 0), no-match pixels (NaN) counted as flow 0; None where tau is 0, motion compensation
         is off or there is no flow."""
-        tau = self.cfg.flow_confidence
-        if not tau or not self.cfg.motion or flow is None:
+        tau = self.fcfg.flow_confidence
+        if not tau or not self.fcfg.motion or flow is None:
             return None
         f = torch.nan_to_num(flow.float(), nan=0.0)
         gx, gy = torch.zeros_like(f), torch.zeros_like(f)
@@ -222,20 +226,16 @@ class RAFTStereo(nn.Module):
             out.append(fuse(f1, f2w, w1, w2w * F.adaptive_avg_pool2d(self._soft_match(ok, conf), size)))
         return out[0], out[1]
 
-    def _prewarp(self, left1, right1, left2, right2, flow_left, flow_right, ratio):
+    def _prewarp(self, left2, right2, flow_left, flow_right):
         """``warp="images"``: frame 2's images sampled at x + flow(x) at full resolution (bilinear),
         and flows that then say "no motion" where frame 2 has a match and NaN (no match: no weight)
         where the flow had none or the sample left the image; the feature fusion then resamples
-        nothing. With ``nomatch_fill="frame1"`` the no-match pixels hold frame 1 times r = e2 / e1
-        (``ratio``; 1 where not given), clipped to 1."""
-        r = None if ratio is None else ratio.view(-1, 1, 1, 1).to(left2.dtype)
+        nothing."""
         out = []
-        for img1, img, flow in ((left1, left2, flow_left), (right1, right2, flow_right)):
+        for img, flow in ((left2, flow_left), (right2, flow_right)):
             fz, ok = self._motion(flow, img)
             warped, valid = warp(img, fz)
             match = (ok * valid) > 0
-            if self.cfg.nomatch_fill == "frame1":
-                warped = torch.where(match, warped, img1 if r is None else (img1 * r).clamp(max=1.0))
             out.append((warped, torch.where(match, torch.zeros_like(fz), torch.full_like(fz, float("nan")))))
         return out[0][0], out[1][0], out[0][1], out[1][1]
 
@@ -316,22 +316,21 @@ class RAFTStereo(nn.Module):
         """``features``: (l1, r1, l2, r2) from ``encode`` (feature fusion only), instead of encoding here.
         ``final_only``: upsample only the last iteration's disparity (inference; the list has one entry,
         equal to the last of the full list), instead of every iteration's (the sequence loss)."""
-        cfg = self.cfg
+        cfg, fcfg = self.cfg, self.fcfg
         iters = iters or cfg.iters
         h, w = left1.shape[-2:]
         pad = self._pad
 
         left1, right1, left2, right2, flow_left, flow_right = map(pad, (left1, right1, left2, right2, flow_left, flow_right))
-        dual = left2 is not None and cfg.fusion != "none"
+        dual = left2 is not None and fcfg.fusion != "none"
         # From the flows as given (``_prewarp`` replaces them by 0 / NaN).
         confs = (self._deformation_confidence(flow_left), self._deformation_confidence(flow_right)) if dual else (None, None)
         if not dual:
             fl, fr = self._features(self._prep(left1), self._prep(right1))
             preds = self._run(fl, fr, fl if self.cnet is None else self._prep(left1), iters, final_only)
-        elif cfg.fusion == "feature":
-            if cfg.warp == "images" and cfg.motion and flow_left is not None:
-                left2, right2, flow_left, flow_right = self._prewarp(left1, right1, left2, right2, flow_left, flow_right,
-                                                                     ratio)
+        elif fcfg.fusion == "feature":
+            if fcfg.warp == "images" and fcfg.motion and flow_left is not None:
+                left2, right2, flow_left, flow_right = self._prewarp(left2, right2, flow_left, flow_right)
                 if features is not None:  # frame 2's features depend on the flow now: encoded here
                     features = (*tuple(features)[:2], *self._features(self._prep(left2), self._prep(right2)))
             if features is not None:
@@ -339,10 +338,10 @@ class RAFTStereo(nn.Module):
             else:
                 feats = self._features(self._prep(left1), self._prep(right1), self._prep(left2), self._prep(right2))
             fl, fr = self._fuse_features(feats, (left1, right1, left2, right2), (flow_left, flow_right), confs)
-            ctx = left1 if cfg.context == "frame1" or self.cnet is None else \
+            ctx = left1 if fcfg.context == "frame1" or self.cnet is None else \
                 self._fused_context(left1, left2, flow_left, ratio, confs[0])
             preds = self._run(fl, fr, fl if self.cnet is None else self._prep(ctx), iters, final_only)
-        elif cfg.fusion == "image":
+        elif fcfg.fusion == "image":
             fused = self._fuse_images((left1, right1, left2, right2), (flow_left, flow_right), ratio, confs)
             fl, fr = self._features(self._prep(fused[0]), self._prep(fused[1]))
             preds = self._run(fl, fr, fl if self.cnet is None else self._prep(fused[0]), iters, final_only)

@@ -2,9 +2,8 @@
 
 Samples: two consecutive frames of a stereo video, captured through the image-formation model at
 exposures e1 = 2^U(-2, 2) and e2 = e1 U(0.5, 3) relative to the exposure that puts the scene's
-median at 18% of full scale; the flows of both cameras from frame 1 to frame 2 by DIS
-(``TrainConfig.flow_preset``, ``flow_check`` and ``flow_min_width``: set them as inference runs, DIS
-medium checked forward against backward since stage 6); random crops. Loss: the sequence loss over the N iterations with weights
+median at 18% of full scale; the flows of both cameras from frame 1 to frame 2 by DIS as
+``TrainConfig.fusion`` says (the same ``FusionConfig`` inference reads); random crops. Loss: the sequence loss over the N iterations with weights
 gamma^(15 (N - i - 1) / (N - 1)), gamma = 0.9, on pixels with finite ground truth below the band.
 AdamW with a one-cycle schedule; checkpoints hold the model and training configs and resume.
 Stage "single" trains on frame 1 alone (fusion "none"); stage "dual" fine-tunes with fusion.
@@ -18,7 +17,7 @@ import json
 import math
 import os
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Dict, Iterator, List, Optional, Sequence, Tuple
 
@@ -29,11 +28,11 @@ import torch.nn.functional as F
 from ..errors import InvalidValueError
 from ..formation import CameraModel, capture_stereo
 from ..scenes import WIDEN, base_ev
-from .config import SWITCHES, StereoConfig, get_config
-from .fusion import check_min_width, check_preset, flow_between, flow_upsampling
+from .config import FusionConfig, StereoConfig, resolve_fusion
+from .fusion import flow_between, flow_upsampling
 from .model import RAFTStereo
 
-__all__ = ["TrainConfig", "sample_batch", "sequence_loss", "train", "load_checkpoint", "save_checkpoint"]
+__all__ = ["TrainConfig", "sample_batch", "sequence_loss", "train", "load_checkpoint", "read_checkpoint", "save_checkpoint"]
 
 
 @dataclass(frozen=True)
@@ -58,20 +57,16 @@ class TrainConfig:
     # too) or "illumination" (the bilateral base layer only: regions lit differently move apart,
     # textures keep their contrast).
     contrast_mode: str = "power"
-    # OpenCV DIS preset of the training flows (1: fast, as the first five stages; 2: medium).
-    flow_preset: int = 1
-    # Forward-backward consistency check of the training flows (NaN = no match in frame 2).
-    flow_check: bool = False
-    # DIS on frames enlarged to at least this width (``fusion.flow_upsampling``; 0: at their size, as
-    # every shipped stage was trained; inference enlarges to 640 since 2026-12-15).
-    flow_min_width: int = 0
+    # How the dual stage fuses and computes its flows (the single stage uses frame 1 alone); saved in
+    # the checkpoint, which inference then reads.
+    fusion: FusionConfig = field(default_factory=FusionConfig)
     # Fraction of dual samples whose frame 2 is frame 1 itself re-captured at e2 (an exposure bracket
     # without motion; the flows are still DIS's): the fusion of two exposures learnt apart from motion.
     still_fraction: float = 0.0
 
     def __post_init__(self) -> None:
-        check_preset(self.flow_preset)
-        check_min_width(self.flow_min_width)
+        if not isinstance(self.fusion, FusionConfig):
+            raise InvalidValueError(f"fusion: expected a FusionConfig, got {type(self.fusion).__name__}")
         if self.gap_ev is not None and (len(self.gap_ev) != 2 or not 0.0 <= self.gap_ev[0] <= self.gap_ev[1] < math.inf):
             raise InvalidValueError(f"gap_ev: expected (lo, hi) with 0 <= lo <= hi (EV), got {self.gap_ev!r}")
         if not (1.0 <= self.contrast_max < math.inf):
@@ -85,6 +80,7 @@ class TrainConfig:
         d = asdict(self)
         d["crop"] = list(self.crop)
         d["gap_ev"] = None if self.gap_ev is None else list(self.gap_ev)
+        d["fusion"] = self.fusion.as_dict()
         return d
 
 
@@ -114,9 +110,10 @@ def make_sample(video, t: int, rng: np.random.Generator, camera: CameraModel, cr
     out = {"left1": l1, "right1": r1}
     if dual:
         l2, r2 = capture_stereo(rad[2], rad[3], b + e2, camera, seed=seed + 1)
-        up = flow_upsampling(l1.shape[1], cfg.flow_min_width)
-        out.update(left2=l2, right2=r2, flow_left=flow_between(l1, l2, e1, e2, cfg.flow_preset, cfg.flow_check, upsample=up),
-                   flow_right=flow_between(r1, r2, e1, e2, cfg.flow_preset, cfg.flow_check, upsample=up),
+        fu = cfg.fusion
+        up = flow_upsampling(l1.shape[1], fu.flow_min_width)
+        out.update(left2=l2, right2=r2, flow_left=flow_between(l1, l2, e1, e2, fu.flow_preset, fu.flow_check, upsample=up),
+                   flow_right=flow_between(r1, r2, e1, e2, fu.flow_preset, fu.flow_check, upsample=up),
                    ratio=np.float32(2.0 ** (e2 - e1)))
     gt = f1.disparity_left
     valid = np.isfinite(gt) & (gt < max_disp)
@@ -175,7 +172,8 @@ def sequence_loss(preds: List[torch.Tensor], gt: torch.Tensor, valid: torch.Tens
 def save_checkpoint(path: "str | Path", model: RAFTStereo, step: int, train_cfg: TrainConfig, opt=None, sched=None) -> None:
     from ..data.io import atomic_path
 
-    state = {"model": model.state_dict(), "config": model.cfg.as_dict(), "train": train_cfg.as_dict(), "step": step}
+    state = {"model": model.state_dict(), "config": model.cfg.as_dict(), "fusion": model.fcfg.as_dict(),
+             "train": train_cfg.as_dict(), "step": step}
     if opt is not None:
         state["optimizer"] = opt.state_dict()
     if sched is not None:
@@ -184,14 +182,9 @@ def save_checkpoint(path: "str | Path", model: RAFTStereo, step: int, train_cfg:
         torch.save(state, tmp)
 
 
-def load_checkpoint(path: "str | Path", expect: Optional[StereoConfig] = None, map_location="cpu",
-                    trained: Sequence[str] = ()) -> Tuple[RAFTStereo, Dict]:
-    """A model from a checkpoint (weights_only: no code in the file runs); a clear error if it is not
-    a dualexpo checkpoint or belongs to another configuration. The model has ``expect``'s config
-    (its layers must be the checkpoint's), with the switches named in ``trained`` as the checkpoint's
-    ``inference`` entry sets them (inference-only settings chosen on validation for these weights,
-    e.g. the shipped ones' ``flow_confidence``; absent in training checkpoints), else as it was
-    trained with them."""
+def read_checkpoint(path: "str | Path", map_location="cpu") -> Dict:
+    """A checkpoint's dict (weights_only: no code in the file runs); a clear error if it is not a
+    dualexpo checkpoint."""
     try:
         state = torch.load(path, map_location=map_location, weights_only=True)
     except FileNotFoundError:
@@ -200,19 +193,37 @@ def load_checkpoint(path: "str | Path", expect: Optional[StereoConfig] = None, m
         raise InvalidValueError(f"checkpoint: {str(path)!r} is not a loadable weights-only checkpoint ({e})") from None
     if not isinstance(state, dict) or "model" not in state or "config" not in state:
         raise InvalidValueError(f"checkpoint: {str(path)!r} has no model and config")
-    cfg = StereoConfig.from_dict(state["config"])
-    if expect is not None and cfg.layers() != expect.layers():
+    return state
+
+
+def load_checkpoint(path: "str | Path", expect: Optional[StereoConfig] = None, map_location="cpu",
+                    fusion: Optional[FusionConfig] = None) -> Tuple[RAFTStereo, Dict]:
+    """A model from a checkpoint; a clear error if it belongs to another configuration than
+    ``expect`` (None: any). It fuses as ``fusion`` says, else as the checkpoint records (its ablation
+    switches included: a training checkpoint of the single stage runs with fusion "none")."""
+    state = read_checkpoint(path, map_location)
+    return model_from_state(state, path, expect, fusion), state
+
+
+def model_from_state(state: Dict, path: "str | Path", expect: Optional[StereoConfig] = None,
+                     fusion: Optional[FusionConfig] = None) -> RAFTStereo:
+    """``load_checkpoint``'s model from a checkpoint dict read from ``path``."""
+    try:
+        cfg = StereoConfig.from_dict(state["config"])
+    except (KeyError, TypeError, ValueError) as e:
+        raise InvalidValueError(f"checkpoint: {str(path)!r} has a config entry that is not a StereoConfig ({e!r})") from None
+    if expect is not None and cfg.as_dict() != expect.as_dict():
         raise InvalidValueError(f"checkpoint: {str(path)!r} is for config {cfg.name!r} with other layers, not {expect.name!r}")
-    inference = state.get("inference", {})
-    if not isinstance(inference, dict) or not set(inference) <= set(SWITCHES):
-        raise InvalidValueError(f"checkpoint: {str(path)!r} has an inference entry that is not a dict of switches "
-                                f"{SWITCHES}: {inference!r}")
-    model = RAFTStereo(cfg if expect is None else expect.variant(**{k: inference.get(k, getattr(cfg, k)) for k in trained}))
+    if fusion is None:
+        where = state["fusion"] if isinstance(state.get("fusion"), dict) else state["config"]
+        ablations = {k: where[k] for k in FusionConfig.ABLATIONS if k in where}
+        fusion = resolve_fusion(FusionConfig.from_checkpoint(state), **ablations)
+    model = RAFTStereo(cfg, fusion)
     try:
         model.load_state_dict(state["model"])
     except RuntimeError as e:
         raise InvalidValueError(f"checkpoint: {str(path)!r} does not fit the {model.cfg.name!r} network: {e}") from None
-    return model, state
+    return model
 
 
 def train(videos: Sequence, out: "str | Path", model_cfg: StereoConfig, cfg: TrainConfig, init: Optional[str] = None,
@@ -228,10 +239,11 @@ def train(videos: Sequence, out: "str | Path", model_cfg: StereoConfig, cfg: Tra
         torch.distributed.init_process_group("nccl" if dev.type == "cuda" else "gloo")
     camera = camera or CameraModel()
     dual = cfg.stage == "dual"
-    mcfg = model_cfg.variant(fusion="feature" if dual and model_cfg.fusion == "none" else model_cfg.fusion) if dual \
-        else model_cfg.variant(fusion="none")
+    fu = cfg.fusion
+    fu = fu.variant(fusion="feature" if fu.fusion == "none" else fu.fusion) if dual else fu.variant(fusion="none")
+    mcfg = model_cfg
     torch.manual_seed(cfg.seed)
-    model = RAFTStereo(mcfg).to(dev)
+    model = RAFTStereo(mcfg, fu).to(dev)
     start = 0
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay, eps=1e-8)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, cfg.lr, total_steps=cfg.steps + 100, pct_start=0.01,
