@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import time
 
 import numpy as np
 
@@ -16,8 +15,6 @@ from _timing import bench
 
 import dualexpo
 from dualexpo import adec, formation
-
-
 
 
 def numpy_metrics(img: np.ndarray, k: int = 255, stride: int = 1):
@@ -28,7 +25,7 @@ def numpy_metrics(img: np.ndarray, k: int = 255, stride: int = 1):
     j = np.arange(k + 1)
     s = float((((j - k / 2) / (k / 2)) ** 3 * h).sum() / n)
     lo = h[: int(np.floor(0.05 * k)) + 1].sum() / n
-    hi = h[int(np.floor(0.95 * k)):].sum() / n
+    hi = h[int(np.floor(0.95 * k)) :].sum() / n
     return s, lo, hi
 
 
@@ -60,7 +57,7 @@ def numpy_capture(rad: np.ndarray, ev: float, cam: formation.CameraModel, rng: n
     k = cam.max_level
     s = rad * np.float32(cam.electrons_per_unit * sp.shutter_s / cam.exposure_ref_s)
     g = np.float32(sp.gain)
-    var = g * g * np.float32(cam.sigma_pre ** 2) + np.float32(cam.sigma_post ** 2) + g * g * s
+    var = g * g * np.float32(cam.sigma_pre**2) + np.float32(cam.sigma_post**2) + g * g * s
     x = g * s + np.sqrt(var) * rng.standard_normal(rad.shape, dtype=np.float32)
     np.clip(x, 0, cam.full_well_e, out=x)
     return np.rint(x * np.float32(k / cam.full_well_e)).astype(np.uint8)
@@ -75,25 +72,27 @@ def main() -> None:
     print(f"dualexpo {dualexpo.__version__}; {os.cpu_count()} CPUs; numpy {np.__version__}")
 
     print("\n== ADEC two-frame step (metrics of both frames + Algorithm 1), uint8 gray ==")
-    for (h, w) in [(928, 1440), (384, 1280)]:
+    for h, w in [(928, 1440), (384, 1280)]:
         i1 = rng.integers(0, 256, (h, w), dtype=np.uint8)
         i2 = np.clip(i1.astype(np.int16) + 60, 0, 255).astype(np.uint8)
         for stride in (1, 2):
             ours = bench(lambda: adec.step(0.0, 0.0, i1, i2, stride=stride), t)
             ref = bench(lambda: numpy_adec(0.0, 0.0, i1, i2, stride=stride), t)
-            line = (f"{w}x{h} stride {stride}: dualexpo {1 / ours:8.0f} steps/s | numpy bincount {1 / ref:6.0f} steps/s"
-                    f" | ratio vs numpy {ref / ours:5.1f}x")
+            line = (
+                f"{w}x{h} stride {stride}: dualexpo {1 / ours:8.0f} steps/s | numpy bincount {1 / ref:6.0f} steps/s"
+                f" | ratio vs numpy {ref / ours:5.1f}x"
+            )
             if stride == 1:
-                import cv2
-
                 cvt = bench(lambda: cv2_adec(0.0, 0.0, i1, i2), t)
                 line += f" | cv2.calcHist {1 / cvt:5.0f} steps/s, ratio {cvt / ours:4.1f}x"
             print(line)
     const = np.full((928, 1440), 255, np.uint8)
     ours = bench(lambda: adec.step(0.0, 0.0, const, const), t)
     ref = bench(lambda: numpy_adec(0.0, 0.0, const, const), t)
-    print(f"1440x928 constant (clipped) frames: dualexpo {1 / ours:8.0f} steps/s | numpy {1 / ref:6.0f} steps/s"
-          f" | ratio {ref / ours:5.1f}x")
+    print(
+        f"1440x928 constant (clipped) frames: dualexpo {1 / ours:8.0f} steps/s | numpy {1 / ref:6.0f} steps/s"
+        f" | ratio {ref / ours:5.1f}x"
+    )
     rgb = rng.integers(0, 256, (928, 1440, 3), dtype=np.uint8)
     ours = bench(lambda: adec.step(0.0, 0.0, rgb, rgb), t)
     print(f"1440x928 RGB (luminance in the same pass): dualexpo {1 / ours:8.0f} steps/s")

@@ -54,6 +54,8 @@ def timing_model(config: str, precision: str = "float32", compile: bool = False)
         return DualExposureStereo.from_pretrained(config, precision=precision, compile=compile)
     torch.manual_seed(0)
     return DualExposureStereo(RAFTStereo(get_config(config), PRESETS["shipped"]), precision=precision, compile=compile)
+
+
 from dualexpo.stereo.model import InstanceNorm, RAFTStereo
 
 
@@ -84,16 +86,22 @@ def main():
     ap.add_argument("--quick", action="store_true", help="one size, shorter timing")
     ap.add_argument("--configs", default="compact,realtime,default")
     ap.add_argument("--compile", action="store_true", help="also time the float32 pair with compile=True")
-    ap.add_argument("--precisions", default="auto",
-                    help="comma-separated float32 / bfloat16, or auto: float32, and bfloat16 where native (AMX)")
+    ap.add_argument(
+        "--precisions",
+        default="auto",
+        help="comma-separated float32 / bfloat16, or auto: float32, and bfloat16 where native (AMX)",
+    )
     a = ap.parse_args()
     t = 0.5 if a.quick else 2.0
     sizes = [(640, 384)] if a.quick else [(640, 384), (1280, 384)]
     precisions = parse_precisions(a.precisions, native_bf16(torch.device("cpu")))
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, native bfloat16 (AMX): {native_bf16(torch.device('cpu'))}, "
-          f"flows: DIS preset {PRESETS['shipped'].flow_preset}, forward-backward check {PRESETS['shipped'].flow_check}")
+    print(
+        f"torch {torch.__version__}, {torch.get_num_threads()} threads, "
+        f"native bfloat16 (AMX): {native_bf16(torch.device('cpu'))}, "
+        f"flows: DIS preset {PRESETS['shipped'].flow_preset}, forward-backward check {PRESETS['shipped'].flow_check}"
+    )
     for config in a.configs.split(","):
-        for (w, h) in sizes:
+        for w, h in sizes:
             l1, r1, l2, r2 = speed_inputs(w, h)
             frames = [(l1, r1, 0.0), (l2, r2, -2.0)] * 3
             row = {}
@@ -119,8 +127,10 @@ def main():
 
             ref_pairs = 1.0 / bench(reference, t, 3)
             flow_s = bench(flows, t, 3)
-            cells = " | ".join(f"{p}: pair {row[p][0]:5.2f} ({row[p][0] / ref_pairs:4.2f}x), video {row[p][1]:5.2f}"
-                               for p in precisions)
+            cells = " | ".join(
+                f"{p}: pair {row[p][0]:5.2f} ({row[p][0] / ref_pairs:4.2f}x), video {row[p][1]:5.2f}"
+                for p in precisions
+            )
             if a.compile:
                 # A fresh dynamo cache for each model: torch recompiles a function (one class's forward,
                 # shared by its instances) at most recompile_limit times per process, then runs it eager,
@@ -132,9 +142,13 @@ def main():
                 took = time.perf_counter() - t0
                 diff = float(abs(out - api(l1, r1, l2, r2, ev1=0.0, ev2=-2.0)).max())
                 cp = 1.0 / bench(lambda: mc(l1, r1, l2, r2, ev1=0.0, ev2=-2.0), t, 3)
-                cells += (f" | compiled float32: pair {cp:5.2f} ({cp / ref_pairs:4.2f}x; first call {took:.0f} s,"
-                          f" max |d disp| {diff:.1e} px)")
-            print(f"{config:8s} {w}x{h}: pairs/s reference {ref_pairs:5.2f} | {cells} | both flows {flow_s * 1e3:.0f} ms")
+                cells += (
+                    f" | compiled float32: pair {cp:5.2f} ({cp / ref_pairs:4.2f}x; first call {took:.0f} s,"
+                    f" max |d disp| {diff:.1e} px)"
+                )
+            print(
+                f"{config:8s} {w}x{h}: pairs/s reference {ref_pairs:5.2f} | {cells} | both flows {flow_s * 1e3:.0f} ms"
+            )
 
 
 if __name__ == "__main__":

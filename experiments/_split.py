@@ -14,20 +14,38 @@ def add_split_arguments(ap, seed: int, data_dir: str, middlebury: int) -> None:
     ap.add_argument("--size", default="320x96")
     ap.add_argument("--data", default=data_dir, help="where the split is rendered (resumable) or found")
     ap.add_argument("--middlebury", type=int, default=middlebury, help="Middlebury scenes (0: none)")
-    ap.add_argument("--middlebury-seeds", default="0", type=parse_seeds, metavar="SEEDS",
-                    help="seeds of the Middlebury-based videos, e.g. 0 (the test videos), 0-4, 100-103: each seed "
-                         "lights and moves every scene anew (the intervals resample scenes, not videos)")
-    ap.add_argument("--middlebury-frames", type=int, default=8,
-                    help="frames of each Middlebury-based video (its window switches on at the middle one)")
-    ap.add_argument("--middlebury-warmup", type=int, default=4,
-                    help="first scored frame of the Middlebury-based videos in eval_stereo.py and diagnose_warp.py (pairs t, t + 1 for t = warmup, warmup + 2, ...)")
+    ap.add_argument(
+        "--middlebury-seeds",
+        default="0",
+        type=parse_seeds,
+        metavar="SEEDS",
+        help="seeds of the Middlebury-based videos, e.g. 0 (the test videos), 0-4, 100-103: each seed "
+        "lights and moves every scene anew (the intervals resample scenes, not videos)",
+    )
+    ap.add_argument(
+        "--middlebury-frames",
+        type=int,
+        default=8,
+        help="frames of each Middlebury-based video (its window switches on at the middle one)",
+    )
+    ap.add_argument(
+        "--middlebury-warmup",
+        type=int,
+        default=4,
+        help="first scored frame of the Middlebury-based videos (pairs t, t + 1 for t = warmup, warmup + 2, ...)",
+    )
     ap.add_argument("--weights", default=None, help="a checkpoint instead of the shipped weights")
-    ap.add_argument("--furniture", type=int, default=1, choices=[0, 1],
-                    help="1: scenes with street furniture (generator version 3, the default); 0: without (version 2)")
+    ap.add_argument(
+        "--furniture",
+        type=int,
+        default=1,
+        choices=[0, 1],
+        help="1: scenes with street furniture (generator version 3, the default); 0: without (version 2)",
+    )
 
 
 def parse_seeds(text: str):
-    """"0", "1,3", "100-103" -> [0], [1, 3], [100, 101, 102, 103]."""
+    """ "0", "1,3", "100-103" -> [0], [1, 3], [100, 101, 102, 103]."""
     out = []
     for part in text.split(","):
         lo, sep, hi = part.strip().partition("-")
@@ -42,8 +60,16 @@ def parse_seeds(text: str):
 
 def split_videos(a):
     """The synthetic split's videos (rendered into ``a.data`` first where missing)."""
-    data.generate(a.data, "test", videos=a.videos, frames=a.frames, size=parse_size(a.size), seed=a.seed, progress=False,
-                  furniture=bool(a.furniture))
+    data.generate(
+        a.data,
+        "test",
+        videos=a.videos,
+        frames=a.frames,
+        size=parse_size(a.size),
+        seed=a.seed,
+        progress=False,
+        furniture=bool(a.furniture),
+    )
     return list(data.open_dataset(a.data, "test"))[: a.videos]
 
 
@@ -52,4 +78,8 @@ def middlebury_videos(a):
     the data is absent)."""
     if not a.middlebury:
         return []
-    return [v for s in a.middlebury_seeds for v in data.middlebury_videos(frames=a.middlebury_frames, seed=s)[: a.middlebury]]
+    return [
+        v
+        for s in a.middlebury_seeds
+        for v in data.middlebury_videos(frames=a.middlebury_frames, seed=s)[: a.middlebury]
+    ]

@@ -27,7 +27,9 @@ def settings(text: str) -> dict:
     try:
         kw = json.loads(text)
     except json.JSONDecodeError as e:
-        raise argparse.ArgumentTypeError(f"expected a JSON object of from_pretrained arguments, got {text!r} ({e})") from None
+        raise argparse.ArgumentTypeError(
+            f"expected a JSON object of from_pretrained arguments, got {text!r} ({e})"
+        ) from None
     if not isinstance(kw, dict):
         raise argparse.ArgumentTypeError(f"expected a JSON object of from_pretrained arguments, got {text!r}")
     return kw
@@ -44,8 +46,10 @@ def main():
     models = [DualExposureStereo.from_pretrained("compact", weights=a.weights, **kw) for kw in (a.a, a.b)]
     cam = CameraModel()
     res = {"a": a.a, "b": a.b, "weights": a.weights or "shipped"}
-    for part, vids, warm in (("synthetic", split_videos(a) if a.videos else [], a.warmup),
-                             ("middlebury", middlebury_videos(a), a.middlebury_warmup)):
+    for part, vids, warm in (
+        ("synthetic", split_videos(a) if a.videos else [], a.warmup),
+        ("middlebury", middlebury_videos(a), a.middlebury_warmup),
+    ):
         if not vids:
             continue
         mae, groups = ([], []), []
@@ -58,9 +62,12 @@ def main():
                     for k in (0, 1):
                         mae[k].append(rows[k]["mae_px"])
                     groups.append(resample_unit(v, vi))
-        res[part] = {"videos": len(vids), "a_mae_px": round(float(np.mean(mae[0])), 4),
-                     "b_mae_px": round(float(np.mean(mae[1])), 4),
-                     "b_minus_a": paired_difference(np.subtract(mae[1], mae[0]), groups)}
+        res[part] = {
+            "videos": len(vids),
+            "a_mae_px": round(float(np.mean(mae[0])), 4),
+            "b_mae_px": round(float(np.mean(mae[1])), 4),
+            "b_minus_a": paired_difference(np.subtract(mae[1], mae[0]), groups),
+        }
         if part == "synthetic":
             res[part].update(seed=a.seed, data=a.data, frames=a.frames, warmup=warm)
         else:

@@ -25,7 +25,9 @@ PCTS = (50, 90, 99, 99.9)
 def percentiles(values: np.ndarray) -> dict:
     v = values[np.isfinite(values)]
     return {f"p{p}": round(float(np.percentile(v, p)), 1) for p in PCTS} | {
-        "over_40_pct": round(100 * float((v > 40).mean()), 2), "over_60_pct": round(100 * float((v > 60).mean()), 2)}
+        "over_40_pct": round(100 * float((v > 40).mean()), 2),
+        "over_60_pct": round(100 * float((v > 60).mean()), 2),
+    }
 
 
 def training_disparities(root: str, videos: int) -> dict:
@@ -56,10 +58,20 @@ def middlebury_by_bin(model: DualExposureStereo, scales, scenes: int) -> dict:
             for i in range(len(BINS) - 1):
                 sel = ok & (gt >= BINS[i]) & (gt < BINS[i + 1])
                 err[s][i] += (e[sel].sum(), sel.sum())
-    return {"gt": percentiles(np.concatenate(gts)), "scenes": len(names),
-            "scales": {str(s): {"mae_px": round(float(np.mean(maes[s])), 3),
-                                "mae_by_gt_px": {f"{BINS[i]}-{BINS[i + 1]}": round(err[s][i, 0] / max(err[s][i, 1], 1), 2)
-                                                 for i in range(len(BINS) - 1)}} for s in scales}}
+    return {
+        "gt": percentiles(np.concatenate(gts)),
+        "scenes": len(names),
+        "scales": {
+            str(s): {
+                "mae_px": round(float(np.mean(maes[s])), 3),
+                "mae_by_gt_px": {
+                    f"{BINS[i]}-{BINS[i + 1]}": round(err[s][i, 0] / max(err[s][i, 1], 1), 2)
+                    for i in range(len(BINS) - 1)
+                },
+            }
+            for s in scales
+        },
+    }
 
 
 def main():

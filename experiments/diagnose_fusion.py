@@ -9,7 +9,6 @@ both are well exposed (``probes.by_exposure_region``).
 """
 
 import argparse
-import json
 from pathlib import Path
 
 from stamp import write_result
@@ -17,16 +16,25 @@ from _split import add_split_arguments, middlebury_videos, split_videos
 from dualexpo.stereo import DualExposureStereo
 from probes import REGIONS, by_exposure_region, decompose
 
-COLUMNS = (("adec_dual", "ADEC + fusion"), ("adec_gt_flow", "same, GT flow"), ("adec_same_frame", "frame 1 + itself at e2"),
-           ("adec_frame1", "ADEC frame 1 alone"), ("average_single", "AverageAE single"), ("single_b", "single at b"),
-           ("bracket_b-1_b+1", "bracket b-1/b+1"))
+COLUMNS = (
+    ("adec_dual", "ADEC + fusion"),
+    ("adec_gt_flow", "same, GT flow"),
+    ("adec_same_frame", "frame 1 + itself at e2"),
+    ("adec_frame1", "ADEC frame 1 alone"),
+    ("average_single", "AverageAE single"),
+    ("single_b", "single at b"),
+    ("bracket_b-1_b+1", "bracket b-1/b+1"),
+)
 
 
 def table(res) -> str:
     head = "| images | ADEC gap EV | " + " | ".join(name for _, name in COLUMNS) + " |"
     lines = [head, "| " + " | ".join(["---"] * (len(COLUMNS) + 2)) + " |"]
-    rows = [("all", res["all"])] + [(f"gap {k} EV", v) for k, v in res["by_gap"].items()] + \
-           [(f"contrast {k}", v) for k, v in res["by_contrast"].items()]
+    rows = (
+        [("all", res["all"])]
+        + [(f"gap {k} EV", v) for k, v in res["by_gap"].items()]
+        + [(f"contrast {k}", v) for k, v in res["by_contrast"].items()]
+    )
     for name, r in rows:
         if r["images"]:
             cells = [f"{r[k]:.3f}" if k in r else "-" for k, _ in COLUMNS]
@@ -38,7 +46,10 @@ REGION_COLUMNS = ("adec_dual", "no_weights", "adec_gt_flow", "no_weights_gt_flow
 
 
 def region_table(res) -> str:
-    lines = ["| pixels | share | " + " | ".join(REGION_COLUMNS) + " |", "| " + " | ".join(["---"] * (len(REGION_COLUMNS) + 2)) + " |"]
+    lines = [
+        "| pixels | share | " + " | ".join(REGION_COLUMNS) + " |",
+        "| " + " | ".join(["---"] * (len(REGION_COLUMNS) + 2)) + " |",
+    ]
     for r in REGIONS + ("all",):
         cells = [f"{res[r][k]:.3f}" if res[r].get(k) is not None else "-" for k in REGION_COLUMNS]
         lines.append(f"| {r} | {100 * res[r]['fraction']:.1f}% | " + " | ".join(cells) + " |")
@@ -50,7 +61,9 @@ def main():
     add_split_arguments(ap, seed=2, data_dir=".val_data", middlebury=8)
     ap.add_argument("--contrasts", default="1,1.5,2,2.5")
     ap.add_argument("--warmup", type=int, default=4, help="first scored frame (ADEC opens its gap over ~30 frames)")
-    ap.add_argument("--regions", action="store_true", help="also the errors by pixel class (frame 1 / frame 2 badly exposed)")
+    ap.add_argument(
+        "--regions", action="store_true", help="also the errors by pixel class (frame 1 / frame 2 badly exposed)"
+    )
     ap.add_argument("--out", default="experiments/results/fusion_diagnosis.json")
     a = ap.parse_args()
     model = DualExposureStereo.from_pretrained("compact", weights=a.weights, precision="float32")
@@ -61,7 +74,7 @@ def main():
     print(f"synthetic (seed {a.seed}, {len(vids)} videos, contrasts {contrasts})\n" + table(res["synthetic"]))
     if a.regions:
         res["synthetic_regions"] = by_exposure_region(vids, model, warmup=a.warmup, progress=True)
-        print(f"\nsynthetic by pixel class, absolute error px\n" + region_table(res["synthetic_regions"]))
+        print("\nsynthetic by pixel class, absolute error px\n" + region_table(res["synthetic_regions"]))
     mv = middlebury_videos(a)
     if mv:
         res["middlebury"] = decompose(mv, model, (1.0,), progress=True)
@@ -69,7 +82,7 @@ def main():
         print(f"\nMiddlebury ({len(mv)} videos)\n" + table(res["middlebury"]))
         if a.regions:
             res["middlebury_regions"] = by_exposure_region(mv, model, progress=True)
-            print(f"\nMiddlebury by pixel class, absolute error px\n" + region_table(res["middlebury_regions"]))
+            print("\nMiddlebury by pixel class, absolute error px\n" + region_table(res["middlebury_regions"]))
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     write_result(a.out, res, a.weights)
 

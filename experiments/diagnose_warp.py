@@ -11,8 +11,9 @@ ADEC + fusion (DIS) has a 95% interval by resampling videos, or real scenes for 
 ones (``probes.paired_difference``).
 
     .venv/bin/python experiments/diagnose_warp.py --frames 40 --data .val40f --warmup 20 [--middlebury 8]
-    .venv/bin/python experiments/diagnose_warp.py --videos 0 --middlebury 15 --middlebury-seeds 100-103   # real scenes only
-    .venv/bin/python experiments/diagnose_warp.py --videos 0 --middlebury 15 --middlebury-seeds 100-101 --middlebury-frames 24 --middlebury-warmup 14
+    .venv/bin/python experiments/diagnose_warp.py --videos 0 --middlebury 15 --middlebury-seeds 100-103
+    .venv/bin/python experiments/diagnose_warp.py --videos 0 --middlebury 15 --middlebury-seeds 100-101 \
+        --middlebury-frames 24 --middlebury-warmup 14
 """
 
 import argparse
@@ -39,6 +40,7 @@ def resampling(mode: str):
     features (instance-normed, signed) are not: clamping them, as this probe did before 2026-12-18,
     destroyed frame 2's features in every call and made bicubic and nearest look 0.05 px worse (from the
     review 01bb50f, after docs/warp_diagnosis_furniture.json was measured, until 2026-12-18)."""
+
     def warp(x, flow):
         out, valid = fusion.warp(x, flow, mode=mode)
         return (out.clamp(0.0, 1.0) if x.shape[1] <= 4 else out), valid
@@ -80,17 +82,20 @@ def probe(videos, model, warmup: int, resample: bool, progress: bool):
             mask = tuple(np.where(np.isfinite(g), 0.0, np.nan).astype(np.float32) for g in gt_flows)
             dis = model.flows(l1, r1, l2, r2, **kw)
             dis_mask = tuple(np.where(np.isfinite(g), 0.0, np.nan).astype(np.float32) for g in dis)
-            row = {"dis": mae(model(l1, r1, l2, r2, **kw)),
-                   "no_motion": mae(still(l1, r1, l2, r2, **kw)),
-                   "no_motion_dis_mask": mae(model(l1, r1, l2, r2, flows=dis_mask, **kw)),
-                   "dis_minus_common_shift": mae(model(l1, r1, l2, r2, flows=without_common_shift(dis), **kw)),
-                   "gt": mae(model(l1, r1, l2, r2, flows=gt_flows, **kw)),
-                   "no_weights": mae(unweighted(l1, r1, l2, r2, **kw)),
-                   "aligned": mae(still(l1, r1, s1, s2, **kw)),
-                   "aligned_no_weights": mae(still_unweighted(l1, r1, s1, s2, **kw)),
-                   "aligned_gt_mask": mae(model(l1, r1, s1, s2, flows=mask, **kw)),
-                   "frame1": mae(model(l1, r1)), "single": mae(model(single.left[t], single.right[t])),
-                   "no_match_share": float(np.mean(~np.isfinite(gt_flows[0][..., 0])))}
+            row = {
+                "dis": mae(model(l1, r1, l2, r2, **kw)),
+                "no_motion": mae(still(l1, r1, l2, r2, **kw)),
+                "no_motion_dis_mask": mae(model(l1, r1, l2, r2, flows=dis_mask, **kw)),
+                "dis_minus_common_shift": mae(model(l1, r1, l2, r2, flows=without_common_shift(dis), **kw)),
+                "gt": mae(model(l1, r1, l2, r2, flows=gt_flows, **kw)),
+                "no_weights": mae(unweighted(l1, r1, l2, r2, **kw)),
+                "aligned": mae(still(l1, r1, s1, s2, **kw)),
+                "aligned_no_weights": mae(still_unweighted(l1, r1, s1, s2, **kw)),
+                "aligned_gt_mask": mae(model(l1, r1, s1, s2, flows=mask, **kw)),
+                "frame1": mae(model(l1, r1)),
+                "single": mae(model(single.left[t], single.right[t])),
+                "no_match_share": float(np.mean(~np.isfinite(gt_flows[0][..., 0]))),
+            }
             if resample:
                 for mode in ("bicubic", "nearest"):
                     with resampling(mode):
@@ -99,15 +104,22 @@ def probe(videos, model, warmup: int, resample: bool, progress: bool):
             groups.append(resample_unit(video, vi))
     out = {"images": len(rows), "videos": len(videos)}
     out["mean"] = {k: round(float(np.mean([r[k] for r in rows])), 4) for k in rows[0]}
-    out["paired_vs_dis"] = {k: paired_difference([r[k] - r["dis"] for r in rows], groups)
-                            for k in rows[0] if k not in ("dis", "no_match_share")}
+    out["paired_vs_dis"] = {
+        k: paired_difference([r[k] - r["dis"] for r in rows], groups)
+        for k in rows[0]
+        if k not in ("dis", "no_match_share")
+    }
     # What the intensity weights are worth (W = 1 minus Eq. 10's), with the moving and the aligned frame 2.
-    out["weights_worth"] = {"moving": paired_difference([r["no_weights"] - r["dis"] for r in rows], groups),
-                            "aligned": paired_difference([r["aligned_no_weights"] - r["aligned"] for r in rows], groups)}
+    out["weights_worth"] = {
+        "moving": paired_difference([r["no_weights"] - r["dis"] for r in rows], groups),
+        "aligned": paired_difference([r["aligned_no_weights"] - r["aligned"] for r in rows], groups),
+    }
     # What DIS's no-match mask costs frame 2 unwarped (with the mask minus without), and what the warp
     # costs given that mask (DIS minus unwarped with DIS's mask).
-    out["dis_mask_worth"] = {"unwarped": paired_difference([r["no_motion_dis_mask"] - r["no_motion"] for r in rows], groups),
-                             "warp_given_the_mask": paired_difference([r["dis"] - r["no_motion_dis_mask"] for r in rows], groups)}
+    out["dis_mask_worth"] = {
+        "unwarped": paired_difference([r["no_motion_dis_mask"] - r["no_motion"] for r in rows], groups),
+        "warp_given_the_mask": paired_difference([r["dis"] - r["no_motion_dis_mask"] for r in rows], groups),
+    }
     return out
 
 
@@ -118,8 +130,13 @@ def main():
     ap.add_argument("--out", default="experiments/results/warp_diagnosis.json")
     a = ap.parse_args()
     model = DualExposureStereo.from_pretrained("compact", weights=a.weights, precision="float32")
-    res = {"weights": a.weights or "shipped", "warmup": a.warmup, "furniture": bool(a.furniture), "frames": a.frames,
-           "flow_confidence": model.cfg.flow_confidence}
+    res = {
+        "weights": a.weights or "shipped",
+        "warmup": a.warmup,
+        "furniture": bool(a.furniture),
+        "frames": a.frames,
+        "flow_confidence": model.cfg.flow_confidence,
+    }
     if a.videos:
         res["synthetic"] = probe(split_videos(a), model, a.warmup, resample=True, progress=True)
         print(json.dumps(res["synthetic"], indent=1))

@@ -8,14 +8,23 @@ import argparse
 import json
 from pathlib import Path
 
-DEFAULT = ["experiments/results/warp_diagnosis_middlebury_validation.json",
-           "experiments/results/warp_diagnosis_middlebury_validation_24_frames.json",
-           "experiments/results/warp_diagnosis_furniture_tau05.json"]
+DEFAULT = [
+    "experiments/results/warp_diagnosis_middlebury_validation.json",
+    "experiments/results/warp_diagnosis_middlebury_validation_24_frames.json",
+    "experiments/results/warp_diagnosis_furniture_tau05.json",
+]
 # The probes drawn, in this order, with their labels.
-PROBES = [("no_motion", "frame 2 unwarped (no motion)"), ("no_motion_dis_mask", "unwarped, DIS's no-match mask"),
-          ("dis_minus_common_shift", "DIS minus the common shift, all weighted"), ("gt", "ground-truth flow"),
-          ("aligned", "aligned recapture (frame 1 at e2)"), ("dis_fill", "DIS, no-match filled from frame 1"),
-          ("no_weights", "no weights (W = 1)"), ("frame1", "frame 1 alone"), ("single", "single exposure (AverageAE)")]
+PROBES = [
+    ("no_motion", "frame 2 unwarped (no motion)"),
+    ("no_motion_dis_mask", "unwarped, DIS's no-match mask"),
+    ("dis_minus_common_shift", "DIS minus the common shift, all weighted"),
+    ("gt", "ground-truth flow"),
+    ("aligned", "aligned recapture (frame 1 at e2)"),
+    ("dis_fill", "DIS, no-match filled from frame 1"),
+    ("no_weights", "no weights (W = 1)"),
+    ("frame1", "frame 1 alone"),
+    ("single", "single exposure (AverageAE)"),
+]
 
 
 def panels(files):
@@ -51,8 +60,14 @@ def main():
     for ax, (title, rows) in zip(axes[:, 0], ps):
         y = list(range(len(rows)))[::-1]
         for yi, (lab, m, lo, hi) in zip(y, rows):
-            ax.errorbar(m, yi, xerr=[[m - lo], [hi - m]], fmt="o", color="C3" if lo > 0 else ("C2" if hi < 0 else "C0"),
-                        capsize=3)
+            ax.errorbar(
+                m,
+                yi,
+                xerr=[[m - lo], [hi - m]],
+                fmt="o",
+                color="C3" if lo > 0 else ("C2" if hi < 0 else "C0"),
+                capsize=3,
+            )
         ax.axvline(0, color="k", lw=0.8)
         ax.set_yticks(y)
         ax.set_yticklabels([r[0] for r in rows], fontsize=8)

@@ -12,7 +12,6 @@ StereoSGBM on Mertens-fused exposures (what a user would otherwise do).
 
 from __future__ import annotations
 
-import time
 from typing import Dict, List, Optional, Sequence
 
 import numpy as np
@@ -24,8 +23,18 @@ from dualexpo.evaluation.sgbm import sgbm_mertens
 from dualexpo.formation import CameraModel
 from dualexpo.scenes import WIDEN, base_ev
 
-__all__ = ["metrics", "compare", "paired_difference", "resample_unit", "decompose", "GAP_BINS", "by_exposure_region",
-           "REGIONS", "exposure_sensitivity", "EXPANSIONS"]
+__all__ = [
+    "metrics",
+    "compare",
+    "paired_difference",
+    "resample_unit",
+    "decompose",
+    "GAP_BINS",
+    "by_exposure_region",
+    "REGIONS",
+    "exposure_sensitivity",
+    "EXPANSIONS",
+]
 
 
 def metrics(pred: np.ndarray, gt: np.ndarray, valid: np.ndarray) -> Dict[str, float]:
@@ -49,8 +58,16 @@ def _closed_loop(video, camera: CameraModel, seed: int, warmup: int, every: bool
         yield t, f, valid, np.where(valid, f.disparity_left, 0.0), dual, single, b
 
 
-def compare(videos: Sequence, model, camera: Optional[CameraModel] = None, warmup: int = 4, sgbm: bool = False,
-            seed: int = 0, progress: bool = False, every: bool = False) -> Dict[str, Dict[str, float]]:
+def compare(
+    videos: Sequence,
+    model,
+    camera: Optional[CameraModel] = None,
+    warmup: int = 4,
+    sgbm: bool = False,
+    seed: int = 0,
+    progress: bool = False,
+    every: bool = False,
+) -> Dict[str, Dict[str, float]]:
     """Mean metrics per method: adec_dual (the paper), average_single, no_weights, no_motion
     (+ sgbm_mertens), on the pairs (t, t + 1), t = warmup, warmup + 2, ... ``adec_dual`` also has
     ``gap_ev``: ADEC's mean exposure gap |e1 - e2| [EV] on the scored pairs, and ``frame1_brighter``
@@ -80,7 +97,15 @@ def compare(videos: Sequence, model, camera: Optional[CameraModel] = None, warmu
                 rows[k].append(metrics(m(l1, r1, l2, r2, ev1=e1, ev2=e2), gt, valid))
             rows["average_single"].append(metrics(model(single.left[t], single.right[t]), gt, valid))
             if sgbm:
-                rows["sgbm_mertens"].append(metrics(sgbm_mertens(l1, r1, l2, r2, model.cfg.max_disp_px), gt, valid))
+                rows["sgbm_mertens"].append(
+                    metrics(
+                        sgbm_mertens(
+                            l1, r1, l2, r2, int(min(max(np.ceil(gt[valid].max()), 16), model.cfg.max_disp_px))
+                        ),
+                        gt,
+                        valid,
+                    )
+                )
     out = {}
     for k, rs in rows.items():
         kept = [r for r in rs if r]
@@ -93,7 +118,9 @@ def compare(videos: Sequence, model, camera: Optional[CameraModel] = None, warmu
         groups = [video_of[i] for i in scored]
         out["paired_mae_vs_adec_dual"] = {
             k: paired_difference(np.array([rows[k][i]["mae_px"] for i in scored]) - ref, groups, seed=seed)
-            for k in rows if k != "adec_dual"}
+            for k in rows
+            if k != "adec_dual"
+        }
     return out
 
 
@@ -106,14 +133,16 @@ def _recapture(frame, ev: float, camera: CameraModel, seed: int, vi: int, t: int
     seed-``s``-th extra capture of that frame (``decompose``, ``exposure_sensitivity``)."""
     from dualexpo.formation import capture_stereo
 
-    return capture_stereo(frame.radiance_left, frame.radiance_right, ev, camera, seed=seed + 7919 * (vi + 1) + 31 * t + s)
+    return capture_stereo(
+        frame.radiance_left, frame.radiance_right, ev, camera, seed=seed + 7919 * (vi + 1) + 31 * t + s
+    )
 
 
 def _means(rows: List[Dict[str, float]], skip: Sequence[str] = (), digits: Optional[Dict[str, int]] = None) -> Dict:
     """{"images": n, column: mean over the rows (4 decimals, or ``digits[column]``)} without ``skip``."""
     digits = digits or {}
     out: Dict = {"images": len(rows)}
-    for key in (rows[0] if rows else ()):
+    for key in rows[0] if rows else ():
         if key not in skip:
             out[key] = round(float(np.mean([r[key] for r in rows])), digits.get(key, 4))
     return out
@@ -128,8 +157,15 @@ def _gt_flow(frame, view: str) -> np.ndarray:
     return flow
 
 
-def decompose(videos: Sequence, model, contrasts: Sequence[float] = (1.0,), camera: Optional[CameraModel] = None,
-              warmup: int = 4, seed: int = 0, progress: bool = False) -> Dict:
+def decompose(
+    videos: Sequence,
+    model,
+    contrasts: Sequence[float] = (1.0,),
+    camera: Optional[CameraModel] = None,
+    warmup: int = 4,
+    seed: int = 0,
+    progress: bool = False,
+) -> Dict:
     """Where the dual-exposure model gains or loses against a single exposure, on the frames
     ``compare`` scores (videos with their luminance contrast about the median raised to each power in
     ``contrasts``). Per image, from the same closed-loop runs:
@@ -162,7 +198,11 @@ def decompose(videos: Sequence, model, contrasts: Sequence[float] = (1.0,), came
             def cap(ev, s):
                 return _recapture(f, ev, camera, seed, vi, t, s)
 
-            row = {"contrast": float(k), "gap_ev": abs(e1 - e2), "adec_dual": mae(model(l1, r1, l2, r2, ev1=e1, ev2=e2))}
+            row = {
+                "contrast": float(k),
+                "gap_ev": abs(e1 - e2),
+                "adec_dual": mae(model(l1, r1, l2, r2, ev1=e1, ev2=e2)),
+            }
             flows = (_gt_flow(f, "left"), _gt_flow(f, "right"))
             row["adec_gt_flow"] = mae(model(l1, r1, l2, r2, ev1=e1, ev2=e2, flows=flows))
             s1, s2 = cap(e2, 1)
@@ -177,8 +217,11 @@ def decompose(videos: Sequence, model, contrasts: Sequence[float] = (1.0,), came
     def mean(sel):
         return _means(sel, skip=("contrast",), digits={"gap_ev": 3})
 
-    return {"all": mean(rows), "by_gap": {f"{lo}-{hi}": mean([r for r in rows if lo <= r["gap_ev"] < hi]) for lo, hi in GAP_BINS},
-            "by_contrast": {str(k): mean([r for r in rows if r["contrast"] == float(k)]) for k in contrasts}}
+    return {
+        "all": mean(rows),
+        "by_gap": {f"{lo}-{hi}": mean([r for r in rows if lo <= r["gap_ev"] < hi]) for lo, hi in GAP_BINS},
+        "by_contrast": {str(k): mean([r for r in rows if r["contrast"] == float(k)]) for k in contrasts},
+    }
 
 
 # The pixel classes of ``by_exposure_region``, by the trapezoid weights (Eq. 10) of ADEC's two left
@@ -187,8 +230,15 @@ def decompose(videos: Sequence, model, contrasts: Sequence[float] = (1.0,), came
 REGIONS = ("frame1_badly_exposed", "frame2_badly_exposed_only", "both_well_exposed")
 
 
-def by_exposure_region(videos: Sequence, model, camera: Optional[CameraModel] = None, warmup: int = 4, seed: int = 0,
-                       gt_flow: bool = True, progress: bool = False) -> Dict:
+def by_exposure_region(
+    videos: Sequence,
+    model,
+    camera: Optional[CameraModel] = None,
+    warmup: int = 4,
+    seed: int = 0,
+    gt_flow: bool = True,
+    progress: bool = False,
+) -> Dict:
     """Where the weighted fusion gains or loses, by pixel class (``REGIONS``), on the frames ``compare``
     scores: the absolute disparity error pooled over the valid pixels of each class (a pixel mean,
     not a mean of image means) of ADEC + fusion (``adec_dual``), the same without weights
@@ -214,8 +264,11 @@ def by_exposure_region(videos: Sequence, model, camera: Optional[CameraModel] = 
                 continue
             l1, r1, l2, r2 = dual.left[t], dual.right[t], dual.left[t + 1], dual.right[t + 1]
             kw = dict(ev1=dual.exposure_ev[t], ev2=dual.exposure_ev[t + 1])
-            err = {"adec_dual": model(l1, r1, l2, r2, **kw), "no_weights": nw(l1, r1, l2, r2, **kw),
-                   "average_single": model(single.left[t], single.right[t])}
+            err = {
+                "adec_dual": model(l1, r1, l2, r2, **kw),
+                "no_weights": nw(l1, r1, l2, r2, **kw),
+                "average_single": model(single.left[t], single.right[t]),
+            }
             if gt_flow:
                 flows = (_gt_flow(f, "left"), _gt_flow(f, "right"))
                 err["adec_gt_flow"] = model(l1, r1, l2, r2, flows=flows, **kw)
@@ -243,11 +296,18 @@ def by_exposure_region(videos: Sequence, model, camera: Optional[CameraModel] = 
 EXPANSIONS = tuple(WIDEN)
 
 
-def exposure_sensitivity(videos: Sequence, model, expansions: Sequence = (("power", 1.0),),
-                         offsets: Sequence[float] = (-3, -2, -1, 0, 1, 2, 3),
-                         brackets: Sequence = ((-1, 1), (-2, 2), (0, 2)), fusions: Sequence[str] = ("feature", "image"),
-                         frames: Sequence[int] = (4, 6, 8), camera: Optional[CameraModel] = None, seed: int = 0,
-                         progress: bool = False) -> Dict:
+def exposure_sensitivity(
+    videos: Sequence,
+    model,
+    expansions: Sequence = (("power", 1.0),),
+    offsets: Sequence[float] = (-3, -2, -1, 0, 1, 2, 3),
+    brackets: Sequence = ((-1, 1), (-2, 2), (0, 2)),
+    fusions: Sequence[str] = ("feature", "image"),
+    frames: Sequence[int] = (4, 6, 8),
+    camera: Optional[CameraModel] = None,
+    seed: int = 0,
+    progress: bool = False,
+) -> Dict:
     """Whether exposure matters on some data, for a model, without motion: for each frame t of
     ``frames`` (where the video has it), its stereo pair captured at b + o for each offset o (b: the
     scene's 18% exposure, ``base_ev``), scored through the single-exposure path (``single_+o``), with
@@ -258,6 +318,7 @@ def exposure_sensitivity(videos: Sequence, model, expansions: Sequence = (("powe
     left view's median luminance. Returns, per expansion "mode:k", the mean of each over the images,
     and their count. The paper's gain needs data where a bracket beats the best single exposure."""
     from dualexpo.errors import InvalidValueError
+
     for mode, k in expansions:
         if mode not in EXPANSIONS or not (float(k) > 0):
             raise InvalidValueError(f"expansions: expected (mode in {EXPANSIONS}, k > 0) pairs, got {(mode, k)!r}")
@@ -286,6 +347,8 @@ def exposure_sensitivity(videos: Sequence, model, expansions: Sequence = (("powe
             for o1, o2 in brackets:
                 (l1, r1), (l2, r2) = caps[o1], caps[o2]
                 for fu, m in still.items():
-                    row[f"bracket_{o1:+g}/{o2:+g}_{fu}"] = metrics(m(l1, r1, l2, r2, ev1=b + o1, ev2=b + o2), gt, valid)["mae_px"]
+                    row[f"bracket_{o1:+g}/{o2:+g}_{fu}"] = metrics(
+                        m(l1, r1, l2, r2, ev1=b + o1, ev2=b + o2), gt, valid
+                    )["mae_px"]
             rows[f"{mode}:{k:g}"].append(row)
     return {key: _means(rs) for key, rs in rows.items()}

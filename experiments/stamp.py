@@ -26,9 +26,16 @@ def commit() -> str:
     """HEAD, with "-dirty" where the working tree has uncommitted changes (the result is then not
     reproducible from the commit alone)."""
     try:
-        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT, capture_output=True,
-                               text=True, check=True).stdout.strip()
+        head = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown (not a git checkout)"
     return head + ("-dirty" if dirty else "")
@@ -39,9 +46,13 @@ def provenance(weights: Optional["str | Path"] = None) -> Dict[str, Any]:
     from dualexpo.stereo.api import weights_path
 
     w = Path(weights) if weights else weights_path("compact")
-    return {"commit": commit(), "weights": str(w.relative_to(ROOT) if w.is_relative_to(ROOT) else w),
-            "weights_sha256": sha256(w) if w.exists() else None, "command": " ".join([Path(sys.executable).name, *sys.argv]),
-            "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}
+    return {
+        "commit": commit(),
+        "weights": str(w.relative_to(ROOT) if w.is_relative_to(ROOT) else w),
+        "weights_sha256": sha256(w) if w.exists() else None,
+        "command": " ".join([Path(sys.executable).name, *sys.argv]),
+        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+    }
 
 
 def write_result(path: "str | Path", res: Dict[str, Any], weights: Optional["str | Path"] = None) -> Path:

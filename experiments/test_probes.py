@@ -3,7 +3,6 @@ product's suite)."""
 
 import math
 
-import numpy as np
 import pytest
 
 from dualexpo.errors import InvalidValueError
@@ -44,8 +43,16 @@ def test_decompose_cross_checks_compare_and_partitions_by_gap(tmp_path):
     added = 3 * every["adec_dual"]["frame1_brighter"] - 2 * ref["adec_dual"]["frame1_brighter"]
     assert min(abs(added), abs(added - 1.0)) < 1e-3  # (4-decimal means)
     assert every["no_motion"]["images"] == 3 and every["adec_dual"]["mae_px"] != ref["adec_dual"]["mae_px"]
-    for key in ("adec_dual", "adec_gt_flow", "adec_same_frame", "adec_frame1", "single_b", "single_b-1", "single_b+1",
-                "bracket_b-1_b+1"):
+    for key in (
+        "adec_dual",
+        "adec_gt_flow",
+        "adec_same_frame",
+        "adec_frame1",
+        "single_b",
+        "single_b-1",
+        "single_b+1",
+        "bracket_b-1_b+1",
+    ):
         # The bins and the contrasts each partition the images: their weighted means are the overall one.
         for part in ("by_gap", "by_contrast"):
             groups = [g for g in res[part].values() if g["images"]]
@@ -99,19 +106,20 @@ def test_exposure_sensitivity_scores_offsets_and_brackets(tmp_path):
     data.generate(tmp_path, "test", videos=1, frames=8, size=(128, 48), seed=5, progress=False)
     vids = list(data.open_dataset(tmp_path, "test"))
     model = DualExposureStereo.from_pretrained(precision="float32")
-    res = exposure_sensitivity(vids, model, (("power", 1.0), ("illumination", 2.0)), offsets=(-2, 0, 2),
-                               brackets=((-2, 2),), frames=(4, 6, 99))
+    res = exposure_sensitivity(
+        vids, model, (("power", 1.0), ("illumination", 2.0)), offsets=(-2, 0, 2), brackets=((-2, 2),), frames=(4, 6, 99)
+    )
     assert set(res) == {"power:1", "illumination:2"}
     for r in res.values():
         assert r["images"] == 2  # frames 4 and 6 (the video has no frame 99)
         # Longer exposures: fewer dark pixels, more clipped ones.
         assert r["dark_%_-2"] >= r["dark_%_+0"] >= r["dark_%_+2"]
         assert r["clipped_%_-2"] <= r["clipped_%_+0"] <= r["clipped_%_+2"]
-        assert all(math.isfinite(r[k]) and r[k] >= 0 for k in ("single_+0", "bracket_-2/+2_feature", "bracket_-2/+2_image"))
+        assert all(
+            math.isfinite(r[k]) and r[k] >= 0 for k in ("single_+0", "bracket_-2/+2_feature", "bracket_-2/+2_image")
+        )
     # Widening the illumination about the median pushes more of the scene out of b's range.
     wide, plain = res["illumination:2"], res["power:1"]
     assert wide["dark_%_+0"] + wide["clipped_%_+0"] > plain["dark_%_+0"] + plain["clipped_%_+0"]
     with pytest.raises(InvalidValueError, match="expansions"):
         exposure_sensitivity(vids, model, (("gamma", 2.0),))
-
-

@@ -1,4 +1,5 @@
 """The experiments' shared arguments (experiments/_split.py)."""
+
 import argparse
 import sys
 from pathlib import Path

@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
-# The whole test suite: cargo tests of the Rust core, then pytest. Sets up .venv first if it is
-# missing or stale (a fresh clone, as in CI), without running the demo.
+# The whole test suite: the formatters and linters (rustfmt, clippy, ruff), cargo tests of the Rust
+# core, then pytest. Sets up .venv first if it is missing or stale (a fresh clone, as in CI), without
+# running the demo.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c "import dualexpo._native, torch, hypothesis, pytest, ray, OpenEXR" >/dev/null 2>&1; then
+if [ ! -x .venv/bin/python ] || [ ! -x .venv/bin/ruff ] \
+  || ! .venv/bin/python -c "import dualexpo._native, torch, hypothesis, pytest, ray, OpenEXR" >/dev/null 2>&1; then
   bash scripts/setup.sh --no-demo
 else
   # Rebuild the extension if the Rust sources changed (cargo makes this quick when nothing did).
@@ -12,6 +14,13 @@ else
     || .venv/bin/python -m pip install -q --no-deps -e .
 fi
 
+echo "== lint: cargo fmt, clippy, ruff =="
+cargo fmt --all --check
+(cd fuzz && cargo fmt --check)
+cargo clippy --workspace --all-targets --release -q -- -D warnings
+.venv/bin/ruff format --check -q python tests benches experiments
+.venv/bin/ruff check -q python tests benches experiments
+echo "lint: clean"
 echo "== cargo test (dualexpo-core) =="
 cargo test --release -q 2>&1
 echo "== pytest =="

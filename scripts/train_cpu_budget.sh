@@ -6,7 +6,7 @@
 # Step times here (batch 4, crops 96x320): realtime about 2.5-3.3 s single / 3.7-4.8 s dual, default
 # about 7.3-7.9 s single / 8-12 s dual (2026-12-19: 1.9 hours in all). Both are far below compact's
 # 19,200-step recipe for networks several times its size, so the weights are under-trained and do not
-# ship (docs/stereo_model.md, "Realtime configuration on a CPU budget" and "Default configuration on a
+# ship (experiments/stereo_model_history.md, "Realtime configuration on a CPU budget" and "Default configuration on a
 # CPU budget"); on a GPU give SINGLE_STEPS / DUAL_STEPS the compact recipe's sizes or more.
 # Resumable: rerun after an interruption.
 set -euo pipefail

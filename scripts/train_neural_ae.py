@@ -35,7 +35,7 @@ def main():
     info.update(samples=int(len(table["index"])), table_s=round(t1 - t0, 1), fit_s=round(time.time() - t1, 1),
                 deltas=[float(d) for d in neural_ae.DELTAS], videos=len(paths))
     neural_ae.save(net, a.out, info)
-    Path("docs/neural_ae.json").write_text(json.dumps(info, indent=1) + "\n")
+    Path("docs/models/neural_ae.json").write_text(json.dumps(info, indent=1) + "\n")
     print(json.dumps(info, indent=1))
 
 

@@ -138,7 +138,7 @@ def test_static_low_dr_scene_converges_to_equal_exposures(start):
 
 def test_wide_dr_scene_diverges_up_to_the_gap_and_holds():
     # 16 stops, log-uniform: clipped at both ends at any single exposure.
-    rad = texture(0.9 / 2 ** 8, 0.9 * 2 ** 8)
+    rad = texture(0.9 / 2**8, 0.9 * 2**8)
     log = closed_loop(rad, ADEC(0.0, 0.0), 200)
     gaps = [abs(u.step.e1 - u.step.e2) for u in log if u.step]
     assert max(gaps) <= 2.5 + 2 * 0.5
@@ -183,6 +183,6 @@ def test_linear_domain_is_the_papers_literal_form():
     dark_and_bright[:, 4:] = 255
     ctl.update(dark_and_bright)
     upd = ctl.update(dark_and_bright)  # a pair: L = H = 0.5 in both frames
-    assert upd.branch == "diverge" and math.isclose(2 ** upd.step.e1, 2.25) and math.isclose(2 ** upd.step.e2, 0.75)
+    assert upd.branch == "diverge" and math.isclose(2**upd.step.e1, 2.25) and math.isclose(2**upd.step.e2, 0.75)
     with pytest.raises(InvalidValueError, match="domain"):
         adec.ADEC(domain="log")

@@ -35,8 +35,10 @@ def fake_pair():
         subprocess.run(["ip", "addr", "add", "127.0.0.2/32", "dev", "lo"], capture_output=True)
         if not _lo_has("127.0.0.2"):
             pytest.skip("cannot add 127.0.0.2 to lo (needs root): the second fake camera has no address")
-    procs = {s: subprocess.Popen([FAKE, "-i", ip, "-s", s], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-             for s, ip in (("L01", "127.0.0.1"), ("R01", "127.0.0.2"))}
+    procs = {
+        s: subprocess.Popen([FAKE, "-i", ip, "-s", s], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        for s, ip in (("L01", "127.0.0.1"), ("R01", "127.0.0.2"))
+    }
     deadline = time.time() + 15
     while time.time() < deadline:
         ids = aravis.device_ids()
@@ -100,7 +102,9 @@ def test_adec_drives_the_fake_pair(fake_pair, tmp_path):
         assert not r["skipped"] and set(r["timings_ms"]) == {"set", "grab", "control"}
     assert all(rows[i]["branch"] in ("diverge", "hold", "skewness") for i in range(1, 16, 2))
     assert all(rows[i]["branch"] is None for i in range(0, 16, 2))
-    assert sorted(p.name for p in tmp_path.glob("pair_*_left.png")) == [f"pair_{i:06d}_left.png" for i in (0, 5, 10, 15)]
+    assert sorted(p.name for p in tmp_path.glob("pair_*_left.png")) == [
+        f"pair_{i:06d}_left.png" for i in (0, 5, 10, 15)
+    ]
     assert json.loads((tmp_path / "run.json").read_text())["frames"] == 16
 
 
@@ -137,6 +141,7 @@ def test_nothing_leaks_after_close(fake_pair):
 
 def test_a_camera_that_disappears_stops_the_run_cleanly(fake_pair, tmp_path):
     st = _open(timeout_s=0.5)
+
     def kill_at_four(img, u):
         if u.frame == 4:
             fake_pair["R01"].kill()
@@ -149,8 +154,9 @@ def test_a_camera_that_disappears_stops_the_run_cleanly(fake_pair, tmp_path):
     summary = json.loads((tmp_path / "run.json").read_text())
     assert summary["stopped"] == "camera error" and "R01" in summary["error"] and summary["frames"] == 5
     # Bring the right camera back for any later test.
-    fake_pair["R01"] = subprocess.Popen([FAKE, "-i", "127.0.0.2", "-s", "R01"], stdout=subprocess.DEVNULL,
-                                        stderr=subprocess.DEVNULL)
+    fake_pair["R01"] = subprocess.Popen(
+        [FAKE, "-i", "127.0.0.2", "-s", "R01"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
 
 
 def test_mismatched_readbacks_are_skipped_and_counted(tmp_path):
@@ -169,6 +175,7 @@ def test_mismatched_readbacks_are_skipped_and_counted(tmp_path):
 def test_interrupt_leaves_consistent_files(tmp_path):
     video = synthetic_video(2, 4, (64, 24))
     st = camera.open_stereo("sim", video=video)
+
     def stop_at_three(img, u):
         if u.frame == 3:
             raise KeyboardInterrupt
@@ -182,8 +189,24 @@ def test_interrupt_leaves_consistent_files(tmp_path):
 def test_cli_camera_run_with_the_sim_backend(tmp_path, capsys):
     from dualexpo import cli
 
-    assert cli.main(["camera", "run", "--backend", "sim", "--frames", "6", "--out", str(tmp_path), "--no-progress",
-                     "--save-every", "3"]) == 0
+    assert (
+        cli.main(
+            [
+                "camera",
+                "run",
+                "--backend",
+                "sim",
+                "--frames",
+                "6",
+                "--out",
+                str(tmp_path),
+                "--no-progress",
+                "--save-every",
+                "3",
+            ]
+        )
+        == 0
+    )
     assert "6 frames (0 skipped, completed)" in capsys.readouterr().out
     assert len(_rows(tmp_path)) == 6 and (tmp_path / "pair_000003_right.png").exists()
     assert cli.main(["camera", "run", "--backend", "aravis", "--frames", "1", "--out", str(tmp_path)]) == 2

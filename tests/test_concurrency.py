@@ -31,8 +31,10 @@ def test_forked_children_do_not_deadlock_on_the_thread_pool():
 def test_threads_get_the_serial_results(rng):
     rad = rng.uniform(0, 4, (300, 400, 3)).astype(np.float32)
     imgs = [formation.capture(rad, ev, seed=s) for s, ev in enumerate(np.linspace(-2, 2, 8))]
-    serial = [(adec.step(0.0, 1.0, a, b), formation.capture(rad, 0.3, seed=i).sum())
-              for i, (a, b) in enumerate(zip(imgs, imgs[1:]))]
+    serial = [
+        (adec.step(0.0, 1.0, a, b), formation.capture(rad, 0.3, seed=i).sum())
+        for i, (a, b) in enumerate(zip(imgs, imgs[1:]))
+    ]
 
     def work(i):
         return adec.step(0.0, 1.0, imgs[i], imgs[i + 1]), formation.capture(rad, 0.3, seed=i).sum()

@@ -6,7 +6,7 @@ import pytest
 from dualexpo import control
 from dualexpo.adec import Update
 from dualexpo.errors import InvalidValueError
-from dualexpo.formation import CameraModel, capture
+from dualexpo.formation import capture
 
 from test_adec import closed_loop, texture
 

@@ -1,5 +1,3 @@
-import math
-
 import numpy as np
 import pytest
 
@@ -7,7 +5,7 @@ torch = pytest.importorskip("torch")
 
 from dualexpo import _native
 from dualexpo.errors import DualExpoError, InvalidValueError, ShapeError
-from dualexpo.stereo.corr import CorrBlock1D, CorrPyramid, lookup_torch, pool_torch, volume_torch
+from dualexpo.stereo.corr import CorrBlock1D, CorrPyramid
 
 
 def feats(b, c, h, w, dtype=torch.float32, seed=0):
@@ -35,7 +33,12 @@ def test_volume_by_hand():
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
 def test_rust_matches_the_torch_reference(shape, max_disp, dtype):
     f1, f2 = feats(*shape, dtype=dtype)
-    disp = torch.rand(shape[0], shape[2], shape[3], dtype=dtype, generator=torch.Generator().manual_seed(3)) * max_disp * 1.2 - 2
+    disp = (
+        torch.rand(shape[0], shape[2], shape[3], dtype=dtype, generator=torch.Generator().manual_seed(3))
+        * max_disp
+        * 1.2
+        - 2
+    )
     levels = 3 if max_disp >= 4 else 1
     r = CorrPyramid(f1, f2, max_disp, levels, 3, impl="rust")
     t = CorrPyramid(f1, f2, max_disp, levels, 3, impl="torch")
@@ -123,5 +126,10 @@ def test_bad_inputs_are_named_errors():
     with pytest.raises(ShapeError, match="volumes"):
         _native.corr_lookup([np.zeros((1, 2, 3, 4), np.float32)], np.zeros((1, 2, 4), np.float32), 1)
     with pytest.raises(ShapeError, match="fmap2"):
-        _native.corr_volume_backward(np.zeros((1, 2, 3, 4), np.float32), np.zeros((1, 2, 3, 5), np.float32),
-                                     np.zeros((1, 3, 4, 2), np.float32), 2, channels_first=True)
+        _native.corr_volume_backward(
+            np.zeros((1, 2, 3, 4), np.float32),
+            np.zeros((1, 2, 3, 5), np.float32),
+            np.zeros((1, 3, 4, 2), np.float32),
+            2,
+            channels_first=True,
+        )

@@ -8,7 +8,7 @@ import pytest
 from dualexpo import capture, control, data
 from dualexpo.data import io
 from dualexpo.data.render import Box, Pose, Rig, Scene, Sky, render_frame
-from dualexpo.data.synthetic import TIMES, build_scene, ego_pose, sample_spec
+from dualexpo.data.synthetic import TIMES, build_scene, sample_spec
 from dualexpo.data.textures import bank
 from dualexpo.errors import InvalidValueError
 
@@ -19,21 +19,33 @@ RIG = Rig(width=240, height=96)
 
 def day_scene(moving=0.0):
     """A street with a box in front, lit by a fixed sun (no glints, so radiance is view-independent)."""
-    boxes = [Box([-1.5, -0.5, 14.0], [1.0, 1.5, 16.0], texture=1, tex_scale_m=1.5, velocity=(moving, 0.0, 0.0)),
-             Box([6.0, -8.0, 0.0], [12.0, 1.5, 60.0], texture=4, tex_scale_m=3.0),
-             Box([-12.0, -6.0, 5.0], [-6.0, 1.5, 40.0], texture=9, tex_scale_m=4.0)]
+    boxes = [
+        Box([-1.5, -0.5, 14.0], [1.0, 1.5, 16.0], texture=1, tex_scale_m=1.5, velocity=(moving, 0.0, 0.0)),
+        Box([6.0, -8.0, 0.0], [12.0, 1.5, 60.0], texture=4, tex_scale_m=3.0),
+        Box([-12.0, -6.0, 5.0], [-6.0, 1.5, 40.0], texture=9, tex_scale_m=4.0),
+    ]
     return Scene(boxes=boxes, sky=Sky(sun_dir=(0.4, -0.8, 0.3)), textures=bank(5))
 
 
 def warp(img, map_x, map_y):
-    return cv2.remap(img.astype(np.float32), map_x.astype(np.float32), map_y.astype(np.float32), cv2.INTER_LINEAR,
-                     borderMode=cv2.BORDER_REPLICATE)
+    return cv2.remap(
+        img.astype(np.float32),
+        map_x.astype(np.float32),
+        map_y.astype(np.float32),
+        cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_REPLICATE,
+    )
 
 
 def interior(mask, depth):
     """Pixels away from depth edges (bilinear interpolation mixes surfaces there)."""
-    gz = np.abs(np.gradient(np.where(np.isfinite(depth), depth, 1e3))[1]) + np.abs(np.gradient(np.where(np.isfinite(depth), depth, 1e3))[0])
-    edge = cv2.dilate((gz > 0.05 * np.where(np.isfinite(depth), depth, 1e3)).astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+    gz = np.abs(np.gradient(np.where(np.isfinite(depth), depth, 1e3))[1]) + np.abs(
+        np.gradient(np.where(np.isfinite(depth), depth, 1e3))[0]
+    )
+    edge = (
+        cv2.dilate((gz > 0.05 * np.where(np.isfinite(depth), depth, 1e3)).astype(np.uint8), np.ones((5, 5), np.uint8))
+        > 0
+    )
     return mask & ~edge
 
 
@@ -57,12 +69,15 @@ def test_depth_is_the_geometry():
 def test_right_radiance_warped_by_left_disparity_reproduces_the_left():
     fr = render_frame(day_scene(), RIG, Pose((0.5, 0.0, 2.0)), Pose((0.5, 0.0, 3.0)), 0)
     d = fr["disparity_left"]
-    v, u = np.mgrid[0:RIG.height, 0:RIG.width]
+    v, u = np.mgrid[0 : RIG.height, 0 : RIG.width]
     back = warp(fr["radiance_right"], u - d, v)
     ok = interior(~fr["occlusion_left"], fr["depth_left"])
     rel = np.abs(back - fr["radiance_left"]).mean(2) / (fr["radiance_left"].mean(2) + 1e-3)
     assert ok.mean() > 0.5
-    assert np.median(rel[ok]) < 0.02 and np.percentile(rel[ok], 90) < 0.15, (np.median(rel[ok]), np.percentile(rel[ok], 90))
+    assert np.median(rel[ok]) < 0.02 and np.percentile(rel[ok], 90) < 0.15, (
+        np.median(rel[ok]),
+        np.percentile(rel[ok], 90),
+    )
     # The masks are not empty, and where they flag pixels the warp fails far more often.
     occ = fr["occlusion_left"]
     assert occ.mean() > 0.01
@@ -79,7 +94,7 @@ def test_flow_warps_the_next_frame_onto_this_one():
     f1 = render_frame(scene, RIG, p1, p2, 1)
     for view in ("left", "right"):
         fl = f0[f"flow_{view}"]
-        v, u = np.mgrid[0:RIG.height, 0:RIG.width]
+        v, u = np.mgrid[0 : RIG.height, 0 : RIG.width]
         back = warp(f1[f"radiance_{view}"], u + fl[..., 0], v + fl[..., 1])
         ok = interior(~f0[f"flow_occlusion_{view}"], f0[f"depth_{view}"])
         rel = np.abs(back - f0[f"radiance_{view}"]).mean(2) / (f0[f"radiance_{view}"].mean(2) + 1e-3)
@@ -122,7 +137,7 @@ def test_tunnel_entry_darkens_the_view_and_night_has_over_120_db():
     s, f = _seed_with("tunnel_entry", "day")
     vid = data.synthetic_video(s, 16, (160, 48))
     mean = [float(fr.radiance_left.mean()) for fr in vid]
-    assert max(mean[:max(1, f - 2)]) > 4 * min(mean[f + 2:]), (f, mean)
+    assert max(mean[: max(1, f - 2)]) > 4 * min(mean[f + 2 :]), (f, mean)
     s, _ = _seed_with("oncoming_headlights", "night")
     vid = data.synthetic_video(s, 8, (160, 48))
     assert max(vid.labels["dr_db"]) > 120, vid.labels["dr_db"]
@@ -136,13 +151,23 @@ def test_loader_round_trips_every_file(tmp_path):
     assert len(ds) == 1 and len(got) == 2 and got.calib == vid.calib and got.labels == vid.labels
     for a, b in zip(vid, got):
         np.testing.assert_allclose(b.radiance_left, a.radiance_left.astype(np.float16), rtol=0)
-        for k in ("disparity_left", "disparity_right", "flow_left", "flow_right", "occlusion_left", "occlusion_right",
-                  "flow_occlusion_left", "flow_occlusion_right"):
+        for k in (
+            "disparity_left",
+            "disparity_right",
+            "flow_left",
+            "flow_right",
+            "occlusion_left",
+            "occlusion_right",
+            "flow_occlusion_left",
+            "flow_occlusion_right",
+        ):
             assert np.array_equal(getattr(a, k), getattr(b, k)), k
         assert b.radiance_left.dtype == np.float32 and b.flow_left.shape == (24, 64, 2)
     f = got[0]
-    assert np.allclose(f.depth_left[np.isfinite(f.depth_left)],
-                       (f.calib.focal_px * f.calib.baseline_m / f.disparity_left)[np.isfinite(f.depth_left)])
+    assert np.allclose(
+        f.depth_left[np.isfinite(f.depth_left)],
+        (f.calib.focal_px * f.calib.baseline_m / f.disparity_left)[np.isfinite(f.depth_left)],
+    )
     # PFM: Middlebury convention, bottom-up rows; big-endian files read too.
     m = np.arange(12, dtype=np.float32).reshape(3, 4)
     io.write_pfm(tmp_path / "m.pfm", m)
@@ -260,8 +285,28 @@ def test_torch_pairs_and_cli(tmp_path, capsys):
     from dualexpo import cli
     from dualexpo.data.torch import StereoPairs
 
-    assert cli.main(["dataset", "generate", "--split", "test", "--videos", "2", "--frames", "3", "--size", "64x32",
-                     "--out", str(tmp_path), "--no-progress", "--workers", "1"]) == 0
+    assert (
+        cli.main(
+            [
+                "dataset",
+                "generate",
+                "--split",
+                "test",
+                "--videos",
+                "2",
+                "--frames",
+                "3",
+                "--size",
+                "64x32",
+                "--out",
+                str(tmp_path),
+                "--no-progress",
+                "--workers",
+                "1",
+            ]
+        )
+        == 0
+    )
     assert "bytes/frame" in capsys.readouterr().out
     ds = data.open_dataset(tmp_path, "test")
     pairs = StereoPairs(ds, crop=(16, 32), seed=1)
@@ -294,14 +339,22 @@ def test_cars_in_the_ego_lane_stay_ahead():
 def test_generation_renders_again_what_another_version_or_size_made(tmp_path):
     a = data.generate(tmp_path, "train", videos=1, frames=2, size=(48, 16), workers=1, progress=False)
     assert a["rendered_videos"] == 1
-    assert data.generate(tmp_path, "train", videos=1, frames=2, size=(48, 16), workers=1, progress=False)["skipped_videos"] == 1
+    assert (
+        data.generate(tmp_path, "train", videos=1, frames=2, size=(48, 16), workers=1, progress=False)["skipped_videos"]
+        == 1
+    )
     b = data.generate(tmp_path, "train", videos=1, frames=1, size=(64, 16), workers=1, progress=False)
     assert b["rendered_videos"] == 1
     v = data.open_dataset(tmp_path, "train")[0]
     assert len(v) == 1 and v.calib.width == 64
     done = tmp_path / "train" / "video_00000" / "done.json"
     done.write_text('{"frames": 1}')  # an older renderer's marker
-    assert data.generate(tmp_path, "train", videos=1, frames=1, size=(64, 16), workers=1, progress=False)["rendered_videos"] == 1
+    assert (
+        data.generate(tmp_path, "train", videos=1, frames=1, size=(64, 16), workers=1, progress=False)[
+            "rendered_videos"
+        ]
+        == 1
+    )
 
 
 def test_street_furniture_adds_kerbside_objects_and_leaves_the_rest_of_the_scene():

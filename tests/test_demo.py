@@ -9,7 +9,7 @@ from dualexpo.errors import InvalidValueError
 
 
 def test_demo_on_the_generated_scene_writes_figures_and_summary(tmp_path):
-    s = run_demo(tmp_path, frames=60, scene="generated", progress=False)
+    run_demo(tmp_path, frames=60, scene="generated", progress=False)
     for f in ("exposures.png", "frames.png", "summary.json", "summary.txt", "frames.jsonl"):
         assert (tmp_path / f).stat().st_size > 0, f
     assert (tmp_path / "exposures.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

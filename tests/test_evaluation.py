@@ -7,7 +7,6 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -42,8 +41,8 @@ def test_depth_by_hand_and_the_clamp():
 
 
 def test_per_image_and_pooled_differ_as_defined():
-    a = image_row(np.ones((1, 1)), np.zeros((1, 1)))           # one pixel, error 1
-    b = image_row(np.zeros((1, 3)), np.zeros((1, 3)))          # three pixels, error 0
+    a = image_row(np.ones((1, 1)), np.zeros((1, 1)))  # one pixel, error 1
+    b = image_row(np.zeros((1, 3)), np.zeros((1, 3)))  # three pixels, error 0
     g = aggregate([a, b, {}])
     assert g["images"] == 2
     assert g["per_image"]["mae_px"] == pytest.approx(0.5) and g["pooled"]["mae_px"] == pytest.approx(0.25)
@@ -94,7 +93,9 @@ def test_protocols_are_configs_and_score_after_the_warm_up():
         assert cfg.protocol == name and EvalConfig.from_dict(cfg.as_dict()) == cfg
     assert EvalConfig().warmup == 20 and EvalConfig.quick() == protocol("quick")
     acc = protocol("acceptance")
-    assert acc.sgbm and acc.middlebury == 15 and acc.middlebury_ablations and set(acc.controllers) == {"average", "adec"}
+    assert (
+        acc.sgbm and acc.middlebury == 15 and acc.middlebury_ablations and set(acc.controllers) == {"average", "adec"}
+    )
     from dualexpo.evaluation.closed_loop import scored_frames
 
     assert scored_frames(40, 20, 8) == [20, 28, 36] and scored_frames(10, 3, 2) == [4, 6, 8]
@@ -109,10 +110,19 @@ def test_paired_differences_and_verdicts_are_computed_not_assumed():
     """Two videos of two images: AverageAE is 1 px worse than ADEC on every image (the interval
     excludes 0: "worse"), no weights 0.5 px better ("better"), no motion +1 on one video and -1 on the
     other ("level"); an image without valid pixels is left out of every difference."""
-    jobs = [{"id": f"synthetic_{i}", "kind": "synthetic",
-             "rows": {"adec": [_row(1.0), _row(2.0)], "average": [_row(2.0), _row(3.0)],
-                      "no_weights": [_row(0.5), _row(1.5)], "no_motion": [_row(1.0 + s), _row(2.0 + s)]}}
-            for i, s in enumerate((1.0, -1.0))]
+    jobs = [
+        {
+            "id": f"synthetic_{i}",
+            "kind": "synthetic",
+            "rows": {
+                "adec": [_row(1.0), _row(2.0)],
+                "average": [_row(2.0), _row(3.0)],
+                "no_weights": [_row(0.5), _row(1.5)],
+                "no_motion": [_row(1.0 + s), _row(2.0 + s)],
+            },
+        }
+        for i, s in enumerate((1.0, -1.0))
+    ]
     jobs[1]["rows"]["average"][1] = {}
     p = _paired(jobs, "synthetic")
     assert p["average"]["mean"] == 1.0 and p["average"]["images"] == 3 and p["average"]["verdict"] == "worse"
@@ -122,13 +132,39 @@ def test_paired_differences_and_verdicts_are_computed_not_assumed():
     assert verdict({"lo": 0.0, "hi": 0.1}) == "level" and verdict({"lo": -0.2, "hi": -0.01}) == "better"
 
 
-TINY = ["--videos", "2", "--frames", "4", "--size", "96x48", "--middlebury", "0", "--dr-videos", "1", "--fps-seconds", "0.2",
-        "--warmup", "0"]
+TINY = [
+    "--videos",
+    "2",
+    "--frames",
+    "4",
+    "--size",
+    "96x48",
+    "--middlebury",
+    "0",
+    "--dr-videos",
+    "1",
+    "--fps-seconds",
+    "0.2",
+    "--warmup",
+    "0",
+]
 
 
 def _cli(out, data, *extra):
-    return [sys.executable, "-m", "dualexpo.cli", "eval", "--quick", *TINY, "--out", str(out), "--data", str(data),
-            "--no-progress", *extra]
+    return [
+        sys.executable,
+        "-m",
+        "dualexpo.cli",
+        "eval",
+        "--quick",
+        *TINY,
+        "--out",
+        str(out),
+        "--data",
+        str(data),
+        "--no-progress",
+        *extra,
+    ]
 
 
 def _strip_timing(res):
@@ -142,8 +178,9 @@ def _strip_timing(res):
 def reference(tmp_path_factory):
     """One uninterrupted serial run of the tiny evaluation."""
     root = tmp_path_factory.mktemp("eval")
-    r = subprocess.run(_cli(root / "ref", root / "data", "--engine", "serial"), capture_output=True, text=True,
-                       timeout=600)
+    r = subprocess.run(
+        _cli(root / "ref", root / "data", "--engine", "serial"), capture_output=True, text=True, timeout=600
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     return root
 
@@ -166,8 +203,17 @@ def test_eval_writes_the_pinned_results_report_and_figures(reference):
     dr = [p["scene_dr_db"] for p in pts]
     assert dr == sorted(dr) and dr[-1] / dr[1] == pytest.approx(2.5, rel=0.05)
     paired = res["paired_vs_adec"]["synthetic"]
-    assert set(paired) == {"average", "gradient", "neural", "fixed_dual", "no_weights", "no_motion", "adec_gap_1.5",
-                           "adec_reduced_rate", "adec_unequal_start"}
+    assert set(paired) == {
+        "average",
+        "gradient",
+        "neural",
+        "fixed_dual",
+        "no_weights",
+        "no_motion",
+        "adec_gap_1.5",
+        "adec_reduced_rate",
+        "adec_unequal_start",
+    }
     for m, d in paired.items():
         assert d["images"] == 2 and d["groups"] == 2 and d["lo"] <= d["mean"] <= d["hi"], m
         assert d["verdict"] == verdict(d)
@@ -190,8 +236,12 @@ def test_eval_passes_the_stereo_switches_to_the_model(reference):
     """--preset paper and --flow-confidence reach the model: other numbers than the weights' own
     switches, and the config and the report name them."""
     out = reference / "paper"
-    r = subprocess.run(_cli(out, reference / "data", "--engine", "serial", "--preset", "paper", "--flow-confidence", "0.5"),
-                       capture_output=True, text=True, timeout=600)
+    r = subprocess.run(
+        _cli(out, reference / "data", "--engine", "serial", "--preset", "paper", "--flow-confidence", "0.5"),
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     res = json.loads((out / "results.json").read_text())
     assert res["config"]["preset"] == "paper" and res["config"]["fusion"] == {"flow_confidence": 0.5}
@@ -204,8 +254,12 @@ def test_eval_passes_the_stereo_switches_to_the_model(reference):
 
 def test_killed_eval_resumes_to_the_same_result(reference):
     out, data = reference / "killed", reference / "data"
-    p = subprocess.Popen(_cli(out, data, "--engine", "process", "--workers", "2"), stdout=subprocess.DEVNULL,
-                         stderr=subprocess.PIPE, start_new_session=True)
+    p = subprocess.Popen(
+        _cli(out, data, "--engine", "process", "--workers", "2"),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+    )
     deadline = time.time() + 300
     while time.time() < deadline and p.poll() is None:
         if (out / "cache").is_dir() and list((out / "cache").glob("synthetic_*.json")):
@@ -217,7 +271,9 @@ def test_killed_eval_resumes_to_the_same_result(reference):
     assert done and not (out / "results.json").exists(), done
     # What a kill between a temporary's creation and its rename leaves (whether or not this kill did).
     (out / "cache" / ".synthetic_00000_panel.npz.killed.tmp.npz").write_bytes(b"partial")
-    r = subprocess.run(_cli(out, data, "--engine", "process", "--workers", "2"), capture_output=True, text=True, timeout=600)
+    r = subprocess.run(
+        _cli(out, data, "--engine", "process", "--workers", "2"), capture_output=True, text=True, timeout=600
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     a = json.loads((reference / "ref" / "results.json").read_text())
     b = json.loads((out / "results.json").read_text())
@@ -227,8 +283,9 @@ def test_killed_eval_resumes_to_the_same_result(reference):
 
 def test_ray_engine_gives_the_same_result(reference):
     out = reference / "ray"
-    r = subprocess.run(_cli(out, reference / "data", "--engine", "ray", "--workers", "2"), capture_output=True,
-                       text=True, timeout=600)
+    r = subprocess.run(
+        _cli(out, reference / "data", "--engine", "ray", "--workers", "2"), capture_output=True, text=True, timeout=600
+    )
     assert r.returncode == 0, r.stderr[-3000:]
     a = json.loads((reference / "ref" / "results.json").read_text())
     b = json.loads((out / "results.json").read_text())
@@ -261,7 +318,11 @@ def test_contrast_video_widens_by_either_mode():
         np.testing.assert_array_equal(w[1].radiance_right, fn(vid[1].radiance_right, 2.0, m))
         np.testing.assert_array_equal(w[1].disparity_left, vid[1].disparity_left)  # geometry untouched
         # The wrapped video's labels and calibration carry through (the intervals resample by scene).
-        assert w.labels["name"] == vid.labels["name"] and w.labels["contrast"] == {"k": 2.0, "mode": mode, "median": w.m}
+        assert w.labels["name"] == vid.labels["name"] and w.labels["contrast"] == {
+            "k": 2.0,
+            "mode": mode,
+            "median": w.m,
+        }
         assert w.calib is vid.calib
     with pytest.raises(InvalidValueError, match="mode"):
         ContrastVideo(vid, 2.0, mode="gamma")
@@ -273,3 +334,29 @@ def test_the_cache_key_follows_the_scenes():
 
     assert settings_key(EvalConfig.quick()) != settings_key(EvalConfig.quick(furniture=False))
     assert settings_key(EvalConfig.quick()) == settings_key(EvalConfig.quick(furniture=True))
+
+
+def test_sgbm_scores_every_pixel_and_searches_the_range_it_is_given(monkeypatch):
+    """Unmatched pixels (SGBM's negative output) take the nearest match to their left in the row, the
+    ones before a row's first match that first match, a row without any match 0; the search range is
+    the given one rounded up to a multiple of 16 (the leftmost columns of a wider range have no match)."""
+    import cv2
+
+    from dualexpo.evaluation.sgbm import sgbm
+
+    raw = np.array([[-16, -16, 32, -16, 48], [16, -16, -16, 64, -16], [-16, -16, -16, -16, -16]], np.int16)
+    seen = {}
+
+    class Fake:
+        def compute(self, a, b):
+            return raw
+
+    def create(**kw):
+        seen.update(kw)
+        return Fake()
+
+    monkeypatch.setattr(cv2, "StereoSGBM_create", create)
+    img = np.zeros((3, 5, 3), np.uint8)
+    d = sgbm(img, img, 70)
+    np.testing.assert_array_equal(d, [[2, 2, 2, 2, 3], [1, 1, 1, 4, 4], [0, 0, 0, 0, 0]])
+    assert seen["numDisparities"] == 80 and seen["minDisparity"] == 0

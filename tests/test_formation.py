@@ -16,7 +16,11 @@ def test_split_is_the_papers_rule():
     s = cam.split(0.0)
     assert (s.exposure_s, s.shutter_s, s.gain, s.clamped) == (5e-3, 5e-3, 1.0, False)
     s = cam.split(3.0)  # 40 ms > t_max: g = e / t_max = 1.2, t = t_max
-    assert s.gain == pytest.approx(1.2) and s.shutter_s == pytest.approx(1 / 30) and s.gain_db == pytest.approx(20 * math.log10(1.2))
+    assert (
+        s.gain == pytest.approx(1.2)
+        and s.shutter_s == pytest.approx(1 / 30)
+        and s.gain_db == pytest.approx(20 * math.log10(1.2))
+    )
     lo, hi = cam.ev_bounds()
     assert lo < -8 and hi > 8
     assert cam.split(hi + 3).clamped and cam.split(hi + 3).exposure_ev == pytest.approx(hi)
@@ -27,7 +31,9 @@ def test_noiseless_levels_by_hand():
     assert capture(rad, 0.0, noiseless=True).tolist() == [[20, 51, 255, 0]]  # 800 e- * 255/1e4 = 20.4
     assert capture(rad, 1.0, noiseless=True).tolist() == [[41, 102, 255, 0]]
     assert capture(rad, 0.0, CameraModel(bits=12), noiseless=True).dtype == np.uint16
-    assert capture(rad, 0.0, CameraModel(bits=12), noiseless=True).tolist() == [[328, 819, 4095, 0]]  # 800*4095/1e4=327.6
+    assert capture(rad, 0.0, CameraModel(bits=12), noiseless=True).tolist() == [
+        [328, 819, 4095, 0]
+    ]  # 800*4095/1e4=327.6
 
 
 def test_paper_recipe_by_hand():
@@ -38,9 +44,9 @@ def test_paper_recipe_by_hand():
 
 
 def test_paper_unity_gain_keeps_the_gain_at_one():
-    assert CameraModel.paper().split(10.0).gain == pytest.approx(2 ** 10 / 5.0)  # t_max = 5 s
+    assert CameraModel.paper().split(10.0).gain == pytest.approx(2**10 / 5.0)  # t_max = 5 s
     s = CameraModel.paper(unity_gain=True).split(10.0)
-    assert s.gain == 1.0 and s.shutter_s == pytest.approx(2 ** 10)
+    assert s.gain == 1.0 and s.shutter_s == pytest.approx(2**10)
 
 
 def test_base_ev_puts_the_median_at_18_percent_in_both_recipes():
@@ -71,12 +77,12 @@ def test_expand_illumination_moves_regions_apart_and_keeps_texture():
     rad *= np.array([1.0, 0.8, 0.6], np.float32) / luminance(np.ones((1, 1, 3), np.float32) * [1.0, 0.8, 0.6])[0, 0]
     np.testing.assert_allclose(expand_illumination(rad, 1.0, 1.0), rad, rtol=1e-6)
     out = np.log2(luminance(expand_illumination(rad, 2.0, 1.0)))
-    left, right = out[8:-8, 8:w // 2 - 8], out[8:-8, w // 2 + 8:-8]
+    left, right = out[8:-8, 8 : w // 2 - 8], out[8:-8, w // 2 + 8 : -8]
     # The regions' means: 0 -> 0 and 4 -> 8 stops; the texture keeps its +-0.25 stops (power scaling
     # would double both).
     assert abs(left.mean()) < 0.02 and abs(right.mean() - 8.0) < 0.02
     assert abs(right.std() - 0.25) < 0.02 and abs(left.std() - 0.25) < 0.02
-    powered = np.log2(luminance(scale_contrast(rad, 2.0, 1.0)))[8:-8, w // 2 + 8:-8]
+    powered = np.log2(luminance(scale_contrast(rad, 2.0, 1.0)))[8:-8, w // 2 + 8 : -8]
     assert abs(powered.std() - 0.5) < 0.02
     # Colours kept: the channel ratios are the input's.
     e = expand_illumination(rad, 2.0, 1.0)
@@ -99,7 +105,7 @@ def test_mean_and_variance_follow_the_model():
     img = capture(np.full((800, 800), 0.1, np.float32), 5.0, cam, seed=9).astype(np.float64)
     g, s = 4.8, 0.1 * 2000 * (1 / 30) / 5e-3  # EV 5: e = 160 ms, g = e / t_max
     assert img.mean() == pytest.approx(g * s * scale, abs=0.02)  # mean = g Phi t (in levels)
-    var = (g * g * (3.0 ** 2 + s) + 2.0 ** 2) * scale ** 2 + 1 / 12
+    var = (g * g * (3.0**2 + s) + 2.0**2) * scale**2 + 1 / 12
     assert img.var() == pytest.approx(var, rel=0.03)
     assert np.array_equal(img, np.round(img))
 
@@ -131,15 +137,22 @@ def test_non_contiguous_radiance_is_read_by_strides(rng):
     assert np.array_equal(capture(view, 0.0, seed=2), capture(np.ascontiguousarray(view), 0.0, seed=2))
 
 
-@pytest.mark.parametrize("bad, exc, match", [
-    (np.ones((4, 4), np.float64), DTypeError, "radiance: expected a numpy float32"),
-    (np.ones((4, 4, 4), np.float32), ShapeError, "radiance"),
-    (np.ones((4,), np.float32), ShapeError, "radiance"),
-    (np.ones((0, 4), np.float32), ShapeError, "non-empty"),
-    (np.array([[1.0, np.nan]], np.float32), InvalidValueError, "radiance: expected finite radiance >= 0, got NaN at flat index 1"),
-    (np.array([[1.0, -2.0]], np.float32), InvalidValueError, "radiance"),
-    (np.array([[np.inf, 1.0]], np.float32), InvalidValueError, "radiance"),
-])
+@pytest.mark.parametrize(
+    "bad, exc, match",
+    [
+        (np.ones((4, 4), np.float64), DTypeError, "radiance: expected a numpy float32"),
+        (np.ones((4, 4, 4), np.float32), ShapeError, "radiance"),
+        (np.ones((4,), np.float32), ShapeError, "radiance"),
+        (np.ones((0, 4), np.float32), ShapeError, "non-empty"),
+        (
+            np.array([[1.0, np.nan]], np.float32),
+            InvalidValueError,
+            "radiance: expected finite radiance >= 0, got NaN at flat index 1",
+        ),
+        (np.array([[1.0, -2.0]], np.float32), InvalidValueError, "radiance"),
+        (np.array([[np.inf, 1.0]], np.float32), InvalidValueError, "radiance"),
+    ],
+)
 def test_bad_radiance_raises_named_errors(bad, exc, match):
     with pytest.raises(exc, match=match):
         capture(bad, 0.0)
@@ -169,7 +182,7 @@ def test_bad_exposures_cameras_and_pairs():
 
 
 @settings(max_examples=40, deadline=None)
-@given(st.floats(-12, 12), st.floats(0, 50), st.integers(0, 2 ** 63))
+@given(st.floats(-12, 12), st.floats(0, 50), st.integers(0, 2**63))
 def test_any_exposure_gives_levels_in_range(ev, phi, seed):
     img = capture(np.full((8, 8), phi, np.float32), ev, seed=seed)
     assert img.dtype == np.uint8 and img.shape == (8, 8)
@@ -178,8 +191,11 @@ def test_any_exposure_gives_levels_in_range(ev, phi, seed):
 torch = pytest.importorskip("torch")
 
 
-@pytest.mark.parametrize("camera", [CameraModel(), CameraModel(bits=12, black_level=16.0), CameraModel.paper()],
-                         ids=["physical", "physical-12bit", "paper"])
+@pytest.mark.parametrize(
+    "camera",
+    [CameraModel(), CameraModel(bits=12, black_level=16.0), CameraModel.paper()],
+    ids=["physical", "physical-12bit", "paper"],
+)
 @pytest.mark.parametrize("ev", [-2.0, 0.0, 4.5])
 def test_torch_mirror_matches_rust_given_the_same_noise(camera, ev, rng):
     rad = (rng.uniform(0, 1, (64, 96, 3)) ** 4 * 12).astype(np.float32)
@@ -212,11 +228,13 @@ def test_torch_mirror_is_differentiable_straight_through():
 
 
 def test_import_needs_no_torch():
-    code = ("import sys; sys.modules['torch'] = None\n"
-            "import dualexpo, numpy as np\n"
-            "from dualexpo import adec, control, formation\n"
-            "img = formation.capture(np.ones((8, 8), np.float32), 0.0)\n"
-            "print(adec.step(0.0, 0.0, img, img).branch)")
+    code = (
+        "import sys; sys.modules['torch'] = None\n"
+        "import dualexpo, numpy as np\n"
+        "from dualexpo import adec, control, formation\n"
+        "img = formation.capture(np.ones((8, 8), np.float32), 0.0)\n"
+        "print(adec.step(0.0, 0.0, img, img).branch)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() in ("diverge", "hold", "skewness")

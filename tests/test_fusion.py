@@ -278,7 +278,9 @@ def test_from_pretrained_takes_the_context_the_weights_were_trained_with(tmp_pat
     r1 = np.roll(l1, -2, axis=1)
     l2, r2 = np.clip(l1.astype(int) * 2, 0, 255).astype(np.uint8), np.clip(r1.astype(int) * 2, 0, 255).astype(np.uint8)
     paper = shipped.with_variant(context="frame1")
-    assert not np.allclose(shipped(l1, r1, l2, r2, ev1=0.0, ev2=1.0), paper(l1, r1, l2, r2, ev1=0.0, ev2=1.0), atol=1e-3)
+    assert not np.allclose(
+        shipped(l1, r1, l2, r2, ev1=0.0, ev2=1.0), paper(l1, r1, l2, r2, ev1=0.0, ev2=1.0), atol=1e-3
+    )
     assert np.allclose(shipped(l1, r1), paper(l1, r1), atol=1e-5)
 
 
@@ -336,5 +338,6 @@ def test_deformation_confidence_leaves_a_pure_shift_alone():
         torch.testing.assert_close(a, b)
         stretch = shift.clone()
         stretch[:, 0] += 0.05 * torch.arange(64, dtype=torch.float32)
-        assert not torch.allclose(base(*imgs, stretch, stretch, ratio, iters=2)[-1],
-                                  conf(*imgs, stretch, stretch, ratio, iters=2)[-1])
+        assert not torch.allclose(
+            base(*imgs, stretch, stretch, ratio, iters=2)[-1], conf(*imgs, stretch, stretch, ratio, iters=2)[-1]
+        )

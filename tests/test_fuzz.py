@@ -5,7 +5,6 @@ PanicException, which is none of those)."""
 import math
 
 import numpy as np
-import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 from hypothesis.extra import numpy as hnp
 
@@ -17,8 +16,11 @@ ALLOWED = (DualExpoError, TypeError, ValueError, OverflowError)
 # 150 examples per target in the suite; DUALEXPO_FUZZ_EXAMPLES=N for a longer fuzzing budget.
 import os
 
-FUZZ = settings(max_examples=int(os.environ.get("DUALEXPO_FUZZ_EXAMPLES", "150")), deadline=None,
-                suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+FUZZ = settings(
+    max_examples=int(os.environ.get("DUALEXPO_FUZZ_EXAMPLES", "150")),
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+)
 
 floats = st.floats(allow_nan=True, allow_infinity=True, width=64)
 dtypes = st.sampled_from([np.uint8, np.uint16, np.int8, np.float32, np.float64, np.bool_, np.int64])
@@ -32,9 +34,14 @@ def _call(f, *a, **k):
 
 
 @FUZZ
-@given(hnp.arrays(dtypes, hnp.array_shapes(min_dims=0, max_dims=4, min_side=0, max_side=9)),
-       st.one_of(st.none(), st.integers(-3, 20)), st.integers(-2, 5),
-       st.one_of(st.none(), st.tuples(*[st.integers(-3, 12)] * 4)), floats, floats)
+@given(
+    hnp.arrays(dtypes, hnp.array_shapes(min_dims=0, max_dims=4, min_side=0, max_side=9)),
+    st.one_of(st.none(), st.integers(-3, 20)),
+    st.integers(-2, 5),
+    st.one_of(st.none(), st.tuples(*[st.integers(-3, 12)] * 4)),
+    floats,
+    floats,
+)
 def test_metrics_survive_anything(img, bits, stride, roi, lo, hi):
     m = _call(metrics.metrics, img, bits=bits, roi=roi, stride=stride, low_threshold=lo, high_threshold=hi)
     if m is not None:
@@ -42,15 +49,28 @@ def test_metrics_survive_anything(img, bits, stride, roi, lo, hi):
 
 
 @FUZZ
-@given(hnp.arrays(np.uint8, st.tuples(st.integers(1, 40), st.integers(1, 40))).map(lambda a: a[:, ::2] if a.shape[1] > 1 else a),
-       st.integers(1, 3))
+@given(
+    hnp.arrays(np.uint8, st.tuples(st.integers(1, 40), st.integers(1, 40))).map(
+        lambda a: a[:, ::2] if a.shape[1] > 1 else a
+    ),
+    st.integers(1, 3),
+)
 def test_strided_views_match_copies(img, stride):
     assert metrics.metrics(img, stride=stride) == metrics.metrics(np.ascontiguousarray(img), stride=stride)
 
 
 @FUZZ
-@given(floats, floats, st.tuples(floats, floats, floats), st.tuples(floats, floats, floats), floats, floats, floats,
-       floats, floats)
+@given(
+    floats,
+    floats,
+    st.tuples(floats, floats, floats),
+    st.tuples(floats, floats, floats),
+    floats,
+    floats,
+    floats,
+    floats,
+    floats,
+)
 def test_adec_step_survives_anything(e1, e2, m1, m2, alpha, tau_h, gap, ev_min, ev_max):
     s = _call(adec.step_from_metrics, e1, e2, m1, m2, alpha=alpha, tau_h=tau_h, gap=gap, ev_min=ev_min, ev_max=ev_max)
     if s is not None:
@@ -58,13 +78,35 @@ def test_adec_step_survives_anything(e1, e2, m1, m2, alpha, tau_h, gap, ev_min, 
 
 
 @FUZZ
-@given(st.sampled_from(["physical", "paper"]), st.integers(-2, 20), floats, floats, floats, floats, floats, floats,
-       hnp.arrays(np.float32, hnp.array_shapes(min_dims=1, max_dims=4, min_side=0, max_side=6),
-                  elements=st.one_of(st.floats(-1, 1e6, width=32), st.sampled_from([np.nan, np.inf, -np.inf]))),
-       floats, st.integers(0, 2**64 - 1))
+@given(
+    st.sampled_from(["physical", "paper"]),
+    st.integers(-2, 20),
+    floats,
+    floats,
+    floats,
+    floats,
+    floats,
+    floats,
+    hnp.arrays(
+        np.float32,
+        hnp.array_shapes(min_dims=1, max_dims=4, min_side=0, max_side=6),
+        elements=st.one_of(st.floats(-1, 1e6, width=32), st.sampled_from([np.nan, np.inf, -np.inf])),
+    ),
+    floats,
+    st.integers(0, 2**64 - 1),
+)
 def test_capture_survives_anything(recipe, bits, ref, tmin, tmax, gmax, spre, spost, rad, ev, seed):
-    cam = _call(CameraModel, recipe=recipe, bits=bits, exposure_ref_s=ref, shutter_min_s=tmin, shutter_max_s=tmax,
-                gain_max=gmax, sigma_pre=spre, sigma_post=spost)
+    cam = _call(
+        CameraModel,
+        recipe=recipe,
+        bits=bits,
+        exposure_ref_s=ref,
+        shutter_min_s=tmin,
+        shutter_max_s=tmax,
+        gain_max=gmax,
+        sigma_pre=spre,
+        sigma_post=spost,
+    )
     if cam is None:
         cam = CameraModel(recipe=recipe)
     img = _call(capture, rad, ev, cam, seed=seed)
@@ -73,8 +115,15 @@ def test_capture_survives_anything(recipe, bits, ref, tmin, tmax, gmax, spre, sp
 
 
 @FUZZ
-@given(st.integers(1, 2), st.integers(1, 9), st.integers(1, 4), st.integers(1, 17), st.integers(0, 20), st.integers(0, 3),
-       st.sampled_from([np.float32, np.float64]))
+@given(
+    st.integers(1, 2),
+    st.integers(1, 9),
+    st.integers(1, 4),
+    st.integers(1, 17),
+    st.integers(0, 20),
+    st.integers(0, 3),
+    st.sampled_from([np.float32, np.float64]),
+)
 def test_correlation_on_odd_sizes(b, c, h, w, max_disp, radius, dtype):
     rng = np.random.default_rng(0)
     f1 = rng.standard_normal((b, h, w, c)).astype(dtype)
@@ -124,8 +173,12 @@ def test_pfm_reader_on_mutated_valid_files(tmp_path_factory, noise):
 
 
 @FUZZ
-@given(st.dictionaries(st.sampled_from(["width", "height", "focal_px", "baseline_m", "cx", "cy", "fps"]),
-                       st.one_of(floats, st.integers(-5, 5000), st.text(max_size=5), st.none())))
+@given(
+    st.dictionaries(
+        st.sampled_from(["width", "height", "focal_px", "baseline_m", "cx", "cy", "fps"]),
+        st.one_of(floats, st.integers(-5, 5000), st.text(max_size=5), st.none()),
+    )
+)
 def test_calibration_parser(d):
     from dualexpo.data import Calib
 

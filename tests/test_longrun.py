@@ -38,5 +38,5 @@ def test_closed_loop_on_a_static_scene_does_not_drift_or_oscillate():
     tail = np.array(evs[1000:])
     # Converged: both exposures within a band set by the sensor noise, with no trend.
     assert tail.std() < 0.02, tail.std()
-    assert abs(tail[: len(tail) // 2].mean() - tail[len(tail) // 2:].mean()) < 0.01
+    assert abs(tail[: len(tail) // 2].mean() - tail[len(tail) // 2 :].mean()) < 0.01
     assert tail.max() - tail.min() < 0.2

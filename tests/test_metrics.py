@@ -13,7 +13,7 @@ def test_hand_computed_four_pixels():
     img = np.array([[0, 0], [255, 128]], np.uint8)
     m = metrics.metrics(img)
     u = 0.5 / 127.5
-    assert m.S == pytest.approx((-1 - 1 + 1 + u ** 3) / 4, abs=1e-15)
+    assert m.S == pytest.approx((-1 - 1 + 1 + u**3) / 4, abs=1e-15)
     assert (m.L, m.H, m.n) == (0.5, 0.25, 4)
     h = metrics.histogram(img)
     assert h.dtype == np.uint64 and h.shape == (256,)
@@ -38,8 +38,9 @@ def test_matches_numpy_reference_gray(img):
 
 
 @settings(max_examples=30, deadline=None)
-@given(hnp.arrays(np.uint16, st.tuples(st.integers(1, 40), st.integers(1, 40), st.just(3)),
-                  elements=st.integers(0, 1023)))
+@given(
+    hnp.arrays(np.uint16, st.tuples(st.integers(1, 40), st.integers(1, 40), st.just(3)), elements=st.integers(0, 1023))
+)
 def test_matches_numpy_reference_rgb_10bit(img):
     assert metrics.metrics(img, bits=10) == pytest.approx(numpy_metrics(img, bits=10), rel=1e-12, abs=1e-15)
 
@@ -65,15 +66,18 @@ def test_roi_stride_and_non_contiguous_views(rng):
         assert metrics.metrics(view) == pytest.approx(numpy_metrics(np.ascontiguousarray(view)))
 
 
-@pytest.mark.parametrize("bad, exc, match", [
-    (np.zeros((4, 4), np.float32), DTypeError, "img: expected a numpy uint8 or uint16"),
-    (np.zeros((4, 4), np.int64), DTypeError, "dtype int64"),
-    ([[1, 2], [3, 4]], DTypeError, "img"),
-    (np.zeros((0, 4), np.uint8), ShapeError, "non-empty"),
-    (np.zeros((4,), np.uint8), ShapeError, r"\(H, W\)"),
-    (np.zeros((4, 4, 2), np.uint8), ShapeError, "C = 1 or 3"),
-    (np.zeros((2, 4, 4, 3), np.uint8), ShapeError, "img"),
-])
+@pytest.mark.parametrize(
+    "bad, exc, match",
+    [
+        (np.zeros((4, 4), np.float32), DTypeError, "img: expected a numpy uint8 or uint16"),
+        (np.zeros((4, 4), np.int64), DTypeError, "dtype int64"),
+        ([[1, 2], [3, 4]], DTypeError, "img"),
+        (np.zeros((0, 4), np.uint8), ShapeError, "non-empty"),
+        (np.zeros((4,), np.uint8), ShapeError, r"\(H, W\)"),
+        (np.zeros((4, 4, 2), np.uint8), ShapeError, "C = 1 or 3"),
+        (np.zeros((2, 4, 4, 3), np.uint8), ShapeError, "img"),
+    ],
+)
 def test_bad_images_raise_named_errors(bad, exc, match):
     with pytest.raises(exc, match=match):
         metrics.metrics(bad)

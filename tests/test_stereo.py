@@ -37,7 +37,7 @@ def test_sequence_loss_weights():
     valid = torch.ones_like(gt, dtype=torch.bool)
     preds = [torch.full_like(gt, 1.0), torch.full_like(gt, 2.0), torch.full_like(gt, 3.0)]
     loss, m = sequence_loss(preds, gt, valid, 0.9)
-    want = 0.9 ** 15 * 1 + 0.9 ** 7.5 * 2 + 1.0 * 3
+    want = 0.9**15 * 1 + 0.9**7.5 * 2 + 1.0 * 3
     assert float(loss) == pytest.approx(want) and m["epe"] == pytest.approx(3.0) and m["bad3"] == 0.0
 
 
@@ -76,7 +76,12 @@ def test_training_steps_reduce_the_loss_on_one_batch():
     h, w = 32, 64
     tex = rng.integers(0, 255, (h, w + 8, 3), dtype=np.uint8)
     left, right = tex[:, 8:], tex[:, :-8]  # a fronto-parallel plane at 8 px disparity
-    sample = {"left1": left, "right1": right, "disparity": np.full((h, w), 8.0, np.float32), "valid": np.ones((h, w), bool)}
+    sample = {
+        "left1": left,
+        "right1": right,
+        "disparity": np.full((h, w), 8.0, np.float32),
+        "valid": np.ones((h, w), bool),
+    }
     batch = to_batch([sample], "cpu")
     net = RAFTStereo(get_config("compact"), FusionConfig(fusion="none"))
     opt = torch.optim.AdamW(net.parameters(), lr=5e-4)
@@ -126,7 +131,10 @@ def test_given_flows_replace_dis_and_are_checked():
     # DIS at the input's size (flow_min_width=0) is another flow, another result.
     native = DualExposureStereo.from_pretrained(precision="float32", flow_min_width=0)
     dis0 = [flow_between(a, b, 0.0, -1.0, FLOW_PRESET, FLOW_CHECK) for a, b in ((l1, l2), (r1, r2))]
-    assert np.array_equal(native(l1, r1, l2, r2, ev1=0.0, ev2=-1.0, iters=2), native(l1, r1, l2, r2, ev1=0.0, ev2=-1.0, iters=2, flows=dis0))
+    assert np.array_equal(
+        native(l1, r1, l2, r2, ev1=0.0, ev2=-1.0, iters=2),
+        native(l1, r1, l2, r2, ev1=0.0, ev2=-1.0, iters=2, flows=dis0),
+    )
     assert not np.array_equal(native(l1, r1, l2, r2, ev1=0.0, ev2=-1.0, iters=2), base)
     with pytest.raises(InvalidValueError, match="flow_min_width"):
         DualExposureStereo.from_pretrained(precision="float32", flow_min_width=-5)
@@ -143,17 +151,45 @@ def test_given_flows_replace_dis_and_are_checked():
 
 
 def test_two_process_gloo_training_with_torchrun(tmp_path):
-    import shutil
     import subprocess
     import sys
 
     from dualexpo import data
 
     data.generate(tmp_path / "d", "train", videos=2, frames=2, size=(64, 32), workers=1, progress=False)
-    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_port", "29533", "-m",
-           "dualexpo.cli", "train", "--steps", "2", "--batch", "1", "--crop", "32x64", "--iters", "2", "--data",
-           str(tmp_path / "d"), "--videos", "2", "--frames", "2", "--size", "64x32", "--out", str(tmp_path / "o"),
-           "--no-progress", "--checkpoint-every", "1"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "torch.distributed.run",
+        "--nproc_per_node",
+        "2",
+        "--master_port",
+        "29533",
+        "-m",
+        "dualexpo.cli",
+        "train",
+        "--steps",
+        "2",
+        "--batch",
+        "1",
+        "--crop",
+        "32x64",
+        "--iters",
+        "2",
+        "--data",
+        str(tmp_path / "d"),
+        "--videos",
+        "2",
+        "--frames",
+        "2",
+        "--size",
+        "64x32",
+        "--out",
+        str(tmp_path / "o"),
+        "--no-progress",
+        "--checkpoint-every",
+        "1",
+    ]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]
     lines = (tmp_path / "o" / "log.jsonl").read_text().splitlines()
@@ -168,8 +204,10 @@ def test_video_streaming_encodes_each_frame_once_and_matches_pairs():
     # The paper's feature warp: cached features serve both pairs (warp="images" re-encodes frame 2).
     model = DualExposureStereo.from_pretrained(warp="features")
     rng = np.random.default_rng(4)
-    frames = [(rng.integers(0, 200, (40, 72, 3), dtype=np.uint8), rng.integers(0, 200, (40, 72, 3), dtype=np.uint8), ev)
-              for ev in (0.0, 1.5, 0.0, 1.5)]
+    frames = [
+        (rng.integers(0, 200, (40, 72, 3), dtype=np.uint8), rng.integers(0, 200, (40, 72, 3), dtype=np.uint8), ev)
+        for ev in (0.0, 1.5, 0.0, 1.5)
+    ]
     calls = []
     h = model.net.fnet.register_forward_hook(lambda m, i, o: calls.append(o.shape[0]))
     streamed = list(model.video(frames, iters=2))
@@ -191,8 +229,14 @@ def test_training_exposure_gaps_and_contrast_augmentation():
     vid = data.synthetic_video(3, 2, (64, 32))
     rng = np.random.default_rng(0)
     cam = CameraModel()
-    gaps = [abs(math.log2(float(make_sample(vid, 0, rng, cam, (32, 64), 192, True, TrainConfig(gap_ev=(2.0, 3.0)))["ratio"])))
-            for _ in range(20)]
+    gaps = [
+        abs(
+            math.log2(
+                float(make_sample(vid, 0, rng, cam, (32, 64), 192, True, TrainConfig(gap_ev=(2.0, 3.0)))["ratio"])
+            )
+        )
+        for _ in range(20)
+    ]
     assert all(2.0 - 1e-6 <= g <= 3.0 + 1e-6 for g in gaps)
     # The supplement's default: e2 / e1 in [0.5, 3].
     r = [float(make_sample(vid, 0, rng, cam, (32, 64), 192, True)["ratio"]) for _ in range(20)]
@@ -216,7 +260,16 @@ def test_still_samples_bracket_frame_one_and_the_fraction_is_checked():
     vid = data.synthetic_video(3, 2, (64, 32))
     cam = CameraModel(sigma_pre=0.0, sigma_post=0.0, shot_noise=False)  # noiseless: equal exposures, equal levels
     for still, same in ((1.0, True), (0.0, False)):
-        s = make_sample(vid, 0, np.random.default_rng(0), cam, (32, 64), 192, True, TrainConfig(gap_ev=(0.0, 0.0), still_fraction=still))
+        s = make_sample(
+            vid,
+            0,
+            np.random.default_rng(0),
+            cam,
+            (32, 64),
+            192,
+            True,
+            TrainConfig(gap_ev=(0.0, 0.0), still_fraction=still),
+        )
         assert np.array_equal(s["left2"], s["left1"]) == same and np.array_equal(s["right2"], s["right1"]) == same
     with pytest.raises(InvalidValueError, match="still_fraction"):
         TrainConfig(still_fraction=1.5)
@@ -228,18 +281,41 @@ def test_still_samples_bracket_frame_one_and_the_fraction_is_checked():
     with pytest.raises(InvalidValueError, match="contrast_mode"):
         TrainConfig(contrast_mode="gamma")
     # The training flows are DIS's on enlarged frames where flow_min_width asks (the same draws, other flows).
-    from dualexpo.stereo.fusion import flow_between
 
-    flows = {mw: make_sample(vid, 0, np.random.default_rng(3), cam, (32, 64), 192, True,
-                             TrainConfig(fusion=FusionConfig(flow_preset=2, flow_check=True, flow_min_width=mw)))
-             for mw in (0, 256)}
+    flows = {
+        mw: make_sample(
+            vid,
+            0,
+            np.random.default_rng(3),
+            cam,
+            (32, 64),
+            192,
+            True,
+            TrainConfig(fusion=FusionConfig(flow_preset=2, flow_check=True, flow_min_width=mw)),
+        )
+        for mw in (0, 256)
+    }
     a, b = flows[0], flows[256]
     assert np.array_equal(a["left2"], b["left2"]) and not np.array_equal(a["flow_left"], b["flow_left"], equal_nan=True)
     with pytest.raises(InvalidValueError, match="flow_min_width"):
         FusionConfig(flow_min_width=-1)
     # The mode is what widens the contrast: same draws, other images once the augmentation fires.
-    draws = {m: [make_sample(vid, 0, np.random.default_rng(s), cam, (32, 64), 192, False,
-                             TrainConfig(contrast_max=3.0, contrast_mode=m))["left1"] for s in range(6)] for m in ("power", "illumination")}
+    draws = {
+        m: [
+            make_sample(
+                vid,
+                0,
+                np.random.default_rng(s),
+                cam,
+                (32, 64),
+                192,
+                False,
+                TrainConfig(contrast_max=3.0, contrast_mode=m),
+            )["left1"]
+            for s in range(6)
+        ]
+        for m in ("power", "illumination")
+    }
     assert any(not np.array_equal(a, b) for a, b in zip(draws["power"], draws["illumination"]))
 
 
@@ -265,7 +341,10 @@ def test_channels_last_features_take_the_zero_copy_path_with_the_same_results():
     from dualexpo.stereo.corr import CorrPyramid
 
     g = torch.Generator().manual_seed(1)
-    f1, f2 = torch.randn(2, 7, 5, 23, generator=g, dtype=torch.float64), torch.randn(2, 7, 5, 23, generator=g, dtype=torch.float64)
+    f1, f2 = (
+        torch.randn(2, 7, 5, 23, generator=g, dtype=torch.float64),
+        torch.randn(2, 7, 5, 23, generator=g, dtype=torch.float64),
+    )
     disp = torch.rand(2, 5, 23, generator=g, dtype=torch.float64) * 12
     ref = CorrPyramid(f1, f2, 16, 3, 2, impl="torch")(disp)
     a, b = (t.contiguous(memory_format=torch.channels_last).requires_grad_(True) for t in (f1, f2))
@@ -332,7 +411,12 @@ def test_compiled_model_matches_eager_and_compile_is_checked(monkeypatch):
 @pytest.mark.parametrize("fusion", ["feature", "image", "disparity", "none"])
 def test_every_fusion_mode_runs_in_bfloat16(config, fusion):
     torch.manual_seed(0)
-    net = RAFTStereo(get_config(config), FusionConfig(fusion=fusion)).to(torch.bfloat16).to(memory_format=torch.channels_last).eval()
+    net = (
+        RAFTStereo(get_config(config), FusionConfig(fusion=fusion))
+        .to(torch.bfloat16)
+        .to(memory_format=torch.channels_last)
+        .eval()
+    )
     x = torch.rand(1, 3, 37, 61)
     fl = torch.rand(1, 2, 37, 61)
     with torch.no_grad():
@@ -344,10 +428,43 @@ def test_train_cli_takes_the_exposure_and_flow_options(tmp_path, capsys):
     from dualexpo.cli import main
 
     out = tmp_path / "out"
-    args = ["train", "--stage", "dual", "--steps", "1", "--data", str(tmp_path / "d"), "--videos", "1", "--frames", "2",
-            "--size", "96x32", "--crop", "32x96", "--gap-ev", "0,3", "--contrast-max", "2", "--flow-preset", "2",
-            "--flow-check", "--still-fraction", "0.25", "--contrast-mode", "illumination", "--warp", "images",
-            "--context", "fused", "--flow-confidence", "0.5", "--out", str(out), "--no-progress"]
+    args = [
+        "train",
+        "--stage",
+        "dual",
+        "--steps",
+        "1",
+        "--data",
+        str(tmp_path / "d"),
+        "--videos",
+        "1",
+        "--frames",
+        "2",
+        "--size",
+        "96x32",
+        "--crop",
+        "32x96",
+        "--gap-ev",
+        "0,3",
+        "--contrast-max",
+        "2",
+        "--flow-preset",
+        "2",
+        "--flow-check",
+        "--still-fraction",
+        "0.25",
+        "--contrast-mode",
+        "illumination",
+        "--warp",
+        "images",
+        "--context",
+        "fused",
+        "--flow-confidence",
+        "0.5",
+        "--out",
+        str(out),
+        "--no-progress",
+    ]
     assert main(args) == 0
     net, state = load_checkpoint(out / "final.pt")
     net = load_checkpoint(out / "final.pt")[0]
@@ -386,19 +503,64 @@ def test_depth_cli_writes_the_apis_disparity_for_both_fusions(tmp_path):
     out = {}
     for fusion in ("feature", "image"):
         pfm, png = tmp_path / f"{fusion}.pfm", tmp_path / f"{fusion}.png"
-        args = ["depth", "--left1", paths[0], "--right1", paths[1], "--left2", paths[2], "--right2", paths[3],
-                "--ev1", "0", "--ev2", "1", "--precision", "float32", "--fusion", fusion, "--out", str(pfm), "--vis", str(png)]
+        args = [
+            "depth",
+            "--left1",
+            paths[0],
+            "--right1",
+            paths[1],
+            "--left2",
+            paths[2],
+            "--right2",
+            paths[3],
+            "--ev1",
+            "0",
+            "--ev2",
+            "1",
+            "--precision",
+            "float32",
+            "--fusion",
+            fusion,
+            "--out",
+            str(pfm),
+            "--vis",
+            str(png),
+        ]
         assert main(args) == 0 and png.exists()
         out[fusion] = read_pfm(pfm)
         api = DualExposureStereo.from_pretrained(precision="float32", fusion=fusion)
         assert api.fusion.fusion == fusion
         np.testing.assert_array_equal(out[fusion], api(l1, r1, l2, r2, ev1=0.0, ev2=1.0))
     assert not np.allclose(out["feature"], out["image"], atol=1e-3)
+
     def depth(name, *flags):
         """``dualexpo depth`` on the four images with ``flags``: its disparity."""
         pfm = tmp_path / f"{name}.pfm"
-        assert main(["depth", "--left1", paths[0], "--right1", paths[1], "--left2", paths[2], "--right2", paths[3],
-                     "--ev1", "0", "--ev2", "1", "--precision", "float32", *flags, "--out", str(pfm)]) == 0
+        assert (
+            main(
+                [
+                    "depth",
+                    "--left1",
+                    paths[0],
+                    "--right1",
+                    paths[1],
+                    "--left2",
+                    paths[2],
+                    "--right2",
+                    paths[3],
+                    "--ev1",
+                    "0",
+                    "--ev2",
+                    "1",
+                    "--precision",
+                    "float32",
+                    *flags,
+                    "--out",
+                    str(pfm),
+                ]
+            )
+            == 0
+        )
         return read_pfm(pfm)
 
     def api_of(**kw):
@@ -446,13 +608,20 @@ def test_weights_file_records_the_switches_in_the_one_precedence(tmp_path):
     assert shipped["inference"] == {"flow_confidence": 0.5} and "flow_confidence" not in shipped["config"]
     assert DualExposureStereo.from_pretrained(precision="float32").fusion == PRESETS["shipped"]
     path = tmp_path / "w.pt"
-    for state, want in ((dict(shipped, inference={"flow_confidence": 0.25}), 0.25),
-                        (dict(shipped, inference={}), PRESETS["shipped"].flow_confidence),  # not recorded
-                        (dict(shipped, fusion=PRESETS["shipped"].variant(flow_confidence=0.0, flow_preset=1).as_dict()), 0.0)):
+    for state, want in (
+        (dict(shipped, inference={"flow_confidence": 0.25}), 0.25),
+        (dict(shipped, inference={}), PRESETS["shipped"].flow_confidence),  # not recorded
+        (dict(shipped, fusion=PRESETS["shipped"].variant(flow_confidence=0.0, flow_preset=1).as_dict()), 0.0),
+    ):
         torch.save(state, path)
         m = DualExposureStereo.from_pretrained(weights=path, precision="float32")
         assert m.fusion.flow_confidence == want and m.with_variant(weighted=False).fusion.flow_confidence == want
-        assert DualExposureStereo.from_pretrained(weights=path, precision="float32", flow_confidence=1.0).fusion.flow_confidence == 1.0
+        assert (
+            DualExposureStereo.from_pretrained(
+                weights=path, precision="float32", flow_confidence=1.0
+            ).fusion.flow_confidence
+            == 1.0
+        )
     assert m.fusion.flow_preset == 1  # the new entry's own flows
     paper = DualExposureStereo.from_pretrained(weights=path, precision="float32", preset="paper", flow_check=True)
     assert paper.fusion == FusionConfig(flow_check=True)

@@ -20,7 +20,20 @@ if hasattr(_os, "register_at_fork"):
     _os.register_at_fork(after_in_child=_native._after_fork_in_child)
 
 __all__ = [
-    "adec", "capture", "control", "errors", "formation", "metrics",
-    "ADEC", "Step", "Update", "Metrics", "CameraModel",
-    "DualExpoError", "ShapeError", "InvalidValueError", "DTypeError", "__version__",
+    "adec",
+    "capture",
+    "control",
+    "errors",
+    "formation",
+    "metrics",
+    "ADEC",
+    "Step",
+    "Update",
+    "Metrics",
+    "CameraModel",
+    "DualExpoError",
+    "ShapeError",
+    "InvalidValueError",
+    "DTypeError",
+    "__version__",
 ]

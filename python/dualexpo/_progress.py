@@ -5,7 +5,9 @@ from __future__ import annotations
 from typing import Iterable, Optional
 
 
-def track(it: Iterable, enabled: bool = True, desc: str = "", unit: str = "it", total: Optional[int] = None) -> Iterable:
+def track(
+    it: Iterable, enabled: bool = True, desc: str = "", unit: str = "it", total: Optional[int] = None
+) -> Iterable:
     if not enabled:
         return it
     try:

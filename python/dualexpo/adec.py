@@ -20,7 +20,7 @@ test, gap > tau_de: no change), ``"skewness"`` (otherwise: e_i <- e_i - alpha S_
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Optional
 
 import numpy as np

@@ -38,19 +38,41 @@ class Captured:
 
     def table(self) -> List[dict]:
         """One row per frame (for logs and JSON)."""
-        return [{"frame": i, "exposure_ev": self.exposure_ev[i], "shutter_s": self.shutter_s[i], "gain": self.gain[i],
-                 "branch": self.branch[i], "S": self.updates[i].metrics.S, "L": self.updates[i].metrics.L,
-                 "H": self.updates[i].metrics.H} for i in range(len(self))]
+        return [
+            {
+                "frame": i,
+                "exposure_ev": self.exposure_ev[i],
+                "shutter_s": self.shutter_s[i],
+                "gain": self.gain[i],
+                "branch": self.branch[i],
+                "S": self.updates[i].metrics.S,
+                "L": self.updates[i].metrics.L,
+                "H": self.updates[i].metrics.H,
+            }
+            for i in range(len(self))
+        ]
 
 
-def run(video: Sequence, controller, camera: Optional[CameraModel] = None, seed: int = 0,
-        progress: bool = False, keep_images: bool = True) -> Captured:
+def run(
+    video: Sequence,
+    controller,
+    camera: Optional[CameraModel] = None,
+    seed: int = 0,
+    progress: bool = False,
+    keep_images: bool = True,
+) -> Captured:
     """Runs ``controller`` (any of ``dualexpo.control``) over ``video`` (a sequence of Frames)."""
     return run_many(video, {"": controller}, camera, seed, progress, keep_images)[""]
 
 
-def run_many(video: Sequence, controllers: Dict[str, Any], camera: Optional[CameraModel] = None, seed: int = 0,
-             progress: bool = False, keep_images: bool = True) -> Dict[str, Captured]:
+def run_many(
+    video: Sequence,
+    controllers: Dict[str, Any],
+    camera: Optional[CameraModel] = None,
+    seed: int = 0,
+    progress: bool = False,
+    keep_images: bool = True,
+) -> Dict[str, Captured]:
     """Runs several controllers over ``video`` in one pass: each frame is read once and every
     controller captures it at its own exposure (the same noise streams as ``run`` gives each alone)."""
     cam = camera or CameraModel()
@@ -62,8 +84,9 @@ def run_many(video: Sequence, controllers: Dict[str, Any], camera: Optional[Came
             o = out[name]
             ev = controller.exposure_for_next_frame()
             split = cam.split(ev)
-            left, right = capture_stereo(frame.radiance_left, frame.radiance_right, split.exposure_ev, cam,
-                                         seed=seed * 1_000_003 + t)
+            left, right = capture_stereo(
+                frame.radiance_left, frame.radiance_right, split.exposure_ev, cam, seed=seed * 1_000_003 + t
+            )
             upd = controller.update(left, exposure_ev=split.exposure_ev)
             if keep_images:
                 o.left.append(left)

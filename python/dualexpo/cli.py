@@ -17,9 +17,13 @@ def _add_fusion_arguments(p: argparse.ArgumentParser, ablations: bool = True) ->
 
     from .stereo.config import CONTEXTS, FUSIONS, PRESETS, WARPS, FusionConfig
 
-    p.add_argument("--preset", choices=sorted(PRESETS), default=None,
-                   help="all fusion switches at once: paper (Sec. 5 as written) or shipped (what the shipped weights "
-                        "run with); default: what the weights file records, else shipped")
+    p.add_argument(
+        "--preset",
+        choices=sorted(PRESETS),
+        default=None,
+        help="all fusion switches at once: paper (Sec. 5 as written) or shipped (what the shipped weights "
+        "run with); default: what the weights file records, else shipped",
+    )
     choices = {"fusion": FUSIONS, "warp": WARPS, "context": CONTEXTS, "flow_preset": (0, 1, 2)}
     for f in fields(FusionConfig):
         if not ablations and f.name in FusionConfig.ABLATIONS:
@@ -30,8 +34,14 @@ def _add_fusion_arguments(p: argparse.ArgumentParser, ablations: bool = True) ->
         if isinstance(f.default, bool):
             p.add_argument(flag, action=argparse.BooleanOptionalAction, default=None, help=text)
         else:
-            p.add_argument(flag, type=type(f.default), default=None, choices=choices.get(f.name), help=text,
-                           metavar=None if f.name in choices else f.name.upper())
+            p.add_argument(
+                flag,
+                type=type(f.default),
+                default=None,
+                choices=choices.get(f.name),
+                help=text,
+                metavar=None if f.name in choices else f.name.upper(),
+            )
 
 
 def _fusion_switches(args: argparse.Namespace) -> dict:
@@ -46,8 +56,15 @@ def _demo(args: argparse.Namespace) -> int:
     from .formation import CameraModel
 
     camera = CameraModel.paper() if args.camera == "paper" else CameraModel()
-    s = run_demo(args.out, frames=args.frames, scene=args.scene, seed=args.seed, camera=camera,
-                 progress=not args.no_progress, depth=not args.no_depth)
+    s = run_demo(
+        args.out,
+        frames=args.frames,
+        scene=args.scene,
+        seed=args.seed,
+        camera=camera,
+        progress=not args.no_progress,
+        depth=not args.no_depth,
+    )
     from .demo import _text
 
     print(_text(s), end="")
@@ -66,18 +83,31 @@ def _dataset_generate(args: argparse.Namespace) -> int:
 
         vids = middlebury_videos(frames=args.frames or 20, seed=args.seed or 0)
         if not vids:
-            print("dualexpo dataset: shared/data/middlebury2006_thirdsize is absent here; nothing to build", file=sys.stderr)
+            print(
+                "dualexpo dataset: shared/data/middlebury2006_thirdsize is absent here; nothing to build",
+                file=sys.stderr,
+            )
             return 2
         for v in vids:
             write_video(Path(args.out) / "middlebury" / v.labels["name"].replace("middlebury_", "video_"), v)
         print(f"wrote {len(vids)} Middlebury-based videos to {args.out}/middlebury")
         return 0
-    st = generate(args.out, args.split, videos=args.videos, frames=args.frames, size=parse_size(args.size),
-                  seed=args.seed, workers=args.workers, progress=not args.no_progress,
-                  furniture=not args.no_furniture)
-    print(f"{st['split']}: {st['rendered_videos']} videos rendered, {st['skipped_videos']} already done, "
-          f"{st['wall_s']} s; {st['frames_per_s']} frames/s; {st['bytes_per_frame']} bytes/frame "
-          f"({st['size'][0]}x{st['size'][1]}) -> {args.out}/{st['split']}")
+    st = generate(
+        args.out,
+        args.split,
+        videos=args.videos,
+        frames=args.frames,
+        size=parse_size(args.size),
+        seed=args.seed,
+        workers=args.workers,
+        progress=not args.no_progress,
+        furniture=not args.no_furniture,
+    )
+    print(
+        f"{st['split']}: {st['rendered_videos']} videos rendered, {st['skipped_videos']} already done, "
+        f"{st['wall_s']} s; {st['frames_per_s']} frames/s; {st['bytes_per_frame']} bytes/frame "
+        f"({st['size'][0]}x{st['size'][1]}) -> {args.out}/{st['split']}"
+    )
     return 0
 
 
@@ -105,10 +135,18 @@ def _camera_run(args: argparse.Namespace) -> int:
 
     if args.backend == "aravis":
         if not (args.left and args.right):
-            print("dualexpo camera run: --left and --right camera ids are required with --backend aravis", file=sys.stderr)
+            print(
+                "dualexpo camera run: --left and --right camera ids are required with --backend aravis", file=sys.stderr
+            )
             return 2
-        stereo = camera.open_stereo("aravis", left_id=args.left, right_id=args.right, exposure_ref_s=args.exposure_ref_ms / 1e3,
-                                    shutter_max_s=args.shutter_max_ms / 1e3, timeout_s=args.timeout)
+        stereo = camera.open_stereo(
+            "aravis",
+            left_id=args.left,
+            right_id=args.right,
+            exposure_ref_s=args.exposure_ref_ms / 1e3,
+            shutter_max_s=args.shutter_max_ms / 1e3,
+            timeout_s=args.timeout,
+        )
     else:
         from .data import open_dataset, synthetic_video
 
@@ -145,16 +183,34 @@ def _train(args: argparse.Namespace) -> int:
     from .stereo.config import FusionConfig
 
     base = FusionConfig.preset(args.preset) if args.preset else FusionConfig()  # training's default: the paper's form
-    cfg = TrainConfig(steps=args.steps, batch=args.batch, crop=(ch, cw), lr=args.lr, iters=args.iters, stage=args.stage,
-                      seed=args.seed, checkpoint_every=args.checkpoint_every, gap_ev=gap, contrast_max=args.contrast_max,
-                      contrast_mode=args.contrast_mode, still_fraction=args.still_fraction,
-                      fusion=base.variant(**_fusion_switches(args)))
+    cfg = TrainConfig(
+        steps=args.steps,
+        batch=args.batch,
+        crop=(ch, cw),
+        lr=args.lr,
+        iters=args.iters,
+        stage=args.stage,
+        seed=args.seed,
+        checkpoint_every=args.checkpoint_every,
+        gap_ev=gap,
+        contrast_max=args.contrast_max,
+        contrast_mode=args.contrast_mode,
+        still_fraction=args.still_fraction,
+        fusion=base.variant(**_fusion_switches(args)),
+    )
     model_cfg = get_config(args.config)
     root = Path(args.data)
     if not (root / "train").is_dir() or not any((root / "train").glob("video_*/done.json")):
         print(f"train: rendering {args.videos} training videos into {root}/train (resumable)")
-    generate(root, "train", videos=args.videos, frames=args.frames, size=parse_size(args.size), progress=not args.no_progress,
-             furniture=not args.no_furniture)
+    generate(
+        root,
+        "train",
+        videos=args.videos,
+        frames=args.frames,
+        size=parse_size(args.size),
+        progress=not args.no_progress,
+        furniture=not args.no_furniture,
+    )
     videos = list(open_dataset(root, "train"))
     m = train(videos, args.out, model_cfg, cfg, init=args.init, device=args.device, progress=not args.no_progress)
     if m:
@@ -182,8 +238,9 @@ def _depth(args: argparse.Namespace) -> int:
             raise InvalidValueError(f"image: expected an 8-bit image, got {img.dtype} in {p!r}")
         return img[..., ::-1].copy() if img.ndim == 3 else img
 
-    model = DualExposureStereo.from_pretrained(args.config, weights=args.weights, precision=args.precision,
-                                               preset=args.preset, **_fusion_switches(args))
+    model = DualExposureStereo.from_pretrained(
+        args.config, weights=args.weights, precision=args.precision, preset=args.preset, **_fusion_switches(args)
+    )
     imgs = [read(p) for p in (args.left1, args.right1, args.left2, args.right2)]
     disp = model(*imgs, ev1=args.ev1, ev2=args.ev2)
     write_pfm(args.out, disp)
@@ -199,8 +256,11 @@ def _eval(args: argparse.Namespace) -> int:
     from .data.dataset import parse_size
     from .evaluation import protocol, run
 
-    changes = {k: getattr(args, k) for k in ("videos", "frames", "middlebury", "dr_videos", "seed", "warmup",
-                                             "middlebury_warmup", "fps_seconds") if getattr(args, k) is not None}
+    changes = {
+        k: getattr(args, k)
+        for k in ("videos", "frames", "middlebury", "dr_videos", "seed", "warmup", "middlebury_warmup", "fps_seconds")
+        if getattr(args, k) is not None
+    }
     if args.size:
         changes["size"] = parse_size(args.size)
     if args.no_furniture:
@@ -208,14 +268,21 @@ def _eval(args: argparse.Namespace) -> int:
     fusion = tuple(sorted(_fusion_switches(args).items()))
     name = "quick" if args.quick else args.protocol
     cfg = protocol(name, split=args.split, preset=args.preset, fusion=fusion, **changes)
-    res = run(args.out, cfg, data_dir=args.data, engine=args.engine, workers=args.workers, progress=not args.no_progress)
+    res = run(
+        args.out, cfg, data_dir=args.data, engine=args.engine, workers=args.workers, progress=not args.no_progress
+    )
     for c, v in res["table1"].items():
-        print(f"{c:>11}: MAE {v['mae_px']} px, bad-2 {v['bad2']} %, FPS {v['fps']}"
-              + (f", depth MAE {v['depth_mae_m']} m" if v.get("depth_mae_m") is not None else ""))
+        print(
+            f"{c:>11}: MAE {v['mae_px']} px, bad-2 {v['bad2']} %"
+            + (f", FPS {v['fps']}" if v.get("fps") else "")
+            + (f", depth MAE {v['depth_mae_m']} m" if v.get("depth_mae_m") is not None else "")
+        )
     print("ablation: " + ", ".join(f"{k} {v['mae_px']}" for k, v in res["ablation"].items()))
     for kind, p in (res.get("paired_vs_adec") or {}).items():
-        print(f"{kind}, minus ADEC + fusion [95%]: " + ", ".join(
-            f"{m} {d['mean']:+.4f} [{d['lo']:+.4f}, {d['hi']:+.4f}]" for m, d in p.items()))
+        print(
+            f"{kind}, minus ADEC + fusion [95%]: "
+            + ", ".join(f"{m} {d['mean']:+.4f} [{d['lo']:+.4f}, {d['hi']:+.4f}]" for m, d in p.items())
+        )
     print(f"wrote {args.out}/report.md, results.json, traces.json and figures")
     return 0
 
@@ -229,9 +296,12 @@ def main(argv: Optional[List[str]] = None) -> int:
     d = sub.add_parser("demo", help="ADEC in closed loop on a built-in HDR scene; writes a plot and a summary")
     d.add_argument("--out", default="demo_out", help="output folder (default: demo_out)")
     d.add_argument("--frames", type=int, default=200, help="frames to run (default: 200)")
-    d.add_argument("--scene", default=None,
-                   help="'memorial' (shared/data), 'generated', or a .hdr/.exr/.pfm/.npy radiance file "
-                        "(default: memorial where present, else generated)")
+    d.add_argument(
+        "--scene",
+        default=None,
+        help="'memorial' (shared/data), 'generated', or a .hdr/.exr/.pfm/.npy radiance file "
+        "(default: memorial where present, else generated)",
+    )
     d.add_argument("--camera", choices=["physical", "paper"], default="physical", help="image-formation recipe")
     d.add_argument("--seed", type=int, default=0)
     d.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -247,8 +317,9 @@ def main(argv: Optional[List[str]] = None) -> int:
     g.add_argument("--seed", type=int, default=None, help="split seed (default: 0 train, 1 test)")
     g.add_argument("--workers", type=int, default=None, help="parallel processes (default: all CPUs)")
     g.add_argument("--out", default="data_out")
-    g.add_argument("--no-furniture", action="store_true",
-                   help="the scenes without street furniture (generator version 2's)")
+    g.add_argument(
+        "--no-furniture", action="store_true", help="the scenes without street furniture (generator version 2's)"
+    )
     g.add_argument("--no-progress", action="store_true")
     g.set_defaults(func=_dataset_generate)
     sh = dsub.add_parser("show", help="a contact sheet PNG of one frame: radiance, captures, disparity, flow")
@@ -266,8 +337,12 @@ def main(argv: Optional[List[str]] = None) -> int:
     dp.add_argument("--ev2", type=float, default=None)
     dp.add_argument("--config", default="compact")
     dp.add_argument("--weights", default=None, help="a checkpoint instead of the shipped weights")
-    dp.add_argument("--precision", default="auto", choices=["float32", "bfloat16", "auto"],
-                    help="auto (default): bfloat16 where the hardware multiplies it (CPUs with AMX), else float32")
+    dp.add_argument(
+        "--precision",
+        default="auto",
+        choices=["float32", "bfloat16", "auto"],
+        help="auto (default): bfloat16 where the hardware multiplies it (CPUs with AMX), else float32",
+    )
     _add_fusion_arguments(dp)
     dp.add_argument("--out", default="disparity.pfm")
     dp.add_argument("--vis", default=None, help="also a colour-coded PNG")
@@ -281,8 +356,11 @@ def main(argv: Optional[List[str]] = None) -> int:
     tr.add_argument("--lr", type=float, default=4e-4)
     tr.add_argument("--iters", type=int, default=6, help="refinement iterations in training")
     tr.add_argument("--data", default="train_data", help="dataset root (its train split is rendered if missing)")
-    tr.add_argument("--no-furniture", action="store_true",
-                    help="render the training videos without street furniture (generator version 2's scenes: stages 1-12)")
+    tr.add_argument(
+        "--no-furniture",
+        action="store_true",
+        help="render the training videos without street furniture (generator version 2's scenes: stages 1-12)",
+    )
     tr.add_argument("--videos", type=int, default=60)
     tr.add_argument("--frames", type=int, default=8)
     tr.add_argument("--size", default="320x96", help="render size of the training videos")
@@ -291,22 +369,40 @@ def main(argv: Optional[List[str]] = None) -> int:
     tr.add_argument("--device", default=None)
     tr.add_argument("--seed", type=int, default=0)
     tr.add_argument("--checkpoint-every", type=int, default=200)
-    tr.add_argument("--gap-ev", default=None, help="LO,HI: |e2 - e1| = U(LO, HI) EV (default: the supplement's e2 = e1 U(0.5, 3))")
+    tr.add_argument(
+        "--gap-ev", default=None, help="LO,HI: |e2 - e1| = U(LO, HI) EV (default: the supplement's e2 = e1 U(0.5, 3))"
+    )
     tr.add_argument("--contrast-max", type=float, default=1.0, help="contrast augmentation up to this power (1: off)")
-    tr.add_argument("--contrast-mode", choices=("power", "illumination"), default="power",
-                    help="what the contrast augmentation widens: luminance to the power (texture too) or the "
-                         "illumination only (bilateral base layer)")
-    tr.add_argument("--still-fraction", type=float, default=0.0,
-                    help="fraction of dual samples whose frame 2 is frame 1 re-captured at e2 (a bracket without motion)")
+    tr.add_argument(
+        "--contrast-mode",
+        choices=("power", "illumination"),
+        default="power",
+        help="what the contrast augmentation widens: luminance to the power (texture too) or the "
+        "illumination only (bilateral base layer)",
+    )
+    tr.add_argument(
+        "--still-fraction",
+        type=float,
+        default=0.0,
+        help="fraction of dual samples whose frame 2 is frame 1 re-captured at e2 (a bracket without motion)",
+    )
     _add_fusion_arguments(tr, ablations=False)  # training's default: the paper's form (--preset shipped: the shipped)
     tr.add_argument("--no-progress", action="store_true")
     tr.set_defaults(func=_train)
-    ev = sub.add_parser("eval", help="the paper's tables and figures: every controller in closed loop, ablations, DR sweep")
-    ev.add_argument("--split", default="test", choices=["test", "train"], help="synthetic split (default: test, seed 1)")
+    ev = sub.add_parser(
+        "eval", help="the paper's tables and figures: every controller in closed loop, ablations, DR sweep"
+    )
+    ev.add_argument(
+        "--split", default="test", choices=["test", "train"], help="synthetic split (default: test, seed 1)"
+    )
     ev.add_argument("--out", default="eval_out", help="output folder (report.md, results.json, figures, cache/)")
-    ev.add_argument("--protocol", default="full", choices=sorted(PROTOCOLS),
-                    help="quick (minutes), acceptance (ADEC + fusion against single, ablations and SGBM, renders and "
-                         "Middlebury), middlebury, or full (the paper's test split; default)")
+    ev.add_argument(
+        "--protocol",
+        default="full",
+        choices=sorted(PROTOCOLS),
+        help="quick (minutes), acceptance (ADEC + fusion against single, ablations and SGBM, renders and "
+        "Middlebury), middlebury, or full (the paper's test split; default)",
+    )
     ev.add_argument("--quick", action="store_true", help="the same as --protocol quick")
     ev.add_argument("--videos", type=int, default=None)
     ev.add_argument("--frames", type=int, default=None)
@@ -315,14 +411,21 @@ def main(argv: Optional[List[str]] = None) -> int:
     ev.add_argument("--middlebury", type=int, default=None, help="Middlebury-based scenes (0: none; skipped if absent)")
     ev.add_argument("--dr-videos", type=int, default=None, help="videos in the DR-expansion sweep")
     ev.add_argument("--data", default=None, help="where the split is rendered (default: OUT/data)")
-    ev.add_argument("--no-furniture", action="store_true",
-                    help="synthetic scenes without street furniture (generator version 2's)")
+    ev.add_argument(
+        "--no-furniture", action="store_true", help="synthetic scenes without street furniture (generator version 2's)"
+    )
     ev.add_argument("--warmup", type=int, default=None, help="first scored frame of the synthetic videos")
     ev.add_argument("--middlebury-warmup", type=int, default=None, help="first scored frame of the Middlebury videos")
     _add_fusion_arguments(ev, ablations=False)
-    ev.add_argument("--fps-seconds", type=float, default=None, help="time per controller in the FPS measurement (default 1)")
-    ev.add_argument("--engine", choices=["process", "serial", "ray"], default="process",
-                    help="process pool (default), serial, or a Ray cluster (optional extra)")
+    ev.add_argument(
+        "--fps-seconds", type=float, default=None, help="time per controller in the FPS measurement (default 1)"
+    )
+    ev.add_argument(
+        "--engine",
+        choices=["process", "serial", "ray"],
+        default="process",
+        help="process pool (default), serial, or a Ray cluster (optional extra)",
+    )
     ev.add_argument("--workers", type=int, default=None, help="parallel videos (default: 2)")
     ev.add_argument("--no-progress", action="store_true")
     ev.set_defaults(func=_eval)

@@ -57,8 +57,15 @@ class AverageAE(_Single):
 
     name = "average"
 
-    def __init__(self, exposure_ev: float = 0.0, target: float = 0.5, k: float = 0.5,
-                 ev_min: float = -10.0, ev_max: float = 10.0, **metric: Any) -> None:
+    def __init__(
+        self,
+        exposure_ev: float = 0.0,
+        target: float = 0.5,
+        k: float = 0.5,
+        ev_min: float = -10.0,
+        ev_max: float = 10.0,
+        **metric: Any,
+    ) -> None:
         _check_keys(metric, _METRIC_KEYS)
         self.params = dict(target=target, k=k, ev_min=ev_min, ev_max=ev_max, **metric)
         self._native = _native.AverageAe(exposure_ev, target, k, ev_min, ev_max, **metric)
@@ -74,9 +81,18 @@ class GradientAE(_Single):
 
     name = "gradient"
 
-    def __init__(self, exposure_ev: float = 0.0, anchors: Optional[Sequence[float]] = None,
-                 lam: float = 1e3, delta: float = 0.02, kp: float = 0.2, d: float = 0.75,
-                 ev_min: float = -10.0, ev_max: float = 10.0, **metric: Any) -> None:
+    def __init__(
+        self,
+        exposure_ev: float = 0.0,
+        anchors: Optional[Sequence[float]] = None,
+        lam: float = 1e3,
+        delta: float = 0.02,
+        kp: float = 0.2,
+        d: float = 0.75,
+        ev_min: float = -10.0,
+        ev_max: float = 10.0,
+        **metric: Any,
+    ) -> None:
         _check_keys(metric, _METRIC_KEYS)
         anchors = None if anchors is None else [float(a) for a in anchors]
         self.params = dict(anchors=anchors, lam=lam, delta=delta, kp=kp, d=d, ev_min=ev_min, ev_max=ev_max, **metric)

@@ -50,8 +50,16 @@ def scene_program(base: np.ndarray, frames: int) -> List[Dict]:
     ]
 
 
-def run_demo(out: "str | Path" = "demo_out", frames: int = 200, scene: Optional[str] = None, seed: int = 0,
-             camera: Optional[CameraModel] = None, progress: bool = True, plot: bool = True, depth: bool = True) -> Dict:
+def run_demo(
+    out: "str | Path" = "demo_out",
+    frames: int = 200,
+    scene: Optional[str] = None,
+    seed: int = 0,
+    camera: Optional[CameraModel] = None,
+    progress: bool = True,
+    plot: bool = True,
+    depth: bool = True,
+) -> Dict:
     """Runs the closed loop and writes its figures and summary under ``out``; returns the summary."""
     from .errors import InvalidValueError
 
@@ -93,9 +101,20 @@ def run_demo(out: "str | Path" = "demo_out", frames: int = 200, scene: Optional[
         t2 = time.perf_counter()
         t_cap += t1 - t0
         t_ctl += t2 - t1
-        log.append({"frame": f, "act": act, "exposure_ev": u.exposure_ev, "next_exposure_ev": u.next_exposure_ev,
-                    "branch": u.branch, "S": u.metrics.S, "L": u.metrics.L, "H": u.metrics.H,
-                    "e1": u.step.e1 if u.step else None, "e2": u.step.e2 if u.step else None})
+        log.append(
+            {
+                "frame": f,
+                "act": act,
+                "exposure_ev": u.exposure_ev,
+                "next_exposure_ev": u.next_exposure_ev,
+                "branch": u.branch,
+                "S": u.metrics.S,
+                "L": u.metrics.L,
+                "H": u.metrics.H,
+                "e1": u.step.e1 if u.step else None,
+                "e2": u.step.e2 if u.step else None,
+            }
+        )
         nxt = acts[act + 1]["start"] if act + 1 < len(acts) else frames
         if f in (acts[act]["start"], acts[act]["start"] + 1, nxt - 2, nxt - 1):
             keep[f] = img
@@ -142,26 +161,50 @@ def _depth_part(out: Path, seed: int, camera: CameraModel, plot: bool) -> Dict:
     valid = f.valid_left()
     gt = np.where(valid, f.disparity_left, 0.0)
     t0 = time.perf_counter()
-    d_dual = model(dual.left[t], dual.right[t], dual.left[t + 1], dual.right[t + 1],
-                   ev1=dual.exposure_ev[t], ev2=dual.exposure_ev[t + 1])
+    d_dual = model(
+        dual.left[t],
+        dual.right[t],
+        dual.left[t + 1],
+        dual.right[t + 1],
+        ev1=dual.exposure_ev[t],
+        ev2=dual.exposure_ev[t + 1],
+    )
     t_dual = time.perf_counter() - t0
     d_single = model(single.left[t], single.right[t])
-    res = {"video_seed": vseed, "frame": t, "exposures_ev": [round(dual.exposure_ev[t], 2), round(dual.exposure_ev[t + 1], 2)],
-           "single_exposure_ev": round(single.exposure_ev[t], 2),
-           "adec_dual": metrics(d_dual, gt, valid), "average_single": metrics(d_single, gt, valid),
-           "dual_seconds": round(t_dual, 3)}
+    res = {
+        "video_seed": vseed,
+        "frame": t,
+        "exposures_ev": [round(dual.exposure_ev[t], 2), round(dual.exposure_ev[t + 1], 2)],
+        "single_exposure_ev": round(single.exposure_ev[t], 2),
+        "adec_dual": metrics(d_dual, gt, valid),
+        "average_single": metrics(d_single, gt, valid),
+        "dual_seconds": round(t_dual, 3),
+    }
     if plot:
         from .data.viz import colour_disparity, contact_sheet
 
         vmax = float(np.percentile(gt[valid], 99)) if valid.any() else 1.0
         m1, m2 = res["adec_dual"], res["average_single"]
-        contact_sheet([[dual.left[t], dual.left[t + 1], single.left[t]],
-                       [colour_disparity(d_dual, vmax), colour_disparity(d_single, vmax), colour_disparity(gt, vmax)]],
-                      [[f"ADEC frame 1 ({res['exposures_ev'][0]:+.2f} EV)", f"ADEC frame 2 ({res['exposures_ev'][1]:+.2f} EV)",
-                        f"AverageAE ({res['single_exposure_ev']:+.2f} EV)"],
-                       [f"dual-exposure disparity (MAE {m1.get('mae_px', float('nan')):.2f} px)",
-                        f"single-exposure disparity (MAE {m2.get('mae_px', float('nan')):.2f} px)", "ground truth"]],
-                      out / "depth.png", "dualexpo demo: depth from dual exposures (synthetic night drive)")
+        contact_sheet(
+            [
+                [dual.left[t], dual.left[t + 1], single.left[t]],
+                [colour_disparity(d_dual, vmax), colour_disparity(d_single, vmax), colour_disparity(gt, vmax)],
+            ],
+            [
+                [
+                    f"ADEC frame 1 ({res['exposures_ev'][0]:+.2f} EV)",
+                    f"ADEC frame 2 ({res['exposures_ev'][1]:+.2f} EV)",
+                    f"AverageAE ({res['single_exposure_ev']:+.2f} EV)",
+                ],
+                [
+                    f"dual-exposure disparity (MAE {m1.get('mae_px', float('nan')):.2f} px)",
+                    f"single-exposure disparity (MAE {m2.get('mae_px', float('nan')):.2f} px)",
+                    "ground truth",
+                ],
+            ],
+            out / "depth.png",
+            "dualexpo demo: depth from dual exposures (synthetic night drive)",
+        )
     return res
 
 
@@ -172,34 +215,49 @@ def _summarise(log, acts, frames, source, base, camera, t_ctl, t_cap) -> Dict:
         steps = [r for r in rows if r["e1"] is not None]
         last = steps[-1]
         branches = {b: sum(r["branch"] == b for r in rows) for b in _BRANCH_COLOURS}
-        res.append({
-            "act": a["name"], "frames": [rows[0]["frame"], rows[-1]["frame"]],
-            "scene_dr_stops": round(scenes.dynamic_range_stops(a["radiance"]), 2),
-            "final_e1_ev": round(last["e1"], 3), "final_e2_ev": round(last["e2"], 3),
-            "final_gap_ev": round(abs(last["e1"] - last["e2"]), 3), "branches": branches,
-            "final_S": [round(r["S"], 3) for r in rows[-2:]],
-        })
+        res.append(
+            {
+                "act": a["name"],
+                "frames": [rows[0]["frame"], rows[-1]["frame"]],
+                "scene_dr_stops": round(scenes.dynamic_range_stops(a["radiance"]), 2),
+                "final_e1_ev": round(last["e1"], 3),
+                "final_e2_ev": round(last["e2"], 3),
+                "final_gap_ev": round(abs(last["e1"] - last["e2"]), 3),
+                "branches": branches,
+                "final_S": [round(r["S"], 3) for r in rows[-2:]],
+            }
+        )
     return {
-        "scene": source, "size": list(base.shape[:2]), "frames": frames,
-        "camera": asdict(camera), "acts": res,
+        "scene": source,
+        "size": list(base.shape[:2]),
+        "frames": frames,
+        "camera": asdict(camera),
+        "acts": res,
         "adec_update_us_per_frame": round(1e6 * t_ctl / frames, 1),
         "capture_ms_per_frame": round(1e3 * t_cap / frames, 2),
     }
 
 
 def _text(s: Dict) -> str:
-    lines = [f"dualexpo demo: ADEC closed loop on {s['scene']} ({s['size'][1]}x{s['size'][0]}), {s['frames']} frames",
-             f"camera: {s['camera']['recipe']} recipe, {s['camera']['bits']}-bit"]
+    lines = [
+        f"dualexpo demo: ADEC closed loop on {s['scene']} ({s['size'][1]}x{s['size'][0]}), {s['frames']} frames",
+        f"camera: {s['camera']['recipe']} recipe, {s['camera']['bits']}-bit",
+    ]
     for a in s["acts"]:
         b = ", ".join(f"{k} {v}" for k, v in a["branches"].items() if v)
-        lines.append(f"- {a['act']} (frames {a['frames'][0]}-{a['frames'][1]}, scene DR {a['scene_dr_stops']} stops): "
-                     f"e1 {a['final_e1_ev']:+.2f} EV, e2 {a['final_e2_ev']:+.2f} EV, gap {a['final_gap_ev']:.2f} EV; {b}")
+        lines.append(
+            f"- {a['act']} (frames {a['frames'][0]}-{a['frames'][1]}, scene DR {a['scene_dr_stops']} stops): "
+            f"e1 {a['final_e1_ev']:+.2f} EV, e2 {a['final_e2_ev']:+.2f} EV, gap {a['final_gap_ev']:.2f} EV; {b}"
+        )
     lines.append(f"ADEC update {s['adec_update_us_per_frame']} us/frame, capture {s['capture_ms_per_frame']} ms/frame")
     d = s.get("depth")
     if d and "skipped" not in d:
-        lines.append(f"depth (synthetic night drive, frame {d['frame']}): dual exposure {d['exposures_ev']} EV -> MAE "
-                     f"{d['adec_dual'].get('mae_px', float('nan')):.2f} px, bad-3 {d['adec_dual'].get('bad3', float('nan')):.1f}%; "
-                     f"single exposure {d['single_exposure_ev']} EV -> MAE {d['average_single'].get('mae_px', float('nan')):.2f} px")
+        lines.append(
+            f"depth (synthetic night drive, frame {d['frame']}): dual exposure {d['exposures_ev']} EV -> MAE "
+            f"{d['adec_dual'].get('mae_px', float('nan')):.2f} px, "
+            f"bad-3 {d['adec_dual'].get('bad3', float('nan')):.1f}%; single exposure {d['single_exposure_ev']} EV -> "
+            f"MAE {d['average_single'].get('mae_px', float('nan')):.2f} px"
+        )
     elif d:
         lines.append(f"depth: {d['skipped']}")
     return "\n".join(lines) + "\n"
@@ -237,8 +295,15 @@ def _plot(log, acts, summary, path: Path) -> None:
     for a in acts:
         for x in ax:
             x.axvline(a["start"] - 0.5, color="k", lw=0.8, alpha=0.5)
-        ax[0].text(a["start"] + 1.0, 0.98, a["name"], va="top", fontsize=8, transform=ax[0].get_xaxis_transform(),
-                   bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="none", alpha=0.8))
+        ax[0].text(
+            a["start"] + 1.0,
+            0.98,
+            a["name"],
+            va="top",
+            fontsize=8,
+            transform=ax[0].get_xaxis_transform(),
+            bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="none", alpha=0.8),
+        )
     fig.suptitle(f"ADEC closed loop: {summary['scene']}", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -260,8 +325,10 @@ def _frames(keep, log, acts, path: Path) -> None:
     for a, i in zip(np.ravel(ax), ids):
         a.imshow(keep[i])
         r = log[i]
-        a.set_title(f"frame {i} ({acts[r['act']]['name']})\n{r['exposure_ev']:+.2f} EV, L {r['L']:.2f}, H {r['H']:.2f}",
-                    fontsize=7)
+        a.set_title(
+            f"frame {i} ({acts[r['act']]['name']})\n{r['exposure_ev']:+.2f} EV, L {r['L']:.2f}, H {r['H']:.2f}",
+            fontsize=7,
+        )
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)

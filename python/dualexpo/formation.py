@@ -88,9 +88,17 @@ class CameraModel:
         authors' exposures (2^-2..2^2 of a normalised radiance) never reach their t_max; with this
         project's absolute EVs a night scene's 18% exposure needs 2^10 or more, and the recipe's noise
         (a fraction of the upper bound, before the gain) would then swamp the image."""
-        base = dict(recipe="paper", bits=8, exposure_ref_s=1.0, shutter_min_s=1e-4,
-                    shutter_max_s=1e6 if unity_gain else 5.0, gain_max=1e4, sigma_pre=1e-3, sigma_post=1e-3,
-                    shot_noise=False)
+        base = dict(
+            recipe="paper",
+            bits=8,
+            exposure_ref_s=1.0,
+            shutter_min_s=1e-4,
+            shutter_max_s=1e6 if unity_gain else 5.0,
+            gain_max=1e4,
+            sigma_pre=1e-3,
+            sigma_post=1e-3,
+            shot_noise=False,
+        )
         base.update(overrides)
         return cls(**base)
 
@@ -139,8 +147,16 @@ def _camera(camera: Optional[CameraModel]) -> CameraModel:
     return camera
 
 
-def capture(radiance: np.ndarray, exposure_ev: float, camera: Optional[CameraModel] = None, seed: int = 0, *,
-            view: int = 0, noise: Optional[np.ndarray] = None, noiseless: bool = False) -> np.ndarray:
+def capture(
+    radiance: np.ndarray,
+    exposure_ev: float,
+    camera: Optional[CameraModel] = None,
+    seed: int = 0,
+    *,
+    view: int = 0,
+    noise: Optional[np.ndarray] = None,
+    noiseless: bool = False,
+) -> np.ndarray:
     """One capture of ``radiance`` at ``exposure_ev``: integer levels in the radiance's shape.
     ``seed``/``view`` pick the noise stream; ``noise`` gives the standard normals instead;
     ``noiseless`` turns noise off. ``camera.split(exposure_ev)`` tells the shutter and gain used."""
@@ -149,13 +165,22 @@ def capture(radiance: np.ndarray, exposure_ev: float, camera: Optional[CameraMod
     return img
 
 
-def capture_stereo(left: np.ndarray, right: np.ndarray, exposure_ev: float, camera: Optional[CameraModel] = None,
-                   seed: int = 0, *, noise_left: Optional[np.ndarray] = None, noise_right: Optional[np.ndarray] = None,
-                   noiseless: bool = False) -> Tuple[np.ndarray, np.ndarray]:
+def capture_stereo(
+    left: np.ndarray,
+    right: np.ndarray,
+    exposure_ev: float,
+    camera: Optional[CameraModel] = None,
+    seed: int = 0,
+    *,
+    noise_left: Optional[np.ndarray] = None,
+    noise_right: Optional[np.ndarray] = None,
+    noiseless: bool = False,
+) -> Tuple[np.ndarray, np.ndarray]:
     """Both views of a rectified pair at one exposure (noise streams: views 0 and 1 of ``seed``)."""
     cam = _camera(camera)
-    l, r, _ = _native.capture_stereo(left, right, float(exposure_ev), cam._native, int(seed),
-                                     noise_left, noise_right, bool(noiseless))
+    l, r, _ = _native.capture_stereo(
+        left, right, float(exposure_ev), cam._native, int(seed), noise_left, noise_right, bool(noiseless)
+    )
     return l, r
 
 
@@ -164,8 +189,14 @@ def standard_normal(shape: Sequence[int], seed: int = 0, view: int = 0) -> np.nd
     return _native.standard_normal([int(s) for s in shape], int(seed), int(view))
 
 
-def capture_torch(radiance: "Any", exposure_ev: "Any", camera: Optional[CameraModel] = None, noise: "Any" = None,
-                  generator: "Any" = None, noiseless: bool = False) -> "Any":
+def capture_torch(
+    radiance: "Any",
+    exposure_ev: "Any",
+    camera: Optional[CameraModel] = None,
+    noise: "Any" = None,
+    generator: "Any" = None,
+    noiseless: bool = False,
+) -> "Any":
     """Differentiable mirror of ``capture`` for training (torch): the same Eq. 1 and recipe, levels
     divided by K (float in [0, 1]), rounding with a straight-through gradient.
 
@@ -204,7 +235,7 @@ def capture_torch(radiance: "Any", exposure_ev: "Any", camera: Optional[CameraMo
     k = float(cam.max_level)
     if cam.recipe == "physical":
         s = phi * (cam.electrons_per_unit * t / cam.exposure_ref_s)
-        var = g * g * cam.sigma_pre ** 2 + cam.sigma_post ** 2
+        var = g * g * cam.sigma_pre**2 + cam.sigma_post**2
         if cam.shot_noise:
             var = var + g * g * s
         x = (g * s + torch.sqrt(var) * z).clamp(0.0, cam.full_well_e)
@@ -215,7 +246,7 @@ def capture_torch(radiance: "Any", exposure_ev: "Any", camera: Optional[CameraMo
         mid = phi_max / 2.0
         interval = mid * (cam.dr_range - 1.0) / (cam.dr_range + 1.0)
         lo, hi = mid - interval, mid + interval
-        sd = torch.sqrt((g * g * cam.sigma_pre ** 2 + cam.sigma_post ** 2) * hi * hi)
+        sd = torch.sqrt((g * g * cam.sigma_pre**2 + cam.sigma_post**2) * hi * hi)
         x = torch.maximum(torch.minimum(g * (phi * t) + sd * z, hi), lo)
         mn = x.amin(dim=dims, keepdim=True)
         mx = x.amax(dim=dims, keepdim=True)

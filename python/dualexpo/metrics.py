@@ -50,4 +50,3 @@ def metrics(
 def metrics_from_histogram(hist: np.ndarray, low_threshold: float = 0.05, high_threshold: float = 0.95) -> Metrics:
     """S, L, H from a histogram of 2^bits bins (``uint64``)."""
     return Metrics(*_native.metrics_from_histogram(np.asarray(hist, dtype=np.uint64), low_threshold, high_threshold))
-

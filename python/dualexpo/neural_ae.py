@@ -29,8 +29,18 @@ import numpy as np
 from . import _native
 from .errors import InvalidValueError, ShapeError
 
-__all__ = ["GRIDS", "DELTAS", "histogram_features", "multiplier_ev", "NeuralAENet", "NeuralAE", "weights_path",
-           "load", "tabulate", "fit"]
+__all__ = [
+    "GRIDS",
+    "DELTAS",
+    "histogram_features",
+    "multiplier_ev",
+    "NeuralAENet",
+    "NeuralAE",
+    "weights_path",
+    "load",
+    "tabulate",
+    "fit",
+]
 
 GRIDS = (1, 3, 7)
 N_HIST = sum(g * g for g in GRIDS)  # 59
@@ -130,7 +140,9 @@ def load(path: "str | Path | None" = None):
     try:
         state = torch.load(p, map_location="cpu", weights_only=True)
     except FileNotFoundError:
-        raise InvalidValueError(f"weights: no NeuralAE weights at {str(p)!r} (train them: `dualexpo train-neural-ae`)") from None
+        raise InvalidValueError(
+            f"weights: no NeuralAE weights at {str(p)!r} (train them: `dualexpo train-neural-ae`)"
+        ) from None
     except Exception as e:
         raise InvalidValueError(f"weights: {str(p)!r} is not a loadable weights-only checkpoint ({e})") from None
     if not isinstance(state, dict) or state.get("kind") != "neural_ae" or "model" not in state:
@@ -149,13 +161,21 @@ class NeuralAE:
     name = "neural"
     dual = False
 
-    def __init__(self, exposure_ev: float = 0.0, weights: "str | Path | None" = None, ev_min: float = -10.0,
-                 ev_max: float = 10.0, bits: Optional[int] = None) -> None:
+    def __init__(
+        self,
+        exposure_ev: float = 0.0,
+        weights: "str | Path | None" = None,
+        ev_min: float = -10.0,
+        ev_max: float = 10.0,
+        bits: Optional[int] = None,
+    ) -> None:
         import torch
 
         if not (math.isfinite(exposure_ev) and math.isfinite(ev_min) and math.isfinite(ev_max) and ev_min <= ev_max):
-            raise InvalidValueError(f"exposure_ev, ev_min, ev_max: expected finite values with ev_min <= ev_max, "
-                                    f"got {exposure_ev}, {ev_min}, {ev_max}")
+            raise InvalidValueError(
+                f"exposure_ev, ev_min, ev_max: expected finite values with ev_min <= ev_max, "
+                f"got {exposure_ev}, {ev_min}, {ev_max}"
+            )
         self._torch = torch
         self.net, _ = load(weights)
         self.params = dict(weights=str(weights) if weights else None, ev_min=ev_min, ev_max=ev_max, bits=bits)
@@ -195,6 +215,7 @@ class NeuralAE:
 
 # --- training -------------------------------------------------------------------------------------
 
+
 def _tab_one(args) -> Tuple[np.ndarray, np.ndarray, float]:
     """Worker: one sample's histograms at exposure b + e, and the stereo MAE on the next frame at
     b + e + delta for each tabulated delta."""
@@ -222,7 +243,9 @@ def _tab_one(args) -> Tuple[np.ndarray, np.ndarray, float]:
     gt = np.where(valid, f2.disparity_left, 0.0)
     errs = []
     for k, d in enumerate(DELTAS):
-        l2, r2 = capture_stereo(f2.radiance_left, f2.radiance_right, float(np.clip(b + e + d, lo, hi)), cam, seed=seed + 1 + k)
+        l2, r2 = capture_stereo(
+            f2.radiance_left, f2.radiance_right, float(np.clip(b + e + d, lo, hi)), cam, seed=seed + 1 + k
+        )
         pred = _TAB_MODEL(l2, r2)
         errs.append(float(np.abs(pred - gt)[valid].mean()) if valid.any() else np.nan)
     return feats, np.asarray(errs, np.float32), e
@@ -231,8 +254,14 @@ def _tab_one(args) -> Tuple[np.ndarray, np.ndarray, float]:
 _TAB_MODEL = None
 
 
-def tabulate(video_paths: Sequence[str], samples: int, seed: int = 0, workers: int = 2, progress: bool = True,
-             cache: "str | Path | None" = None) -> Dict[str, np.ndarray]:
+def tabulate(
+    video_paths: Sequence[str],
+    samples: int,
+    seed: int = 0,
+    workers: int = 2,
+    progress: bool = True,
+    cache: "str | Path | None" = None,
+) -> Dict[str, np.ndarray]:
     """The training table: ``samples`` draws of (video, frame t, exposure b + U(-3, 3)); histograms
     (n, 59, 256) and errors (n, 9). With ``cache``, finished rows are kept and a rerun resumes."""
     from ._progress import track
@@ -260,16 +289,21 @@ def tabulate(video_paths: Sequence[str], samples: int, seed: int = 0, workers: i
         ctx = mp.get_context("spawn")
         with ctx.Pool(max(1, workers)) as pool:
             it = pool.imap(_tab_one, [jobs[i] for i in todo], chunksize=4)
-            for n_done, (i, r) in enumerate(track(zip(todo, it), progress, desc="neural-ae table", unit="sample",
-                                                  total=len(todo))):
+            for n_done, (i, r) in enumerate(
+                track(zip(todo, it), progress, desc="neural-ae table", unit="sample", total=len(todo))
+            ):
                 done[i] = r
                 if cache is not None and (n_done + 1) % 50 == 0:
                     _save_table(cache, done)
         if cache is not None:
             _save_table(cache, done)
     idx = sorted(done)
-    return {"index": np.asarray(idx), "features": np.stack([done[i][0] for i in idx]),
-            "errors": np.stack([done[i][1] for i in idx]), "offset": np.asarray([done[i][2] for i in idx], np.float32)}
+    return {
+        "index": np.asarray(idx),
+        "features": np.stack([done[i][0] for i in idx]),
+        "errors": np.stack([done[i][1] for i in idx]),
+        "offset": np.asarray([done[i][2] for i in idx], np.float32),
+    }
 
 
 def _video_len(path: str) -> int:
@@ -284,13 +318,17 @@ def _save_table(path: Path, done: Dict[int, Tuple]) -> None:
     idx = sorted(done)
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as f:
-            np.savez(f, index=np.asarray(idx), features=np.stack([done[i][0] for i in idx]),
-                     errors=np.stack([done[i][1] for i in idx]), offset=np.asarray([done[i][2] for i in idx], np.float32))
+            np.savez(
+                f,
+                index=np.asarray(idx),
+                features=np.stack([done[i][0] for i in idx]),
+                errors=np.stack([done[i][1] for i in idx]),
+                offset=np.asarray([done[i][2] for i in idx], np.float32),
+            )
 
 
 def _interp_loss(delta, rel):
     """The tabulated relative error, linearly interpolated at delta (torch, differentiable in delta)."""
-    import torch
 
     pos = (delta - float(DELTAS[0])) / 0.5
     i0 = pos.detach().floor().clamp(0, len(DELTAS) - 2).long()
@@ -300,8 +338,15 @@ def _interp_loss(delta, rel):
     return e0 + (e1 - e0) * frac
 
 
-def fit(table: Dict[str, np.ndarray], steps: int = 3000, lr: float = 2e-3, seed: int = 0, holdout: float = 0.2,
-        width: int = 32, progress: bool = True) -> Tuple[Any, Dict[str, float]]:
+def fit(
+    table: Dict[str, np.ndarray],
+    steps: int = 3000,
+    lr: float = 2e-3,
+    seed: int = 0,
+    holdout: float = 0.2,
+    width: int = 32,
+    progress: bool = True,
+) -> Tuple[Any, Dict[str, float]]:
     """Trains the network on a table; returns it and held-out figures (mean relative error of the
     network's choice, of keeping the exposure, and of the per-sample best tabulated delta)."""
     import torch
@@ -332,8 +377,13 @@ def fit(table: Dict[str, np.ndarray], steps: int = 3000, lr: float = 2e-3, seed:
         d = multiplier_ev(net(ft[torch.from_numpy(va)]))
         ours = float(_interp_loss(d, rt[torch.from_numpy(va)]).mean())
     keep = float(rel[va, list(DELTAS).index(0.0)].mean())
-    return net, {"val_samples": int(n_val), "train_samples": int(len(tr)), "val_rel_error_neural": round(ours, 4),
-                 "val_rel_error_keep": round(keep, 4), "val_rel_error_oracle": 1.0}
+    return net, {
+        "val_samples": int(n_val),
+        "train_samples": int(len(tr)),
+        "val_rel_error_neural": round(ours, 4),
+        "val_rel_error_keep": round(keep, 4),
+        "val_rel_error_oracle": 1.0,
+    }
 
 
 def save(net, path: "str | Path", info: Dict) -> None:
@@ -343,5 +393,12 @@ def save(net, path: "str | Path", info: Dict) -> None:
 
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as tmp:
-        torch.save({"kind": "neural_ae", "model": net.state_dict(), "width": net.head.in_features // (BINS // 16),
-                    "info": info}, tmp)
+        torch.save(
+            {
+                "kind": "neural_ae",
+                "model": net.state_dict(),
+                "width": net.head.in_features // (BINS // 16),
+                "info": info,
+            },
+            tmp,
+        )

@@ -12,7 +12,19 @@ import numpy as np
 
 from .errors import InvalidValueError, ShapeError
 
-__all__ = ["shared_data_dir", "load_radiance", "memorial", "generated", "luminance", "dynamic_range_stops", "scale_to_median", "scale_contrast", "expand_illumination", "WIDEN", "base_ev"]
+__all__ = [
+    "shared_data_dir",
+    "load_radiance",
+    "memorial",
+    "generated",
+    "luminance",
+    "dynamic_range_stops",
+    "scale_to_median",
+    "scale_contrast",
+    "expand_illumination",
+    "WIDEN",
+    "base_ev",
+]
 
 
 def shared_data_dir() -> Optional[Path]:
@@ -95,8 +107,9 @@ def scale_contrast(radiance: np.ndarray, k: float, median: float) -> np.ndarray:
     return (radiance * ((y / median) ** (k - 1.0))[..., None]).astype(np.float32)
 
 
-def expand_illumination(radiance: np.ndarray, k: float, median: float, sigma_px: float = 8.0,
-                        sigma_stops: float = 1.2) -> np.ndarray:
+def expand_illumination(
+    radiance: np.ndarray, k: float, median: float, sigma_px: float = 8.0, sigma_stops: float = 1.2
+) -> np.ndarray:
     """The scene's large-scale contrast about ``median`` raised to the power ``k``, its texture kept
     (``scale_contrast`` raises both). Log2 luminance is split into a base layer, OpenCV's bilateral
     filter (``sigma_px`` spatial, ``sigma_stops`` range), and the detail over it (Durand & Dorsey's

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import time
 from pathlib import Path
 from typing import Dict, Optional
@@ -46,8 +45,9 @@ def _save_pair(out: Path, frame: int, left: np.ndarray, right: np.ndarray) -> No
             cv2.imwrite(str(tmp), img[..., ::-1] if img.ndim == 3 else img)
 
 
-def run(stereo: StereoCamera, controller, frames: int, out: "str | Path", save_every: int = 0,
-        progress: bool = True) -> Dict:
+def run(
+    stereo: StereoCamera, controller, frames: int, out: "str | Path", save_every: int = 0, progress: bool = True
+) -> Dict:
     """Runs the loop for ``frames`` frames; returns (and writes to ``run.json``) a summary. A
     CameraError is re-raised after the summary is written."""
     out = Path(out)
@@ -72,21 +72,36 @@ def run(stereo: StereoCamera, controller, frames: int, out: "str | Path", save_e
             t1 = time.perf_counter()
             left, right = stereo.grab()
             t2 = time.perf_counter()
-            row = {"frame": f, "exposure_ev": cmd.exposure_ev, "exposure_us": cmd.exposure_us, "gain_db": cmd.gain_db,
-                   "readback_us": cmd.readback_us[0], "readback_us_right": cmd.readback_us[1],
-                   "readback_gain_db": cmd.readback_gain_db[0], "clamped": cmd.clamped, "skipped": not cmd.matches(),
-                   "branch": None, "S": None, "L": None, "H": None}
+            row = {
+                "frame": f,
+                "exposure_ev": cmd.exposure_ev,
+                "exposure_us": cmd.exposure_us,
+                "gain_db": cmd.gain_db,
+                "readback_us": cmd.readback_us[0],
+                "readback_us_right": cmd.readback_us[1],
+                "readback_gain_db": cmd.readback_gain_db[0],
+                "clamped": cmd.clamped,
+                "skipped": not cmd.matches(),
+                "branch": None,
+                "S": None,
+                "L": None,
+                "H": None,
+            }
             if row["skipped"]:
                 summary["skipped"] += 1
             else:
                 # The exposure the cameras report, as EV, is what the controller is told.
-                applied = math.log2(cmd.readback_us[0] * 1e-6 * 10 ** (cmd.readback_gain_db[0] / 20)
-                                    / stereo.model.exposure_ref_s)
+                applied = math.log2(
+                    cmd.readback_us[0] * 1e-6 * 10 ** (cmd.readback_gain_db[0] / 20) / stereo.model.exposure_ref_s
+                )
                 upd = controller.update(left, exposure_ev=applied)
                 row.update(branch=upd.branch, S=upd.metrics.S, L=upd.metrics.L, H=upd.metrics.H, applied_ev=applied)
             t3 = time.perf_counter()
-            row["timings_ms"] = {"set": round(1e3 * (t1 - t0), 3), "grab": round(1e3 * (t2 - t1), 3),
-                                 "control": round(1e3 * (t3 - t2), 3)}
+            row["timings_ms"] = {
+                "set": round(1e3 * (t1 - t0), 3),
+                "grab": round(1e3 * (t2 - t1), 3),
+                "control": round(1e3 * (t3 - t2), 3),
+            }
             log.write(json.dumps(row) + "\n")
             if save_every and f % save_every == 0:
                 _save_pair(out, f, left, right)

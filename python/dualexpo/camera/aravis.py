@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import ctypes as C
 import ctypes.util
-from typing import Optional, Tuple
+from typing import Tuple
 
 import numpy as np
 
@@ -50,7 +50,10 @@ def load():
         "arv_get_device_address": (C.c_char_p, [C.c_uint]),
         "arv_get_device_protocol": (C.c_char_p, [C.c_uint]),
         "arv_camera_new": (_P, [C.c_char_p, C.POINTER(_ERR)]),
-        "arv_camera_get_exposure_time_bounds": (None, [_P, C.POINTER(C.c_double), C.POINTER(C.c_double), C.POINTER(_ERR)]),
+        "arv_camera_get_exposure_time_bounds": (
+            None,
+            [_P, C.POINTER(C.c_double), C.POINTER(C.c_double), C.POINTER(_ERR)],
+        ),
         "arv_camera_get_gain_bounds": (None, [_P, C.POINTER(C.c_double), C.POINTER(C.c_double), C.POINTER(_ERR)]),
         "arv_camera_set_exposure_time": (None, [_P, C.c_double, C.POINTER(_ERR)]),
         "arv_camera_get_exposure_time": (C.c_double, [_P, C.POINTER(_ERR)]),
@@ -95,7 +98,9 @@ def devices() -> list:
     out = []
     for i in range(lib.arv_get_n_devices()):
         dec = lambda b: b.decode() if b else ""
-        out.append((dec(lib.arv_get_device_id(i)), dec(lib.arv_get_device_address(i)), dec(lib.arv_get_device_protocol(i))))
+        out.append(
+            (dec(lib.arv_get_device_id(i)), dec(lib.arv_get_device_address(i)), dec(lib.arv_get_device_protocol(i)))
+        )
     return out
 
 

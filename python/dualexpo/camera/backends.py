@@ -18,8 +18,9 @@ class SimStereo(StereoCamera):
     set before it. ``exposure_step_us`` quantises the exposure the simulated camera applies (real
     cameras round to their clock), so read-backs can differ from commands."""
 
-    def __init__(self, video: Sequence, model: Optional[CameraModel] = None, seed: int = 0,
-                 exposure_step_us: float = 0.0) -> None:
+    def __init__(
+        self, video: Sequence, model: Optional[CameraModel] = None, seed: int = 0, exposure_step_us: float = 0.0
+    ) -> None:
         if len(video) == 0:
             raise CameraError("video: expected at least one frame")
         self.video, self.model, self.seed = video, model or CameraModel(), seed
@@ -42,8 +43,9 @@ class SimStereo(StereoCamera):
         if self.closed:
             raise CameraError("sim: the camera is closed")
         f = self.video[self.t % len(self.video)]
-        left, right = capture_stereo(f.radiance_left, f.radiance_right, self._applied_ev, self.model,
-                                     seed=self.seed * 1_000_003 + self.t)
+        left, right = capture_stereo(
+            f.radiance_left, f.radiance_right, self._applied_ev, self.model, seed=self.seed * 1_000_003 + self.t
+        )
         self.t += 1
         return left, right
 
@@ -57,8 +59,15 @@ class AravisStereo(StereoCamera):
     which gain is used, as the paper's split does. The gain is commanded in dB (cameras exposing only a
     raw gain register get the same number in their raw unit: calibrate ``gain_db_per_unit`` if needed)."""
 
-    def __init__(self, left_id: str, right_id: str, exposure_ref_s: float = 5e-3, shutter_max_s: float = 1 / 30,
-                 timeout_s: float = 2.0, gain_db_per_unit: float = 1.0) -> None:
+    def __init__(
+        self,
+        left_id: str,
+        right_id: str,
+        exposure_ref_s: float = 5e-3,
+        shutter_max_s: float = 1 / 30,
+        timeout_s: float = 2.0,
+        gain_db_per_unit: float = 1.0,
+    ) -> None:
         from .aravis import AravisCamera
 
         self.cams = []
@@ -76,8 +85,12 @@ class AravisStereo(StereoCamera):
         self.gain_hi = min(b[1] for b in gbounds)
         self.db_per_unit = gain_db_per_unit
         # The core splits exposure above the camera's lowest gain: gain_max spans the gain range.
-        self.model = CameraModel(exposure_ref_s=exposure_ref_s, shutter_min_s=t_lo, shutter_max_s=max(t_hi, t_lo),
-                                 gain_max=10 ** ((self.gain_hi - self.gain_lo) * gain_db_per_unit / 20))
+        self.model = CameraModel(
+            exposure_ref_s=exposure_ref_s,
+            shutter_min_s=t_lo,
+            shutter_max_s=max(t_hi, t_lo),
+            gain_max=10 ** ((self.gain_hi - self.gain_lo) * gain_db_per_unit / 20),
+        )
         self.ids = (left_id, right_id)
 
     def set_exposure(self, exposure_ev: float) -> Commanded:
@@ -86,8 +99,14 @@ class AravisStereo(StereoCamera):
         g_db = gain_db(s.gain)
         unit = self.gain_lo + g_db / self.db_per_unit
         back = [c.set_exposure(us, unit) for c in self.cams]
-        return Commanded(s.exposure_ev, us, g_db, tuple(b[0] for b in back),
-                         tuple((b[1] - self.gain_lo) * self.db_per_unit for b in back), s.clamped)
+        return Commanded(
+            s.exposure_ev,
+            us,
+            g_db,
+            tuple(b[0] for b in back),
+            tuple((b[1] - self.gain_lo) * self.db_per_unit for b in back),
+            s.clamped,
+        )
 
     def grab(self) -> Tuple[np.ndarray, np.ndarray]:
         for c in self.cams:

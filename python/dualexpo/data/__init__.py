@@ -6,8 +6,19 @@ real Middlebury stereo pairs, and the on-disk format and loader (``open_dataset`
 from .dataset import SPLITS, Calib, Dataset, Frame, Video, generate, open_dataset, write_video
 from .io import DataFormatError
 
-__all__ = ["SPLITS", "Calib", "Dataset", "Frame", "Video", "generate", "open_dataset", "write_video",
-           "DataFormatError", "synthetic_video", "middlebury_videos"]
+__all__ = [
+    "SPLITS",
+    "Calib",
+    "Dataset",
+    "Frame",
+    "Video",
+    "generate",
+    "open_dataset",
+    "write_video",
+    "DataFormatError",
+    "synthetic_video",
+    "middlebury_videos",
+]
 
 
 def synthetic_video(seed, frames, size=(1280, 384), name="", furniture=True):

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import math
 import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Dict, Iterator, List, Optional, Sequence, Tuple, Union
+from typing import Dict, Iterator, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -36,9 +35,16 @@ class Calib:
     @classmethod
     def from_dict(cls, d: Dict, where: str = "calib") -> "Calib":
         try:
-            c = cls(width=int(d["width"]), height=int(d["height"]), focal_px=float(d["focal_px"]),
-                    baseline_m=float(d["baseline_m"]), cx=float(d["cx"]), cy=float(d["cy"]),
-                    fps=float(d.get("fps", 10.0)), hfov_deg=d.get("hfov_deg"))
+            c = cls(
+                width=int(d["width"]),
+                height=int(d["height"]),
+                focal_px=float(d["focal_px"]),
+                baseline_m=float(d["baseline_m"]),
+                cx=float(d["cx"]),
+                cy=float(d["cy"]),
+                fps=float(d.get("fps", 10.0)),
+                hfov_deg=d.get("hfov_deg"),
+            )
         except (KeyError, TypeError, ValueError) as e:
             raise io.DataFormatError(f"{where}: expected width, height, focal_px, baseline_m, cx, cy ({e})") from None
         if not (c.width > 0 and c.height > 0 and c.focal_px > 0 and c.baseline_m > 0):
@@ -103,8 +109,11 @@ def _read_frame(d: Path, calib: Calib, index: int) -> Frame:
         p = d / f"{name}.png"
         return io.read_mask(p) if p.exists() else None
 
-    v = {f"{k}_{s}": read(f"{k}_{s}", ext, hw + tail) for k, ext, tail in
-         (("radiance", "npy", (3,)), ("disparity", "pfm", ()), ("flow", "npy", (2,))) for s in ("left", "right")}
+    v = {
+        f"{k}_{s}": read(f"{k}_{s}", ext, hw + tail)
+        for k, ext, tail in (("radiance", "npy", (3,)), ("disparity", "pfm", ()), ("flow", "npy", (2,)))
+        for s in ("left", "right")
+    }
     m = {f"{k}_{s}": mask(f"{k}_{s}") for k in ("occlusion", "flow_occlusion") for s in ("left", "right")}
     return Frame(calib=calib, index=index, **v, **m)
 
@@ -113,8 +122,14 @@ class Video(Sequence[Frame]):
     """A stereo video: a sequence of Frames (read lazily from disk, or held in memory), its calib and
     labels."""
 
-    def __init__(self, calib: Calib, labels: Dict, frames: Optional[List[Frame]] = None,
-                 path: Optional[Path] = None, n_frames: Optional[int] = None) -> None:
+    def __init__(
+        self,
+        calib: Calib,
+        labels: Dict,
+        frames: Optional[List[Frame]] = None,
+        path: Optional[Path] = None,
+        n_frames: Optional[int] = None,
+    ) -> None:
         self.calib, self.labels, self.path = calib, labels, path
         self._frames = frames
         self._n = len(frames) if frames is not None else int(n_frames or 0)
@@ -246,8 +261,12 @@ def _make_one(args) -> Tuple[int, float, int]:
         except io.DataFormatError:
             done = {}
         # Renders from before the seed was recorded carry none: ``generate`` checks the split's seed.
-        if _scenes_made(done) is furniture and done.get("frames") == frames and done.get("size") == list(size) and \
-                done.get("seed", seed) == seed:
+        if (
+            _scenes_made(done) is furniture
+            and done.get("frames") == frames
+            and done.get("size") == list(size)
+            and done.get("seed", seed) == seed
+        ):
             return index, 0.0, 0
     if d.exists():  # unfinished, or made by another renderer version, scenes, length or size: render again
         import shutil
@@ -255,8 +274,9 @@ def _make_one(args) -> Tuple[int, float, int]:
         shutil.rmtree(d)
     t = time.perf_counter()
     video = synthetic_video(seed, frames, size, name=d.name, furniture=furniture)
-    write_video(d, video, generator={"generator": GENERATOR_VERSION, "size": list(size), "seed": seed,
-                                     "furniture": furniture})
+    write_video(
+        d, video, generator={"generator": GENERATOR_VERSION, "size": list(size), "seed": seed, "furniture": furniture}
+    )
     nbytes = sum(f.stat().st_size for f in d.rglob("*") if f.is_file())
     return index, time.perf_counter() - t, nbytes
 
@@ -272,13 +292,23 @@ def _check_split_seed(root: Path, seed: int) -> None:
     except io.DataFormatError:
         return
     if before is not None and int(before) != seed:
-        raise InvalidValueError(f"seed: {root} holds videos rendered with seed {before}, not {seed}; "
-                                f"render seed {seed} into another folder (or delete that one)")
+        raise InvalidValueError(
+            f"seed: {root} holds videos rendered with seed {before}, not {seed}; "
+            f"render seed {seed} into another folder (or delete that one)"
+        )
 
 
-def generate(out: "str | os.PathLike", split: str = "train", videos: Optional[int] = None, frames: Optional[int] = None,
-             size: Tuple[int, int] = (1280, 384), seed: Optional[int] = None, workers: Optional[int] = None,
-             progress: bool = True, furniture: bool = True) -> Dict:
+def generate(
+    out: "str | os.PathLike",
+    split: str = "train",
+    videos: Optional[int] = None,
+    frames: Optional[int] = None,
+    size: Tuple[int, int] = (1280, 384),
+    seed: Optional[int] = None,
+    workers: Optional[int] = None,
+    progress: bool = True,
+    furniture: bool = True,
+) -> Dict:
     """Renders a split into ``out/<split>/video_NNNNN``: deterministic per (seed, index), resumable
     (finished videos are skipped), parallel over videos. ``furniture=False`` renders the scenes without
     street furniture (generator version 2's). Returns timing and size statistics."""
@@ -326,10 +356,18 @@ def generate(out: "str | os.PathLike", split: str = "train", videos: Optional[in
     made = [r for r in done if r[1] > 0]
     n_frames = len(made) * frames
     wall = time.perf_counter() - t0
-    stats = {"split": split, "videos": videos, "frames_per_video": frames, "size": list(size), "seed": seed,
-             "furniture": bool(furniture),
-             "rendered_videos": len(made), "skipped_videos": len(done) - len(made), "wall_s": round(wall, 2),
-             "frames_per_s": round(n_frames / wall, 3) if made else None,
-             "bytes_per_frame": int(sum(r[2] for r in made) / n_frames) if made else None}
+    stats = {
+        "split": split,
+        "videos": videos,
+        "frames_per_video": frames,
+        "size": list(size),
+        "seed": seed,
+        "furniture": bool(furniture),
+        "rendered_videos": len(made),
+        "skipped_videos": len(done) - len(made),
+        "wall_s": round(wall, 2),
+        "frames_per_s": round(n_frames / wall, 3) if made else None,
+        "bytes_per_frame": int(sum(r[2] for r in made) / n_frames) if made else None,
+    }
     io.write_json(root / "generation.json", stats)
     return stats

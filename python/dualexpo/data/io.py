@@ -31,9 +31,21 @@ import numpy as np
 
 from ..errors import DualExpoError, InvalidValueError, ShapeError
 
-__all__ = ["DataFormatError", "write_pfm", "read_pfm", "write_json", "read_json", "write_npy", "read_npy",
-           "write_mask", "read_mask", "atomic_path",
-           "read_exr", "write_exr", "MAX_ELEMENTS"]
+__all__ = [
+    "DataFormatError",
+    "write_pfm",
+    "read_pfm",
+    "write_json",
+    "read_json",
+    "write_npy",
+    "read_npy",
+    "write_mask",
+    "read_mask",
+    "atomic_path",
+    "read_exr",
+    "write_exr",
+    "MAX_ELEMENTS",
+]
 
 
 class DataFormatError(DualExpoError, ValueError):
@@ -103,8 +115,11 @@ def read_pfm(path: "str | os.PathLike") -> np.ndarray:
     n = w * h * c * 4
     if len(data) < n:
         raise DataFormatError(f"{p}: truncated PFM: {len(data)} of {n} data bytes")
-    a = np.frombuffer(data[:n], dtype="<f4" if scale < 0 else ">f4").reshape(h, w, c) if c == 3 else \
-        np.frombuffer(data[:n], dtype="<f4" if scale < 0 else ">f4").reshape(h, w)
+    a = (
+        np.frombuffer(data[:n], dtype="<f4" if scale < 0 else ">f4").reshape(h, w, c)
+        if c == 3
+        else np.frombuffer(data[:n], dtype="<f4" if scale < 0 else ">f4").reshape(h, w)
+    )
     return np.ascontiguousarray(a[::-1]).astype(np.float32)
 
 

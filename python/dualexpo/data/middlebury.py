@@ -69,14 +69,15 @@ def _fill_rows(d: np.ndarray) -> np.ndarray:
     return np.where(lead, fill, out)
 
 
-def _illumination(h: int, w: int, rng: np.random.Generator, window_on: bool, xs: np.ndarray, ys: np.ndarray,
-                  params: dict) -> np.ndarray:
+def _illumination(
+    h: int, w: int, rng: np.random.Generator, window_on: bool, xs: np.ndarray, ys: np.ndarray, params: dict
+) -> np.ndarray:
     """The illumination at left-view coordinates (xs, ys)."""
     light = np.full(xs.shape, params["ambient"], np.float32)
-    for (cx, cy, sigma, gain) in params["spots"]:
-        light += params["ambient"] * gain * np.exp(-((xs - cx) ** 2 + (ys - cy) ** 2) / (2 * sigma ** 2))
+    for cx, cy, sigma, gain in params["spots"]:
+        light += params["ambient"] * gain * np.exp(-((xs - cx) ** 2 + (ys - cy) ** 2) / (2 * sigma**2))
     y0, y1 = params["shadow"]
-    light *= np.where((ys > y0) & (ys < y1), 2.0 ** -3, 1.0)
+    light *= np.where((ys > y0) & (ys < y1), 2.0**-3, 1.0)
     if window_on:
         x0, x1, wy0, wy1, gain = params["window"]
         light = np.where((xs > x0) & (xs < x1) & (ys > wy0) & (ys < wy1), params["ambient"] * gain, light)
@@ -117,7 +118,9 @@ def load_scene(name: str, root=None):
     return left, right, d1, d5
 
 
-def middlebury_videos(root=None, frames: int = 20, seed: int = 0, scenes: Optional[Sequence[str]] = None) -> List[Video]:
+def middlebury_videos(
+    root=None, frames: int = 20, seed: int = 0, scenes: Optional[Sequence[str]] = None
+) -> List[Video]:
     """One video per scene (all scenes by default); [] where the data is absent."""
     names = scene_names(root) if scenes is None else list(scenes)
     out = []
@@ -135,8 +138,10 @@ def _video(name: str, root, frames: int, seed: int) -> Video:
     h, w = d1.shape
     params = {
         "ambient": 0.02,
-        "spots": [(rng.uniform(0, w), rng.uniform(0, h), rng.uniform(0.08, 0.2) * w, 2.0 ** rng.uniform(5, 8))
-                  for _ in range(int(rng.integers(2, 4)))],
+        "spots": [
+            (rng.uniform(0, w), rng.uniform(0, h), rng.uniform(0.08, 0.2) * w, 2.0 ** rng.uniform(5, 8))
+            for _ in range(int(rng.integers(2, 4)))
+        ],
         "shadow": tuple(sorted(rng.uniform(0, h, 2))),
         "window": _window(rng, w, h),
     }
@@ -163,13 +168,36 @@ def _video(name: str, root, frames: int, seed: int) -> Video:
         occ_l = ~np.isfinite(dl) | (u - np.nan_to_num(dl) < -0.5)
         occ_r = ~np.isfinite(dr) | (u + np.nan_to_num(dr) > cw - 0.5)
         vv, uu = np.mgrid[0:ch, 0:cw]
-        gone = (uu + flow[..., 0] < 0) | (uu + flow[..., 0] > cw - 1) | (vv + flow[..., 1] < 0) | (vv + flow[..., 1] > ch - 1)
-        out.append(Frame(np.ascontiguousarray(rl[crop]), np.ascontiguousarray(rr[crop]),
-                         np.where(np.isfinite(dl), dl, np.inf).astype(np.float32),
-                         np.where(np.isfinite(dr), dr, np.inf).astype(np.float32),
-                         flow, flow.copy(), calib, occ_l, occ_r, gone, gone.copy(), t))
-    labels = {"name": f"middlebury_{name}", "seed": int(seed), "source": "middlebury2006", "scene": name,
-              "time_of_day": "indoor", "events": [{"type": "window_on", "frame": frames // 2}],
-              "illumination": {k: (np.asarray(v).tolist()) for k, v in params.items()},
-              "dr_db": [round(dynamic_range_db(f.radiance_left), 2) for f in out]}
+        gone = (
+            (uu + flow[..., 0] < 0)
+            | (uu + flow[..., 0] > cw - 1)
+            | (vv + flow[..., 1] < 0)
+            | (vv + flow[..., 1] > ch - 1)
+        )
+        out.append(
+            Frame(
+                np.ascontiguousarray(rl[crop]),
+                np.ascontiguousarray(rr[crop]),
+                np.where(np.isfinite(dl), dl, np.inf).astype(np.float32),
+                np.where(np.isfinite(dr), dr, np.inf).astype(np.float32),
+                flow,
+                flow.copy(),
+                calib,
+                occ_l,
+                occ_r,
+                gone,
+                gone.copy(),
+                t,
+            )
+        )
+    labels = {
+        "name": f"middlebury_{name}",
+        "seed": int(seed),
+        "source": "middlebury2006",
+        "scene": name,
+        "time_of_day": "indoor",
+        "events": [{"type": "window_on", "frame": frames // 2}],
+        "illumination": {k: (np.asarray(v).tolist()) for k, v in params.items()},
+        "dr_db": [round(dynamic_range_db(f.radiance_left), 2) for f in out],
+    }
     return Video(calib, labels, frames=out)

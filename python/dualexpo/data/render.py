@@ -43,8 +43,16 @@ class Rig:
         return (self.height - 1) / 2.0
 
     def calib(self) -> Dict:
-        return {"width": self.width, "height": self.height, "focal_px": self.focal_px, "cx": self.cx, "cy": self.cy,
-                "baseline_m": self.baseline_m, "hfov_deg": self.hfov_deg, "fps": self.fps}
+        return {
+            "width": self.width,
+            "height": self.height,
+            "focal_px": self.focal_px,
+            "cx": self.cx,
+            "cy": self.cy,
+            "baseline_m": self.baseline_m,
+            "hfov_deg": self.hfov_deg,
+            "fps": self.fps,
+        }
 
 
 @dataclass
@@ -130,7 +138,7 @@ class Pose:
 
 def _pixel_rays(rig: Rig) -> np.ndarray:
     """Camera-frame ray directions (H, W, 3) through pixel centres, z = 1."""
-    v, u = np.mgrid[0:rig.height, 0:rig.width].astype(np.float64)
+    v, u = np.mgrid[0 : rig.height, 0 : rig.width].astype(np.float64)
     return np.stack([(u - rig.cx) / rig.focal_px, (v - rig.cy) / rig.focal_px, np.ones_like(u)], axis=2)
 
 
@@ -187,7 +195,7 @@ def _sample(tex: np.ndarray, s: np.ndarray, t: np.ndarray) -> np.ndarray:
     x0, y0 = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
     fx, fy = (x - x0)[:, None], (y - y0)[:, None]
     x0, y0, x1, y1 = x0 % w, y0 % h, (x0 + 1) % w, (y0 + 1) % h
-    return ((tex[y0, x0] * (1 - fx) + tex[y0, x1] * fx) * (1 - fy) + (tex[y1, x0] * (1 - fx) + tex[y1, x1] * fx) * fy)
+    return (tex[y0, x0] * (1 - fx) + tex[y0, x1] * fx) * (1 - fy) + (tex[y1, x0] * (1 - fx) + tex[y1, x1] * fx) * fy
 
 
 def _ground_albedo(scene: Scene, p: np.ndarray, footprint_m: np.ndarray) -> np.ndarray:
@@ -197,8 +205,12 @@ def _ground_albedo(scene: Scene, p: np.ndarray, footprint_m: np.ndarray) -> np.n
     alb = _sample_mip(tex, x / 3.0, z / 3.0, footprint_m / 3.0) * 0.35 + 0.03
     half = scene.road_half_width
     side = np.abs(x) > half
-    alb[side] = _sample_mip(scene.textures[(scene.ground_texture + 1) % len(scene.textures)], x[side] / 2.0,
-                            z[side] / 2.0, footprint_m[side] / 2.0)
+    alb[side] = _sample_mip(
+        scene.textures[(scene.ground_texture + 1) % len(scene.textures)],
+        x[side] / 2.0,
+        z[side] / 2.0,
+        footprint_m[side] / 2.0,
+    )
     centre = (np.abs(x) < 0.08) & ((z % 6.0) < 3.0)
     edge = np.abs(np.abs(x) - (half - 0.2)) < 0.08
     alb[centre | edge] = 0.8
@@ -215,8 +227,15 @@ def _face_uv(p: np.ndarray, lo: np.ndarray, face: np.ndarray, scale: np.ndarray)
     return rel[idx, a] / scale, rel[idx, b] / scale
 
 
-def render_view(scene: Scene, rig: Rig, pose: Pose, frame: int, offset_x: float = 0.0,
-                shadows: bool = True, ego_pose: Optional[Pose] = None) -> Dict[str, np.ndarray]:
+def render_view(
+    scene: Scene,
+    rig: Rig,
+    pose: Pose,
+    frame: int,
+    offset_x: float = 0.0,
+    shadows: bool = True,
+    ego_pose: Optional[Pose] = None,
+) -> Dict[str, np.ndarray]:
     """One view (``offset_x`` = 0 left, = baseline right) at ``frame``: radiance (H, W, 3) float32,
     depth z (H, W) [m, inf for sky], hit ids, world points and the object each pixel sees."""
     r = pose.rotation()
@@ -224,8 +243,9 @@ def render_view(scene: Scene, rig: Rig, pose: Pose, frame: int, offset_x: float 
     rays_cam = _pixel_rays(rig).reshape(-1, 3)
     dirs = rays_cam @ r.T  # camera -> world
     boxes = scene.boxes_at(frame)
-    t, ids, face = _native.cast_first(centre[None].astype(np.float32), dirs.astype(np.float32), boxes,
-                                      float(scene.ground_y), 1e-4)
+    t, ids, face = _native.cast_first(
+        centre[None].astype(np.float32), dirs.astype(np.float32), boxes, float(scene.ground_y), 1e-4
+    )
     t = t.astype(np.float64)
     miss = ids < 0
     n_boxes = len(scene.boxes)
@@ -300,7 +320,7 @@ def render_view(scene: Scene, rig: Rig, pose: Pose, frame: int, offset_x: float 
             lp = np.asarray(ego.position) + er @ lp
             ldir_spot = None if ldir_spot is None else er @ ldir_spot
         vec = lp - pts
-        dist2 = np.maximum((vec ** 2).sum(axis=1), 0.05)
+        dist2 = np.maximum((vec**2).sum(axis=1), 0.05)
         ldir = vec / np.sqrt(dist2)[:, None]
         cosn = np.clip((normal * ldir).sum(axis=1), 0.0, None) * hit
         if ldir_spot is not None:
@@ -327,8 +347,15 @@ def render_view(scene: Scene, rig: Rig, pose: Pose, frame: int, offset_x: float 
     # The camera-frame rays have z = 1, so the distance along them is the depth z.
     z = np.where(hit, t, np.inf)
     h, w = rig.height, rig.width
-    return {"radiance": rad.reshape(h, w, 3).astype(np.float32), "depth": z.reshape(h, w), "ids": ids,
-            "points": pts, "dirs": dirs, "miss": miss, "centre": centre}
+    return {
+        "radiance": rad.reshape(h, w, 3).astype(np.float32),
+        "depth": z.reshape(h, w),
+        "ids": ids,
+        "points": pts,
+        "dirs": dirs,
+        "miss": miss,
+        "centre": centre,
+    }
 
 
 def _visible_from(scene: Scene, frame: int, view: Dict, other_centre: np.ndarray) -> np.ndarray:
@@ -338,8 +365,9 @@ def _visible_from(scene: Scene, frame: int, view: Dict, other_centre: np.ndarray
     seg = np.where(miss[:, None], pts, pts - other_centre)
     tmax = np.where(miss, np.inf, 1.0 - 1e-4)
     # The ground plane occludes nothing: cameras are above it and every point is on or above it.
-    blocked = _native.cast_any(other_centre[None].astype(np.float32), seg.astype(np.float32), tmax.astype(np.float32),
-                               boxes, 1e-4)
+    blocked = _native.cast_any(
+        other_centre[None].astype(np.float32), seg.astype(np.float32), tmax.astype(np.float32), boxes, 1e-4
+    )
     return ~blocked
 
 
@@ -348,18 +376,19 @@ def _flow(scene: Scene, rig: Rig, view: Dict, pose_next: Pose, offset_x: float, 
     pixel sees (moving with its object) projects one frame later; and the moved points."""
     pts = view["points"].copy()
     ids, miss = view["ids"], view["miss"]
-    n = len(scene.boxes)
     for k, b in enumerate(scene.boxes):
         v = np.asarray(b.velocity, np.float64)
         if np.any(v != 0):
             pts[ids == k] += v
     uv_next = _project(rig, pose_next, offset_x, pts, miss)
-    v, u = np.mgrid[0:rig.height, 0:rig.width]
+    v, u = np.mgrid[0 : rig.height, 0 : rig.width]
     uv = np.stack([u.ravel(), v.ravel()], axis=1).astype(np.float64)
     return (uv_next - uv).reshape(rig.height, rig.width, 2).astype(np.float32), pts
 
 
-def render_frame(scene: Scene, rig: Rig, pose: Pose, pose_next: Pose, frame: int, shadows: bool = True) -> Dict[str, np.ndarray]:
+def render_frame(
+    scene: Scene, rig: Rig, pose: Pose, pose_next: Pose, frame: int, shadows: bool = True
+) -> Dict[str, np.ndarray]:
     """Both views of one frame with their ground truth: radiance, disparity (px, f B / z; 0 for the
     sky), depth (m), occlusion (True where the other camera cannot see the point) and flow to the next
     frame."""

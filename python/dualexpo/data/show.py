@@ -25,13 +25,25 @@ def show(path: "str | Path", video: int = 0, frame: int = 0, out: Optional["str 
     ev0 = base_ev(f.radiance_left, cam)
     lo, hi = (capture(f.radiance_left, ev, cam, seed=frame) for ev in (ev0 - 1.25, ev0 + 1.25))
     dmax = float(np.nanpercentile(np.where(np.isfinite(f.disparity_left), f.disparity_left, np.nan), 99)) or 1.0
-    rows = [[tonemap(f.radiance_left), tonemap(f.radiance_right), lo, hi],
-            [colour_disparity(f.disparity_left, dmax), colour_disparity(f.disparity_right, dmax), colour_flow(f.flow_left),
-             (f.occlusion_left if f.occlusion_left is not None else np.zeros_like(f.disparity_left)).astype(np.float32)]]
+    rows = [
+        [tonemap(f.radiance_left), tonemap(f.radiance_right), lo, hi],
+        [
+            colour_disparity(f.disparity_left, dmax),
+            colour_disparity(f.disparity_right, dmax),
+            colour_flow(f.flow_left),
+            (f.occlusion_left if f.occlusion_left is not None else np.zeros_like(f.disparity_left)).astype(np.float32),
+        ],
+    ]
     labels = vid.labels
-    titles = [["radiance left (log tone map)", "radiance right", f"8-bit capture at {ev0 - 1.25:+.2f} EV",
-               f"8-bit capture at {ev0 + 1.25:+.2f} EV"],
-              [f"disparity left (0-{dmax:.0f} px)", "disparity right", "flow left (t -> t+1)", "occluded in the right view"]]
+    titles = [
+        [
+            "radiance left (log tone map)",
+            "radiance right",
+            f"8-bit capture at {ev0 - 1.25:+.2f} EV",
+            f"8-bit capture at {ev0 + 1.25:+.2f} EV",
+        ],
+        [f"disparity left (0-{dmax:.0f} px)", "disparity right", "flow left (t -> t+1)", "occluded in the right view"],
+    ]
     events = ", ".join(f"{e['type']}@{e['frame']}" for e in labels.get("events", []))
     dr = labels.get("dr_db", [None])[frame] if frame < len(labels.get("dr_db", [])) else None
     sup = f"{labels.get('name', '')} frame {frame}: {labels.get('time_of_day', '')}; {events}; DR {dr} dB"

@@ -17,7 +17,7 @@ pedestrians, sign posts, hedges and kiosks along both kerbs (|x| = 3.3-5.6 m, th
 in front of the facades, so that the dark stretches between lamp pools, the shadows and the tunnels hold depth
 structure of their own (edges that only an exposure which lifts them out of the noise shows). Before,
 a black region was a facade or the road, whose depth follows from its outline, and no exposure could
-change a depth map much (``scripts/exposure_sensitivity.py``). The furniture is drawn from a random
+change a depth map much (``experiments/exposure_sensitivity.py``). The furniture is drawn from a random
 stream of its own, so the rest of a seed's scene is unchanged by it.
 """
 
@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Dict, List, Tuple
+from typing import List, Tuple
 
 import numpy as np
 
@@ -58,7 +58,12 @@ def sample_spec(seed: int, frames: int, fps: float = 10.0) -> VideoSpec:
     mid = max(1, frames // 2)
     events: List[Tuple[str, int]] = []
     if tod in ("day", "dusk") and rng.random() < 0.6:
-        events.append((("tunnel_entry", "tunnel_exit")[int(rng.integers(2))], int(rng.integers(max(1, frames // 4), max(2, 3 * frames // 4)))))
+        events.append(
+            (
+                ("tunnel_entry", "tunnel_exit")[int(rng.integers(2))],
+                int(rng.integers(max(1, frames // 4), max(2, 3 * frames // 4))),
+            )
+        )
     if tod in ("night", "dusk"):
         events.append(("oncoming_headlights", int(rng.integers(0, mid + 1))))
     if tod == "night":
@@ -74,7 +79,7 @@ def ego_pose(spec: VideoSpec, frame: int) -> Pose:
     yaw = spec.yaw_rate * frame
     # Integrate the heading so a small yaw rate bends the path gently.
     z = spec.speed_m_per_frame * frame
-    x = -0.5 * spec.speed_m_per_frame * spec.yaw_rate * frame ** 2 + 1.8  # right-hand lane
+    x = -0.5 * spec.speed_m_per_frame * spec.yaw_rate * frame**2 + 1.8  # right-hand lane
     return Pose((x, 0.0, z), yaw)
 
 
@@ -82,15 +87,31 @@ def _sky(tod: str, rng: np.random.Generator) -> Sky:
     if tod == "day":
         el, az = math.radians(rng.uniform(25, 65)), rng.uniform(-math.pi, math.pi)
         sun = np.array([30.0, 29.0, 27.0]) * rng.uniform(0.7, 1.3)
-        return Sky(sun_dir=(math.cos(el) * math.sin(az), -math.sin(el), math.cos(el) * math.cos(az)), sun=tuple(sun),
-                   ambient=(5.0, 5.5, 6.5), horizon=(5.0, 5.5, 6.0), zenith=(2.0, 3.0, 6.0))
+        return Sky(
+            sun_dir=(math.cos(el) * math.sin(az), -math.sin(el), math.cos(el) * math.cos(az)),
+            sun=tuple(sun),
+            ambient=(5.0, 5.5, 6.5),
+            horizon=(5.0, 5.5, 6.0),
+            zenith=(2.0, 3.0, 6.0),
+        )
     if tod == "dusk":
         el, az = math.radians(rng.uniform(2, 8)), rng.uniform(-0.35, 0.35)
-        return Sky(sun_dir=(math.cos(el) * math.sin(az), -math.sin(el), math.cos(el) * math.cos(az)),
-                   sun=(9.0, 5.0, 2.0), ambient=(0.6, 0.45, 0.4), horizon=(2.0, 1.0, 0.5), zenith=(0.2, 0.25, 0.5),
-                   disk=(8e3, 5e3, 2e3))
-    return Sky(sun_dir=(0.0, -1.0, 0.0), sun=(0.0, 0.0, 0.0), ambient=(0.003, 0.003, 0.004),
-               horizon=(0.004, 0.004, 0.006), zenith=(0.001, 0.001, 0.002), disk=(0.0, 0.0, 0.0))
+        return Sky(
+            sun_dir=(math.cos(el) * math.sin(az), -math.sin(el), math.cos(el) * math.cos(az)),
+            sun=(9.0, 5.0, 2.0),
+            ambient=(0.6, 0.45, 0.4),
+            horizon=(2.0, 1.0, 0.5),
+            zenith=(0.2, 0.25, 0.5),
+            disk=(8e3, 5e3, 2e3),
+        )
+    return Sky(
+        sun_dir=(0.0, -1.0, 0.0),
+        sun=(0.0, 0.0, 0.0),
+        ambient=(0.003, 0.003, 0.004),
+        horizon=(0.004, 0.004, 0.006),
+        zenith=(0.001, 0.001, 0.002),
+        disk=(0.0, 0.0, 0.0),
+    )
 
 
 # Street furniture: (kind, width x, height y, depth z) ranges in metres, and how often each is drawn.
@@ -126,12 +147,28 @@ def street_furniture(spec: VideoSpec, length: float, n_textures: int) -> List[Bo
             if kinds[k] == "pedestrian" and rng.random() < 0.2:
                 v = float(rng.uniform(0.8, 1.8)) / 10.0 * (1 if rng.random() < 0.5 else -1)
             tex = int(rng.integers(0, n_textures))
-            out.append(Box(lo, hi, texture=tex, tex_scale_m=float(rng.uniform(0.5, 2.0)), velocity=(0.0, 0.0, v),
-                           gloss=0.05, kind=kinds[k]))
+            out.append(
+                Box(
+                    lo,
+                    hi,
+                    texture=tex,
+                    tex_scale_m=float(rng.uniform(0.5, 2.0)),
+                    velocity=(0.0, 0.0, v),
+                    gloss=0.05,
+                    kind=kinds[k],
+                )
+            )
             if kinds[k] == "sign":  # the plate on top of the post
                 pw = float(rng.uniform(0.5, 0.9))
-                out.append(Box([x - pw / 2, ground - h - pw, z - 0.02], [x + pw / 2, ground - h + 0.05, z + 0.06],
-                               texture=int(rng.integers(0, n_textures)), tex_scale_m=0.8, kind="sign"))
+                out.append(
+                    Box(
+                        [x - pw / 2, ground - h - pw, z - 0.02],
+                        [x + pw / 2, ground - h + 0.05, z + 0.06],
+                        texture=int(rng.integers(0, n_textures)),
+                        tex_scale_m=0.8,
+                        kind="sign",
+                    )
+                )
             z += d + float(rng.uniform(1.5, 5.0))
     return out
 
@@ -167,8 +204,16 @@ def build_scene(spec: VideoSpec, rig: Rig, furniture: bool = True) -> Scene:
                 tex = int(rng.integers(0, n_proc))
             else:
                 tex = int(rng.integers(n_proc, len(bank)))
-            boxes.append(Box(lo, hi, texture=tex, tex_scale_m=float(rng.uniform(3, 8)),
-                             window_emission=float(rng.uniform(0.3, 3.0)) if night else 0.0, kind="building"))
+            boxes.append(
+                Box(
+                    lo,
+                    hi,
+                    texture=tex,
+                    tex_scale_m=float(rng.uniform(3, 8)),
+                    window_emission=float(rng.uniform(0.3, 3.0)) if night else 0.0,
+                    kind="building",
+                )
+            )
             z += depth + gap
     # Parked and moving cars.
     for _ in range(int(rng.integers(3, 8))):
@@ -180,14 +225,28 @@ def build_scene(spec: VideoSpec, rig: Rig, furniture: bool = True) -> Scene:
             # A slower car in the ego lane stays at least 8 m ahead for the whole video (before, the
             # ego car could drive into it, filling the view with a box 1 m away).
             z = max(z, 8.0 + (spec.speed_m_per_frame - v) * spec.frames)
-        boxes.append(Box([lane - w / 2, 1.5 - h, z], [lane + w / 2, 1.5 - 0.25, z + l], texture=int(rng.integers(0, n_proc)),
-                         tex_scale_m=2.0, velocity=(0.0, 0.0, float(v)), gloss=0.6 if "glints" in events else 0.05,
-                         kind="car"))
+        boxes.append(
+            Box(
+                [lane - w / 2, 1.5 - h, z],
+                [lane + w / 2, 1.5 - 0.25, z + l],
+                texture=int(rng.integers(0, n_proc)),
+                tex_scale_m=2.0,
+                velocity=(0.0, 0.0, float(v)),
+                gloss=0.6 if "glints" in events else 0.05,
+                kind="car",
+            )
+        )
         if night and lane == 1.8:  # tail lights
-            k = len(boxes) - 1
             for dx in (-0.7, 0.6):
-                boxes.append(Box([lane + dx, 0.6, z - 0.02], [lane + dx + 0.1, 0.7, z], emission=(60.0, 4.0, 3.0),
-                                 velocity=(0.0, 0.0, float(v)), kind="tail_light"))
+                boxes.append(
+                    Box(
+                        [lane + dx, 0.6, z - 0.02],
+                        [lane + dx + 0.1, 0.7, z],
+                        emission=(60.0, 4.0, 3.0),
+                        velocity=(0.0, 0.0, float(v)),
+                        kind="tail_light",
+                    )
+                )
     if "oncoming_headlights" in events:
         # Cars in the other lane that pass the ego car around the event frame.
         for j in range(int(rng.integers(1, 4))):
@@ -197,24 +256,58 @@ def build_scene(spec: VideoSpec, rig: Rig, furniture: bool = True) -> Scene:
             z0 = z_meet + speed * meet + 6.0
             x = -1.8
             car = len(boxes)
-            boxes.append(Box([x - 0.9, -0.1, z0], [x + 0.9, 1.25, z0 + 4.5], texture=int(rng.integers(0, n_proc)),
-                             tex_scale_m=2.0, velocity=(0.0, 0.0, -speed), kind="car"))
+            boxes.append(
+                Box(
+                    [x - 0.9, -0.1, z0],
+                    [x + 0.9, 1.25, z0 + 4.5],
+                    texture=int(rng.integers(0, n_proc)),
+                    tex_scale_m=2.0,
+                    velocity=(0.0, 0.0, -speed),
+                    kind="car",
+                )
+            )
             for dx in (-0.65, 0.45):
-                boxes.append(Box([x + dx, 0.55, z0 - 0.03], [x + dx + 0.2, 0.72, z0], emission=(3000.0, 2900.0, 2600.0),
-                                 velocity=(0.0, 0.0, -speed), kind="headlight"))
-                lights.append(PointLight((x + dx + 0.1, 0.6, z0 - 0.1), (2500.0, 2400.0, 2200.0), direction=(0.0, 0.08, -1.0),
-                                         cos_cutoff=0.85, attached_to=car))
+                boxes.append(
+                    Box(
+                        [x + dx, 0.55, z0 - 0.03],
+                        [x + dx + 0.2, 0.72, z0],
+                        emission=(3000.0, 2900.0, 2600.0),
+                        velocity=(0.0, 0.0, -speed),
+                        kind="headlight",
+                    )
+                )
+                lights.append(
+                    PointLight(
+                        (x + dx + 0.1, 0.6, z0 - 0.1),
+                        (2500.0, 2400.0, 2200.0),
+                        direction=(0.0, 0.08, -1.0),
+                        cos_cutoff=0.85,
+                        attached_to=car,
+                    )
+                )
     if "street_lamps" in events:
         for z in np.arange(float(rng.uniform(5, 15)), length, float(rng.uniform(18, 30))):
             for side in (-1.0, 1.0):
                 x = side * 5.0
-                boxes.append(Box([x - 0.08, -4.0, z - 0.08], [x + 0.08, 1.5, z + 0.08], texture=0, tex_scale_m=1.0, kind="pole"))
-                boxes.append(Box([x - 0.3, -4.2, z - 0.2], [x + 0.3, -4.05, z + 0.2], emission=(400.0, 330.0, 200.0), kind="lamp"))
-                lights.append(PointLight((x, -3.95, z), (220.0, 180.0, 110.0), direction=(0.0, 1.0, 0.0), cos_cutoff=0.2))
+                boxes.append(
+                    Box([x - 0.08, -4.0, z - 0.08], [x + 0.08, 1.5, z + 0.08], texture=0, tex_scale_m=1.0, kind="pole")
+                )
+                boxes.append(
+                    Box(
+                        [x - 0.3, -4.2, z - 0.2], [x + 0.3, -4.05, z + 0.2], emission=(400.0, 330.0, 200.0), kind="lamp"
+                    )
+                )
+                lights.append(
+                    PointLight((x, -3.95, z), (220.0, 180.0, 110.0), direction=(0.0, 1.0, 0.0), cos_cutoff=0.2)
+                )
     if night or spec.time_of_day == "dusk":
         # The ego car's headlights.
         for dx in (-0.7, 0.7):
-            lights.append(PointLight((dx - 0.0, 0.8, 1.0), (1500.0, 1450.0, 1350.0), direction=(0.0, 0.12, 1.0), cos_cutoff=0.8, ego=True))
+            lights.append(
+                PointLight(
+                    (dx - 0.0, 0.8, 1.0), (1500.0, 1450.0, 1350.0), direction=(0.0, 0.12, 1.0), cos_cutoff=0.8, ego=True
+                )
+            )
     for kind in ("tunnel_entry", "tunnel_exit"):
         if kind in events:
             f = events[kind]
@@ -240,8 +333,10 @@ def build_scene(spec: VideoSpec, rig: Rig, furniture: bool = True) -> Scene:
     if shelters:
         keep = []
         for b in boxes:
-            inside = any(b.kind == "building" and b.lo[2] < hi[2] and b.hi[2] > lo[2] and abs(b.lo[0] + b.hi[0]) / 2 < 15
-                         for lo, hi, _ in shelters)
+            inside = any(
+                b.kind == "building" and b.lo[2] < hi[2] and b.hi[2] > lo[2] and abs(b.lo[0] + b.hi[0]) / 2 < 15
+                for lo, hi, _ in shelters
+            )
             if not inside:
                 keep.append(b)
         # Lights index boxes: remap attachments.
@@ -251,5 +346,12 @@ def build_scene(spec: VideoSpec, rig: Rig, furniture: bool = True) -> Scene:
                 light.attached_to = remap[id(boxes[light.attached_to])]
         boxes = keep
     sky = _sky(spec.time_of_day, rng)
-    return Scene(boxes=boxes, sky=sky, lights=lights, ground_y=1.5, ground_texture=int(rng.integers(0, n_proc)),
-                 shelters=shelters, textures=bank)
+    return Scene(
+        boxes=boxes,
+        sky=sky,
+        lights=lights,
+        ground_y=1.5,
+        ground_texture=int(rng.integers(0, n_proc)),
+        shelters=shelters,
+        textures=bank,
+    )

@@ -86,13 +86,19 @@ def marks(rng, size=SIZE):
         while x < size - 8:
             w = int(rng.integers(2, 9))
             h = int(rng.integers(6, 14))
-            g[y0:y0 + h, x:x + w] = 0.08
+            g[y0 : y0 + h, x : x + w] = 0.08
             x += w + int(rng.integers(2, 12))
     return _tint(0.8 * g + 0.2 * _noise(rng, size, 3), rng)
 
 
-PROCEDURAL: Dict[str, Callable] = {"noise": noise, "stripes": stripes, "checkers": checkers, "bricks": bricks,
-                                   "windows": windows, "marks": marks}
+PROCEDURAL: Dict[str, Callable] = {
+    "noise": noise,
+    "stripes": stripes,
+    "checkers": checkers,
+    "bricks": bricks,
+    "windows": windows,
+    "marks": marks,
+}
 
 _NATURAL = ("brick", "grass", "gravel", "astronaut", "coffee", "chelsea", "rocket", "camera")
 

@@ -33,9 +33,12 @@ class StereoPairs:
         vid = self.videos[v]
         f1, f2 = vid[t], vid[t + 1]
         arrays = {
-            "radiance_left_1": f1.radiance_left, "radiance_right_1": f1.radiance_right,
-            "radiance_left_2": f2.radiance_left, "radiance_right_2": f2.radiance_right,
-            "disparity": f1.disparity_left[..., None], "valid": f1.valid_left()[..., None],
+            "radiance_left_1": f1.radiance_left,
+            "radiance_right_1": f1.radiance_right,
+            "radiance_left_2": f2.radiance_left,
+            "radiance_right_2": f2.radiance_right,
+            "disparity": f1.disparity_left[..., None],
+            "valid": f1.valid_left()[..., None],
             "flow_12": f1.flow_left,
         }
         if self.crop is not None:
@@ -47,7 +50,7 @@ class StereoPairs:
                 raise InvalidValueError(f"crop: expected at most the frame size {h}x{w}, got {ch}x{cw}")
             rng = np.random.default_rng([self.seed, i])
             y, x = int(rng.integers(0, h - ch + 1)), int(rng.integers(0, w - cw + 1))
-            arrays = {k: a[y:y + ch, x:x + cw] for k, a in arrays.items()}
+            arrays = {k: a[y : y + ch, x : x + cw] for k, a in arrays.items()}
         out = {k: torch.from_numpy(np.ascontiguousarray(np.moveaxis(a, -1, 0))) for k, a in arrays.items()}
         out["focal_px"] = vid.calib.focal_px
         out["baseline_m"] = vid.calib.baseline_m

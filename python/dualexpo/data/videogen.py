@@ -23,8 +23,9 @@ def dynamic_range_db(radiance: np.ndarray, lo_pct: float = 0.1, hi_pct: float = 
     return float(20 * np.log10(hi / lo))
 
 
-def synthetic_video(seed: int, frames: int, size: Tuple[int, int] = (1280, 384), name: str = "",
-                    furniture: bool = True) -> Video:
+def synthetic_video(
+    seed: int, frames: int, size: Tuple[int, int] = (1280, 384), name: str = "", furniture: bool = True
+) -> Video:
     """Renders the video of ``seed``: ``frames`` frames at ``size`` = (width, height); ``furniture``
     adds the street furniture (``synthetic.street_furniture``; False: generator version 2's scenes)."""
     from ..errors import InvalidValueError
@@ -41,12 +42,30 @@ def synthetic_video(seed: int, frames: int, size: Tuple[int, int] = (1280, 384),
     out = []
     for f in range(frames):
         r = render_frame(scene, rig, ego_pose(spec, f), ego_pose(spec, f + 1), f)
-        out.append(Frame(r["radiance_left"], r["radiance_right"], r["disparity_left"], r["disparity_right"],
-                         r["flow_left"], r["flow_right"], calib, r["occlusion_left"], r["occlusion_right"],
-                         r["flow_occlusion_left"], r["flow_occlusion_right"], f))
-    labels = {"name": name, "seed": int(seed), "source": "synthetic", "time_of_day": spec.time_of_day,
-              "furniture": bool(furniture),
-              "events": [{"type": t, "frame": f} for t, f in spec.events],
-              "speed_mps": round(spec.speed_m_per_frame * rig.fps, 3),
-              "dr_db": [round(dynamic_range_db(fr.radiance_left), 2) for fr in out]}
+        out.append(
+            Frame(
+                r["radiance_left"],
+                r["radiance_right"],
+                r["disparity_left"],
+                r["disparity_right"],
+                r["flow_left"],
+                r["flow_right"],
+                calib,
+                r["occlusion_left"],
+                r["occlusion_right"],
+                r["flow_occlusion_left"],
+                r["flow_occlusion_right"],
+                f,
+            )
+        )
+    labels = {
+        "name": name,
+        "seed": int(seed),
+        "source": "synthetic",
+        "time_of_day": spec.time_of_day,
+        "furniture": bool(furniture),
+        "events": [{"type": t, "frame": f} for t, f in spec.events],
+        "speed_mps": round(spec.speed_m_per_frame * rig.fps, 3),
+        "dr_db": [round(dynamic_range_db(fr.radiance_left), 2) for fr in out],
+    }
     return Video(calib, labels, frames=out)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import List, Optional, Sequence
+from typing import Optional, Sequence
 
 import numpy as np
 
@@ -14,7 +14,7 @@ def tonemap(radiance: np.ndarray, stops: float = 14.0) -> np.ndarray:
     """Log tone mapping of linear radiance to [0, 1] RGB over ``stops`` below the 99.9th percentile."""
     y = radiance.mean(axis=2) if radiance.ndim == 3 else radiance
     top = float(np.percentile(y[np.isfinite(y)], 99.9)) or 1.0
-    v = np.log2(np.maximum(radiance, top * 2.0 ** -stops) / top) / stops + 1.0
+    v = np.log2(np.maximum(radiance, top * 2.0**-stops) / top) / stops + 1.0
     return np.clip(v, 0.0, 1.0)
 
 
@@ -37,8 +37,9 @@ def colour_flow(flow: np.ndarray, vmax: Optional[float] = None) -> np.ndarray:
     return mc.hsv_to_rgb(hsv)
 
 
-def contact_sheet(rows: Sequence[Sequence[np.ndarray]], titles: Sequence[Sequence[str]], path: "str | Path",
-                  suptitle: str = "") -> None:
+def contact_sheet(
+    rows: Sequence[Sequence[np.ndarray]], titles: Sequence[Sequence[str]], path: "str | Path", suptitle: str = ""
+) -> None:
     """A grid of images (RGB float [0, 1], uint8, or 2-D) saved as PNG."""
     import matplotlib
 

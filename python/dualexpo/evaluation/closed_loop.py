@@ -19,8 +19,16 @@ __all__ = ["CONTROLLERS", "DUAL", "controllers", "run_controllers", "scored_fram
 
 # Every controller an evaluation can run: the paper's Table 1, the fixed pair (its "w/o ADEC"), and the
 # exposure-control ablations.
-CONTROLLERS = ("average", "gradient", "neural", "fixed_dual", "adec", "adec_gap_1.5", "adec_reduced_rate",
-               "adec_unequal_start")
+CONTROLLERS = (
+    "average",
+    "gradient",
+    "neural",
+    "fixed_dual",
+    "adec",
+    "adec_gap_1.5",
+    "adec_reduced_rate",
+    "adec_unequal_start",
+)
 # The controllers that alternate two exposures (scored through the dual-exposure path).
 DUAL = frozenset({"adec", "fixed_dual", "adec_gap_1.5", "adec_reduced_rate", "adec_unequal_start"})
 

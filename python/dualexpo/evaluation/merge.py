@@ -17,17 +17,23 @@ __all__ = ["merge", "traces", "PAPER", "ABLATION", "EXPOSURE_ABLATION_NAMES"]
 
 # The seed paper's numbers (method notes; the authors' PDF has a later version with other values).
 PAPER = {
-    "table1": {"average": {"mae_px": 2.823, "depth_mae_m": 2.768, "fps": 616.27},
-               "gradient": {"mae_px": 2.948, "depth_mae_m": 2.585, "fps": 42.10},
-               "neural": {"mae_px": 2.778, "depth_mae_m": 1.923, "fps": 0.25},
-               "adec": {"mae_px": 1.355, "depth_mae_m": 1.914, "fps": 124.58}},
+    "table1": {
+        "average": {"mae_px": 2.823, "depth_mae_m": 2.768, "fps": 616.27},
+        "gradient": {"mae_px": 2.948, "depth_mae_m": 2.585, "fps": 42.10},
+        "neural": {"mae_px": 2.778, "depth_mae_m": 1.923, "fps": 0.25},
+        "adec": {"mae_px": 1.355, "depth_mae_m": 1.914, "fps": 124.58},
+    },
     "ablation": {"no_adec": 6.28, "no_weights": 3.40, "no_motion": 8.37, "full": 2.90},
     "exposure_ablation": {"gap_2.5": 2.745, "gap_1.5": 2.876, "reduced_rate": 2.763, "unequal_start": 3.252},
     "dr_expansion_pct": 160,
 }
 ABLATION = {"no_adec": "fixed_dual", "no_weights": "no_weights", "no_motion": "no_motion", "full": "adec"}
-EXPOSURE_ABLATION_NAMES = {"gap_2.5": "adec", "gap_1.5": "adec_gap_1.5", "reduced_rate": "adec_reduced_rate",
-                           "unequal_start": "adec_unequal_start"}
+EXPOSURE_ABLATION_NAMES = {
+    "gap_2.5": "adec",
+    "gap_1.5": "adec_gap_1.5",
+    "reduced_rate": "adec_reduced_rate",
+    "unequal_start": "adec_unequal_start",
+}
 
 
 def _collect(results: Sequence[Dict], kind: str) -> Dict[str, List[Dict]]:
@@ -96,10 +102,14 @@ def merge(results: Sequence[Dict], cfg) -> Dict[str, Any]:
         t1[c] = e
     out["table1"] = t1
     out["ablation"] = {v: _entry(syn.get(src, [])) for v, src in ABLATION.items() if src in syn or src == "adec"}
-    out["exposure_ablation"] = {v: _entry(syn.get(src, [])) for v, src in EXPOSURE_ABLATION_NAMES.items()
-                                if src in cfg.controllers}
-    extra = {m: _entry(rows) for m, rows in (("synthetic", syn.get("sgbm_mertens")), ("middlebury", mb.get("sgbm_mertens")))
-             if rows}
+    out["exposure_ablation"] = {
+        v: _entry(syn.get(src, [])) for v, src in EXPOSURE_ABLATION_NAMES.items() if src in cfg.controllers
+    }
+    extra = {
+        m: _entry(rows)
+        for m, rows in (("synthetic", syn.get("sgbm_mertens")), ("middlebury", mb.get("sgbm_mertens")))
+        if rows
+    }
     if extra:
         out["sgbm_mertens"] = extra
     if any(k in mb for k in ("no_weights", "no_motion")):
@@ -111,30 +121,49 @@ def merge(results: Sequence[Dict], cfg) -> Dict[str, Any]:
     for k in sorted({r["contrast"] for r in results if r["kind"] == "dr"}):
         rs = [r for r in results if r["kind"] == "dr" and r["contrast"] == k]
         gap = float(np.mean([r["adec_gap_ev"] for r in rs]))
-        eff = native + 20.0 * math.log10(2.0 ** gap)
+        eff = native + 20.0 * math.log10(2.0**gap)
         rows: Dict[str, List[Dict]] = {}
         for r in rs:
             for m, v in r["rows"].items():
                 rows.setdefault(m, []).extend(v)
-        points.append({"contrast": k, "videos": len(rs), "scene_dr_db": round(float(np.mean([r["scene_dr_db"] for r in rs])), 2),
-                       "adec_gap_ev": round(gap, 4), "effective_dr_db": round(eff, 2),
-                       "expansion_pct": round(100.0 * eff / native, 1),
-                       "mae_px": {m: aggregate(rows.get(m, []))["per_image"].get("mae_px") for m in DR_METHODS}})
+        points.append(
+            {
+                "contrast": k,
+                "videos": len(rs),
+                "scene_dr_db": round(float(np.mean([r["scene_dr_db"] for r in rs])), 2),
+                "adec_gap_ev": round(gap, 4),
+                "effective_dr_db": round(eff, 2),
+                "expansion_pct": round(100.0 * eff / native, 1),
+                "mae_px": {m: aggregate(rows.get(m, []))["per_image"].get("mae_px") for m in DR_METHODS},
+            }
+        )
     out["dr_expansion"] = {"native_dr_db": round(native, 2), "points": points}
     gaps = [r["adec_gap_ev"] for r in results if r["kind"] == "synthetic" and r.get("adec_gap_ev") is not None]
     out["adec_gap_ev"] = round(float(np.mean(gaps)), 4) if gaps else None
-    out["per_video"] = {r["id"]: {"time_of_day": (r.get("labels") or {}).get("time_of_day"),
-                                  "dr_db": round(float(np.mean((r.get("labels") or {}).get("dr_db") or [np.nan])), 1),
-                                  "events": [e["type"] for e in (r.get("labels") or {}).get("events") or []],
-                                  "mae_px": {c: aggregate(r["rows"].get(c, []))["per_image"].get("mae_px")
-                                             for c in TABLE1 if c in cfg.controllers}}
-                        for r in results if r["kind"] == "synthetic"}
-    out["paired_vs_adec"] = {k: p for k, p in (("synthetic", _paired(results, "synthetic")),
-                                               ("middlebury", _paired(results, "middlebury"))) if p}
+    out["per_video"] = {
+        r["id"]: {
+            "time_of_day": (r.get("labels") or {}).get("time_of_day"),
+            "dr_db": round(float(np.mean((r.get("labels") or {}).get("dr_db") or [np.nan])), 1),
+            "events": [e["type"] for e in (r.get("labels") or {}).get("events") or []],
+            "mae_px": {
+                c: aggregate(r["rows"].get(c, []))["per_image"].get("mae_px") for c in TABLE1 if c in cfg.controllers
+            },
+        }
+        for r in results
+        if r["kind"] == "synthetic"
+    }
+    out["paired_vs_adec"] = {
+        k: p
+        for k, p in (("synthetic", _paired(results, "synthetic")), ("middlebury", _paired(results, "middlebury")))
+        if p
+    }
     out["paper"] = PAPER
     return out
 
 
 def traces(results: Sequence[Dict]) -> Dict[str, Any]:
-    return {r["id"]: {"labels": r.get("labels"), "base_ev": r.get("base_ev"), "controllers": r["traces"]}
-            for r in results if r["kind"] == "synthetic"}
+    return {
+        r["id"]: {"labels": r.get("labels"), "base_ev": r.get("base_ev"), "controllers": r["traces"]}
+        for r in results
+        if r["kind"] == "synthetic"
+    }

@@ -27,8 +27,14 @@ __all__ = ["image_row", "image_values", "aggregate", "KEYS"]
 KEYS = ("mae_px", "epe_px", "bad1", "bad2", "bad3", "d1")
 
 
-def image_row(pred: np.ndarray, gt: np.ndarray, valid: Optional[np.ndarray] = None, focal_px: Optional[float] = None,
-              baseline_m: Optional[float] = None, min_disp_px: float = 1.0) -> Dict[str, float]:
+def image_row(
+    pred: np.ndarray,
+    gt: np.ndarray,
+    valid: Optional[np.ndarray] = None,
+    focal_px: Optional[float] = None,
+    baseline_m: Optional[float] = None,
+    min_disp_px: float = 1.0,
+) -> Dict[str, float]:
     """Sums and counts of one image (see the module doc); empty dict if no pixel is valid."""
     pred = np.asarray(pred, dtype=np.float64)
     gt = np.asarray(gt, dtype=np.float64)
@@ -43,8 +49,14 @@ def image_row(pred: np.ndarray, gt: np.ndarray, valid: Optional[np.ndarray] = No
     n = int(e.size)
     if n == 0:
         return {}
-    row = {"n": n, "sum_abs": float(e.sum()), "n_bad1": int((e > 1).sum()), "n_bad2": int((e > 2).sum()),
-           "n_bad3": int((e > 3).sum()), "n_d1": int(((e > 3) & (e > 0.05 * np.abs(gt[v]))).sum())}
+    row = {
+        "n": n,
+        "sum_abs": float(e.sum()),
+        "n_bad1": int((e > 1).sum()),
+        "n_bad2": int((e > 2).sum()),
+        "n_bad3": int((e > 3).sum()),
+        "n_d1": int(((e > 3) & (e > 0.05 * np.abs(gt[v]))).sum()),
+    }
     if focal_px is not None and baseline_m is not None:
         g = v & (gt > 0)
         fb = float(focal_px) * float(baseline_m)
@@ -55,8 +67,14 @@ def image_row(pred: np.ndarray, gt: np.ndarray, valid: Optional[np.ndarray] = No
 
 def _values(r: Dict[str, float]) -> Dict[str, float]:
     n = r["n"]
-    out = {"mae_px": r["sum_abs"] / n, "epe_px": r["sum_abs"] / n, "bad1": 100.0 * r["n_bad1"] / n,
-           "bad2": 100.0 * r["n_bad2"] / n, "bad3": 100.0 * r["n_bad3"] / n, "d1": 100.0 * r["n_d1"] / n}
+    out = {
+        "mae_px": r["sum_abs"] / n,
+        "epe_px": r["sum_abs"] / n,
+        "bad1": 100.0 * r["n_bad1"] / n,
+        "bad2": 100.0 * r["n_bad2"] / n,
+        "bad3": 100.0 * r["n_bad3"] / n,
+        "d1": 100.0 * r["n_d1"] / n,
+    }
     if r.get("n_depth"):
         out["depth_mae_m"] = r["sum_abs_depth"] / r["n_depth"]
     return out
@@ -76,7 +94,9 @@ def aggregate(rows: Sequence[Dict[str, float]], digits: int = 4) -> Dict[str, Di
     vals: List[Dict[str, float]] = [_values(r) for r in rows]
     keys = sorted(set().union(*vals), key=lambda k: (k not in KEYS, k))
     per_image = {k: round(float(np.mean([v[k] for v in vals if k in v])), digits) for k in keys}
-    tot = {k: sum(r.get(k, 0) for r in rows) for k in ("n", "sum_abs", "n_bad1", "n_bad2", "n_bad3", "n_d1",
-                                                      "n_depth", "sum_abs_depth")}
+    tot = {
+        k: sum(r.get(k, 0) for r in rows)
+        for k in ("n", "sum_abs", "n_bad1", "n_bad2", "n_bad3", "n_d1", "n_depth", "sum_abs_depth")
+    }
     pooled = {k: round(float(v), digits) for k, v in _values(tot).items()}
     return {"per_image": per_image, "pooled": pooled, "images": len(rows)}

@@ -12,12 +12,25 @@ from .merge import PAPER
 
 __all__ = ["write_report", "figures"]
 
-LABEL = {"average": "AverageAE", "gradient": "GradientAE", "neural": "NeuralAE", "fixed_dual": "Fixed dual exposure",
-         "adec": "ADEC (ours, dual-exposure fusion)", "no_adec": "w/o ADEC (fixed pair)", "no_weights": "w/o weighted fusion",
-         "no_motion": "w/o motion compensation", "full": "full", "gap_2.5": "gap 2.5 (full)", "gap_1.5": "gap 1.5",
-         "reduced_rate": "reduced rate (alpha 0.25)", "unequal_start": "unequal start (b -/+ 1.25)",
-         "adec_gap_1.5": "ADEC gap 1.5", "adec_reduced_rate": "ADEC reduced rate", "adec_unequal_start": "ADEC unequal start",
-         "sgbm_mertens": "OpenCV SGBM on Mertens-fused exposures"}
+LABEL = {
+    "average": "AverageAE",
+    "gradient": "GradientAE",
+    "neural": "NeuralAE",
+    "fixed_dual": "Fixed dual exposure",
+    "adec": "ADEC (ours, dual-exposure fusion)",
+    "no_adec": "w/o ADEC (fixed pair)",
+    "no_weights": "w/o weighted fusion",
+    "no_motion": "w/o motion compensation",
+    "full": "full",
+    "gap_2.5": "gap 2.5 (full)",
+    "gap_1.5": "gap 1.5",
+    "reduced_rate": "reduced rate (alpha 0.25)",
+    "unequal_start": "unequal start (b -/+ 1.25)",
+    "adec_gap_1.5": "ADEC gap 1.5",
+    "adec_reduced_rate": "ADEC reduced rate",
+    "adec_unequal_start": "ADEC unequal start",
+    "sgbm_mertens": "OpenCV SGBM on Mertens-fused exposures",
+}
 BRANCH_COLOR = {"diverge": "tab:red", "hold": "tab:orange", "skewness": "tab:blue", None: "tab:gray"}
 
 
@@ -71,14 +84,27 @@ def figures(out: Path, res: Dict[str, Any], traces: Dict[str, Any], max_traces: 
         y = [p["mae_px"].get("adec") for p in pts]
         axes[0].plot(x, y, "o-", color="tab:red")
         for p in pts:
-            axes[0].annotate(f"{p['scene_dr_db']:.0f} dB", (p["expansion_pct"], p["mae_px"].get("adec") or 0),
-                             textcoords="offset points", xytext=(4, 4), fontsize=8)
-        axes[0].set_xlabel(f"DR covered by the two exposures [% of the {res['dr_expansion']['native_dr_db']:.0f} dB native]")
+            axes[0].annotate(
+                f"{p['scene_dr_db']:.0f} dB",
+                (p["expansion_pct"], p["mae_px"].get("adec") or 0),
+                textcoords="offset points",
+                xytext=(4, 4),
+                fontsize=8,
+            )
+        axes[0].set_xlabel(
+            f"DR covered by the two exposures [% of the {res['dr_expansion']['native_dr_db']:.0f} dB native]"
+        )
         axes[0].set_ylabel("disparity MAE [px]")
         axes[0].set_title("(a) ADEC: accuracy vs DR expansion")
-        for m, col in (("adec", "tab:red"), ("average", "tab:blue"), ("gradient", "tab:purple"), ("neural", "tab:green")):
-            axes[1].plot([p["scene_dr_db"] for p in pts], [p["mae_px"].get(m) for p in pts], "o-", color=col,
-                         label=_short(m))
+        for m, col in (
+            ("adec", "tab:red"),
+            ("average", "tab:blue"),
+            ("gradient", "tab:purple"),
+            ("neural", "tab:green"),
+        ):
+            axes[1].plot(
+                [p["scene_dr_db"] for p in pts], [p["mae_px"].get(m) for p in pts], "o-", color=col, label=_short(m)
+            )
         axes[1].set_xlabel("scene dynamic range [dB]")
         axes[1].set_ylabel("disparity MAE [px]")
         axes[1].set_title("(b) every controller vs scene DR")
@@ -92,12 +118,22 @@ def figures(out: Path, res: Dict[str, Any], traces: Dict[str, Any], max_traces: 
     for vid in ids:
         tr = traces[vid]
         fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
-        for name, col in (("average", "tab:blue"), ("gradient", "tab:purple"), ("neural", "tab:green"),
-                          ("fixed_dual", "tab:gray")):
+        for name, col in (
+            ("average", "tab:blue"),
+            ("gradient", "tab:purple"),
+            ("neural", "tab:green"),
+            ("fixed_dual", "tab:gray"),
+        ):
             rows = tr["controllers"].get(name)
             if rows:
-                axes[0].plot([r["frame"] for r in rows], [r["exposure_ev"] for r in rows], "-", color=col, lw=1,
-                             label=_short(name))
+                axes[0].plot(
+                    [r["frame"] for r in rows],
+                    [r["exposure_ev"] for r in rows],
+                    "-",
+                    color=col,
+                    lw=1,
+                    label=_short(name),
+                )
         ad = tr["controllers"].get("adec", [])
         for par, mk in ((0, "o"), (1, "s")):
             rr = [r for r in ad if r["frame"] % 2 == par]
@@ -109,8 +145,11 @@ def figures(out: Path, res: Dict[str, Any], traces: Dict[str, Any], max_traces: 
             axes[0].scatter([], [], c="k", marker=mk, s=18, label=f"ADEC e{par + 1}")
         axes[0].set_ylabel("exposure [EV]")
         axes[0].legend(fontsize=7, ncol=3)
-        axes[0].set_title(f"{vid}: {(tr.get('labels') or {}).get('time_of_day', '')} (ADEC markers: red diverge, "
-                          "orange hold, blue skewness)", fontsize=9)
+        axes[0].set_title(
+            f"{vid}: {(tr.get('labels') or {}).get('time_of_day', '')} (ADEC markers: red diverge, "
+            "orange hold, blue skewness)",
+            fontsize=9,
+        )
         axes[1].plot([r["frame"] for r in ad], [r["L"] for r in ad], "-", color="tab:blue", label="L (dark ratio)")
         axes[1].plot([r["frame"] for r in ad], [r["H"] for r in ad], "-", color="tab:red", label="H (bright ratio)")
         axes[1].axhline(0.05, color="k", ls=":", lw=0.8)
@@ -136,11 +175,19 @@ def figures(out: Path, res: Dict[str, Any], traces: Dict[str, Any], max_traces: 
         gt = z["gt"]
         vmax = float(np.nanpercentile(gt, 99)) if np.isfinite(gt).any() else 1.0
         fig, axes = plt.subplots(3, 4, figsize=(14, 5.4))
-        ims = [("ADEC frame 1", z["adec_1"]), ("ADEC frame 2", z["adec_2"]), ("AverageAE frame", z["average"]),
-               ("ground truth", gt)]
+        ims = [
+            ("ADEC frame 1", z["adec_1"]),
+            ("ADEC frame 2", z["adec_2"]),
+            ("AverageAE frame", z["average"]),
+            ("ground truth", gt),
+        ]
         for a, (t, im) in zip(axes[0], ims):
-            a.imshow(im, cmap="magma" if im.ndim == 2 else None, vmin=0 if im.ndim == 2 else None,
-                     vmax=vmax if im.ndim == 2 else None)
+            a.imshow(
+                im,
+                cmap="magma" if im.ndim == 2 else None,
+                vmin=0 if im.ndim == 2 else None,
+                vmax=vmax if im.ndim == 2 else None,
+            )
             a.set_title(t, fontsize=9)
         for a, k in zip(axes[1], preds[:4]):
             a.imshow(z[k], cmap="magma", vmin=0, vmax=vmax)
@@ -164,6 +211,10 @@ def _table(rows: List[List[str]], head: List[str]) -> str:
     return "\n".join(lines)
 
 
+def _every(stride: int) -> str:
+    return "every pair" if stride == 1 else f"every {stride}th pair"
+
+
 def _switches(c: Dict[str, Any]) -> str:
     """The stereo model's fusion switches as the report names them."""
     given = c.get("fusion") or {}
@@ -180,56 +231,133 @@ def write_report(out: "str | Path", res: Dict[str, Any], run_info: Dict[str, Any
     c = res["config"]
     t1 = res["table1"]
     pt = PAPER["table1"]
-    md = [f"# dualexpo evaluation: protocol `{c.get('protocol', 'full')}`\n",
-          f"Split `{c['split']}` (seed {c['split_seed']}): {c['videos']} synthetic videos of {c['frames']} frames at "
-          f"{c['size'][0]}x{c['size'][1]}; {c['middlebury']} Middlebury-based videos of {c['middlebury_frames']} frames; "
-          f"stereo model `{c['stereo']}` ({_switches(c)}); every controller starts from the scene's 18% exposure; "
-          f"scored: frame pairs (t, t + 1) from the first even t >= {c['warmup']} (synthetic) and "
-          f">= {c.get('middlebury_warmup', c['warmup'])} (Middlebury), every {c['pair_stride']}. pair; ADEC's mean "
-          f"exposure gap on the scored synthetic pairs: {_f(res.get('adec_gap_ev'), 2)} EV. Metrics on valid pixels "
-          f"(finite ground truth visible in the right view); the tables "
-          f"give the mean of per-image values, `results.json` also the pooled value over all pixels. "
-          f"Run: engine {run_info['engine']}, {run_info['workers']} workers, {run_info['wall_s']} s wall.\n",
-          "## Table 1: controllers\n"]
+    md = [
+        f"# dualexpo evaluation: protocol `{c.get('protocol', 'full')}`\n",
+        f"Split `{c['split']}` (seed {c['split_seed']}): {c['videos']} synthetic videos of {c['frames']} frames at "
+        f"{c['size'][0]}x{c['size'][1]}; {c['middlebury']} Middlebury-based videos of {c['middlebury_frames']} frames; "
+        f"stereo model `{c['stereo']}` ({_switches(c)}); every controller starts from the scene's 18% exposure; "
+        f"scored: frame pairs (t, t + 1) from the first even t >= {c['warmup']} (synthetic) and "
+        f">= {c.get('middlebury_warmup', c['warmup'])} (Middlebury), {_every(c['pair_stride'])}; ADEC's mean "
+        f"exposure gap on the scored synthetic pairs: {_f(res.get('adec_gap_ev'), 2)} EV. Metrics on valid pixels "
+        f"(finite ground truth visible in the right view); the tables "
+        f"give the mean of per-image values, `results.json` also the pooled value over all pixels. "
+        f"Run: engine {run_info['engine']}, {run_info['workers']} workers, {run_info['wall_s']} s wall.\n",
+        "## Table 1: controllers\n",
+    ]
     rows = []
     for k, v in t1.items():
         p = pt.get(k, {})
-        rows.append([LABEL[k], _f(v.get("mae_px")), _f(p.get("mae_px")), _f(v.get("bad1"), 2), _f(v.get("bad2"), 2),
-                     _f(v.get("bad3"), 2), _f(v.get("d1"), 2), _f(v.get("depth_mae_m")), _f(p.get("depth_mae_m")),
-                     _f(v.get("fps"), 1), _f(p.get("fps"), 2)])
-    md.append(_table(rows, ["controller", "MAE px (ours)", "MAE px (paper)", "bad-1 %", "bad-2 %", "bad-3 %", "D1 %",
-                            "depth MAE m (ours)", "depth MAE m (paper)", f"FPS {c['fps_size'][0]}x{c['fps_size'][1]} (ours)",
-                            "FPS (paper)"]))
-    md.append("\nEPE equals MAE for a 1-D disparity. Fixed dual exposure is not in the paper's Table 1 (it is its "
-              "ablation \"w/o ADEC\"). FPS: one update of the exposure module on an RGB frame, this machine "
-              "(2 cores); NeuralAE includes its histograms and network on the CPU.\n")
+        rows.append(
+            [
+                LABEL[k],
+                _f(v.get("mae_px")),
+                _f(p.get("mae_px")),
+                _f(v.get("bad1"), 2),
+                _f(v.get("bad2"), 2),
+                _f(v.get("bad3"), 2),
+                _f(v.get("d1"), 2),
+                _f(v.get("depth_mae_m")),
+                _f(p.get("depth_mae_m")),
+                _f(v.get("fps"), 1),
+                _f(p.get("fps"), 2),
+            ]
+        )
+    md.append(
+        _table(
+            rows,
+            [
+                "controller",
+                "MAE px (ours)",
+                "MAE px (paper)",
+                "bad-1 %",
+                "bad-2 %",
+                "bad-3 %",
+                "D1 %",
+                "depth MAE m (ours)",
+                "depth MAE m (paper)",
+                f"FPS {c['fps_size'][0]}x{c['fps_size'][1]} (ours)",
+                "FPS (paper)",
+            ],
+        )
+    )
+    md.append(
+        "\nEPE equals MAE for a 1-D disparity. Fixed dual exposure is not in the paper's Table 1 (it is its "
+        'ablation "w/o ADEC"). FPS: one update of the exposure module on an RGB frame, this machine '
+        "(2 cores); NeuralAE includes its histograms and network on the CPU.\n"
+    )
     md.append("## Table 2: ablations\n")
     ab = res["ablation"]
-    md.append(_table([[LABEL[k], _f(v.get("mae_px")), _f(PAPER["ablation"].get(k)), _f(v.get("bad3"), 2)]
-                      for k, v in ab.items()], ["variant", "MAE px (ours)", "MAE px (paper)", "bad-3 %"]))
+    md.append(
+        _table(
+            [
+                [LABEL[k], _f(v.get("mae_px")), _f(PAPER["ablation"].get(k)), _f(v.get("bad3"), 2)]
+                for k, v in ab.items()
+            ],
+            ["variant", "MAE px (ours)", "MAE px (paper)", "bad-3 %"],
+        )
+    )
     if res.get("middlebury_ablation"):
         md.append("\nOn the Middlebury-based videos:\n")
-        md.append(_table([[LABEL[k], _f(v.get("mae_px")), _f(v.get("bad2"), 2), _f(v.get("bad3"), 2)]
-                          for k, v in res["middlebury_ablation"].items()], ["variant", "MAE px", "bad-2 %", "bad-3 %"]))
+        md.append(
+            _table(
+                [
+                    [LABEL[k], _f(v.get("mae_px")), _f(v.get("bad2"), 2), _f(v.get("bad3"), 2)]
+                    for k, v in res["middlebury_ablation"].items()
+                ],
+                ["variant", "MAE px", "bad-2 %", "bad-3 %"],
+            )
+        )
     for kind, e in (res.get("sgbm_mertens") or {}).items():
-        md.append(f"\n{LABEL['sgbm_mertens']}, {kind}: MAE {_f(e.get('mae_px'))} px, bad-2 {_f(e.get('bad2'), 2)} %, "
-                  f"bad-3 {_f(e.get('bad3'), 2)} % ({e.get('images')} images).\n")
+        md.append(
+            f"\n{LABEL['sgbm_mertens']}, {kind}: MAE {_f(e.get('mae_px'))} px, bad-2 {_f(e.get('bad2'), 2)} %, "
+            f"bad-3 {_f(e.get('bad3'), 2)} % ({e.get('images')} images).\n"
+        )
     md.append("\nExposure-control ablation:\n")
     ea = res["exposure_ablation"]
-    md.append(_table([[LABEL[k], _f(v.get("mae_px")), _f(PAPER["exposure_ablation"].get(k)), _f(v.get("bad3"), 2)]
-                      for k, v in ea.items()], ["setting", "MAE px (ours)", "MAE px (paper)", "bad-3 %"]))
+    md.append(
+        _table(
+            [
+                [LABEL[k], _f(v.get("mae_px")), _f(PAPER["exposure_ablation"].get(k)), _f(v.get("bad3"), 2)]
+                for k, v in ea.items()
+            ],
+            ["setting", "MAE px (ours)", "MAE px (paper)", "bad-3 %"],
+        )
+    )
     md.append("\n## Dynamic-range expansion\n")
     dr = res["dr_expansion"]
     if dr["points"]:
-        md.append(f"Scenes of growing DR: the first {c['dr_videos']} test videos with their log-luminance contrast scaled "
-                  f"by {', '.join(str(p['contrast']) for p in dr['points'])}. Native DR of the 8-bit camera: "
-                  f"20 log10(255) = {dr['native_dr_db']} dB (the paper says 42 dB); the two exposures cover "
-                  f"native + 20 log10(2^gap) dB, gap = ADEC's mean |e1 - e2| over the evaluated pairs.\n")
-        md.append(_table([[str(p["contrast"]), _f(p["scene_dr_db"], 1), _f(p["adec_gap_ev"], 2), _f(p["effective_dr_db"], 1),
-                           _f(p["expansion_pct"], 0)] + [_f(p["mae_px"].get(m)) for m in ("adec", "average", "gradient", "neural")]
-                          for p in dr["points"]],
-                         ["contrast", "scene DR dB", "ADEC gap EV", "covered DR dB", "expansion %", "MAE ADEC",
-                          "MAE AverageAE", "MAE GradientAE", "MAE NeuralAE"]))
+        md.append(
+            f"Scenes of growing DR: the first {c['dr_videos']} test videos with their log-luminance contrast scaled "
+            f"by {', '.join(str(p['contrast']) for p in dr['points'])}. Native DR of the 8-bit camera: "
+            f"20 log10(255) = {dr['native_dr_db']} dB (the paper says 42 dB); the two exposures cover "
+            f"native + 20 log10(2^gap) dB, gap = ADEC's mean |e1 - e2| over the evaluated pairs.\n"
+        )
+        md.append(
+            _table(
+                [
+                    [
+                        str(p["contrast"]),
+                        _f(p["scene_dr_db"], 1),
+                        _f(p["adec_gap_ev"], 2),
+                        _f(p["effective_dr_db"], 1),
+                        _f(p["expansion_pct"], 0),
+                    ]
+                    + [_f(p["mae_px"].get(m)) for m in ("adec", "average", "gradient", "neural")]
+                    for p in dr["points"]
+                ],
+                [
+                    "contrast",
+                    "scene DR dB",
+                    "ADEC gap EV",
+                    "covered DR dB",
+                    "expansion %",
+                    "MAE ADEC",
+                    "MAE AverageAE",
+                    "MAE GradientAE",
+                    "MAE NeuralAE",
+                ],
+            )
+        )
         md.append("\n![DR expansion](dr_expansion.png)\n")
     pv = res.get("per_video") or {}
     if pv:
@@ -239,11 +367,17 @@ def write_report(out: "str | Path", res: Dict[str, Any], run_info: Dict[str, Any
         for vid, v in pv.items():
             maes = v["mae_px"]
             best = min((m for m in names if maes.get(m) is not None), key=lambda m: maes[m], default=None)
-            rows.append([vid, str(v["time_of_day"]), _f(v["dr_db"], 0), ", ".join(v["events"]) or "-"]
-                        + [("**" + _f(maes.get(m)) + "**") if m == best else _f(maes.get(m)) for m in names])
+            rows.append(
+                [vid, str(v["time_of_day"]), _f(v["dr_db"], 0), ", ".join(v["events"]) or "-"]
+                + [("**" + _f(maes.get(m)) + "**") if m == best else _f(maes.get(m)) for m in names]
+            )
         md.append(_table(rows, ["video", "time", "DR dB", "events"] + [_short(m) for m in names]))
-        wins = sum(1 for v in pv.values() if v["mae_px"].get("adec") is not None and
-                   v["mae_px"]["adec"] <= min(x for x in v["mae_px"].values() if x is not None))
+        wins = sum(
+            1
+            for v in pv.values()
+            if v["mae_px"].get("adec") is not None
+            and v["mae_px"]["adec"] <= min(x for x in v["mae_px"].values() if x is not None)
+        )
         md.append(f"\nADEC is best on {wins} of {len(pv)} videos.\n")
     md.append("## Paired differences to ADEC + fusion\n")
     md.extend(_paired_table(res))
@@ -267,11 +401,19 @@ def _paired_table(res: Dict[str, Any]) -> List[str]:
         if not p:
             continue
         word = {"worse": "ADEC + fusion better", "better": "ADEC + fusion worse", "level": "not told apart"}
-        md.append(f"\n{title} ({next(iter(p.values()))['images']} images, "
-                  f"{next(iter(p.values()))['groups']} resampled units):\n")
-        md.append(_table([[LABEL.get(m, m), f"{d['mean']:+.4f}", f"[{d['lo']:+.4f}, {d['hi']:+.4f}]", word[d["verdict"]]]
-                          for m, d in p.items()],
-                         ["method", "MAE minus ADEC + fusion [px]", "95% interval", "verdict"]))
+        md.append(
+            f"\n{title} ({next(iter(p.values()))['images']} images, "
+            f"{next(iter(p.values()))['groups']} resampled units):\n"
+        )
+        md.append(
+            _table(
+                [
+                    [LABEL.get(m, m), f"{d['mean']:+.4f}", f"[{d['lo']:+.4f}, {d['hi']:+.4f}]", word[d["verdict"]]]
+                    for m, d in p.items()
+                ],
+                ["method", "MAE minus ADEC + fusion [px]", "95% interval", "verdict"],
+            )
+        )
     return md
 
 
@@ -284,23 +426,36 @@ def _words(res: Dict[str, Any]) -> List[str]:
         lost = [m for m, d in p.items() if d["verdict"] == "better"]
         level = [m for m, d in p.items() if d["verdict"] == "level"]
         if held:
-            w.append("- ADEC + fusion beats, outside the 95% interval: " + ", ".join(LABEL.get(m, m) for m in held) + ".")
+            w.append(
+                "- ADEC + fusion beats, outside the 95% interval: " + ", ".join(LABEL.get(m, m) for m in held) + "."
+            )
         if lost:
-            w.append("- ADEC + fusion is **beaten**, outside the interval, by: " + ", ".join(LABEL.get(m, m) for m in lost)
-                     + ".")
+            w.append(
+                "- ADEC + fusion is **beaten**, outside the interval, by: "
+                + ", ".join(LABEL.get(m, m) for m in lost)
+                + "."
+            )
         if level:
-            w.append("- Not told apart from ADEC + fusion (the interval holds 0; the paper has ADEC ahead): "
-                     + ", ".join(LABEL.get(m, m) for m in level) + ".")
+            w.append(
+                "- Not told apart from ADEC + fusion (the interval holds 0; the paper has ADEC ahead): "
+                + ", ".join(LABEL.get(m, m) for m in level)
+                + "."
+            )
     fps = {c: v.get("fps") for c, v in res["table1"].items() if v.get("fps") is not None}
     paper = {c: v.get("fps") for c, v in PAPER["table1"].items()}
     faster = [c for c in fps if paper.get(c) and fps[c] > paper[c]]
     slower = [c for c in fps if paper.get(c) and fps[c] <= paper[c]]
     if fps:
-        w.append("- FPS of the exposure modules on this machine against the paper's: "
-                 + ", ".join(f"{_short(c)} {fps[c]:.1f} vs {paper[c]:.2f}" for c in fps if paper.get(c))
-                 + (f"; faster than the paper's: {', '.join(_short(c) for c in faster)}" if faster else "")
-                 + (f"; not faster: {', '.join(_short(c) for c in slower)}" if slower else "") + ".")
-    w.append("- Absolute numbers differ from the paper's by construction: our synthetic scenes and our compact "
-             "CPU-trained network are not the paper's CARLA videos and GPU-trained RAFT-Stereo; compare orderings "
-             "with their intervals, not values.")
+        w.append(
+            "- FPS of the exposure modules on this machine against the paper's: "
+            + ", ".join(f"{_short(c)} {fps[c]:.1f} vs {paper[c]:.2f}" for c in fps if paper.get(c))
+            + (f"; faster than the paper's: {', '.join(_short(c) for c in faster)}" if faster else "")
+            + (f"; not faster: {', '.join(_short(c) for c in slower)}" if slower else "")
+            + "."
+        )
+    w.append(
+        "- Absolute numbers differ from the paper's by construction: our synthetic scenes and our compact "
+        "CPU-trained network are not the paper's CARLA videos and GPU-trained RAFT-Stereo; compare orderings "
+        "with their intervals, not values."
+    )
     return w

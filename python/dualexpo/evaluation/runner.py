@@ -30,7 +30,7 @@ import json
 import math
 import os
 import time
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
@@ -39,8 +39,17 @@ import numpy as np
 from ..errors import InvalidValueError
 from .closed_loop import CONTROLLERS, DUAL, ContrastVideo, run_controllers, scored_frames
 
-__all__ = ["EvalConfig", "PROTOCOLS", "protocol", "run", "jobs_for", "run_job", "TABLE1", "EXPOSURE_ABLATION",
-           "ContrastVideo"]
+__all__ = [
+    "EvalConfig",
+    "PROTOCOLS",
+    "protocol",
+    "run",
+    "jobs_for",
+    "run_job",
+    "TABLE1",
+    "EXPOSURE_ABLATION",
+    "ContrastVideo",
+]
 
 TABLE1 = ("average", "gradient", "neural", "fixed_dual", "adec")
 EXPOSURE_ABLATION = ("adec", "adec_gap_1.5", "adec_reduced_rate", "adec_unequal_start")
@@ -99,19 +108,24 @@ class EvalConfig:
             if int(getattr(self, k)) < 0:
                 raise InvalidValueError(f"{k}: expected >= 0, got {getattr(self, k)}")
         if self.frames < self.warmup + 2:
-            raise InvalidValueError(f"frames: expected at least warmup + 2 = {self.warmup + 2} to evaluate a pair, "
-                                    f"got {self.frames}")
+            raise InvalidValueError(
+                f"frames: expected at least warmup + 2 = {self.warmup + 2} to evaluate a pair, got {self.frames}"
+            )
         if self.middlebury and self.middlebury_frames < self.middlebury_warmup + 2:
-            raise InvalidValueError(f"middlebury_frames: expected at least middlebury_warmup + 2 = "
-                                    f"{self.middlebury_warmup + 2}, got {self.middlebury_frames}")
+            raise InvalidValueError(
+                f"middlebury_frames: expected at least middlebury_warmup + 2 = "
+                f"{self.middlebury_warmup + 2}, got {self.middlebury_frames}"
+            )
         bad = [c for c in self.controllers if c not in CONTROLLERS]
         if bad or "adec" not in self.controllers:
-            raise InvalidValueError(f"controllers: expected names from {CONTROLLERS}, adec among them, "
-                                    f"got {self.controllers!r}")
+            raise InvalidValueError(
+                f"controllers: expected names from {CONTROLLERS}, adec among them, got {self.controllers!r}"
+            )
         resolve_fusion(None, self.preset, **dict(self.fusion))  # a bad switch is a named error now
         if any(k in FusionConfig.ABLATIONS for k, _ in self.fusion):
-            raise InvalidValueError("fusion: the ablation switches (fusion, weighted, motion) are the evaluation's "
-                                    "own rows, not settings")
+            raise InvalidValueError(
+                "fusion: the ablation switches (fusion, weighted, motion) are the evaluation's own rows, not settings"
+            )
         if any(not (math.isfinite(k) and 0 < k <= 5) for k in self.dr_contrasts):
             raise InvalidValueError(f"dr_contrasts: expected factors in (0, 5], got {self.dr_contrasts}")
 
@@ -140,13 +154,34 @@ class EvalConfig:
 # single exposure, the ablations and SGBM on the rendered test videos and all Middlebury scenes, once
 # ADEC's gap has opened; middlebury: its Middlebury half alone; full: the paper's test split.
 PROTOCOLS: Dict[str, Dict[str, Any]] = {
-    "quick": dict(videos=12, frames=40, size=(320, 96), pair_stride=4, middlebury=4, middlebury_frames=16,
-                  dr_videos=4),
-    "acceptance": dict(videos=12, frames=40, size=(320, 96), pair_stride=1, middlebury=15, middlebury_frames=16,
-                       middlebury_warmup=8, middlebury_ablations=True, dr_videos=0, panels=2,
-                       controllers=("average", "adec"), sgbm=True, fps=False),
-    "middlebury": dict(videos=0, middlebury=15, middlebury_frames=16, middlebury_warmup=8, middlebury_ablations=True,
-                       dr_videos=0, panels=0, controllers=("average", "adec"), sgbm=True, fps=False),
+    "quick": dict(videos=12, frames=40, size=(320, 96), pair_stride=4, middlebury=4, middlebury_frames=16, dr_videos=4),
+    "acceptance": dict(
+        videos=12,
+        frames=40,
+        size=(320, 96),
+        pair_stride=1,
+        middlebury=15,
+        middlebury_frames=16,
+        middlebury_warmup=8,
+        middlebury_ablations=True,
+        dr_videos=0,
+        panels=2,
+        controllers=("average", "adec"),
+        sgbm=True,
+        fps=False,
+    ),
+    "middlebury": dict(
+        videos=0,
+        middlebury=15,
+        middlebury_frames=16,
+        middlebury_warmup=8,
+        middlebury_ablations=True,
+        dr_videos=0,
+        panels=0,
+        controllers=("average", "adec"),
+        sgbm=True,
+        fps=False,
+    ),
     "full": {},
 }
 
@@ -175,19 +210,28 @@ def settings_key(cfg: EvalConfig) -> str:
     from ..stereo.api import weights_path
     from ..stereo.config import PRESETS
 
-    parts = {"generator": GENERATOR_VERSION, "cfg": cfg.as_dict(), "stereo": _file_hash(weights_path(cfg.stereo)),
-             "neural": _file_hash(neural_weights()), "native": _file_hash(Path(_native.__file__)),
-             "presets": {k: v.as_dict() for k, v in PRESETS.items()}, "version": 3}
+    parts = {
+        "generator": GENERATOR_VERSION,
+        "cfg": cfg.as_dict(),
+        "stereo": _file_hash(weights_path(cfg.stereo)),
+        "neural": _file_hash(neural_weights()),
+        "native": _file_hash(Path(_native.__file__)),
+        "presets": {k: v.as_dict() for k, v in PRESETS.items()},
+        "version": 3,
+    }
     return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:20]
 
 
 # --- jobs -----------------------------------------------------------------------------------------
 
+
 def jobs_for(cfg: EvalConfig, data_dir: "str | Path") -> List[Dict[str, Any]]:
     """The job list (synthetic videos, Middlebury scenes, DR sweep, FPS), in a fixed order."""
     root = Path(data_dir) / cfg.split
-    jobs: List[Dict[str, Any]] = [{"id": f"synthetic_{i:05d}", "kind": "synthetic", "path": str(root / f"video_{i:05d}"),
-                                   "index": i} for i in range(cfg.videos)]
+    jobs: List[Dict[str, Any]] = [
+        {"id": f"synthetic_{i:05d}", "kind": "synthetic", "path": str(root / f"video_{i:05d}"), "index": i}
+        for i in range(cfg.videos)
+    ]
     if cfg.middlebury:
         from ..data.middlebury import scene_names
 
@@ -195,8 +239,15 @@ def jobs_for(cfg: EvalConfig, data_dir: "str | Path") -> List[Dict[str, Any]]:
             jobs.append({"id": f"middlebury_{name}", "kind": "middlebury", "scene": name, "index": k})
     for i in range(min(cfg.dr_videos, cfg.videos)):
         for k in cfg.dr_contrasts:
-            jobs.append({"id": f"dr_{i:05d}_k{k:g}", "kind": "dr", "path": str(root / f"video_{i:05d}"), "index": i,
-                         "contrast": float(k)})
+            jobs.append(
+                {
+                    "id": f"dr_{i:05d}_k{k:g}",
+                    "kind": "dr",
+                    "path": str(root / f"video_{i:05d}"),
+                    "index": i,
+                    "contrast": float(k),
+                }
+            )
     if cfg.fps:
         jobs.append({"id": "fps", "kind": "fps"})
     return jobs
@@ -212,18 +263,43 @@ def _models(cfg: EvalConfig):
     if key not in _MODELS:
         from ..stereo import DualExposureStereo
 
-        m = DualExposureStereo.from_pretrained(cfg.stereo, precision="float32",  # tables independent of the machine
-                                               preset=cfg.preset, **dict(cfg.fusion))
-        _MODELS[key] = {"full": m, "no_weights": m.with_variant(weighted=False), "no_motion": m.with_variant(motion=False)}
+        m = DualExposureStereo.from_pretrained(
+            cfg.stereo,
+            precision="float32",  # tables independent of the machine
+            preset=cfg.preset,
+            **dict(cfg.fusion),
+        )
+        _MODELS[key] = {
+            "full": m,
+            "no_weights": m.with_variant(weighted=False),
+            "no_motion": m.with_variant(motion=False),
+        }
     return _MODELS[key]
+
+
+def _disparity_range(gt: np.ndarray, valid: np.ndarray, model) -> int:
+    """The disparity range SGBM searches on a frame: up to the ground truth's largest disparity there
+    (the range a user would set for the rig; at least 16 px), at most the stereo model's band."""
+    g = gt[valid & np.isfinite(gt)]
+    top = float(g.max()) if g.size else float(model.cfg.max_disp_px)
+    return int(min(max(np.ceil(top), 16), model.cfg.max_disp_px))
 
 
 def _job_seed(job_id: str) -> int:
     return int(hashlib.sha256(job_id.encode()).hexdigest()[:8], 16)
 
 
-def _closed_loop(video, names: Sequence[str], cfg: EvalConfig, seed: int, models, warmup: int, calib=None,
-                 panel: bool = False, ablations: bool = False) -> Dict[str, Any]:
+def _closed_loop(
+    video,
+    names: Sequence[str],
+    cfg: EvalConfig,
+    seed: int,
+    models,
+    warmup: int,
+    calib=None,
+    panel: bool = False,
+    ablations: bool = False,
+) -> Dict[str, Any]:
     from ..data.videogen import dynamic_range_db
     from ..formation import CameraModel
     from .metrics import image_row
@@ -262,21 +338,41 @@ def _closed_loop(video, names: Sequence[str], cfg: EvalConfig, seed: int, models
                     if cfg.sgbm:
                         from .sgbm import sgbm_mertens
 
-                        add("sgbm_mertens", sgbm_mertens(*args, models["full"].cfg.max_disp_px))
+                        add("sgbm_mertens", sgbm_mertens(*args, _disparity_range(gt, valid, models["full"])))
             else:
                 add(n, models["full"](c.left[t], c.right[t]))
-    out: Dict[str, Any] = {"rows": rows, "base_ev": b, "adec_gap_ev": float(np.mean(gaps)) if gaps else None,
-                           "frames_evaluated": frames, "scene_dr_db": float(np.mean(dr)) if dr else None,
-                           "traces": {n: [{"frame": r["frame"], "exposure_ev": round(r["exposure_ev"], 4),
-                                           "branch": r["branch"], "S": round(r["S"], 4), "L": round(r["L"], 4),
-                                           "H": round(r["H"], 4)} for r in caps[n].table()]
-                                      for n in names if n in TABLE1}}
+    out: Dict[str, Any] = {
+        "rows": rows,
+        "base_ev": b,
+        "adec_gap_ev": float(np.mean(gaps)) if gaps else None,
+        "frames_evaluated": frames,
+        "scene_dr_db": float(np.mean(dr)) if dr else None,
+        "traces": {
+            n: [
+                {
+                    "frame": r["frame"],
+                    "exposure_ev": round(r["exposure_ev"], 4),
+                    "branch": r["branch"],
+                    "S": round(r["S"], 4),
+                    "L": round(r["L"], 4),
+                    "H": round(r["H"], 4),
+                }
+                for r in caps[n].table()
+            ]
+            for n in names
+            if n in TABLE1
+        },
+    }
     if panel and frames:
         t = frames[0]
         single = "average" if "average" in caps else None
-        out["_panel"] = {"adec_1": caps["adec"].left[t], "adec_2": caps["adec"].left[t + 1],
-                         **({"average": caps[single].left[t]} if single else {}), "gt": panel_gt,
-                         **{f"pred_{k}": v for k, v in preds_first.items()}}
+        out["_panel"] = {
+            "adec_1": caps["adec"].left[t],
+            "adec_2": caps["adec"].left[t + 1],
+            **({"average": caps[single].left[t]} if single else {}),
+            "gt": panel_gt,
+            **{f"pred_{k}": v for k, v in preds_first.items()},
+        }
     return out
 
 
@@ -363,8 +459,9 @@ def _compute(job: Dict[str, Any], cfg: EvalConfig) -> Dict[str, Any]:
         from ..data import Video
 
         video = Video.open(job["path"])
-        res = _closed_loop(video, cfg.controllers, cfg, seed, models, cfg.warmup, panel=job["index"] < cfg.panels,
-                           ablations=True)
+        res = _closed_loop(
+            video, cfg.controllers, cfg, seed, models, cfg.warmup, panel=job["index"] < cfg.panels, ablations=True
+        )
         res["labels"] = {k: video.labels.get(k) for k in ("time_of_day", "events", "dr_db")}
         return res
     if job["kind"] == "middlebury":
@@ -375,8 +472,9 @@ def _compute(job: Dict[str, Any], cfg: EvalConfig) -> Dict[str, Any]:
             raise InvalidValueError(f"middlebury: scene {job['scene']!r} is not in shared/data")
         v = vids[0]
         names = tuple(c for c in TABLE1 if c in cfg.controllers)
-        return _closed_loop(v, names, cfg, seed, models, cfg.middlebury_warmup, calib=v.calib,
-                            ablations=cfg.middlebury_ablations)
+        return _closed_loop(
+            v, names, cfg, seed, models, cfg.middlebury_warmup, calib=v.calib, ablations=cfg.middlebury_ablations
+        )
     if job["kind"] == "dr":
         from ..data import Video
 
@@ -391,8 +489,10 @@ def _compute(job: Dict[str, Any], cfg: EvalConfig) -> Dict[str, Any]:
 
 # --- engines --------------------------------------------------------------------------------------
 
-def _execute(jobs: List[Dict], cfg: EvalConfig, cache_dir: Path, key: str, engine: str, workers: int,
-             progress: bool) -> Dict[str, Dict]:
+
+def _execute(
+    jobs: List[Dict], cfg: EvalConfig, cache_dir: Path, key: str, engine: str, workers: int, progress: bool
+) -> Dict[str, Dict]:
     from .._progress import track
 
     cd = dict(cfg.as_dict())
@@ -421,7 +521,9 @@ def _execute(jobs: List[Dict], cfg: EvalConfig, cache_dir: Path, key: str, engin
         try:
             import ray
         except ImportError:
-            raise InvalidValueError("engine: 'ray' needs the optional Ray extra (pip install 'dualexpo[ray]')") from None
+            raise InvalidValueError(
+                "engine: 'ray' needs the optional Ray extra (pip install 'dualexpo[ray]')"
+            ) from None
         started = not ray.is_initialized()
         if started and os.environ.get("RAY_ADDRESS"):
             # An existing cluster: its nodes must see the data and cache folders (a shared file system).
@@ -449,9 +551,15 @@ def _execute(jobs: List[Dict], cfg: EvalConfig, cache_dir: Path, key: str, engin
     return results
 
 
-def run(out: "str | Path", cfg: Optional[EvalConfig] = None, data_dir: "str | Path | None" = None,
-        engine: str = "process", workers: Optional[int] = None, progress: bool = True,
-        report: bool = True) -> Dict[str, Any]:
+def run(
+    out: "str | Path",
+    cfg: Optional[EvalConfig] = None,
+    data_dir: "str | Path | None" = None,
+    engine: str = "process",
+    workers: Optional[int] = None,
+    progress: bool = True,
+    report: bool = True,
+) -> Dict[str, Any]:
     """Generates the split if needed, runs every job (resuming from ``out/cache``), merges them into
     ``out/results.json`` and writes ``out/report.md`` with its figures. Returns the results."""
     from ..data import generate
@@ -473,8 +581,17 @@ def run(out: "str | Path", cfg: Optional[EvalConfig] = None, data_dir: "str | Pa
     data_dir = Path(data_dir) if data_dir else out / "data"
     t0 = time.perf_counter()
     if cfg.videos:
-        generate(data_dir, cfg.split, videos=cfg.videos, frames=cfg.frames, size=cfg.size, seed=cfg.split_seed,
-                 workers=workers, progress=progress, furniture=cfg.furniture)
+        generate(
+            data_dir,
+            cfg.split,
+            videos=cfg.videos,
+            frames=cfg.frames,
+            size=cfg.size,
+            seed=cfg.split_seed,
+            workers=workers,
+            progress=progress,
+            furniture=cfg.furniture,
+        )
     key = settings_key(cfg)
     jobs = jobs_for(cfg, data_dir)
     res = _execute(jobs, cfg, cache, key, engine, workers, progress)
@@ -484,8 +601,13 @@ def run(out: "str | Path", cfg: Optional[EvalConfig] = None, data_dir: "str | Pa
         Path(tmp).write_text(json.dumps(results, indent=1) + "\n")
     with atomic_path(out / "traces.json") as tmp:
         Path(tmp).write_text(json.dumps(traces(ordered)) + "\n")
-    run_info = {"engine": engine, "workers": workers, "wall_s": round(time.perf_counter() - t0, 1),
-                "job_seconds": round(sum(r.get("seconds", 0.0) for r in res.values()), 1), "jobs": len(jobs)}
+    run_info = {
+        "engine": engine,
+        "workers": workers,
+        "wall_s": round(time.perf_counter() - t0, 1),
+        "job_seconds": round(sum(r.get("seconds", 0.0) for r in res.values()), 1),
+        "jobs": len(jobs),
+    }
     with atomic_path(out / "run.json") as tmp:
         Path(tmp).write_text(json.dumps(run_info, indent=1) + "\n")
     if report:

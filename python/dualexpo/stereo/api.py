@@ -60,8 +60,10 @@ def _compile_parts(net: RAFTStereo, device: torch.device) -> None:
     import shutil
 
     if device.type == "cpu" and not any(shutil.which(c) for c in ("g++", "clang++", "c++")):
-        raise InvalidValueError("compile: torch.compile's CPU backend needs a C++ compiler (g++ or clang++) on PATH; "
-                                "none was found (install one, or pass compile=False)")
+        raise InvalidValueError(
+            "compile: torch.compile's CPU backend needs a C++ compiler (g++ or clang++) on PATH; "
+            "none was found (install one, or pass compile=False)"
+        )
     parts = [net.fnet, net.motion, net.disp_head, net.mask_head, *net.grus]
     if net.cnet is not None:
         parts.append(net.cnet)
@@ -91,8 +93,9 @@ class DualExposureStereo:
     eager: it pays in a camera loop at a fixed size. On CPUs inductor needs a C++ compiler.
     docs/benchmarks.md has the measured gain."""
 
-    def __init__(self, net: RAFTStereo, device: Optional[str] = None, precision: str = "float32",
-                 compile: bool = False) -> None:
+    def __init__(
+        self, net: RAFTStereo, device: Optional[str] = None, precision: str = "float32", compile: bool = False
+    ) -> None:
         self.device = torch.device(device or "cpu")
         self.precision = resolve_precision(precision, self.device)
         dtype = torch.bfloat16 if self.precision == "bfloat16" else torch.float32
@@ -107,9 +110,16 @@ class DualExposureStereo:
             _compile_parts(self.net, self.device)
 
     @classmethod
-    def from_pretrained(cls, config: str = "compact", weights: Optional[Union[str, Path]] = None,
-                        device: Optional[str] = None, precision: str = "auto", preset: Optional[str] = None,
-                        compile: bool = False, **switches) -> "DualExposureStereo":
+    def from_pretrained(
+        cls,
+        config: str = "compact",
+        weights: Optional[Union[str, Path]] = None,
+        device: Optional[str] = None,
+        precision: str = "auto",
+        preset: Optional[str] = None,
+        compile: bool = False,
+        **switches,
+    ) -> "DualExposureStereo":
         """The shipped weights of ``config`` (or the checkpoint ``weights``). ``switches`` are
         ``FusionConfig`` fields (e.g. ``fusion="image"``, ``flow_confidence=0``); each one given wins,
         then ``preset`` ("paper" or "shipped") where given, then what the weights file records, then
@@ -119,8 +129,10 @@ class DualExposureStereo:
         cfg = get_config(config)
         path = Path(weights) if weights else weights_path(config)
         if not path.exists():
-            raise InvalidValueError(f"config: no weights for {config!r} at {path} (only 'compact' ships trained weights;"
-                                    f" train others with `dualexpo train --config {config}`)")
+            raise InvalidValueError(
+                f"config: no weights for {config!r} at {path} (only 'compact' ships trained weights;"
+                f" train others with `dualexpo train --config {config}`)"
+            )
         state = read_checkpoint(path)
         fusion = resolve_fusion(FusionConfig.from_checkpoint(state), preset, **switches)
         net = model_from_state(state, path, expect=cfg, fusion=fusion)
@@ -159,8 +171,16 @@ class DualExposureStereo:
             feats = self.net.encode(l.to(self.device), r.to(self.device)) if self.fusion.fusion == "feature" else None
             if prev is not None:
                 pl, pr, pev, pfeats = prev
-                yield self(pl, pr, left, right, ev1=pev, ev2=ev, iters=iters,
-                           _features=None if feats is None else (*pfeats, *feats))
+                yield self(
+                    pl,
+                    pr,
+                    left,
+                    right,
+                    ev1=pev,
+                    ev2=ev,
+                    iters=iters,
+                    _features=None if feats is None else (*pfeats, *feats),
+                )
             prev = (left, right, ev, feats)
 
     @staticmethod
@@ -173,8 +193,10 @@ class DualExposureStereo:
         ``up``)."""
         de = math.log2(max(ratio, 1e-6))
         fu = self.fusion
-        return tuple(flow_between(x, y, 0.0, de, fu.flow_preset, fu.flow_check, upsample=up)
-                     for x, y in ((left1, left2), (right1, right2)))
+        return tuple(
+            flow_between(x, y, 0.0, de, fu.flow_preset, fu.flow_check, upsample=up)
+            for x, y in ((left1, left2), (right1, right2))
+        )
 
     def flows(self, left1, right1, left2, right2, ev1: Optional[float] = None, ev2: Optional[float] = None):
         """The flows this model warps frame 2 with when none are given: (flow_left, flow_right), each
@@ -209,8 +231,18 @@ class DualExposureStereo:
         return tuple(out)
 
     @torch.no_grad()
-    def __call__(self, left1, right1, left2=None, right2=None, ev1: Optional[float] = None,
-                 ev2: Optional[float] = None, iters: Optional[int] = None, flows=None, _features=None):
+    def __call__(
+        self,
+        left1,
+        right1,
+        left2=None,
+        right2=None,
+        ev1: Optional[float] = None,
+        ev2: Optional[float] = None,
+        iters: Optional[int] = None,
+        flows=None,
+        _features=None,
+    ):
         """``flows``: optional (flow_left, flow_right), each float32 (H, W, 2) px from frame 1 to frame 2
         (img1(x) ~ img2(x + flow(x)); NaN = no match, frame 2 gets no weight there), e.g. from a learned
         flow network or the ground truth, instead of DIS (numpy input only)."""
@@ -230,15 +262,23 @@ class DualExposureStereo:
             up = flow_upsampling(l1.shape[-1], self.fusion.flow_min_width)  # one factor for the batch's width
             for b in range(l1.shape[0]):
                 # DIS works on 8-bit images: numpy input is used as given, tensors are quantised back.
-                a8, b8, c8, d8 = ((left1, left2, right1, right2) if numpy_in else
-                                  ((t[b].permute(1, 2, 0).cpu().numpy() * 255).round().astype(np.uint8)
-                                   for t in (l1, l2, r1, r2)))
+                a8, b8, c8, d8 = (
+                    (left1, left2, right1, right2)
+                    if numpy_in
+                    else (
+                        (t[b].permute(1, 2, 0).cpu().numpy() * 255).round().astype(np.uint8) for t in (l1, l2, r1, r2)
+                    )
+                )
                 ratio = self._ratio(a8, b8, ev1, ev2)
                 pairs.append(given if given is not None else self._dis_flows(a8, c8, b8, d8, ratio, up))
                 ratios.append(ratio)
-            kw = dict(left2=l2.to(self.device), right2=r2.to(self.device),
-                      flow_left=torch.from_numpy(np.stack([f[0] for f in pairs])).permute(0, 3, 1, 2).to(self.device),
-                      flow_right=torch.from_numpy(np.stack([f[1] for f in pairs])).permute(0, 3, 1, 2).to(self.device),
-                      ratio=torch.tensor(ratios, device=self.device), features=_features)
+            kw = dict(
+                left2=l2.to(self.device),
+                right2=r2.to(self.device),
+                flow_left=torch.from_numpy(np.stack([f[0] for f in pairs])).permute(0, 3, 1, 2).to(self.device),
+                flow_right=torch.from_numpy(np.stack([f[1] for f in pairs])).permute(0, 3, 1, 2).to(self.device),
+                ratio=torch.tensor(ratios, device=self.device),
+                features=_features,
+            )
         out = self.net(l1.to(self.device), r1.to(self.device), iters=iters, final_only=True, **kw)[-1]
         return out[0, 0].cpu().numpy().astype(np.float32) if numpy_in else out

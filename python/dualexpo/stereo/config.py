@@ -107,20 +107,27 @@ class FusionConfig:
     taken from a weights file. The others describe what the weights were trained for (a weights file
     records them) or how the flows are computed."""
 
-    fusion: str = _switch("feature", "where the exposures are fused: feature (the paper), image, disparity, or none "
-                                     "(frame 1 alone)")
+    fusion: str = _switch(
+        "feature", "where the exposures are fused: feature (the paper), image, disparity, or none (frame 1 alone)"
+    )
     weighted: bool = _switch(True, "the trapezoid intensity weights of Eq. 10 (off: W = 1, the ablation)")
     motion: bool = _switch(True, "warp frame 2 to frame 1 by the optical flow (off: flow 0, the ablation)")
     weight_floor: float = _switch(0.0, "fusion weights f + (1 - f) W, f in [0, 1) (0: Eq. 10 itself)")
-    warp: str = _switch("features", "motion compensation of the feature fusion: resample frame 2's features (the "
-                                    "paper) or warp its images before encoding")
-    context: str = _switch("frame1", "the context encoder's input: frame 1's left image (the paper) or the left "
-                                     "images fused at image level")
+    warp: str = _switch(
+        "features",
+        "motion compensation of the feature fusion: resample frame 2's features (the "
+        "paper) or warp its images before encoding",
+    )
+    context: str = _switch(
+        "frame1",
+        "the context encoder's input: frame 1's left image (the paper) or the left images fused at image level",
+    )
     flow_confidence: float = _switch(0.0, "frame 2's weight times exp(-|flow gradient| / TAU) (0: off)")
     flow_preset: int = _switch(1, "OpenCV DIS preset of the flows between the frames: 0 ultrafast, 1 fast, 2 medium")
     flow_check: bool = _switch(False, "forward-backward check of the flows: frame 2 gets no weight where it fails")
-    flow_min_width: int = _switch(0, "DIS on the images enlarged by an integer factor to at least this width "
-                                     "(0: as they are)")
+    flow_min_width: int = _switch(
+        0, "DIS on the images enlarged by an integer factor to at least this width (0: as they are)"
+    )
 
     def __post_init__(self) -> None:
         from ..errors import InvalidValueError
@@ -181,8 +188,9 @@ class FusionConfig:
         old = {k: v for k, v in state.get("config", {}).items() if k in names}
         inference = state.get("inference", {})
         if not isinstance(inference, Mapping) or not set(inference) <= set(cls.names()):
-            raise InvalidValueError(f"checkpoint: its inference entry is not a dict of switches {cls.names()}: "
-                                    f"{inference!r}")
+            raise InvalidValueError(
+                f"checkpoint: its inference entry is not a dict of switches {cls.names()}: {inference!r}"
+            )
         old.update({k: v for k, v in inference.items() if k in names})
         if state.get("config", {}).get("nomatch_fill", "none") != "none":
             raise InvalidValueError("checkpoint: it was trained with nomatch_fill, which this version no longer has")
@@ -191,8 +199,15 @@ class FusionConfig:
 
 PRESETS: Dict[str, FusionConfig] = {
     "paper": FusionConfig(),
-    "shipped": FusionConfig(weight_floor=0.1, warp="images", context="fused", flow_confidence=0.5, flow_preset=2,
-                            flow_check=True, flow_min_width=640),
+    "shipped": FusionConfig(
+        weight_floor=0.1,
+        warp="images",
+        context="fused",
+        flow_confidence=0.5,
+        flow_preset=2,
+        flow_check=True,
+        flow_min_width=640,
+    ),
 }
 
 

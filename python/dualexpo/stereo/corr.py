@@ -17,7 +17,7 @@ All three steps have backward passes, so the encoders train through them.
 from __future__ import annotations
 
 import math
-from typing import List, Optional
+from typing import List
 
 import torch
 import torch.nn.functional as F
@@ -29,6 +29,7 @@ __all__ = ["corr_pyramid", "CorrPyramid", "CorrBlock1D", "volume_torch", "pool_t
 
 # ---------------------------------------------------------------------------------------------
 # Plain torch (reference; CUDA)
+
 
 def volume_torch(f1: torch.Tensor, f2: torch.Tensor, max_disp: int) -> torch.Tensor:
     """(B, C, H, W) x 2 -> (B, H, W, D)."""
@@ -42,7 +43,7 @@ def volume_torch(f1: torch.Tensor, f2: torch.Tensor, max_disp: int) -> torch.Ten
 
 def pool_torch(vol: torch.Tensor) -> torch.Tensor:
     d2 = vol.shape[-1] // 2
-    return 0.5 * (vol[..., 0:2 * d2:2] + vol[..., 1:2 * d2:2])
+    return 0.5 * (vol[..., 0 : 2 * d2 : 2] + vol[..., 1 : 2 * d2 : 2])
 
 
 def lookup_torch(vols: List[torch.Tensor], disp: torch.Tensor, radius: int) -> torch.Tensor:
@@ -51,7 +52,7 @@ def lookup_torch(vols: List[torch.Tensor], disp: torch.Tensor, radius: int) -> t
     taps = torch.arange(radius, -radius - 1, -1, device=disp.device, dtype=disp.dtype)
     outs = []
     for l, v in enumerate(vols):
-        x = disp.detach().unsqueeze(-1) / 2 ** l + taps  # (B, H, W, T)
+        x = disp.detach().unsqueeze(-1) / 2**l + taps  # (B, H, W, T)
         x0 = torch.floor(x)
         t = (x - x0).to(v.dtype)
         i0 = x0.long()
@@ -68,6 +69,7 @@ def lookup_torch(vols: List[torch.Tensor], disp: torch.Tensor, radius: int) -> t
 
 # ---------------------------------------------------------------------------------------------
 # Rust (CPU tensors), as autograd Functions
+
 
 def _np(t: torch.Tensor):
     return t.detach().contiguous().numpy()
@@ -125,8 +127,9 @@ class _Lookup(torch.autograd.Function):
     @staticmethod
     def backward(ctx, g):
         (disp,) = ctx.saved_tensors
-        grads = _native.corr_lookup_backward(_np(g.permute(0, 2, 3, 1)), _np(disp.to(g.dtype)), ctx.disps, ctx.radius,
-                                             channels_last=True)
+        grads = _native.corr_lookup_backward(
+            _np(g.permute(0, 2, 3, 1)), _np(disp.to(g.dtype)), ctx.disps, ctx.radius, channels_last=True
+        )
         return (None, None, *[torch.from_numpy(x) for x in grads])
 
 
@@ -135,16 +138,27 @@ class CorrPyramid:
     disparity (B, 1, H, W) or (B, H, W) in level-0 px for the (B, levels (2r + 1), H, W) lookup.
     ``impl``: "rust" (CPU tensors), "torch", or "auto" (Rust on CPU, torch elsewhere)."""
 
-    def __init__(self, fmap1: torch.Tensor, fmap2: torch.Tensor, max_disp: int, num_levels: int = 4, radius: int = 4,
-                 impl: str = "auto") -> None:
+    def __init__(
+        self,
+        fmap1: torch.Tensor,
+        fmap2: torch.Tensor,
+        max_disp: int,
+        num_levels: int = 4,
+        radius: int = 4,
+        impl: str = "auto",
+    ) -> None:
         from ..errors import InvalidValueError, ShapeError
 
         if fmap1.shape != fmap2.shape or fmap1.ndim != 4:
-            raise ShapeError(f"fmap1, fmap2: expected two (B, C, H, W) tensors of one shape, got {tuple(fmap1.shape)} "
-                             f"and {tuple(fmap2.shape)}")
+            raise ShapeError(
+                f"fmap1, fmap2: expected two (B, C, H, W) tensors of one shape, got {tuple(fmap1.shape)} "
+                f"and {tuple(fmap2.shape)}"
+            )
         if max_disp < 2 ** (num_levels - 1) or num_levels < 1 or radius < 0:
-            raise InvalidValueError(f"max_disp, num_levels, radius: expected max_disp >= 2^(levels-1), levels >= 1, "
-                                    f"radius >= 0, got {max_disp}, {num_levels}, {radius}")
+            raise InvalidValueError(
+                f"max_disp, num_levels, radius: expected max_disp >= 2^(levels-1), levels >= 1, "
+                f"radius >= 0, got {max_disp}, {num_levels}, {radius}"
+            )
         if impl == "auto":
             impl = "rust" if fmap1.device.type == "cpu" and fmap1.dtype in (torch.float32, torch.float64) else "torch"
         if impl not in ("rust", "torch"):
@@ -197,7 +211,7 @@ class CorrBlock1D:
         dx = torch.arange(-self.radius, self.radius + 1, device=disp.device, dtype=disp.dtype).view(1, 1, -1, 1)
         outs = []
         for l, c in enumerate(self.pyramid):
-            xs = x / 2 ** l + dx  # (N, 1, taps, 1)
+            xs = x / 2**l + dx  # (N, 1, taps, 1)
             wl = c.shape[-1]
             gx = 2 * xs / max(wl - 1, 1) - 1
             grid = torch.cat([gx, torch.zeros_like(gx)], dim=-1).view(b * h * w, 1, -1, 2)

@@ -18,7 +18,7 @@
 from __future__ import annotations
 
 from functools import lru_cache
-from typing import Optional, Tuple
+from typing import Tuple
 
 import numpy as np
 import torch
@@ -26,8 +26,18 @@ import torch.nn.functional as F
 
 from ..errors import InvalidValueError
 
-__all__ = ["weight_map", "flow_between", "flow_upsampling", "flow_validity", "check_preset", "check_min_width", "warp",
-           "fuse", "resize_flow", "check_flow_confidence"]
+__all__ = [
+    "weight_map",
+    "flow_between",
+    "flow_upsampling",
+    "flow_validity",
+    "check_preset",
+    "check_min_width",
+    "warp",
+    "fuse",
+    "resize_flow",
+    "check_flow_confidence",
+]
 
 DIS_PRESETS = {0: "ultrafast", 1: "fast", 2: "medium"}
 
@@ -35,8 +45,9 @@ DIS_PRESETS = {0: "ultrafast", 1: "fast", 2: "medium"}
 def check_preset(preset) -> int:
     """``preset`` if it is an OpenCV DIS preset (0, 1, 2), else a named error."""
     if isinstance(preset, bool) or preset not in DIS_PRESETS:
-        raise InvalidValueError(f"flow_preset: expected an OpenCV DIS preset 0 (ultrafast), 1 (fast) or 2 (medium), "
-                                f"got {preset!r}")
+        raise InvalidValueError(
+            f"flow_preset: expected an OpenCV DIS preset 0 (ultrafast), 1 (fast) or 2 (medium), got {preset!r}"
+        )
     return int(preset)
 
 
@@ -48,7 +59,9 @@ MAX_UPSAMPLE = 4
 def check_min_width(min_width) -> int:
     """``min_width`` (``flow_min_width``) as an int if it is a width in px >= 0, else a named error."""
     if isinstance(min_width, bool) or not isinstance(min_width, (int, np.integer)) or min_width < 0:
-        raise InvalidValueError(f"flow_min_width: expected a width in px >= 0 (0: DIS at the input's size), got {min_width!r}")
+        raise InvalidValueError(
+            f"flow_min_width: expected a width in px >= 0 (0: DIS at the input's size), got {min_width!r}"
+        )
     return int(min_width)
 
 
@@ -73,9 +86,17 @@ def weight_map(img: torch.Tensor, a: float = 0.02, b: float = 0.98) -> torch.Ten
     return torch.where(i < a, i / a, torch.where(i > b, 1.0 - (i - b) / (1.0 - b), torch.ones_like(i))).clamp(0.0, 1.0)
 
 
-def flow_between(img1: np.ndarray, img2: np.ndarray, ev1: float = 0.0, ev2: float = 0.0,
-                 preset: int = 1, check: bool = False, tol_px: float = 1.0, tol_rel: float = 0.1,
-                 upsample: int = 1) -> np.ndarray:
+def flow_between(
+    img1: np.ndarray,
+    img2: np.ndarray,
+    ev1: float = 0.0,
+    ev2: float = 0.0,
+    preset: int = 1,
+    check: bool = False,
+    tol_px: float = 1.0,
+    tol_rel: float = 0.1,
+    upsample: int = 1,
+) -> np.ndarray:
     """Flow (H, W, 2) float32 from ``img1`` to ``img2`` (8-bit linear captures at ``ev1``, ``ev2``):
     img1(x) ~ img2(x + flow(x)). DIS (OpenCV, ``preset`` 0/1/2 = ultrafast/fast/medium) on
     exposure-normalised, gamma-encoded gray images, enlarged ``upsample`` times (bicubic; the flow is
@@ -155,8 +176,9 @@ def warp(x: torch.Tensor, flow: torch.Tensor, mode: str = "bilinear") -> Tuple[t
     b, _, h, w = x.shape
     if not bool(torch.any(flow)):
         return x, x.new_ones(b, 1, h, w)
-    ys, xs = torch.meshgrid(torch.arange(h, device=x.device, dtype=x.dtype), torch.arange(w, device=x.device, dtype=x.dtype),
-                            indexing="ij")
+    ys, xs = torch.meshgrid(
+        torch.arange(h, device=x.device, dtype=x.dtype), torch.arange(w, device=x.device, dtype=x.dtype), indexing="ij"
+    )
     px = xs + flow[:, 0]
     py = ys + flow[:, 1]
     grid = torch.stack([2 * px / max(w - 1, 1) - 1, 2 * py / max(h - 1, 1) - 1], dim=-1)
@@ -165,7 +187,8 @@ def warp(x: torch.Tensor, flow: torch.Tensor, mode: str = "bilinear") -> Tuple[t
     return out, valid
 
 
-def fuse(f1: torch.Tensor, f2_warped: torch.Tensor, w1: torch.Tensor, w2_warped: torch.Tensor,
-         eps: float = 1e-6) -> torch.Tensor:
+def fuse(
+    f1: torch.Tensor, f2_warped: torch.Tensor, w1: torch.Tensor, w2_warped: torch.Tensor, eps: float = 1e-6
+) -> torch.Tensor:
     """Eq. 11: (W1 F1 + W2->1 F2->1) / (W1 + W2->1 + eps)."""
     return (w1 * f1 + w2_warped * f2_warped) / (w1 + w2_warped + eps)

@@ -9,7 +9,6 @@ disparity predictions (B, 1, H, W) in px of frame 1's left view, one per iterati
 
 from __future__ import annotations
 
-import math
 from typing import List, Optional, Tuple
 
 import torch
@@ -38,8 +37,9 @@ class InstanceNorm(nn.Module):
 
 
 def _norm(kind: str, ch: int) -> nn.Module:
-    return {"instance": lambda: InstanceNorm(ch), "batch": lambda: nn.BatchNorm2d(ch),
-            "none": lambda: nn.Identity()}[kind]()
+    return {"instance": lambda: InstanceNorm(ch), "batch": lambda: nn.BatchNorm2d(ch), "none": lambda: nn.Identity()}[
+        kind
+    ]()
 
 
 def _relu(x):
@@ -71,9 +71,13 @@ class Encoder(nn.Module):
         w0, w1, w2, w3 = widths
         self.stem = nn.Sequential(nn.Conv2d(3, w0, 7, stride=2, padding=3), _norm(norm, w0), nn.ReLU(inplace=True))
         self.layers = nn.Sequential(
-            ResidualBlock(w0, w1, norm), ResidualBlock(w1, w1, norm),
-            ResidualBlock(w1, w2, norm, 2), ResidualBlock(w2, w2, norm),
-            ResidualBlock(w2, w3, norm, 2 if n_downsample == 3 else 1), ResidualBlock(w3, w3, norm))
+            ResidualBlock(w0, w1, norm),
+            ResidualBlock(w1, w1, norm),
+            ResidualBlock(w1, w2, norm, 2),
+            ResidualBlock(w2, w2, norm),
+            ResidualBlock(w2, w3, norm, 2 if n_downsample == 3 else 1),
+            ResidualBlock(w3, w3, norm),
+        )
         self.out = nn.Conv2d(w3, out_dim, 1)
 
     def forward(self, x):
@@ -141,9 +145,13 @@ class RAFTStereo(nn.Module):
         for k, h in enumerate(hd):
             inp = (64 if k == 0 else hd[k - 1]) + (hd[k + 1] if k + 1 < len(hd) else 0)
             self.grus.append(ConvGRU(h, inp))
-        self.disp_head = nn.Sequential(nn.Conv2d(hd[0], 64, 3, padding=1), nn.ReLU(inplace=True), nn.Conv2d(64, 1, 3, padding=1))
+        self.disp_head = nn.Sequential(
+            nn.Conv2d(hd[0], 64, 3, padding=1), nn.ReLU(inplace=True), nn.Conv2d(64, 1, 3, padding=1)
+        )
         f = cfg.factor
-        self.mask_head = nn.Sequential(nn.Conv2d(hd[0], 64, 3, padding=1), nn.ReLU(inplace=True), nn.Conv2d(64, 9 * f * f, 1))
+        self.mask_head = nn.Sequential(
+            nn.Conv2d(hd[0], 64, 3, padding=1), nn.ReLU(inplace=True), nn.Conv2d(64, 9 * f * f, 1)
+        )
 
     # -- helpers ------------------------------------------------------------------------------
     @property
@@ -214,7 +222,10 @@ class RAFTStereo(nn.Module):
         il1, ir1, il2, ir2 = imgs
         size = l1.shape[-2:]
         out = []
-        for f1, f2, i1, i2, flow, conf in ((l1, l2, il1, il2, flows[0], confs[0]), (r1, r2, ir1, ir2, flows[1], confs[1])):
+        for f1, f2, i1, i2, flow, conf in (
+            (l1, l2, il1, il2, flows[0], confs[0]),
+            (r1, r2, ir1, ir2, flows[1], confs[1]),
+        ):
             w1 = F.adaptive_avg_pool2d(self._weight(i1), size)
             w2 = F.adaptive_avg_pool2d(self._weight(i2), size)
             # A feature cell keeps the fraction of its pixels that have a match in frame 2 (each
@@ -248,8 +259,12 @@ class RAFTStereo(nn.Module):
         fz, ok = self._motion(flow_left, left1)
         i2w, w2w = self._warp_with_weight(left2, self._weight(left2), fz)
         up1, up2 = torch.clamp(r, min=1.0), torch.clamp(1.0 / r, min=1.0)  # one of them is 1
-        return fuse((left1 * up1).clamp(max=1.0), (i2w * up2).clamp(max=1.0), self._weight(left1),
-                    w2w * self._soft_match(ok, conf))
+        return fuse(
+            (left1 * up1).clamp(max=1.0),
+            (i2w * up2).clamp(max=1.0),
+            self._weight(left1),
+            w2w * self._soft_match(ok, conf),
+        )
 
     def _fuse_images(self, imgs, flows, ratio, confs=(None, None)):
         """Image-level fusion (the paper's ablation): Eq. 11 on the images, frame 2 divided by the
@@ -311,8 +326,19 @@ class RAFTStereo(nn.Module):
         t's features serve both pairs (t-1, t) and (t, t+1), so they are computed once."""
         return self._features(self._prep(self._pad(left)), self._prep(self._pad(right)))
 
-    def forward(self, left1, right1, left2=None, right2=None, flow_left=None, flow_right=None, ratio=None,
-                iters: Optional[int] = None, features=None, final_only: bool = False) -> List[torch.Tensor]:
+    def forward(
+        self,
+        left1,
+        right1,
+        left2=None,
+        right2=None,
+        flow_left=None,
+        flow_right=None,
+        ratio=None,
+        iters: Optional[int] = None,
+        features=None,
+        final_only: bool = False,
+    ) -> List[torch.Tensor]:
         """``features``: (l1, r1, l2, r2) from ``encode`` (feature fusion only), instead of encoding here.
         ``final_only``: upsample only the last iteration's disparity (inference; the list has one entry,
         equal to the last of the full list), instead of every iteration's (the sequence loss)."""
@@ -321,10 +347,16 @@ class RAFTStereo(nn.Module):
         h, w = left1.shape[-2:]
         pad = self._pad
 
-        left1, right1, left2, right2, flow_left, flow_right = map(pad, (left1, right1, left2, right2, flow_left, flow_right))
+        left1, right1, left2, right2, flow_left, flow_right = map(
+            pad, (left1, right1, left2, right2, flow_left, flow_right)
+        )
         dual = left2 is not None and fcfg.fusion != "none"
         # From the flows as given (``_prewarp`` replaces them by 0 / NaN).
-        confs = (self._deformation_confidence(flow_left), self._deformation_confidence(flow_right)) if dual else (None, None)
+        confs = (
+            (self._deformation_confidence(flow_left), self._deformation_confidence(flow_right))
+            if dual
+            else (None, None)
+        )
         if not dual:
             fl, fr = self._features(self._prep(left1), self._prep(right1))
             preds = self._run(fl, fr, fl if self.cnet is None else self._prep(left1), iters, final_only)
@@ -338,8 +370,11 @@ class RAFTStereo(nn.Module):
             else:
                 feats = self._features(self._prep(left1), self._prep(right1), self._prep(left2), self._prep(right2))
             fl, fr = self._fuse_features(feats, (left1, right1, left2, right2), (flow_left, flow_right), confs)
-            ctx = left1 if fcfg.context == "frame1" or self.cnet is None else \
-                self._fused_context(left1, left2, flow_left, ratio, confs[0])
+            ctx = (
+                left1
+                if fcfg.context == "frame1" or self.cnet is None
+                else self._fused_context(left1, left2, flow_left, ratio, confs[0])
+            )
             preds = self._run(fl, fr, fl if self.cnet is None else self._prep(ctx), iters, final_only)
         elif fcfg.fusion == "image":
             fused = self._fuse_images((left1, right1, left2, right2), (flow_left, flow_right), ratio, confs)
@@ -351,6 +386,8 @@ class RAFTStereo(nn.Module):
             w1 = self._weight(left1)
             fz, ok = self._motion(flow_left, left1)
             w2w, valid = warp(self._weight(left2), fz)
-            preds = [fuse(a, warp(b_, fz)[0], w1, w2w * valid * self._soft_match(ok, confs[0])) for a, b_ in zip(p1, p2)]
+            preds = [
+                fuse(a, warp(b_, fz)[0], w1, w2w * valid * self._soft_match(ok, confs[0])) for a, b_ in zip(p1, p2)
+            ]
             return [p[..., :h, :w] for p in preds]
         return [p[..., :h, :w] for p in preds]

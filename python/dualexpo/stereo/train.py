@@ -3,8 +3,9 @@
 Samples: two consecutive frames of a stereo video, captured through the image-formation model at
 exposures e1 = 2^U(-2, 2) and e2 = e1 U(0.5, 3) relative to the exposure that puts the scene's
 median at 18% of full scale; the flows of both cameras from frame 1 to frame 2 by DIS as
-``TrainConfig.fusion`` says (the same ``FusionConfig`` inference reads); random crops. Loss: the sequence loss over the N iterations with weights
-gamma^(15 (N - i - 1) / (N - 1)), gamma = 0.9, on pixels with finite ground truth below the band.
+``TrainConfig.fusion`` says (the same ``FusionConfig`` inference reads); random crops. Loss: the
+sequence loss over the N iterations with weights gamma^(15 (N - i - 1) / (N - 1)), gamma = 0.9, on
+pixels with finite ground truth below the band.
 AdamW with a one-cycle schedule; checkpoints hold the model and training configs and resume.
 Stage "single" trains on frame 1 alone (fusion "none"); stage "dual" fine-tunes with fusion.
 Multi-process training: started by torchrun, each rank draws its own samples and gradients are
@@ -19,11 +20,10 @@ import os
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Dict, Iterator, List, Optional, Sequence, Tuple
+from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 from ..errors import InvalidValueError
 from ..formation import CameraModel, capture_stereo
@@ -32,7 +32,15 @@ from .config import FusionConfig, StereoConfig, resolve_fusion
 from .fusion import flow_between, flow_upsampling
 from .model import RAFTStereo
 
-__all__ = ["TrainConfig", "sample_batch", "sequence_loss", "train", "load_checkpoint", "read_checkpoint", "save_checkpoint"]
+__all__ = [
+    "TrainConfig",
+    "sample_batch",
+    "sequence_loss",
+    "train",
+    "load_checkpoint",
+    "read_checkpoint",
+    "save_checkpoint",
+]
 
 
 @dataclass(frozen=True)
@@ -67,7 +75,9 @@ class TrainConfig:
     def __post_init__(self) -> None:
         if not isinstance(self.fusion, FusionConfig):
             raise InvalidValueError(f"fusion: expected a FusionConfig, got {type(self.fusion).__name__}")
-        if self.gap_ev is not None and (len(self.gap_ev) != 2 or not 0.0 <= self.gap_ev[0] <= self.gap_ev[1] < math.inf):
+        if self.gap_ev is not None and (
+            len(self.gap_ev) != 2 or not 0.0 <= self.gap_ev[0] <= self.gap_ev[1] < math.inf
+        ):
             raise InvalidValueError(f"gap_ev: expected (lo, hi) with 0 <= lo <= hi (EV), got {self.gap_ev!r}")
         if not (1.0 <= self.contrast_max < math.inf):
             raise InvalidValueError(f"contrast_max: expected a power >= 1 (1: off), got {self.contrast_max!r}")
@@ -84,8 +94,16 @@ class TrainConfig:
         return d
 
 
-def make_sample(video, t: int, rng: np.random.Generator, camera: CameraModel, crop: Tuple[int, int], max_disp: float,
-                dual: bool, cfg: Optional["TrainConfig"] = None) -> Dict[str, np.ndarray]:
+def make_sample(
+    video,
+    t: int,
+    rng: np.random.Generator,
+    camera: CameraModel,
+    crop: Tuple[int, int],
+    max_disp: float,
+    dual: bool,
+    cfg: Optional["TrainConfig"] = None,
+) -> Dict[str, np.ndarray]:
     """One training sample; exposure gaps, contrast augmentation and flows as ``cfg`` says."""
     cfg = cfg or TrainConfig()
     gap_ev, contrast_max = cfg.gap_ev, cfg.contrast_max
@@ -112,9 +130,13 @@ def make_sample(video, t: int, rng: np.random.Generator, camera: CameraModel, cr
         l2, r2 = capture_stereo(rad[2], rad[3], b + e2, camera, seed=seed + 1)
         fu = cfg.fusion
         up = flow_upsampling(l1.shape[1], fu.flow_min_width)
-        out.update(left2=l2, right2=r2, flow_left=flow_between(l1, l2, e1, e2, fu.flow_preset, fu.flow_check, upsample=up),
-                   flow_right=flow_between(r1, r2, e1, e2, fu.flow_preset, fu.flow_check, upsample=up),
-                   ratio=np.float32(2.0 ** (e2 - e1)))
+        out.update(
+            left2=l2,
+            right2=r2,
+            flow_left=flow_between(l1, l2, e1, e2, fu.flow_preset, fu.flow_check, upsample=up),
+            flow_right=flow_between(r1, r2, e1, e2, fu.flow_preset, fu.flow_check, upsample=up),
+            ratio=np.float32(2.0 ** (e2 - e1)),
+        )
     gt = f1.disparity_left
     valid = np.isfinite(gt) & (gt < max_disp)
     out["disparity"] = np.where(valid, gt, 0.0).astype(np.float32)
@@ -124,7 +146,7 @@ def make_sample(video, t: int, rng: np.random.Generator, camera: CameraModel, cr
     y, x = int(rng.integers(0, h - ch + 1)), int(rng.integers(0, w - cw + 1))
     for k, v in out.items():
         if isinstance(v, np.ndarray) and v.ndim >= 2:
-            out[k] = v[y:y + ch, x:x + cw]
+            out[k] = v[y : y + ch, x : x + cw]
     return out
 
 
@@ -139,14 +161,27 @@ def to_batch(samples: List[Dict], device) -> Dict[str, torch.Tensor]:
 
     out = {"left1": img("left1"), "right1": img("right1"), "disparity": chw("disparity"), "valid": chw("valid")}
     if "left2" in samples[0]:
-        out.update(left2=img("left2"), right2=img("right2"), flow_left=chw("flow_left").float(),
-                   flow_right=chw("flow_right").float(),
-                   ratio=torch.tensor([float(s["ratio"]) for s in samples], device=device))
+        out.update(
+            left2=img("left2"),
+            right2=img("right2"),
+            flow_left=chw("flow_left").float(),
+            flow_right=chw("flow_right").float(),
+            ratio=torch.tensor([float(s["ratio"]) for s in samples], device=device),
+        )
     return out
 
 
-def sample_batch(videos: Sequence, rng: np.random.Generator, n: int, camera: CameraModel, crop, max_disp, dual, device,
-                 cfg: Optional["TrainConfig"] = None):
+def sample_batch(
+    videos: Sequence,
+    rng: np.random.Generator,
+    n: int,
+    camera: CameraModel,
+    crop,
+    max_disp,
+    dual,
+    device,
+    cfg: Optional["TrainConfig"] = None,
+):
     samples = []
     for _ in range(n):
         v = videos[int(rng.integers(len(videos)))]
@@ -169,11 +204,18 @@ def sequence_loss(preds: List[torch.Tensor], gt: torch.Tensor, valid: torch.Tens
     return loss, {"loss": float(loss.detach()), "epe": float(epe.detach()), "bad3": bad3}
 
 
-def save_checkpoint(path: "str | Path", model: RAFTStereo, step: int, train_cfg: TrainConfig, opt=None, sched=None) -> None:
+def save_checkpoint(
+    path: "str | Path", model: RAFTStereo, step: int, train_cfg: TrainConfig, opt=None, sched=None
+) -> None:
     from ..data.io import atomic_path
 
-    state = {"model": model.state_dict(), "config": model.cfg.as_dict(), "fusion": model.fcfg.as_dict(),
-             "train": train_cfg.as_dict(), "step": step}
+    state = {
+        "model": model.state_dict(),
+        "config": model.cfg.as_dict(),
+        "fusion": model.fcfg.as_dict(),
+        "train": train_cfg.as_dict(),
+        "step": step,
+    }
     if opt is not None:
         state["optimizer"] = opt.state_dict()
     if sched is not None:
@@ -196,8 +238,9 @@ def read_checkpoint(path: "str | Path", map_location="cpu") -> Dict:
     return state
 
 
-def load_checkpoint(path: "str | Path", expect: Optional[StereoConfig] = None, map_location="cpu",
-                    fusion: Optional[FusionConfig] = None) -> Tuple[RAFTStereo, Dict]:
+def load_checkpoint(
+    path: "str | Path", expect: Optional[StereoConfig] = None, map_location="cpu", fusion: Optional[FusionConfig] = None
+) -> Tuple[RAFTStereo, Dict]:
     """A model from a checkpoint; a clear error if it belongs to another configuration than
     ``expect`` (None: any). It fuses as ``fusion`` says, else as the checkpoint records (its ablation
     switches included: a training checkpoint of the single stage runs with fusion "none")."""
@@ -205,15 +248,20 @@ def load_checkpoint(path: "str | Path", expect: Optional[StereoConfig] = None, m
     return model_from_state(state, path, expect, fusion), state
 
 
-def model_from_state(state: Dict, path: "str | Path", expect: Optional[StereoConfig] = None,
-                     fusion: Optional[FusionConfig] = None) -> RAFTStereo:
+def model_from_state(
+    state: Dict, path: "str | Path", expect: Optional[StereoConfig] = None, fusion: Optional[FusionConfig] = None
+) -> RAFTStereo:
     """``load_checkpoint``'s model from a checkpoint dict read from ``path``."""
     try:
         cfg = StereoConfig.from_dict(state["config"])
     except (KeyError, TypeError, ValueError) as e:
-        raise InvalidValueError(f"checkpoint: {str(path)!r} has a config entry that is not a StereoConfig ({e!r})") from None
+        raise InvalidValueError(
+            f"checkpoint: {str(path)!r} has a config entry that is not a StereoConfig ({e!r})"
+        ) from None
     if expect is not None and cfg.as_dict() != expect.as_dict():
-        raise InvalidValueError(f"checkpoint: {str(path)!r} is for config {cfg.name!r} with other layers, not {expect.name!r}")
+        raise InvalidValueError(
+            f"checkpoint: {str(path)!r} is for config {cfg.name!r} with other layers, not {expect.name!r}"
+        )
     if fusion is None:
         where = state["fusion"] if isinstance(state.get("fusion"), dict) else state["config"]
         ablations = {k: where[k] for k in FusionConfig.ABLATIONS if k in where}
@@ -226,8 +274,16 @@ def model_from_state(state: Dict, path: "str | Path", expect: Optional[StereoCon
     return model
 
 
-def train(videos: Sequence, out: "str | Path", model_cfg: StereoConfig, cfg: TrainConfig, init: Optional[str] = None,
-          camera: Optional[CameraModel] = None, device: Optional[str] = None, progress: bool = True) -> Dict:
+def train(
+    videos: Sequence,
+    out: "str | Path",
+    model_cfg: StereoConfig,
+    cfg: TrainConfig,
+    init: Optional[str] = None,
+    camera: Optional[CameraModel] = None,
+    device: Optional[str] = None,
+    progress: bool = True,
+) -> Dict:
     """Trains (resuming from ``out/last.pt`` if present, else from ``init`` weights) and returns the
     last logged metrics. Writes ``out/last.pt`` every ``checkpoint_every`` steps and ``out/log.jsonl``."""
     out = Path(out)
@@ -246,8 +302,9 @@ def train(videos: Sequence, out: "str | Path", model_cfg: StereoConfig, cfg: Tra
     model = RAFTStereo(mcfg, fu).to(dev)
     start = 0
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay, eps=1e-8)
-    sched = torch.optim.lr_scheduler.OneCycleLR(opt, cfg.lr, total_steps=cfg.steps + 100, pct_start=0.01,
-                                                cycle_momentum=False, anneal_strategy="linear")
+    sched = torch.optim.lr_scheduler.OneCycleLR(
+        opt, cfg.lr, total_steps=cfg.steps + 100, pct_start=0.01, cycle_momentum=False, anneal_strategy="linear"
+    )
     last = out / "last.pt"
     if last.exists():
         m, state = load_checkpoint(last)
@@ -280,15 +337,25 @@ def train(videos: Sequence, out: "str | Path", model_cfg: StereoConfig, cfg: Tra
     t0 = time.time()
     for step in range(start, cfg.steps):
         batch = sample_batch(videos, rng, cfg.batch, camera, crop, mcfg.max_disp_px, dual, dev, cfg)
-        preds = net(batch["left1"], batch["right1"], batch.get("left2"), batch.get("right2"), batch.get("flow_left"),
-                    batch.get("flow_right"), batch.get("ratio"), iters=cfg.iters)
+        preds = net(
+            batch["left1"],
+            batch["right1"],
+            batch.get("left2"),
+            batch.get("right2"),
+            batch.get("flow_left"),
+            batch.get("flow_right"),
+            batch.get("ratio"),
+            iters=cfg.iters,
+        )
         loss, metrics = sequence_loss(preds, batch["disparity"], batch["valid"], cfg.gamma)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
         opt.step()
         sched.step()
-        metrics.update(step=step + 1, lr=sched.get_last_lr()[0], s_per_step=round((time.time() - t0) / (step + 1 - start), 3))
+        metrics.update(
+            step=step + 1, lr=sched.get_last_lr()[0], s_per_step=round((time.time() - t0) / (step + 1 - start), 3)
+        )
         if rank == 0:
             log.write(json.dumps(metrics) + "\n")
             log.flush()
