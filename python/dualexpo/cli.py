@@ -44,6 +44,59 @@ def _add_fusion_arguments(p: argparse.ArgumentParser, ablations: bool = True) ->
             )
 
 
+def _add_dataclass_arguments(p: argparse.ArgumentParser, cls) -> None:
+    """One option per field of ``cls`` that has a ``help`` (``--name-with-dashes``), its default and
+    choices from the dataclass, so that the command line cannot drift from it."""
+    from dataclasses import MISSING, fields
+
+    for f in fields(cls):
+        if "help" not in f.metadata:
+            continue
+        flag, default = "--" + f.name.replace("_", "-"), f.default
+        text = f.metadata["help"] + ("" if default is MISSING else f" (default: {_shown(default, f.metadata)})")
+        parse = f.metadata.get("parse")
+        if parse is not None:
+            p.add_argument(flag, default=None, help=text, metavar=parse)
+        elif isinstance(default, bool):
+            p.add_argument(flag, action=argparse.BooleanOptionalAction, default=default, help=text)
+        else:
+            p.add_argument(flag, type=type(default), default=default, choices=f.metadata.get("choices"), help=text)
+
+
+def _shown(value, meta) -> str:
+    if "default_text" in meta:
+        return meta["default_text"]
+    if meta.get("parse") == "HxW" and value is not None:
+        return "x".join(str(v) for v in value)
+    if meta.get("parse") == "LO,HI" and value is not None:
+        return ",".join(str(v) for v in value)
+    return str(value)
+
+
+def _dataclass_values(args: argparse.Namespace, cls) -> dict:
+    """The fields of ``cls`` from ``args`` (as ``_add_dataclass_arguments`` made them), parsed."""
+    from dataclasses import fields
+
+    from .errors import InvalidValueError
+
+    out = {}
+    for f in fields(cls):
+        if "help" not in f.metadata:
+            continue
+        v, parse = getattr(args, f.name), f.metadata.get("parse")
+        if parse is not None and v is not None:
+            sep = "x" if parse == "HxW" else ","
+            try:
+                v = tuple((int if parse == "HxW" else float)(x) for x in str(v).lower().split(sep))
+            except ValueError:
+                raise InvalidValueError(f"{f.name.replace('_', '-')}: expected {parse}, got {v!r}") from None
+            if len(v) != 2:
+                raise InvalidValueError(f"{f.name.replace('_', '-')}: expected {parse}, got {getattr(args, f.name)!r}")
+        if v is not None or parse is not None:
+            out[f.name] = v if v is not None else f.default
+    return out
+
+
 def _fusion_switches(args: argparse.Namespace) -> dict:
     """The ``FusionConfig`` fields given on the command line."""
     from .stereo.config import FusionConfig
@@ -172,32 +225,11 @@ def _train(args: argparse.Namespace) -> int:
 
     from pathlib import Path
 
-    from .errors import InvalidValueError
-
-    try:
-        gap = None if args.gap_ev is None else tuple(float(v) for v in args.gap_ev.split(","))
-    except ValueError:
-        raise InvalidValueError(f"gap-ev: expected LO,HI in EV, got {args.gap_ev!r}") from None
-    ch, cw = (int(v) for v in args.crop.lower().split("x"))
     # Checked before any rendering: a bad option is a named error at once.
     from .stereo.config import FusionConfig
 
     base = FusionConfig.preset(args.preset) if args.preset else FusionConfig()  # training's default: the paper's form
-    cfg = TrainConfig(
-        steps=args.steps,
-        batch=args.batch,
-        crop=(ch, cw),
-        lr=args.lr,
-        iters=args.iters,
-        stage=args.stage,
-        seed=args.seed,
-        checkpoint_every=args.checkpoint_every,
-        gap_ev=gap,
-        contrast_max=args.contrast_max,
-        contrast_mode=args.contrast_mode,
-        still_fraction=args.still_fraction,
-        fusion=base.variant(**_fusion_switches(args)),
-    )
+    cfg = TrainConfig(**_dataclass_values(args, TrainConfig), fusion=base.variant(**_fusion_switches(args)))
     model_cfg = get_config(args.config)
     root = Path(args.data)
     if not (root / "train").is_dir() or not any((root / "train").glob("video_*/done.json")):
@@ -289,6 +321,7 @@ def _eval(args: argparse.Namespace) -> int:
 
 def main(argv: Optional[List[str]] = None) -> int:
     from .evaluation.runner import PROTOCOLS
+    from .stereo.train import TrainConfig
 
     ap = argparse.ArgumentParser(prog="dualexpo", description="Dual-exposure stereo: ADEC exposure control and more.")
     ap.add_argument("--version", action="version", version=f"dualexpo {__version__}")
@@ -349,12 +382,6 @@ def main(argv: Optional[List[str]] = None) -> int:
     dp.set_defaults(func=_depth)
     tr = sub.add_parser("train", help="train the stereo network (single-exposure, then dual-exposure fine-tuning)")
     tr.add_argument("--config", default="compact", choices=["compact", "realtime", "default"])
-    tr.add_argument("--stage", default="single", choices=["single", "dual"])
-    tr.add_argument("--steps", type=int, default=2000)
-    tr.add_argument("--batch", type=int, default=4)
-    tr.add_argument("--crop", default="96x256", help="HEIGHTxWIDTH of the training crops")
-    tr.add_argument("--lr", type=float, default=4e-4)
-    tr.add_argument("--iters", type=int, default=6, help="refinement iterations in training")
     tr.add_argument("--data", default="train_data", help="dataset root (its train split is rendered if missing)")
     tr.add_argument(
         "--no-furniture",
@@ -367,25 +394,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     tr.add_argument("--init", default=None, help="weights to start from (the single stage's final.pt)")
     tr.add_argument("--out", default="train_out")
     tr.add_argument("--device", default=None)
-    tr.add_argument("--seed", type=int, default=0)
-    tr.add_argument("--checkpoint-every", type=int, default=200)
-    tr.add_argument(
-        "--gap-ev", default=None, help="LO,HI: |e2 - e1| = U(LO, HI) EV (default: the supplement's e2 = e1 U(0.5, 3))"
-    )
-    tr.add_argument("--contrast-max", type=float, default=1.0, help="contrast augmentation up to this power (1: off)")
-    tr.add_argument(
-        "--contrast-mode",
-        choices=("power", "illumination"),
-        default="power",
-        help="what the contrast augmentation widens: luminance to the power (texture too) or the "
-        "illumination only (bilateral base layer)",
-    )
-    tr.add_argument(
-        "--still-fraction",
-        type=float,
-        default=0.0,
-        help="fraction of dual samples whose frame 2 is frame 1 re-captured at e2 (a bracket without motion)",
-    )
+    _add_dataclass_arguments(tr, TrainConfig)
     _add_fusion_arguments(tr, ablations=False)  # training's default: the paper's form (--preset shipped: the shipped)
     tr.add_argument("--no-progress", action="store_true")
     tr.set_defaults(func=_train)

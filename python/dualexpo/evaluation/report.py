@@ -420,27 +420,16 @@ def _paired_table(res: Dict[str, Any]) -> List[str]:
 def _words(res: Dict[str, Any]) -> List[str]:
     """What the numbers say, computed from them: "holds" only where a paired interval excludes 0."""
     w: List[str] = []
-    p = (res.get("paired_vs_adec") or {}).get("synthetic", {})
-    if p:
-        held = [m for m, d in p.items() if d["verdict"] == "worse"]
-        lost = [m for m, d in p.items() if d["verdict"] == "better"]
-        level = [m for m, d in p.items() if d["verdict"] == "level"]
-        if held:
-            w.append(
-                "- ADEC + fusion beats, outside the 95% interval: " + ", ".join(LABEL.get(m, m) for m in held) + "."
-            )
-        if lost:
-            w.append(
-                "- ADEC + fusion is **beaten**, outside the interval, by: "
-                + ", ".join(LABEL.get(m, m) for m in lost)
-                + "."
-            )
-        if level:
-            w.append(
-                "- Not told apart from ADEC + fusion (the interval holds 0; the paper has ADEC ahead): "
-                + ", ".join(LABEL.get(m, m) for m in level)
-                + "."
-            )
+    for kind, where in (("synthetic", "on the rendered videos"), ("middlebury", "on the Middlebury-based videos")):
+        p = (res.get("paired_vs_adec") or {}).get(kind, {})
+        for verdict, text in (
+            ("worse", "ADEC + fusion beats, outside the 95% interval"),
+            ("better", "ADEC + fusion is **beaten**, outside the interval, by"),
+            ("level", "Not told apart from ADEC + fusion (the interval holds 0; the paper has ADEC ahead)"),
+        ):
+            names = [LABEL.get(m, m) for m, d in p.items() if d["verdict"] == verdict]
+            if names:
+                w.append(f"- {text} {where}: " + ", ".join(names) + ".")
     fps = {c: v.get("fps") for c, v in res["table1"].items() if v.get("fps") is not None}
     paper = {c: v.get("fps") for c, v in PAPER["table1"].items()}
     faster = [c for c in fps if paper.get(c) and fps[c] > paper[c]]

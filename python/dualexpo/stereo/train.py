@@ -43,34 +43,40 @@ __all__ = [
 ]
 
 
+def _opt(default, help: str, **meta):
+    return field(default=default, metadata={"help": help, **meta})
+
+
 @dataclass(frozen=True)
 class TrainConfig:
-    steps: int = 2000
-    batch: int = 4
-    crop: Tuple[int, int] = (96, 256)
-    lr: float = 4e-4
-    weight_decay: float = 1e-5
-    gamma: float = 0.9
-    iters: int = 6
-    stage: str = "single"
-    seed: int = 0
-    checkpoint_every: int = 200
-    # Exposure pairs: the supplement's e2 = e1 U(0.5, 3) by default; ``gap_ev = (lo, hi)`` instead
-    # draws |e2 - e1| = U(lo, hi) EV with a random sign (ADEC runs gaps up to 2.5-3 EV).
-    gap_ev: Optional[Tuple[float, float]] = None
-    # Contrast augmentation: with probability 0.5 the luminance contrast about the median is raised
-    # to a power U(1, contrast_max) (scenes of wider DR than the renders); 1.0 = off.
-    contrast_max: float = 1.0
-    # How the contrast is widened (``scenes.WIDEN``): "power" (luminance to the power, texture contrast
-    # too) or "illumination" (the bilateral base layer only: regions lit differently move apart,
-    # textures keep their contrast).
-    contrast_mode: str = "power"
+    """One training stage; every field is also a ``dualexpo train`` option (``help`` below)."""
+
+    steps: int = _opt(2000, "optimiser steps")
+    batch: int = _opt(4, "samples per step")
+    crop: Tuple[int, int] = _opt((96, 256), "HEIGHTxWIDTH of the training crops", parse="HxW")
+    lr: float = _opt(4e-4, "peak learning rate of the one-cycle schedule (AdamW)")
+    weight_decay: float = _opt(1e-5, "AdamW weight decay")
+    gamma: float = _opt(0.9, "the sequence loss's decay over the iterations")
+    iters: int = _opt(6, "refinement iterations in training")
+    stage: str = _opt("single", "single: frame 1 alone; dual: the dual-exposure fine-tune", choices=("single", "dual"))
+    seed: int = _opt(0, "seed of the samples and the initial weights")
+    checkpoint_every: int = _opt(200, "steps between checkpoints (last.pt, resumable)")
+    # None: the supplement's e2 = e1 U(0.5, 3); (lo, hi): |e2 - e1| = U(lo, hi) EV with a random sign.
+    gap_ev: Optional[Tuple[float, float]] = _opt(
+        None, "|e2 - e1| = U(LO, HI) EV", parse="LO,HI", default_text="the supplement's e2 = e1 U(0.5, 3)"
+    )
+    # With probability 0.5 the luminance contrast about the median is raised to a power U(1, max).
+    contrast_max: float = _opt(1.0, "contrast augmentation up to this power (1: off)")
+    # "power": the luminance to the power (texture contrast too); "illumination": the bilateral base
+    # layer only (regions lit differently move apart, textures keep their contrast).
+    contrast_mode: str = _opt("power", "what the contrast augmentation widens", choices=("power", "illumination"))
     # How the dual stage fuses and computes its flows (the single stage uses frame 1 alone); saved in
     # the checkpoint, which inference then reads.
     fusion: FusionConfig = field(default_factory=FusionConfig)
-    # Fraction of dual samples whose frame 2 is frame 1 itself re-captured at e2 (an exposure bracket
-    # without motion; the flows are still DIS's): the fusion of two exposures learnt apart from motion.
-    still_fraction: float = 0.0
+    # Dual samples whose frame 2 is frame 1 re-captured at e2: two exposures fused apart from motion.
+    still_fraction: float = _opt(
+        0.0, "fraction of dual samples whose frame 2 is frame 1 re-captured at e2 (a bracket without motion)"
+    )
 
     def __post_init__(self) -> None:
         if not isinstance(self.fusion, FusionConfig):
