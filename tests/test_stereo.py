@@ -500,32 +500,12 @@ def test_depth_cli_writes_the_apis_disparity_for_both_fusions(tmp_path):
     for name, img in (("l1", l1), ("r1", r1), ("l2", l2), ("r2", r2)):
         paths.append(str(tmp_path / f"{name}.png"))
         cv2.imwrite(paths[-1], img[..., ::-1])
+    pair = ["--left1", paths[0], "--right1", paths[1], "--left2", paths[2], "--right2", paths[3]]
+    base = ["depth", *pair, "--ev1", "0", "--ev2", "1", "--precision", "float32"]
     out = {}
     for fusion in ("feature", "image"):
         pfm, png = tmp_path / f"{fusion}.pfm", tmp_path / f"{fusion}.png"
-        args = [
-            "depth",
-            "--left1",
-            paths[0],
-            "--right1",
-            paths[1],
-            "--left2",
-            paths[2],
-            "--right2",
-            paths[3],
-            "--ev1",
-            "0",
-            "--ev2",
-            "1",
-            "--precision",
-            "float32",
-            "--fusion",
-            fusion,
-            "--out",
-            str(pfm),
-            "--vis",
-            str(png),
-        ]
+        args = [*base, "--fusion", fusion, "--out", str(pfm), "--vis", str(png)]
         assert main(args) == 0 and png.exists()
         out[fusion] = read_pfm(pfm)
         api = DualExposureStereo.from_pretrained(precision="float32", fusion=fusion)
@@ -536,31 +516,7 @@ def test_depth_cli_writes_the_apis_disparity_for_both_fusions(tmp_path):
     def depth(name, *flags):
         """``dualexpo depth`` on the four images with ``flags``: its disparity."""
         pfm = tmp_path / f"{name}.pfm"
-        assert (
-            main(
-                [
-                    "depth",
-                    "--left1",
-                    paths[0],
-                    "--right1",
-                    paths[1],
-                    "--left2",
-                    paths[2],
-                    "--right2",
-                    paths[3],
-                    "--ev1",
-                    "0",
-                    "--ev2",
-                    "1",
-                    "--precision",
-                    "float32",
-                    *flags,
-                    "--out",
-                    str(pfm),
-                ]
-            )
-            == 0
-        )
+        assert main([*base, *flags, "--out", str(pfm)]) == 0
         return read_pfm(pfm)
 
     def api_of(**kw):

@@ -153,35 +153,21 @@ class EvalConfig:
 # The named protocols. quick: the paper's tables in minutes; acceptance: ADEC + fusion against the
 # single exposure, the ablations and SGBM on the rendered test videos and all Middlebury scenes, once
 # ADEC's gap has opened; middlebury: its Middlebury half alone; full: the paper's test split.
+_MIDDLEBURY_PAIRED = dict(
+    middlebury=15,
+    middlebury_frames=16,
+    middlebury_warmup=8,
+    middlebury_ablations=True,
+    controllers=("average", "adec"),
+    sgbm=True,
+    fps=False,
+)
 PROTOCOLS: Dict[str, Dict[str, Any]] = {
     "quick": dict(videos=12, frames=40, size=(320, 96), pair_stride=4, middlebury=4, middlebury_frames=16, dr_videos=4),
     "acceptance": dict(
-        videos=12,
-        frames=40,
-        size=(320, 96),
-        pair_stride=1,
-        middlebury=15,
-        middlebury_frames=16,
-        middlebury_warmup=8,
-        middlebury_ablations=True,
-        dr_videos=0,
-        panels=2,
-        controllers=("average", "adec"),
-        sgbm=True,
-        fps=False,
+        videos=12, frames=40, size=(320, 96), pair_stride=1, dr_videos=0, panels=2, **_MIDDLEBURY_PAIRED
     ),
-    "middlebury": dict(
-        videos=0,
-        middlebury=15,
-        middlebury_frames=16,
-        middlebury_warmup=8,
-        middlebury_ablations=True,
-        dr_videos=0,
-        panels=0,
-        controllers=("average", "adec"),
-        sgbm=True,
-        fps=False,
-    ),
+    "middlebury": dict(videos=0, dr_videos=0, panels=0, **_MIDDLEBURY_PAIRED),
     "full": {},
 }
 
