@@ -627,3 +627,28 @@ def test_paired_difference_resamples_whole_videos():
         paired_difference([1.0, 2.0], [0])
     with pytest.raises(InvalidValueError, match="diff"):
         paired_difference([], [])
+
+
+def test_update_block_fine_tune_leaves_every_other_layer_as_loaded(tmp_path):
+    """TrainConfig(trainable="update"), the supplement's fine-tune: after two dual steps from given
+    weights the encoders, the context projections and the batch-norm statistics are exactly as
+    loaded, and the update block has moved; with "all" the encoders move too."""
+    from dualexpo.data import synthetic_video
+    from dualexpo.stereo.train import train
+
+    vid = synthetic_video(4, 3, (96, 32))
+    torch.manual_seed(0)
+    init = RAFTStereo(get_config("compact"))
+    save_checkpoint(tmp_path / "init.pt", init, 0, TrainConfig())
+    ref = {k: v.clone() for k, v in init.state_dict().items()}
+    moved = {}
+    for trainable in ("update", "all"):
+        cfg = TrainConfig(steps=2, batch=1, crop=(32, 96), stage="dual", trainable=trainable, checkpoint_every=10)
+        train([vid], tmp_path / trainable, get_config("compact"), cfg, init=str(tmp_path / "init.pt"), progress=False)
+        net, _ = load_checkpoint(tmp_path / trainable / "final.pt")
+        moved[trainable] = {k for k, v in net.state_dict().items() if not torch.equal(v, ref[k])}
+    update = {k for k in moved["update"]}
+    assert update and all(k.split(".")[0] in RAFTStereo.UPDATE_BLOCK for k in update), sorted(update)[:5]
+    assert any(k.startswith("fnet.") for k in moved["all"]) and any(k.startswith("cnet.") for k in moved["all"])
+    with pytest.raises(InvalidValueError, match="trainable"):
+        TrainConfig(trainable="gru")

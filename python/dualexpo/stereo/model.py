@@ -153,6 +153,13 @@ class RAFTStereo(nn.Module):
             nn.Conv2d(hd[0], 64, 3, padding=1), nn.ReLU(inplace=True), nn.Conv2d(64, 9 * f * f, 1)
         )
 
+    # The update block (RAFT-Stereo's): what the supplement fine-tunes, every other layer frozen.
+    UPDATE_BLOCK = ("motion", "grus", "disp_head", "mask_head")
+
+    def update_block_parameters(self):
+        """The parameters of the update block (the motion encoder, the GRUs and the two heads)."""
+        return [p for name in self.UPDATE_BLOCK for p in getattr(self, name).parameters()]
+
     # -- helpers ------------------------------------------------------------------------------
     @property
     def dtype(self) -> torch.dtype:

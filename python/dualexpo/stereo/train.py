@@ -73,6 +73,14 @@ class TrainConfig:
     # How the dual stage fuses and computes its flows (the single stage uses frame 1 alone); saved in
     # the checkpoint, which inference then reads.
     fusion: FusionConfig = field(default_factory=FusionConfig)
+    # "update": only the update block learns (the supplement's fine-tune of a pretrained RAFT-Stereo,
+    # "to preserve the robustness of the pretrained model"); the encoders and context projections stay
+    # as loaded, their batch-norm statistics too.
+    trainable: str = _opt(
+        "all",
+        "which layers learn: all, or the update block only (the supplement's fine-tune)",
+        choices=("all", "update"),
+    )
     # Dual samples whose frame 2 is frame 1 re-captured at e2: two exposures fused apart from motion.
     still_fraction: float = _opt(
         0.0, "fraction of dual samples whose frame 2 is frame 1 re-captured at e2 (a bracket without motion)"
@@ -89,6 +97,8 @@ class TrainConfig:
             raise InvalidValueError(f"contrast_max: expected a power >= 1 (1: off), got {self.contrast_max!r}")
         if self.contrast_mode not in WIDEN:
             raise InvalidValueError(f"contrast_mode: expected one of {sorted(WIDEN)}, got {self.contrast_mode!r}")
+        if self.trainable not in ("all", "update"):
+            raise InvalidValueError(f"trainable: expected 'all' or 'update', got {self.trainable!r}")
         if not (0.0 <= self.still_fraction <= 1.0):
             raise InvalidValueError(f"still_fraction: expected a fraction in [0, 1], got {self.still_fraction!r}")
 
@@ -307,7 +317,12 @@ def train(
     torch.manual_seed(cfg.seed)
     model = RAFTStereo(mcfg, fu).to(dev)
     start = 0
-    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay, eps=1e-8)
+    learn = model.update_block_parameters() if cfg.trainable == "update" else list(model.parameters())
+    if cfg.trainable == "update":
+        keep = {id(p) for p in learn}
+        for p in model.parameters():
+            p.requires_grad_(id(p) in keep)
+    opt = torch.optim.AdamW(learn, lr=cfg.lr, weight_decay=cfg.weight_decay, eps=1e-8)
     sched = torch.optim.lr_scheduler.OneCycleLR(
         opt, cfg.lr, total_steps=cfg.steps + 100, pct_start=0.01, cycle_momentum=False, anneal_strategy="linear"
     )
@@ -340,6 +355,10 @@ def train(
             pass
     metrics: Dict = {}
     model.train()
+    if cfg.trainable == "update":  # frozen layers keep their batch-norm statistics
+        for name, mod in model.named_children():
+            if name not in RAFTStereo.UPDATE_BLOCK:
+                mod.eval()
     t0 = time.time()
     for step in range(start, cfg.steps):
         batch = sample_batch(videos, rng, cfg.batch, camera, crop, mcfg.max_disp_px, dual, dev, cfg)
@@ -356,7 +375,7 @@ def train(
         loss, metrics = sequence_loss(preds, batch["disparity"], batch["valid"], cfg.gamma)
         opt.zero_grad(set_to_none=True)
         loss.backward()
-        torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+        torch.nn.utils.clip_grad_norm_(learn, 1.0)
         opt.step()
         sched.step()
         metrics.update(
