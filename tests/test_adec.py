@@ -186,3 +186,27 @@ def test_linear_domain_is_the_papers_literal_form():
     assert upd.branch == "diverge" and math.isclose(2**upd.step.e1, 2.25) and math.isclose(2**upd.step.e2, 0.75)
     with pytest.raises(InvalidValueError, match="domain"):
         adec.ADEC(domain="log")
+
+
+def test_the_paper_constants_come_from_one_place():
+    """The core's constants (dualexpo_core::paper) are the paper's, and every default reads them."""
+    import inspect
+
+    from dualexpo import _native, metrics
+
+    assert _native.PAPER == {
+        "alpha": 0.5,
+        "tau_h": 0.05,
+        "gap_ev": 2.5,
+        "low_threshold": 0.05,
+        "high_threshold": 0.95,
+        "ev_min": -10.0,
+        "ev_max": 10.0,
+    }
+    sig = inspect.signature(metrics.metrics).parameters
+    assert sig["low_threshold"].default == 0.05 and sig["high_threshold"].default == 0.95
+    # The controller's defaults are the same: a step with them equals one with them spelt out.
+    m = (0.0, 0.2, 0.3)
+    assert adec.step_from_metrics(0.0, 0.0, m, m) == adec.step_from_metrics(
+        0.0, 0.0, m, m, alpha=0.5, tau_h=0.05, gap=2.5
+    )

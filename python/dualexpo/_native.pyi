@@ -1,5 +1,5 @@
 # Private stubs of the Rust extension; the public API is the Python package around it.
-from typing import Optional, Sequence, Tuple
+from typing import Dict, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -19,6 +19,9 @@ def metrics(
     low_threshold: float = ...,
     high_threshold: float = ...,
 ) -> _Metrics: ...
+
+PAPER: Dict[str, float]
+
 def metrics_from_histogram(hist: np.ndarray, low_threshold: float = ..., high_threshold: float = ...) -> _Metrics: ...
 def adec_step_images(
     e1: float,

@@ -27,7 +27,7 @@ from typing import Dict, List, Optional
 import numpy as np
 
 from ._progress import track
-from . import scenes
+from . import _native, scenes
 from .adec import ADEC
 from .formation import CameraModel, capture
 
@@ -285,7 +285,7 @@ def _plot(log, acts, summary, path: Path) -> None:
     ax[0].legend(handles, [f"branch: {b}" for b in _BRANCH_COLOURS], loc="lower left", fontsize=8)
     ax[1].plot(f, [r["L"] for r in log], color="#444", label="L (dark)")
     ax[1].plot(f, [r["H"] for r in log], color="#e6ab02", label="H (bright)")
-    ax[1].axhline(0.05, ls=":", color="k", lw=0.8)
+    ax[1].axhline(_native.PAPER["tau_h"], ls=":", color="k", lw=0.8)
     ax[1].set_ylabel("ratio")
     ax[1].legend(fontsize=8, loc="upper right")
     ax[2].plot(f, [r["S"] for r in log], color="#666")

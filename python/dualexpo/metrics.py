@@ -40,13 +40,17 @@ def metrics(
     bits: Optional[int] = None,
     roi: Optional[Roi] = None,
     stride: int = 1,
-    low_threshold: float = 0.05,
-    high_threshold: float = 0.95,
+    low_threshold: float = _native.PAPER["low_threshold"],
+    high_threshold: float = _native.PAPER["high_threshold"],
 ) -> Metrics:
     """S, L, H of one image; T_low = floor(low_threshold K), T_high = floor(high_threshold K)."""
     return Metrics(*_native.metrics(img, bits, roi, stride, low_threshold, high_threshold))
 
 
-def metrics_from_histogram(hist: np.ndarray, low_threshold: float = 0.05, high_threshold: float = 0.95) -> Metrics:
+def metrics_from_histogram(
+    hist: np.ndarray,
+    low_threshold: float = _native.PAPER["low_threshold"],
+    high_threshold: float = _native.PAPER["high_threshold"],
+) -> Metrics:
     """S, L, H from a histogram of 2^bits bins (``uint64``)."""
     return Metrics(*_native.metrics_from_histogram(np.asarray(hist, dtype=np.uint64), low_threshold, high_threshold))

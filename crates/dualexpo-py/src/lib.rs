@@ -15,6 +15,16 @@ use pyo3::prelude::*;
 
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    // The paper's constants, from the one place the core keeps them.
+    let paper = pyo3::types::PyDict::new(m.py());
+    paper.set_item("alpha", dualexpo_core::paper::ALPHA)?;
+    paper.set_item("tau_h", dualexpo_core::paper::TAU_H)?;
+    paper.set_item("gap_ev", dualexpo_core::paper::GAP_EV)?;
+    paper.set_item("low_threshold", dualexpo_core::paper::LOW_THRESHOLD)?;
+    paper.set_item("high_threshold", dualexpo_core::paper::HIGH_THRESHOLD)?;
+    paper.set_item("ev_min", dualexpo_core::paper::EV_MIN)?;
+    paper.set_item("ev_max", dualexpo_core::paper::EV_MAX)?;
+    m.add("PAPER", paper)?;
     m.add_function(wrap_pyfunction!(pool::_after_fork_in_child, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::histogram, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::metrics, m)?)?;

@@ -8,6 +8,7 @@ from typing import Any, Dict, List, Optional
 
 import numpy as np
 
+from .. import _native
 from .merge import PAPER
 
 __all__ = ["write_report", "figures"]
@@ -152,7 +153,7 @@ def figures(out: Path, res: Dict[str, Any], traces: Dict[str, Any], max_traces: 
         )
         axes[1].plot([r["frame"] for r in ad], [r["L"] for r in ad], "-", color="tab:blue", label="L (dark ratio)")
         axes[1].plot([r["frame"] for r in ad], [r["H"] for r in ad], "-", color="tab:red", label="H (bright ratio)")
-        axes[1].axhline(0.05, color="k", ls=":", lw=0.8)
+        axes[1].axhline(_native.PAPER["tau_h"], color="k", ls=":", lw=0.8)
         axes[1].set_ylabel("ADEC L, H")
         axes[1].legend(fontsize=7)
         axes[2].plot([r["frame"] for r in ad], [r["S"] for r in ad], "-", color="tab:green")
