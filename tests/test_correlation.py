@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-torch = pytest.importorskip("torch")
+import torch
 
 from dualexpo import _native
 from dualexpo.errors import DualExpoError, InvalidValueError, ShapeError

@@ -12,7 +12,7 @@ from dualexpo.data.synthetic import TIMES, build_scene, sample_spec
 from dualexpo.data.textures import bank
 from dualexpo.errors import InvalidValueError
 
-cv2 = pytest.importorskip("cv2")
+import cv2
 
 RIG = Rig(width=240, height=96)
 
@@ -281,7 +281,7 @@ def test_middlebury_videos_have_exact_motion_and_ground_truth():
 
 
 def test_torch_pairs_and_cli(tmp_path, capsys):
-    torch = pytest.importorskip("torch")
+    import torch
     from dualexpo import cli
     from dualexpo.data.torch import StereoPairs
 

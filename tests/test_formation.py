@@ -188,7 +188,7 @@ def test_any_exposure_gives_levels_in_range(ev, phi, seed):
     assert img.dtype == np.uint8 and img.shape == (8, 8)
 
 
-torch = pytest.importorskip("torch")
+import torch
 
 
 @pytest.mark.parametrize(

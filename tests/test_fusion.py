@@ -2,7 +2,7 @@ from dualexpo.stereo.config import FusionConfig
 import numpy as np
 import pytest
 
-torch = pytest.importorskip("torch")
+import torch
 
 from dualexpo.errors import InvalidValueError
 from dualexpo.stereo.fusion import flow_between, flow_upsampling, fuse, resize_flow, warp, weight_map
@@ -10,7 +10,8 @@ from dualexpo.stereo.fusion import flow_between, flow_upsampling, fuse, resize_f
 
 def _texture(seed: int, shape, sigma: float, span: float) -> np.ndarray:
     """A blurred random radiance in [0.1, 0.1 + span] (what the DIS tests shift between frames)."""
-    cv2 = pytest.importorskip("cv2")
+    import cv2
+
     tex = cv2.GaussianBlur(np.random.default_rng(seed).random(shape).astype(np.float32), (0, 0), sigma)
     return (tex - tex.min()) / (tex.max() - tex.min()) * span + 0.1
 

@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-torch = pytest.importorskip("torch")
+import torch
 
 from dualexpo.errors import DTypeError, InvalidValueError, ShapeError
 from dualexpo.stereo import CONFIGS, DualExposureStereo, get_config
