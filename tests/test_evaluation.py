@@ -224,7 +224,13 @@ def test_eval_writes_the_pinned_results_report_and_figures(reference):
     report = (out / "report.md").read_text()
     assert "Paired differences to ADEC + fusion" in report and "95% interval" in report
     assert "Table 1" in report and "paper" in report and "2.823" in report
-    for f in ("table1.png", "dr_expansion.png", "panel_synthetic_00000.png", "traces_synthetic_00000.png"):
+    for f in (
+        "table1.png",
+        "paired.png",
+        "dr_expansion.png",
+        "panel_synthetic_00000.png",
+        "traces_synthetic_00000.png",
+    ):
         assert (out / f).stat().st_size > 10_000, f
         assert f in report
     traces = json.loads((out / "traces.json").read_text())

@@ -61,12 +61,16 @@ def figures(out: Path, res: Dict[str, Any], traces: Dict[str, Any], max_traces: 
     names = [c for c in t1 if t1[c].get("mae_px") is not None]
     if names:
         fig, axes = plt.subplots(1, 2, figsize=(10, 3.4))
-        axes[0].bar([_short(c) for c in names], [t1[c]["mae_px"] for c in names], color="tab:blue")
+        vals = [t1[c]["mae_px"] for c in names]
+        axes[0].bar([_short(c) for c in names], vals, color="tab:blue")
+        axes[0].set_ylim(0.97 * min(vals), 1.02 * max(vals))  # the differences, not the common level
         axes[0].set_ylabel("disparity MAE [px]")
         axes[0].set_title("synthetic test split")
         dm = [c for c in names if t1[c].get("depth_mae_m") is not None]
         if dm:
-            axes[1].bar([_short(c) for c in dm], [t1[c]["depth_mae_m"] for c in dm], color="tab:green")
+            dv = [t1[c]["depth_mae_m"] for c in dm]
+            axes[1].bar([_short(c) for c in dm], dv, color="tab:green")
+            axes[1].set_ylim(0.97 * min(dv), 1.02 * max(dv))
             axes[1].set_ylabel("depth MAE [m]")
             axes[1].set_title("Middlebury-based scenes")
         else:
@@ -77,6 +81,29 @@ def figures(out: Path, res: Dict[str, Any], traces: Dict[str, Any], max_traces: 
         fig.savefig(out / "table1.png", dpi=110)
         plt.close(fig)
         files.append("table1.png")
+    # Every method against ADEC + fusion, image by image, with its 95% interval.
+    paired = {k: v for k, v in (res.get("paired_vs_adec") or {}).items() if v}
+    if paired:
+        fig, axes = plt.subplots(
+            1, len(paired), figsize=(5.2 * len(paired), 0.45 * max(map(len, paired.values())) + 1.4)
+        )
+        for a, (kind, p) in zip(np.atleast_1d(axes), paired.items()):
+            names = list(p)[::-1]
+            y = np.arange(len(names))
+            mean = np.array([p[m]["mean"] for m in names])
+            err = np.array([[p[m]["mean"] - p[m]["lo"] for m in names], [p[m]["hi"] - p[m]["mean"] for m in names]])
+            cols = [{"worse": "tab:green", "better": "tab:red", "level": "tab:gray"}[p[m]["verdict"]] for m in names]
+            for k in range(len(names)):
+                a.errorbar(mean[k], y[k], xerr=err[:, k : k + 1], fmt="o", color=cols[k], capsize=3)
+            a.axvline(0, color="k", lw=0.8)
+            a.set_yticks(y, [_short(m) if m in LABEL else m for m in names], fontsize=8)
+            a.set_xlabel("MAE minus ADEC + fusion [px]", fontsize=9)
+            a.set_title(kind, fontsize=9)
+        fig.suptitle("paired 95% intervals; green: ADEC + fusion better, red: worse, grey: not told apart", fontsize=9)
+        fig.tight_layout()
+        fig.savefig(out / "paired.png", dpi=110)
+        plt.close(fig)
+        files.append("paired.png")
     # DR expansion.
     pts = res["dr_expansion"]["points"]
     if pts:
@@ -382,10 +409,12 @@ def write_report(out: "str | Path", res: Dict[str, Any], run_info: Dict[str, Any
         md.append(f"\nADEC is best on {wins} of {len(pv)} videos.\n")
     md.append("## Paired differences to ADEC + fusion\n")
     md.extend(_paired_table(res))
+    if "paired.png" in files:
+        md.append("\n![paired differences](paired.png)\n")
     md.append("\n## How this compares with the paper\n")
     md.extend(_words(res))
     md.append("\n## Figures\n")
-    md.extend(f"![{f}]({f})\n" for f in files if f != "dr_expansion.png")
+    md.extend(f"![{f}]({f})\n" for f in files if f not in ("dr_expansion.png", "paired.png"))
     text = "\n".join(md) + "\n"
     from ..data.io import atomic_path
 
