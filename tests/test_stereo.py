@@ -652,3 +652,42 @@ def test_update_block_fine_tune_leaves_every_other_layer_as_loaded(tmp_path):
     assert any(k.startswith("fnet.") for k in moved["all"]) and any(k.startswith("cnet.") for k in moved["all"])
     with pytest.raises(InvalidValueError, match="trainable"):
         TrainConfig(trainable="gru")
+
+
+def test_bad_images_exposures_and_iterations_are_named_errors():
+    """Issue 26 (items 8, 9, 21): a NaN, infinite or absurd exposure, one exposure without the other,
+    tensors with NaN/inf, 0-255 floats, ints, the wrong layout, images too small for the flows, numpy
+    mixed with tensors, and iters < 1 are each a named error, never a silent NaN or a torch/OpenCV crash."""
+    model = DualExposureStereo.from_pretrained(precision="float32")
+    rng = np.random.default_rng(0)
+    l1 = rng.integers(20, 200, (32, 48, 3), dtype=np.uint8)
+    args = (l1, l1, l1, l1)
+    for ev1, ev2, match in (
+        (float("nan"), 0.0, "ev1"),
+        (0.0, float("inf"), "ev2"),
+        (0.0, 2000.0, "ev2"),
+        (0.0, None, "ev1, ev2"),
+        ("0", 1.0, "ev1"),
+    ):
+        with pytest.raises(InvalidValueError, match=match):
+            model(*args, ev1=ev1, ev2=ev2)
+    t = torch.rand(1, 3, 32, 48)
+    nan = t.clone()
+    nan[..., 2:12, 2:12] = float("nan")
+    for bad, err, match in (
+        (nan, InvalidValueError, "finite"),
+        (t * 255, InvalidValueError, r"\[0, 1\]"),
+        (t.to(torch.int32), DTypeError, "int32"),
+        (t[:, :1], ShapeError, "3, H, W"),
+        (t[0, 0], ShapeError, "3, H, W"),
+        (t.permute(0, 2, 3, 1), ShapeError, "3, H, W"),
+    ):
+        with pytest.raises(err, match=match):
+            model(bad, t)
+    with pytest.raises(ShapeError, match="at least 16"):
+        model(l1[:1, :1], l1[:1, :1])
+    with pytest.raises(DTypeError, match="right1"):
+        model(l1, t)
+    with pytest.raises(InvalidValueError, match="iters"):
+        model(l1, l1, iters=-1)
+    assert np.isfinite(model(*args, ev1=0.0, ev2=1.0, iters=1)).all()

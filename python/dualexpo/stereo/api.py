@@ -24,6 +24,28 @@ def weights_path(config: str) -> Path:
 
 
 PRECISIONS = ("float32", "bfloat16", "auto")
+# The smallest image side the flows (OpenCV DIS) and the 1/8 encoder take.
+MIN_SIDE = 16
+# The largest exposure difference |ev2 - ev1| a pair may have (a ratio of 2^30).
+MAX_GAP_EV = 30.0
+
+
+def _check_side(arg: str, hw) -> None:
+    if min(hw) < MIN_SIDE:
+        raise ShapeError(f"{arg}: expected an image at least {MIN_SIDE} px high and wide, got {hw[0]}x{hw[1]}")
+
+
+def _check_exposures(ev1, ev2) -> None:
+    """ev1 and ev2 both None (estimated from the images) or both finite, at most MAX_GAP_EV apart."""
+    if (ev1 is None) != (ev2 is None):
+        raise InvalidValueError("ev1, ev2: expected both exposures (EV) or neither (then they are estimated)")
+    if ev1 is None:
+        return
+    for name, v in (("ev1", ev1), ("ev2", ev2)):
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not np.isfinite(v):
+            raise InvalidValueError(f"{name}: expected a finite exposure in EV, got {v!r}")
+    if abs(float(ev2) - float(ev1)) > MAX_GAP_EV:
+        raise InvalidValueError(f"ev2: expected at most {MAX_GAP_EV:g} EV from ev1, got {float(ev2) - float(ev1):g}")
 
 
 def native_bf16(device: torch.device) -> bool:
@@ -146,6 +168,8 @@ class DualExposureStereo:
 
     @staticmethod
     def _as_tensor(img, arg: str) -> torch.Tensor:
+        """``img`` as a (B, 3, H, W) float tensor in [0, 1]: a numpy uint8 image (H, W, 3) or (H, W), or
+        a tensor (B, 3, H, W) / (3, H, W), uint8 or float in [0, 1]; anything else is a named error."""
         if isinstance(img, np.ndarray):
             if img.dtype != np.uint8:
                 raise DTypeError(f"{arg}: expected a uint8 image, got dtype {img.dtype}")
@@ -153,10 +177,24 @@ class DualExposureStereo:
                 img = np.repeat(img[..., None], 3, axis=2)
             if img.ndim != 3 or img.shape[2] != 3:
                 raise ShapeError(f"{arg}: expected (H, W, 3) or (H, W), got {img.shape}")
+            _check_side(arg, img.shape[:2])
             # (H, W, 3) as a (1, 3, H, W) view: channels-last, as the network runs.
             return torch.from_numpy(np.ascontiguousarray(img)).permute(2, 0, 1)[None].float() / 255.0
         if torch.is_tensor(img):
-            t = img.float() / 255.0 if img.dtype == torch.uint8 else img.float()
+            if img.ndim not in (3, 4) or img.shape[-3] != 3:
+                raise ShapeError(f"{arg}: expected a tensor (B, 3, H, W) or (3, H, W), got {tuple(img.shape)}")
+            _check_side(arg, tuple(img.shape[-2:]))
+            if img.dtype == torch.uint8:
+                t = img.float() / 255.0
+            elif img.is_floating_point():
+                t = img.float()
+                lo, hi = (float(v) for v in torch.aminmax(t)) if t.numel() else (0.0, 0.0)
+                if not (np.isfinite(lo) and np.isfinite(hi)) or lo < 0.0 or hi > 1.0:
+                    raise InvalidValueError(
+                        f"{arg}: expected finite values in [0, 1] (levels / 255), got {lo:.4g} .. {hi:.4g}"
+                    )
+            else:
+                raise DTypeError(f"{arg}: expected a uint8 or float tensor, got {img.dtype}")
             return t if t.ndim == 4 else t[None]
         raise DTypeError(f"{arg}: expected a numpy uint8 image or a torch tensor, got {type(img).__name__}")
 
@@ -247,6 +285,15 @@ class DualExposureStereo:
         (img1(x) ~ img2(x + flow(x)); NaN = no match, frame 2 gets no weight there), e.g. from a learned
         flow network or the ground truth, instead of DIS (numpy input only)."""
         numpy_in = isinstance(left1, np.ndarray)
+        for name, img in (("right1", right1), ("left2", left2), ("right2", right2)):
+            if img is not None and isinstance(img, np.ndarray) != numpy_in:
+                raise DTypeError(
+                    f"{name}: expected the same kind as left1 ({'numpy' if numpy_in else 'a tensor'}), "
+                    f"got {type(img).__name__}"
+                )
+        if iters is not None and (isinstance(iters, bool) or not isinstance(iters, (int, np.integer)) or iters < 1):
+            raise InvalidValueError(f"iters: expected an integer >= 1 (None: the config's), got {iters!r}")
+        _check_exposures(ev1, ev2)
         l1, r1 = self._as_tensor(left1, "left1"), self._as_tensor(right1, "right1")
         if l1.shape != r1.shape:
             raise ShapeError(f"right1: expected left1's shape {tuple(l1.shape)}, got {tuple(r1.shape)}")
