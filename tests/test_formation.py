@@ -238,3 +238,17 @@ def test_import_needs_no_torch():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() in ("diverge", "hold", "skewness")
+
+
+def test_capture_torch_refuses_what_capture_refuses():
+    """Issue 26 item 12: negative or non-finite radiance is a named error in the torch mirror too."""
+    from dualexpo.errors import InvalidValueError
+    from dualexpo.formation import capture_torch
+
+    for bad in (-0.5, float("nan"), float("inf")):
+        rad = torch.full((4, 4), 0.2)
+        rad[1, 1] = bad
+        with pytest.raises(InvalidValueError, match="radiance"):
+            capture_torch(rad, 0.0)
+    with pytest.raises(InvalidValueError, match="radiance"):
+        capture(np.full((4, 4), -0.5, np.float32), 0.0)

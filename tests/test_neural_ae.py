@@ -114,3 +114,17 @@ def test_bad_weight_files_are_refused(tmp_path):
     torch.save({"kind": "neural_ae", "model": Evil()}, evil)
     with pytest.raises(InvalidValueError, match="weights-only"):
         neural_ae.load(evil)
+
+
+def test_a_nan_exposure_is_refused_and_the_controller_stays_usable():
+    """Issue 26 item 13: update(exposure_ev=nan) was taken and the controller stayed NaN."""
+    import numpy as np
+
+    from dualexpo.control import NeuralAE
+    from dualexpo.errors import InvalidValueError
+
+    ctl = NeuralAE(exposure_ev=0.0)
+    img = np.full((32, 32), 100, np.uint8)
+    with pytest.raises(InvalidValueError, match="exposure_ev"):
+        ctl.update(img, exposure_ev=float("nan"))
+    assert np.isfinite(ctl.update(img).next_exposure_ev)

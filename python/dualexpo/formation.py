@@ -214,6 +214,12 @@ def capture_torch(
         from .errors import DTypeError
 
         raise DTypeError("radiance: expected a floating-point torch tensor")
+    with torch.no_grad():  # what ``capture`` refuses, refused here too (not a NaN level)
+        bad = phi.numel() and not (bool(torch.isfinite(phi).all()) and float(phi.min()) >= 0.0)
+    if bad:
+        from .errors import InvalidValueError
+
+        raise InvalidValueError("radiance: expected finite values >= 0")
     ev = torch.as_tensor(exposure_ev, dtype=phi.dtype, device=phi.device)
     if not bool(torch.isfinite(ev).all()):
         from .errors import InvalidValueError

@@ -201,6 +201,10 @@ class NeuralAE:
         from .metrics import metrics_from_histogram
 
         ev = self._ev if exposure_ev is None else float(exposure_ev)
+        if not np.isfinite(ev):  # a NaN would stay in the controller for good
+            from .errors import InvalidValueError
+
+            raise InvalidValueError(f"exposure_ev: expected a finite exposure in EV, got {exposure_ev!r}")
         levels, bits = level_histograms(img, self.params["bits"])
         m = metrics_from_histogram(levels[0])  # the 1x1 cell is the whole image: ADEC's S, L, H for the logs
         self.last_delta = self._delta(features_from_levels(levels, bits))

@@ -76,7 +76,13 @@ pub(crate) fn in_range(arg: &str, x: f64, lo: f64, hi: f64) -> Result<f64> {
     if x.is_finite() && x >= lo && x <= hi {
         Ok(x)
     } else {
-        Err(Error::value(arg, format!("a number in [{lo}, {hi}]"), x))
+        // The open ends say so in words, not as 309-digit float limits.
+        let expected = match (lo == f64::MIN_POSITIVE, hi == f64::MAX) {
+            (_, true) => format!("a finite number >= {lo}"),
+            (true, false) => format!("a number in (0, {hi}]"),
+            (false, false) => format!("a number in [{lo}, {hi}]"),
+        };
+        Err(Error::value(arg, expected, x))
     }
 }
 

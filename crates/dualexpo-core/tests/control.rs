@@ -421,3 +421,31 @@ fn linear_domain_is_the_papers_literal_form_by_hand() {
     assert_eq!(Domain::parse("linear").unwrap(), Domain::Linear);
     assert!(Domain::parse("log").is_err());
 }
+
+#[test]
+fn range_errors_name_open_ends_in_words() {
+    // Issue 26 item 20: no float limits printed in full.
+    let e = AdecController::new(
+        0.0,
+        0.0,
+        AdecParams {
+            alpha: -1.0,
+            ..Default::default()
+        },
+        MetricsConfig::default(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert_eq!(e, "alpha: expected a finite number >= 0, got -1");
+    let e = AverageAe::new(
+        0.0,
+        AverageParams {
+            target: 0.0,
+            ..Default::default()
+        },
+        MetricsConfig::default(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert_eq!(e, "target: expected a number in (0, 1], got 0");
+}
