@@ -232,7 +232,9 @@ def test_generation_refuses_a_folder_of_another_seed(tmp_path):
     assert np.array_equal(data.open_dataset(tmp_path, "test")[0][1].radiance_left, before)  # nothing lost
     assert data.generate(tmp_path, "test", seed=5, **kw)["skipped_videos"] == 2  # the same seed resumes
     (tmp_path / "test" / "generation.json").unlink()
-    again = data.generate(tmp_path, "test", seed=6, **kw)
+    with pytest.raises(InvalidValueError, match="overwrite"):  # finished videos of seed 5: kept unless asked
+        data.generate(tmp_path, "test", seed=6, **kw)
+    again = data.generate(tmp_path, "test", seed=6, overwrite=True, **kw)
     assert again["rendered_videos"] == 2
     assert not np.array_equal(data.open_dataset(tmp_path, "test")[0][1].radiance_left, before)
 
@@ -343,18 +345,16 @@ def test_generation_renders_again_what_another_version_or_size_made(tmp_path):
         data.generate(tmp_path, "train", videos=1, frames=2, size=(48, 16), workers=1, progress=False)["skipped_videos"]
         == 1
     )
-    b = data.generate(tmp_path, "train", videos=1, frames=1, size=(64, 16), workers=1, progress=False)
+    b = data.generate(tmp_path, "train", videos=1, frames=1, size=(64, 16), workers=1, progress=False, overwrite=True)
     assert b["rendered_videos"] == 1
     v = data.open_dataset(tmp_path, "train")[0]
     assert len(v) == 1 and v.calib.width == 64
     done = tmp_path / "train" / "video_00000" / "done.json"
     done.write_text('{"frames": 1}')  # an older renderer's marker
-    assert (
-        data.generate(tmp_path, "train", videos=1, frames=1, size=(64, 16), workers=1, progress=False)[
-            "rendered_videos"
-        ]
-        == 1
-    )
+    kw = dict(videos=1, frames=1, size=(64, 16), workers=1, progress=False)
+    with pytest.raises(InvalidValueError, match="overwrite"):
+        data.generate(tmp_path, "train", **kw)
+    assert data.generate(tmp_path, "train", overwrite=True, **kw)["rendered_videos"] == 1
 
 
 def test_street_furniture_adds_kerbside_objects_and_leaves_the_rest_of_the_scene():
@@ -394,15 +394,51 @@ def test_generation_keeps_the_scenes_it_was_asked_for(tmp_path):
     done = tmp_path / "train" / "video_00000" / "done.json"
     assert json.loads(done.read_text())["furniture"] is True
     # Asking for the scenes without furniture renders again, and a version-2 render of those is reused.
-    assert data.generate(tmp_path, "train", furniture=False, **kw)["rendered_videos"] == 1
+    assert data.generate(tmp_path, "train", furniture=False, overwrite=True, **kw)["rendered_videos"] == 1
     d = json.loads(done.read_text())
     assert d["furniture"] is False
     d.pop("furniture")
     d["generator"] = 2
     done.write_text(json.dumps(d))
     assert data.generate(tmp_path, "train", furniture=False, **kw)["skipped_videos"] == 1
-    assert data.generate(tmp_path, "train", **kw)["rendered_videos"] == 1
+    assert data.generate(tmp_path, "train", overwrite=True, **kw)["rendered_videos"] == 1
     # A bad value is refused before anything is written.
     with pytest.raises(InvalidValueError, match="furniture"):
         data.generate(tmp_path / "fresh", "train", furniture="yes", **kw)
     assert not (tmp_path / "fresh").exists()
+
+
+def test_generate_never_deletes_finished_videos_of_other_settings_unasked(tmp_path):
+    """Issue 26 item 1: a second generate into the folder with another frame count (or size) deleted
+    the finished videos and rendered them again without a word; now it is a named error and the files
+    stay, unless overwrite (--overwrite) asks for it."""
+    from dualexpo.cli import main
+    from dualexpo.data import generate
+
+    generate(tmp_path, "test", videos=1, frames=2, size=(64, 32), seed=5, progress=False)
+    video = tmp_path / "test" / "video_00000"
+    before = sorted(p.name for p in video.rglob("*"))
+    for change in ({"frames": 1}, {"size": (96, 32)}):
+        with pytest.raises(InvalidValueError, match="overwrite"):
+            generate(tmp_path, "test", videos=1, progress=False, seed=5, **{"frames": 2, "size": (64, 32), **change})
+        assert sorted(p.name for p in video.rglob("*")) == before
+    args = [
+        "dataset",
+        "generate",
+        "--split",
+        "test",
+        "--videos",
+        "1",
+        "--frames",
+        "1",
+        "--size",
+        "64x32",
+        "--seed",
+        "5",
+        "--out",
+        str(tmp_path),
+        "--no-progress",
+    ]
+    assert main(args) != 0 and sorted(p.name for p in video.rglob("*")) == before
+    assert main([*args, "--overwrite"]) == 0
+    assert len(list(data.open_dataset(tmp_path, "test"))[0]) == 1  # rendered again, as asked

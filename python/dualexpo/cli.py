@@ -155,6 +155,7 @@ def _dataset_generate(args: argparse.Namespace) -> int:
         workers=args.workers,
         progress=not args.no_progress,
         furniture=not args.no_furniture,
+        overwrite=args.overwrite,
     )
     print(
         f"{st['split']}: {st['rendered_videos']} videos rendered, {st['skipped_videos']} already done, "
@@ -242,6 +243,7 @@ def _train(args: argparse.Namespace) -> int:
         size=parse_size(args.size),
         progress=not args.no_progress,
         furniture=not args.no_furniture,
+        overwrite=args.overwrite,
     )
     videos = list(open_dataset(root, "train"))
     m = train(videos, args.out, model_cfg, cfg, init=args.init, device=args.device, progress=not args.no_progress)
@@ -301,7 +303,13 @@ def _eval(args: argparse.Namespace) -> int:
     name = "quick" if args.quick else args.protocol
     cfg = protocol(name, split=args.split, preset=args.preset, fusion=fusion, **changes)
     res = run(
-        args.out, cfg, data_dir=args.data, engine=args.engine, workers=args.workers, progress=not args.no_progress
+        args.out,
+        cfg,
+        data_dir=args.data,
+        engine=args.engine,
+        workers=args.workers,
+        progress=not args.no_progress,
+        overwrite=args.overwrite,
     )
     for c, v in res["table1"].items():
         print(
@@ -353,6 +361,11 @@ def main(argv: Optional[List[str]] = None) -> int:
     g.add_argument(
         "--no-furniture", action="store_true", help="the scenes without street furniture (generator version 2's)"
     )
+    g.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="render again the finished videos other settings made (deleting them); without it: an error",
+    )
     g.add_argument("--no-progress", action="store_true")
     g.set_defaults(func=_dataset_generate)
     sh = dsub.add_parser("show", help="a contact sheet PNG of one frame: radiance, captures, disparity, flow")
@@ -388,6 +401,11 @@ def main(argv: Optional[List[str]] = None) -> int:
         action="store_true",
         help="render the training videos without street furniture (generator version 2's scenes: stages 1-12)",
     )
+    tr.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="render again the finished videos other settings made (deleting them); without it: an error",
+    )
     tr.add_argument("--videos", type=int, default=60)
     tr.add_argument("--frames", type=int, default=8)
     tr.add_argument("--size", default="320x96", help="render size of the training videos")
@@ -422,6 +440,11 @@ def main(argv: Optional[List[str]] = None) -> int:
     ev.add_argument("--data", default=None, help="where the split is rendered (default: OUT/data)")
     ev.add_argument(
         "--no-furniture", action="store_true", help="synthetic scenes without street furniture (generator version 2's)"
+    )
+    ev.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="render again the finished videos other settings made (deleting them); without it: an error",
     )
     ev.add_argument("--warmup", type=int, default=None, help="first scored frame of the synthetic videos")
     ev.add_argument("--middlebury-warmup", type=int, default=None, help="first scored frame of the Middlebury videos")

@@ -249,6 +249,39 @@ def _scenes_made(done: Dict) -> Optional[bool]:
     return False if done.get("generator") == 2 else None
 
 
+def _is_current(done: Dict, seed: int, frames: int, size, furniture: bool) -> bool:
+    """Whether a finished video's ``done.json`` is the one these settings render."""
+    return (
+        _scenes_made(done) is furniture
+        and done.get("frames") == frames
+        and done.get("size") == list(size)
+        and done.get("seed", seed) == seed
+    )
+
+
+def _check_finished(root: Path, jobs, overwrite: bool) -> None:
+    """Finished videos that these settings would render again (other frames, size, scenes or
+    renderer) are deleted only with ``overwrite``; otherwise a named error lists them."""
+    if overwrite:
+        return
+    stale = []
+    for _, index, seed, frames, size, furniture in jobs:
+        p = root / f"video_{index:05d}" / "done.json"
+        if p.exists():
+            try:
+                done = io.read_json(p)
+            except io.DataFormatError:
+                continue  # a damaged record marks no finished work
+            if not _is_current(done, seed, frames, size, furniture):
+                stale.append(f"{p.parent.name} ({done.get('frames')} frames at {done.get('size')})")
+    if stale:
+        raise InvalidValueError(
+            f"out: {root} holds {len(stale)} finished videos rendered with other settings ({', '.join(stale[:3])}"
+            f"{', ...' if len(stale) > 3 else ''}); rendering would delete them: pass overwrite (--overwrite) or "
+            f"render into another folder"
+        )
+
+
 def _make_one(args) -> Tuple[int, float, int]:
     """Worker: renders and writes one synthetic video (skipped if already complete)."""
     from .videogen import synthetic_video
@@ -261,12 +294,7 @@ def _make_one(args) -> Tuple[int, float, int]:
         except io.DataFormatError:
             done = {}
         # Renders from before the seed was recorded carry none: ``generate`` checks the split's seed.
-        if (
-            _scenes_made(done) is furniture
-            and done.get("frames") == frames
-            and done.get("size") == list(size)
-            and done.get("seed", seed) == seed
-        ):
+        if _is_current(done, seed, frames, size, furniture):
             return index, 0.0, 0
     if d.exists():  # unfinished, or made by another renderer version, scenes, length or size: render again
         import shutil
@@ -308,10 +336,13 @@ def generate(
     workers: Optional[int] = None,
     progress: bool = True,
     furniture: bool = True,
+    overwrite: bool = False,
 ) -> Dict:
     """Renders a split into ``out/<split>/video_NNNNN``: deterministic per (seed, index), resumable
-    (finished videos are skipped), parallel over videos. ``furniture=False`` renders the scenes without
-    street furniture (generator version 2's). Returns timing and size statistics."""
+    (finished videos are skipped), parallel over videos. Finished videos of other settings (frames,
+    size, scenes) are rendered again only with ``overwrite``; without it that is a named error.
+    ``furniture=False`` renders the scenes without street furniture (generator version 2's). Returns
+    timing and size statistics."""
     if split not in SPLITS:
         raise InvalidValueError(f"split: expected one of {sorted(SPLITS)}, got {split!r}")
     cfg = SPLITS[split]
@@ -328,6 +359,7 @@ def generate(
     root.mkdir(parents=True, exist_ok=True)
     _check_split_seed(root, seed)
     jobs = [(str(root), i, _video_seed(seed, i), frames, size, bool(furniture)) for i in range(videos)]
+    _check_finished(root, jobs, overwrite)
     workers = workers or max(1, min(len(jobs), os.cpu_count() or 1))
     t0 = time.perf_counter()
     done = []

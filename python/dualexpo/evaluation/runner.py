@@ -545,6 +545,7 @@ def run(
     workers: Optional[int] = None,
     progress: bool = True,
     report: bool = True,
+    overwrite: bool = False,
 ) -> Dict[str, Any]:
     """Generates the split if needed, runs every job (resuming from ``out/cache``), merges them into
     ``out/results.json`` and writes ``out/report.md`` with its figures. Returns the results."""
@@ -577,6 +578,7 @@ def run(
             workers=workers,
             progress=progress,
             furniture=cfg.furniture,
+            overwrite=overwrite,
         )
     key = settings_key(cfg)
     jobs = jobs_for(cfg, data_dir)
