@@ -691,3 +691,25 @@ def test_bad_images_exposures_and_iterations_are_named_errors():
     with pytest.raises(InvalidValueError, match="iters"):
         model(l1, l1, iters=-1)
     assert np.isfinite(model(*args, ev1=0.0, ev2=1.0, iters=1)).all()
+
+
+def test_depth_cli_refuses_outputs_it_cannot_write(tmp_path, capsys):
+    """Issue 26 item 3 (and the --vis x.jpgx crash of item 6): a --vis or --out in a missing folder, or
+    an image name OpenCV cannot write, is an error before the network runs, not a silent exit 0."""
+    import cv2
+
+    from dualexpo.cli import main
+
+    img = np.random.default_rng(0).integers(20, 200, (32, 48, 3), dtype=np.uint8)
+    cv2.imwrite(str(tmp_path / "l.png"), img)
+    base = ["depth", "--left1", str(tmp_path / "l.png"), "--right1", str(tmp_path / "l.png"), "--precision", "float32"]
+    for extra, word in (
+        (["--out", str(tmp_path / "d.pfm"), "--vis", str(tmp_path / "missing" / "v.png")], "vis"),
+        (["--out", str(tmp_path / "missing" / "d.pfm")], "out"),
+        (["--out", str(tmp_path / "d.pfm"), "--vis", str(tmp_path / "v.jpgx")], "vis"),
+    ):
+        assert main(base + extra) != 0
+        assert f"{word}:" in capsys.readouterr().err
+        assert not (tmp_path / "missing").exists() and not (tmp_path / "d.pfm").exists()
+    assert main(base + ["--out", str(tmp_path / "d.pfm"), "--vis", str(tmp_path / "v.png")]) == 0
+    assert (tmp_path / "d.pfm").exists() and (tmp_path / "v.png").exists()

@@ -272,6 +272,15 @@ def _depth(args: argparse.Namespace) -> int:
             raise InvalidValueError(f"image: expected an 8-bit image, got {img.dtype} in {p!r}")
         return img[..., ::-1].copy() if img.ndim == 3 else img
 
+    from pathlib import Path
+
+    # Checked before the network runs: an output that cannot be written is a named error, not a
+    # silent exit 0 or a folder made behind the user's back.
+    for flag, path in (("out", args.out), ("vis", args.vis)):
+        if path is not None and not Path(path).resolve().parent.is_dir():
+            raise InvalidValueError(f"{flag}: the folder of {path!r} does not exist")
+    if args.vis is not None and not cv2.haveImageWriter(args.vis):
+        raise InvalidValueError(f"vis: OpenCV cannot write an image named {args.vis!r} (use .png or .jpg)")
     model = DualExposureStereo.from_pretrained(
         args.config, weights=args.weights, precision=args.precision, preset=args.preset, **_fusion_switches(args)
     )
@@ -281,7 +290,8 @@ def _depth(args: argparse.Namespace) -> int:
     if args.vis:
         from .data.viz import colour_disparity
 
-        cv2.imwrite(args.vis, (colour_disparity(disp)[..., ::-1] * 255).astype(np.uint8))
+        if not cv2.imwrite(args.vis, (colour_disparity(disp)[..., ::-1] * 255).astype(np.uint8)):
+            raise InvalidValueError(f"vis: could not write {args.vis!r}")
     print(f"disparity {disp.shape[1]}x{disp.shape[0]}: {float(np.median(disp)):.2f} px median -> {args.out}")
     return 0
 
