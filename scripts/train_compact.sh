@@ -18,9 +18,7 @@ OUT=${OUT:-train_out}
 .venv/bin/python - "$DATA" "${DATA}2" "$OUT" "${STAGE3_STEPS:-1200}" <<'PY'
 import sys
 from dualexpo import data
-from dualexpo.stereo.config import FusionConfig, get_config
-FLOWS = FusionConfig(flow_preset=2, flow_check=True)  # the inference flows (stages 6 on)
-AS_INFERENCE = FLOWS.variant(warp="images", context="fused", weight_floor=0.1)  # stages 12 and 13
+from dualexpo.stereo.config import get_config
 from dualexpo.stereo.train import TrainConfig, train
 small, large, out, steps = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])
 data.generate(large, "train", videos=60, frames=8, size=(640, 192), seed=10, progress=False, furniture=False)
@@ -32,9 +30,7 @@ PY
 .venv/bin/python - "$DATA" "${DATA}2" "$OUT" "${STAGE4_STEPS:-1000}" <<'PY'
 import sys
 from dualexpo import data
-from dualexpo.stereo.config import FusionConfig, get_config
-FLOWS = FusionConfig(flow_preset=2, flow_check=True)  # the inference flows (stages 6 on)
-AS_INFERENCE = FLOWS.variant(warp="images", context="fused", weight_floor=0.1)  # stages 12 and 13
+from dualexpo.stereo.config import get_config
 from dualexpo.stereo.train import TrainConfig, train
 small, large, out, steps = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])
 vids = list(data.open_dataset(small, "train")) + list(data.open_dataset(large, "train"))
@@ -45,9 +41,7 @@ PY
 .venv/bin/python - "$DATA" "${DATA}2" "$OUT" "${STAGE5_STEPS:-3000}" <<'PY'
 import sys
 from dualexpo import data
-from dualexpo.stereo.config import FusionConfig, get_config
-FLOWS = FusionConfig(flow_preset=2, flow_check=True)  # the inference flows (stages 6 on)
-AS_INFERENCE = FLOWS.variant(warp="images", context="fused", weight_floor=0.1)  # stages 12 and 13
+from dualexpo.stereo.config import get_config
 from dualexpo.stereo.train import TrainConfig, train
 small, large, out, steps = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])
 vids = list(data.open_dataset(small, "train")) + list(data.open_dataset(large, "train"))
@@ -62,8 +56,7 @@ for st in 6 7; do
 import sys
 from dualexpo import data
 from dualexpo.stereo.config import FusionConfig, get_config
-FLOWS = FusionConfig(flow_preset=2, flow_check=True)  # the inference flows (stages 6 on)
-AS_INFERENCE = FLOWS.variant(warp="images", context="fused", weight_floor=0.1)  # stages 12 and 13
+FLOWS = FusionConfig(flow_preset=2, flow_check=True)  # DIS as inference runs it
 from dualexpo.stereo.train import TrainConfig, train
 small, large, out, steps, st, prev = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4]), int(sys.argv[5]), sys.argv[6]
 vids = list(data.open_dataset(small, "train")) + list(data.open_dataset(large, "train"))
@@ -80,8 +73,8 @@ done
 import sys
 from dualexpo import data
 from dualexpo.stereo.config import FusionConfig, get_config
-FLOWS = FusionConfig(flow_preset=2, flow_check=True)  # the inference flows (stages 6 on)
-AS_INFERENCE = FLOWS.variant(warp="images", context="fused", weight_floor=0.1)  # stages 12 and 13
+FLOWS = FusionConfig(flow_preset=2, flow_check=True)  # DIS as inference runs it
+AS_INFERENCE = FLOWS.variant(warp="images", context="fused", weight_floor=0.1)  # stage 12
 from dualexpo.stereo.train import TrainConfig, train
 small, large, wide, out = sys.argv[1:5]
 steps8, steps9, steps10, steps12 = (int(v) for v in sys.argv[5:9])
@@ -108,8 +101,7 @@ PY
 import sys
 from dualexpo import data
 from dualexpo.stereo.config import FusionConfig, get_config
-FLOWS = FusionConfig(flow_preset=2, flow_check=True)  # the inference flows (stages 6 on)
-AS_INFERENCE = FLOWS.variant(warp="images", context="fused", weight_floor=0.1)  # stages 12 and 13
+AS_INFERENCE = FusionConfig(flow_preset=2, flow_check=True, warp="images", context="fused", weight_floor=0.1)
 from dualexpo.stereo.train import TrainConfig, train
 small, large, wide, out, steps = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4], int(sys.argv[5])
 for d, n, size, seed in ((small, 60, (320, 96), 0), (large, 60, (640, 192), 10), (wide, 48, (1280, 384), 12)):

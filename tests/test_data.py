@@ -409,9 +409,9 @@ def test_generation_keeps_the_scenes_it_was_asked_for(tmp_path):
 
 
 def test_generate_never_deletes_finished_videos_of_other_settings_unasked(tmp_path):
-    """Issue 26 item 1: a second generate into the folder with another frame count (or size) deleted
-    the finished videos and rendered them again without a word; now it is a named error and the files
-    stay, unless overwrite (--overwrite) asks for it."""
+    """A second generate into the folder with another frame count (or size) would delete the finished
+    videos to render them again: that is a named error and the files stay, unless overwrite
+    (--overwrite) asks for it (issue 26, item 1)."""
     from dualexpo.cli import main
     from dualexpo.data import generate
 

@@ -91,7 +91,7 @@ def test_protocols_are_configs_and_score_after_the_warm_up():
     for name in PROTOCOLS:
         cfg = protocol(name)
         assert cfg.protocol == name and EvalConfig.from_dict(cfg.as_dict()) == cfg
-    assert EvalConfig().warmup == 20 and EvalConfig.quick() == protocol("quick")
+    assert EvalConfig().warmup == 20
     acc = protocol("acceptance")
     assert (
         acc.sgbm and acc.middlebury == 15 and acc.middlebury_ablations and set(acc.controllers) == {"average", "adec"}
@@ -214,13 +214,19 @@ def test_eval_writes_the_pinned_results_report_and_figures(reference):
         "adec_reduced_rate",
         "adec_unequal_start",
     }
-    for m, d in paired.items():
-        assert d["images"] == 2 and d["groups"] == 2 and d["lo"] <= d["mean"] <= d["hi"], m
-        assert d["verdict"] == verdict(d)
-        # The mean paired difference is the difference of the per-image means (every image scored).
-        mine = res["table1"].get(m) or res["ablation"].get(m) or {}
-        if mine.get("mae_px") is not None:
-            assert d["mean"] == pytest.approx(mine["mae_px"] - res["table1"]["adec"]["mae_px"], abs=2e-4), m
+    # Every compared method's own entry: table 1, the fusion ablations, the exposure-control ablations.
+    from dualexpo.evaluation.merge import EXPOSURE_ABLATION_NAMES
+
+    entry = {**res["table1"], **res["ablation"]}
+    entry.update({src: res["exposure_ablation"][name] for name, src in EXPOSURE_ABLATION_NAMES.items()})
+    for key, metric in (("paired_vs_adec", "mae_px"), ("paired_bad2_vs_adec", "bad2")):
+        assert set(res[key]["synthetic"]) == set(paired)
+        for m, d in res[key]["synthetic"].items():
+            assert d["images"] == 2 and d["groups"] == 2 and d["lo"] <= d["mean"] <= d["hi"], m
+            assert d["verdict"] == verdict(d)
+            # The mean paired difference is the difference of the per-image means (every image scored).
+            want = entry[m][metric] - res["table1"]["adec"][metric]
+            assert d["mean"] == pytest.approx(want, abs=2e-4), (key, m)
     report = (out / "report.md").read_text()
     assert "Paired differences to ADEC + fusion" in report and "95% interval" in report
     assert "Table 1" in report and "paper" in report and "2.823" in report

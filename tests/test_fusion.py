@@ -272,7 +272,9 @@ def test_from_pretrained_takes_the_context_the_weights_were_trained_with(tmp_pat
     with pytest.raises(InvalidValueError, match="context"):
         DualExposureStereo.from_pretrained(weights=path, precision="float32", context="left")
     shipped = DualExposureStereo.from_pretrained(precision="float32")
-    assert shipped.fusion.context == "fused" and shipped.fusion.weight_floor == 0.1  # stage 12 was trained with both
+    assert (
+        shipped.fusion.context == "fused" and shipped.fusion.weight_floor == 0.1
+    )  # the shipped weights were trained with both
     # The context changes the result of a dual pair, not of a single one.
     rng = np.random.default_rng(1)
     l1 = rng.integers(0, 120, (32, 64, 3), dtype=np.uint8)

@@ -117,7 +117,7 @@ def test_bad_weight_files_are_refused(tmp_path):
 
 
 def test_a_nan_exposure_is_refused_and_the_controller_stays_usable():
-    """Issue 26 item 13: update(exposure_ev=nan) was taken and the controller stayed NaN."""
+    """update(exposure_ev=nan) is a named error, not a NaN the controller keeps (issue 26, item 13)."""
     import numpy as np
 
     from dualexpo.control import NeuralAE

@@ -8,14 +8,35 @@ from typing import List, Optional
 
 from . import __version__
 
+# --overwrite of every command that renders videos into a folder.
+_OVERWRITE = "render again the finished videos other settings made (deleting them); without it: an error"
 
-def _add_fusion_arguments(p: argparse.ArgumentParser, ablations: bool = True) -> None:
-    """``--preset`` and one option per ``FusionConfig`` field, built from the dataclass (its help and
-    choices), each None unless given, so that the one precedence applies (an option, then the preset,
-    then the weights file, then the shipped preset)."""
+
+def _add_dataclass_arguments(p: argparse.ArgumentParser, cls, skip=(), unset: bool = False, describe=None) -> None:
+    """One option per field of ``cls`` that has a ``help`` (``--name-with-dashes``), with the type,
+    default and choices of the dataclass, so that the command line cannot drift from it. ``unset``:
+    every option defaults to None ("not given", for a precedence to resolve) and ``describe(field)``
+    says in the help what stands in for it."""
     from dataclasses import fields
 
-    from .stereo.config import CONTEXTS, FUSIONS, PRESETS, WARPS, FusionConfig
+    for f in fields(cls):
+        meta = f.metadata
+        if "help" not in meta or f.name in skip:
+            continue
+        flag, default = "--" + f.name.replace("_", "-"), None if unset else f.default
+        text = f"{meta['help']} ({describe(f) if unset else 'default: ' + _shown(f.default, meta)})"
+        if meta.get("parse") is not None:
+            p.add_argument(flag, default=None, help=text, metavar=meta["parse"])
+        elif isinstance(f.default, bool):
+            p.add_argument(flag, action=argparse.BooleanOptionalAction, default=default, help=text)
+        else:
+            p.add_argument(flag, type=type(f.default), default=default, choices=meta.get("choices"), help=text)
+
+
+def _add_fusion_arguments(p: argparse.ArgumentParser, ablations: bool = True) -> None:
+    """``--preset`` and the ``FusionConfig`` options, each None unless given, so that the one
+    precedence applies (an option, then the preset, then the weights file, then the shipped preset)."""
+    from .stereo.config import PRESETS, FusionConfig
 
     p.add_argument(
         "--preset",
@@ -24,43 +45,13 @@ def _add_fusion_arguments(p: argparse.ArgumentParser, ablations: bool = True) ->
         help="all fusion switches at once: paper (Sec. 5 as written) or shipped (what the shipped weights "
         "run with); default: what the weights file records, else shipped",
     )
-    choices = {"fusion": FUSIONS, "warp": WARPS, "context": CONTEXTS, "flow_preset": (0, 1, 2)}
-    for f in fields(FusionConfig):
-        if not ablations and f.name in FusionConfig.ABLATIONS:
-            continue
-        flag = "--" + f.name.replace("_", "-")
-        shipped = getattr(PRESETS["shipped"], f.name)
-        text = f"{f.metadata['help']} (shipped: {shipped}; paper: {f.default})"
-        if isinstance(f.default, bool):
-            p.add_argument(flag, action=argparse.BooleanOptionalAction, default=None, help=text)
-        else:
-            p.add_argument(
-                flag,
-                type=type(f.default),
-                default=None,
-                choices=choices.get(f.name),
-                help=text,
-                metavar=None if f.name in choices else f.name.upper(),
-            )
-
-
-def _add_dataclass_arguments(p: argparse.ArgumentParser, cls) -> None:
-    """One option per field of ``cls`` that has a ``help`` (``--name-with-dashes``), its default and
-    choices from the dataclass, so that the command line cannot drift from it."""
-    from dataclasses import MISSING, fields
-
-    for f in fields(cls):
-        if "help" not in f.metadata:
-            continue
-        flag, default = "--" + f.name.replace("_", "-"), f.default
-        text = f.metadata["help"] + ("" if default is MISSING else f" (default: {_shown(default, f.metadata)})")
-        parse = f.metadata.get("parse")
-        if parse is not None:
-            p.add_argument(flag, default=None, help=text, metavar=parse)
-        elif isinstance(default, bool):
-            p.add_argument(flag, action=argparse.BooleanOptionalAction, default=default, help=text)
-        else:
-            p.add_argument(flag, type=type(default), default=default, choices=f.metadata.get("choices"), help=text)
+    _add_dataclass_arguments(
+        p,
+        FusionConfig,
+        skip=() if ablations else FusionConfig.ABLATIONS,
+        unset=True,
+        describe=lambda f: f"shipped: {getattr(PRESETS['shipped'], f.name)}; paper: {f.default}",
+    )
 
 
 def _shown(value, meta) -> str:
@@ -74,7 +65,8 @@ def _shown(value, meta) -> str:
 
 
 def _dataclass_values(args: argparse.Namespace, cls) -> dict:
-    """The fields of ``cls`` from ``args`` (as ``_add_dataclass_arguments`` made them), parsed."""
+    """The fields of ``cls`` from ``args`` (as ``_add_dataclass_arguments`` made them), parsed; an
+    option given as text ("96x320", "0,3") not given falls back to the field's default."""
     from dataclasses import fields
 
     from .errors import InvalidValueError
@@ -85,15 +77,14 @@ def _dataclass_values(args: argparse.Namespace, cls) -> dict:
             continue
         v, parse = getattr(args, f.name), f.metadata.get("parse")
         if parse is not None and v is not None:
-            sep = "x" if parse == "HxW" else ","
+            sep, kind = ("x", int) if parse == "HxW" else (",", float)
             try:
-                v = tuple((int if parse == "HxW" else float)(x) for x in str(v).lower().split(sep))
+                v = tuple(kind(x) for x in str(v).lower().split(sep))
             except ValueError:
-                raise InvalidValueError(f"{f.name.replace('_', '-')}: expected {parse}, got {v!r}") from None
+                v = ()
             if len(v) != 2:
                 raise InvalidValueError(f"{f.name.replace('_', '-')}: expected {parse}, got {getattr(args, f.name)!r}")
-        if v is not None or parse is not None:
-            out[f.name] = v if v is not None else f.default
+        out[f.name] = f.default if v is None else v
     return out
 
 
@@ -374,7 +365,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     g.add_argument(
         "--overwrite",
         action="store_true",
-        help="render again the finished videos other settings made (deleting them); without it: an error",
+        help=_OVERWRITE,
     )
     g.add_argument("--no-progress", action="store_true")
     g.set_defaults(func=_dataset_generate)
@@ -409,12 +400,12 @@ def main(argv: Optional[List[str]] = None) -> int:
     tr.add_argument(
         "--no-furniture",
         action="store_true",
-        help="render the training videos without street furniture (generator version 2's scenes: stages 1-12)",
+        help="render the training videos without street furniture (generator version 2's scenes)",
     )
     tr.add_argument(
         "--overwrite",
         action="store_true",
-        help="render again the finished videos other settings made (deleting them); without it: an error",
+        help=_OVERWRITE,
     )
     tr.add_argument("--videos", type=int, default=60)
     tr.add_argument("--frames", type=int, default=8)
@@ -454,7 +445,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     ev.add_argument(
         "--overwrite",
         action="store_true",
-        help="render again the finished videos other settings made (deleting them); without it: an error",
+        help=_OVERWRITE,
     )
     ev.add_argument("--warmup", type=int, default=None, help="first scored frame of the synthetic videos")
     ev.add_argument("--middlebury-warmup", type=int, default=None, help="first scored frame of the Middlebury videos")

@@ -8,7 +8,7 @@ use dualexpo_core::control::{
     adec_step, AdecController, AdecParams, AverageAe, AverageParams, Controller, Domain, EvBounds,
     FixedDual, FrameUpdate, GradientAe, GradientParams, Metrics,
 };
-use dualexpo_core::metrics as cm;
+use dualexpo_core::metrics::{self as cm, MetricsConfig};
 use dualexpo_core::paper::{ALPHA, EV_MAX, EV_MIN, GAP_EV, HIGH_THRESHOLD, LOW_THRESHOLD, TAU_H};
 use pyo3::prelude::*;
 
@@ -30,6 +30,15 @@ fn adec_params(
         },
         domain: Domain::parse(domain).or_raise("domain")?,
     })
+}
+
+/// The metrics settings of the baselines: the sampled pixels, the paper's thresholds.
+fn sampling(
+    bits: Option<u32>,
+    roi: Option<(usize, usize, usize, usize)>,
+    stride: usize,
+) -> MetricsConfig {
+    metrics_config(bits, roi, stride, LOW_THRESHOLD, HIGH_THRESHOLD)
 }
 
 type StepTuple = (f64, f64, &'static str);
@@ -219,12 +228,8 @@ impl PyAverage {
                 max: ev_max,
             },
         };
-        let inner = AverageAe::new(
-            exposure_ev,
-            p,
-            metrics_config(bits, roi, stride, LOW_THRESHOLD, HIGH_THRESHOLD),
-        )
-        .or_raise("params")?;
+        let inner =
+            AverageAe::new(exposure_ev, p, sampling(bits, roi, stride)).or_raise("params")?;
         Ok(PyAverage { inner })
     }
 }
@@ -265,12 +270,8 @@ impl PyGradient {
                 max: ev_max,
             },
         };
-        let inner = GradientAe::new(
-            exposure_ev,
-            p,
-            metrics_config(bits, roi, stride, LOW_THRESHOLD, HIGH_THRESHOLD),
-        )
-        .or_raise("params")?;
+        let inner =
+            GradientAe::new(exposure_ev, p, sampling(bits, roi, stride)).or_raise("params")?;
         Ok(PyGradient { inner })
     }
 
@@ -298,12 +299,7 @@ impl PyFixed {
         roi: Option<(usize, usize, usize, usize)>,
         stride: usize,
     ) -> PyResult<Self> {
-        let inner = FixedDual::new(
-            e1,
-            e2,
-            metrics_config(bits, roi, stride, LOW_THRESHOLD, HIGH_THRESHOLD),
-        )
-        .or_raise("params")?;
+        let inner = FixedDual::new(e1, e2, sampling(bits, roi, stride)).or_raise("params")?;
         Ok(PyFixed { inner })
     }
 }

@@ -53,11 +53,15 @@ def _entry(rows: List[Dict]) -> Dict[str, Any]:
     return e
 
 
-def _paired(results: Sequence[Dict], kind: str, reference: str = "adec") -> Dict[str, Any]:
-    """Per method, its MAE minus ``reference``'s on the same images (``paired.paired_difference``:
+# The metrics every method is compared with ADEC + fusion on, image by image.
+PAIRED_METRICS = ("mae_px", "bad2")
+
+
+def _paired(results: Sequence[Dict], kind: str, metric: str = "mae_px", reference: str = "adec") -> Dict[str, Any]:
+    """Per method, its ``metric`` minus ``reference``'s on the same images (``paired.paired_difference``:
     > 0 where the reference is better), resampling the jobs (videos, or Middlebury scenes), with the
     verdict that interval allows."""
-    from .metrics import _values
+    from .metrics import row_values
     from .paired import paired_difference, verdict
 
     diffs: Dict[str, List[float]] = {}
@@ -71,7 +75,7 @@ def _paired(results: Sequence[Dict], kind: str, reference: str = "adec") -> Dict
                 continue
             for a, b in zip(rs, ref):
                 if a and b:
-                    diffs.setdefault(m, []).append(_values(a)["mae_px"] - _values(b)["mae_px"])
+                    diffs.setdefault(m, []).append(row_values(a)[metric] - row_values(b)[metric])
                     groups.setdefault(m, []).append(r["id"])
     out = {}
     for m in diffs:
@@ -152,11 +156,9 @@ def merge(results: Sequence[Dict], cfg) -> Dict[str, Any]:
         for r in results
         if r["kind"] == "synthetic"
     }
-    out["paired_vs_adec"] = {
-        k: p
-        for k, p in (("synthetic", _paired(results, "synthetic")), ("middlebury", _paired(results, "middlebury")))
-        if p
-    }
+    # MAE as "paired_vs_adec", bad-2 as "paired_bad2_vs_adec": the same images, the same resampling.
+    for metric, key in zip(PAIRED_METRICS, ("paired_vs_adec", "paired_bad2_vs_adec")):
+        out[key] = {k: p for k in ("synthetic", "middlebury") if (p := _paired(results, k, metric))}
     out["paper"] = PAPER
     return out
 

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..errors import InvalidValueError, ShapeError
 
-__all__ = ["image_row", "image_values", "aggregate", "KEYS"]
+__all__ = ["image_row", "image_values", "row_values", "aggregate", "KEYS"]
 
 KEYS = ("mae_px", "epe_px", "bad1", "bad2", "bad3", "d1")
 
@@ -65,7 +65,8 @@ def image_row(
     return row
 
 
-def _values(r: Dict[str, float]) -> Dict[str, float]:
+def row_values(r: Dict[str, float]) -> Dict[str, float]:
+    """The metrics of one ``image_row`` (its sums as values)."""
     n = r["n"]
     out = {
         "mae_px": r["sum_abs"] / n,
@@ -83,7 +84,7 @@ def _values(r: Dict[str, float]) -> Dict[str, float]:
 def image_values(pred: np.ndarray, gt: np.ndarray, valid: Optional[np.ndarray] = None, **depth) -> Dict[str, float]:
     """The metrics of one image (``image_row``'s sums as values); empty dict if no pixel is valid."""
     r = image_row(pred, gt, valid, **depth)
-    return _values(r) if r else {}
+    return row_values(r) if r else {}
 
 
 def aggregate(rows: Sequence[Dict[str, float]], digits: int = 4) -> Dict[str, Dict[str, float]]:
@@ -91,12 +92,12 @@ def aggregate(rows: Sequence[Dict[str, float]], digits: int = 4) -> Dict[str, Di
     rows = [r for r in rows if r]
     if not rows:
         return {"per_image": {}, "pooled": {}, "images": 0}
-    vals: List[Dict[str, float]] = [_values(r) for r in rows]
+    vals: List[Dict[str, float]] = [row_values(r) for r in rows]
     keys = sorted(set().union(*vals), key=lambda k: (k not in KEYS, k))
     per_image = {k: round(float(np.mean([v[k] for v in vals if k in v])), digits) for k in keys}
     tot = {
         k: sum(r.get(k, 0) for r in rows)
         for k in ("n", "sum_abs", "n_bad1", "n_bad2", "n_bad3", "n_d1", "n_depth", "sum_abs_depth")
     }
-    pooled = {k: round(float(v), digits) for k, v in _values(tot).items()}
+    pooled = {k: round(float(v), digits) for k, v in row_values(tot).items()}
     return {"per_image": per_image, "pooled": pooled, "images": len(rows)}

@@ -423,43 +423,54 @@ def write_report(out: "str | Path", res: Dict[str, Any], run_info: Dict[str, Any
     return out / "report.md"
 
 
+# The paired comparisons of results.json: its key, the metric, and its unit.
+PAIRED = (("paired_vs_adec", "MAE", "px"), ("paired_bad2_vs_adec", "bad-2", "points"))
+VERDICT = {"worse": "ADEC + fusion better", "better": "ADEC + fusion worse", "level": "not told apart"}
+
+
 def _paired_table(res: Dict[str, Any]) -> List[str]:
-    """Every method minus ADEC + fusion, image by image, with its 95% interval and what it allows."""
+    """Every method minus ADEC + fusion, image by image, in MAE and bad-2, with 95% intervals and what
+    they allow."""
     md: List[str] = []
     for kind, title in (("synthetic", "synthetic test videos"), ("middlebury", "Middlebury-based videos")):
-        p = (res.get("paired_vs_adec") or {}).get(kind)
-        if not p:
+        tables = [(res.get(key) or {}).get(kind) or {} for key, _, _ in PAIRED]
+        if not tables[0]:
             continue
-        word = {"worse": "ADEC + fusion better", "better": "ADEC + fusion worse", "level": "not told apart"}
-        md.append(
-            f"\n{title} ({next(iter(p.values()))['images']} images, "
-            f"{next(iter(p.values()))['groups']} resampled units):\n"
-        )
-        md.append(
-            _table(
-                [
-                    [LABEL.get(m, m), f"{d['mean']:+.4f}", f"[{d['lo']:+.4f}, {d['hi']:+.4f}]", word[d["verdict"]]]
-                    for m, d in p.items()
-                ],
-                ["method", "MAE minus ADEC + fusion [px]", "95% interval", "verdict"],
-            )
-        )
+        first = next(iter(tables[0].values()))
+        md.append(f"\n{title} ({first['images']} images, {first['groups']} resampled units):\n")
+        head = ["method"]
+        for _, name, unit in PAIRED:
+            head += [f"{name} minus ADEC + fusion [{unit}]", "95% interval", "verdict"]
+        rows = []
+        for m in tables[0]:
+            row = [LABEL.get(m, m)]
+            for t in tables:
+                d = t.get(m)
+                row += (
+                    [f"{d['mean']:+.4f}", f"[{d['lo']:+.4f}, {d['hi']:+.4f}]", VERDICT[d["verdict"]]]
+                    if d
+                    else ["-"] * 3
+                )
+            rows.append(row)
+        md.append(_table(rows, head))
     return md
 
 
 def _words(res: Dict[str, Any]) -> List[str]:
-    """What the numbers say, computed from them: "holds" only where a paired interval excludes 0."""
+    """What the numbers say, computed from them: "beats" or "beaten" only where a paired interval
+    excludes 0."""
     w: List[str] = []
     for kind, where in (("synthetic", "on the rendered videos"), ("middlebury", "on the Middlebury-based videos")):
-        p = (res.get("paired_vs_adec") or {}).get(kind, {})
-        for verdict, text in (
-            ("worse", "ADEC + fusion beats, outside the 95% interval"),
-            ("better", "ADEC + fusion is **beaten**, outside the interval, by"),
-            ("level", "Not told apart from ADEC + fusion (the interval holds 0; the paper has ADEC ahead)"),
-        ):
-            names = [LABEL.get(m, m) for m, d in p.items() if d["verdict"] == verdict]
-            if names:
-                w.append(f"- {text} {where}: " + ", ".join(names) + ".")
+        for key, name, _ in PAIRED:
+            p = (res.get(key) or {}).get(kind, {})
+            for verdict, text in (
+                ("worse", "ADEC + fusion beats, outside the 95% interval,"),
+                ("better", "ADEC + fusion is **beaten**, outside the interval,"),
+                ("level", "Not told apart from ADEC + fusion (the interval holds 0)"),
+            ):
+                names = [LABEL.get(m, m) for m, d in p.items() if d["verdict"] == verdict]
+                if names:
+                    w.append(f"- {text} in {name} {where}: " + ", ".join(names) + ".")
     fps = {c: v.get("fps") for c, v in res["table1"].items() if v.get("fps") is not None}
     paper = {c: v.get("fps") for c, v in PAPER["table1"].items()}
     faster = [c for c in fps if paper.get(c) and fps[c] > paper[c]]

@@ -95,8 +95,8 @@ class StereoConfig:
         return replace(self, **changes)
 
 
-def _switch(default, help: str):
-    return field(default=default, metadata={"help": help})
+def _switch(default, help: str, **meta):
+    return field(default=default, metadata={"help": help, **meta})
 
 
 @dataclass(frozen=True)
@@ -108,7 +108,9 @@ class FusionConfig:
     records them) or how the flows are computed."""
 
     fusion: str = _switch(
-        "feature", "where the exposures are fused: feature (the paper), image, disparity, or none (frame 1 alone)"
+        "feature",
+        "where the exposures are fused: feature (the paper), image, disparity, or none (frame 1 alone)",
+        choices=FUSIONS,
     )
     weighted: bool = _switch(True, "the trapezoid intensity weights of Eq. 10 (off: W = 1, the ablation)")
     motion: bool = _switch(True, "warp frame 2 to frame 1 by the optical flow (off: flow 0, the ablation)")
@@ -117,13 +119,17 @@ class FusionConfig:
         "features",
         "motion compensation of the feature fusion: resample frame 2's features (the "
         "paper) or warp its images before encoding",
+        choices=WARPS,
     )
     context: str = _switch(
         "frame1",
         "the context encoder's input: frame 1's left image (the paper) or the left images fused at image level",
+        choices=CONTEXTS,
     )
     flow_confidence: float = _switch(0.0, "frame 2's weight times exp(-|flow gradient| / TAU) (0: off)")
-    flow_preset: int = _switch(1, "OpenCV DIS preset of the flows between the frames: 0 ultrafast, 1 fast, 2 medium")
+    flow_preset: int = _switch(
+        1, "OpenCV DIS preset of the flows between the frames: 0 ultrafast, 1 fast, 2 medium", choices=(0, 1, 2)
+    )
     flow_check: bool = _switch(False, "forward-backward check of the flows: frame 2 gets no weight where it fails")
     flow_min_width: int = _switch(
         0, "DIS on the images enlarged by an integer factor to at least this width (0: as they are)"
