@@ -85,6 +85,10 @@ def main() -> None:
             if stride == 1:
                 cvt = bench(lambda: cv2_adec(0.0, 0.0, i1, i2), t)
                 line += f" | cv2.calcHist {1 / cvt:5.0f} steps/s, ratio {cvt / ours:4.1f}x"
+                # The memory bound: copying the same two frames (every byte read once, written once).
+                o1, o2 = np.empty_like(i1), np.empty_like(i2)
+                cp = bench(lambda: (np.copyto(o1, i1), np.copyto(o2, i2)), t)
+                line += f" | copy of both frames {1 / cp:6.0f}/s, step/copy {cp / ours:4.2f}x"
             print(line)
     const = np.full((928, 1440), 255, np.uint8)
     ours = bench(lambda: adec.step(0.0, 0.0, const, const), t)
@@ -95,7 +99,12 @@ def main() -> None:
     )
     rgb = rng.integers(0, 256, (928, 1440, 3), dtype=np.uint8)
     ours = bench(lambda: adec.step(0.0, 0.0, rgb, rgb), t)
-    print(f"1440x928 RGB (luminance in the same pass): dualexpo {1 / ours:8.0f} steps/s")
+    o = np.empty_like(rgb)
+    cp = bench(lambda: (np.copyto(o, rgb), np.copyto(o, rgb)), t)
+    print(
+        f"1440x928 RGB (luminance in the same pass): dualexpo {1 / ours:8.0f} steps/s"
+        f" | copy of both frames {1 / cp:6.0f}/s, step/copy {cp / ours:4.2f}x"
+    )
 
     print("\n== capture (Eq. 1, physical recipe), float32 radiance -> uint8 ==")
     cam = formation.CameraModel()

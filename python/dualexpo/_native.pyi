@@ -10,6 +10,7 @@ _Update = Tuple[int, float, _Metrics, float, Optional[_Step]]  # frame, ev used,
 _Split = Tuple[float, float, float, float, bool]  # ev applied, exposure_s, shutter_s, gain, clamped
 
 def _after_fork_in_child() -> None: ...
+def _panic_selftest() -> None: ...
 def histogram(img: np.ndarray, bits: Optional[int] = ..., roi: _Roi = ..., stride: int = ...) -> np.ndarray: ...
 def metrics(
     img: np.ndarray,
@@ -158,6 +159,23 @@ def cast_first(
 ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]: ...
 def cast_any(
     origins: np.ndarray, dirs: np.ndarray, t_max: np.ndarray, boxes: np.ndarray, t_min: float = ...
+) -> np.ndarray: ...
+def cast_prims_first(
+    kinds: np.ndarray,
+    xforms: np.ndarray,
+    params: np.ndarray,
+    origins: np.ndarray,
+    dirs: np.ndarray,
+    t_min: float = ...,
+) -> Tuple[np.ndarray, np.ndarray, np.ndarray]: ...
+def cast_prims_any(
+    kinds: np.ndarray,
+    xforms: np.ndarray,
+    params: np.ndarray,
+    origins: np.ndarray,
+    dirs: np.ndarray,
+    t_max: np.ndarray,
+    t_min: float = ...,
 ) -> np.ndarray: ...
 def corr_volume(fmap1: np.ndarray, fmap2: np.ndarray, max_disp: int, channels_first: bool = ...) -> np.ndarray: ...
 def corr_volume_backward(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 from typing import List, Optional
 
@@ -141,7 +142,7 @@ def _dataset_generate(args: argparse.Namespace) -> int:
         args.split,
         videos=args.videos,
         frames=args.frames,
-        size=parse_size(args.size),
+        size=parse_size(args.size or ("448x320" if args.split == "things" else "1280x384")),
         seed=args.seed,
         workers=args.workers,
         progress=not args.no_progress,
@@ -149,7 +150,7 @@ def _dataset_generate(args: argparse.Namespace) -> int:
         overwrite=args.overwrite,
     )
     print(
-        f"{st['split']}: {st['rendered_videos']} videos rendered, {st['skipped_videos']} already done, "
+        f"{st['split']} ({st['world']}): {st['rendered_videos']} videos rendered, {st['skipped_videos']} already done, "
         f"{st['wall_s']} s; {st['frames_per_s']} frames/s; {st['bytes_per_frame']} bytes/frame "
         f"({st['size'][0]}x{st['size'][1]}) -> {args.out}/{st['split']}"
     )
@@ -171,8 +172,9 @@ def _camera_list(args: argparse.Namespace) -> int:
     for did, addr, proto in rows:
         print(f"{did}\t{addr}\t{proto}")
     if not rows:
-        print("no cameras found", file=sys.stderr)
-    return 0
+        print("dualexpo camera list: no cameras found", file=sys.stderr)
+        return EXIT_FAILED
+    return EXIT_OK
 
 
 def _camera_run(args: argparse.Namespace) -> int:
@@ -204,7 +206,7 @@ def _camera_run(args: argparse.Namespace) -> int:
         s = camera.run(stereo, ctl, args.frames, args.out, save_every=args.save_every, progress=not args.no_progress)
     except camera.CameraError as e:
         print(f"dualexpo camera run: stopped: {e} (log: {args.out}/frames.jsonl)", file=sys.stderr)
-        return 3
+        return EXIT_FAILED
     print(f"{s['frames']} frames ({s['skipped']} skipped, {s['stopped']}); log in {args.out}/frames.jsonl")
     return 0
 
@@ -224,19 +226,20 @@ def _train(args: argparse.Namespace) -> int:
     cfg = TrainConfig(**_dataclass_values(args, TrainConfig), fusion=base.variant(**_fusion_switches(args)))
     model_cfg = get_config(args.config)
     root = Path(args.data)
-    if not (root / "train").is_dir() or not any((root / "train").glob("video_*/done.json")):
-        print(f"train: rendering {args.videos} training videos into {root}/train (resumable)")
+    split = "things" if args.world == "things" else "train"
+    if not (root / split).is_dir() or not any((root / split).glob("video_*/done.json")):
+        print(f"train: rendering {args.videos} training videos into {root}/{split} (resumable)")
     generate(
         root,
-        "train",
+        split,
         videos=args.videos,
-        frames=args.frames,
-        size=parse_size(args.size),
+        frames=2 if split == "things" else args.frames,
+        size=parse_size(args.size or ("448x320" if split == "things" else "320x96")),
         progress=not args.no_progress,
         furniture=not args.no_furniture,
         overwrite=args.overwrite,
     )
-    videos = list(open_dataset(root, "train"))
+    videos = list(open_dataset(root, split))
     m = train(videos, args.out, model_cfg, cfg, init=args.init, device=args.device, progress=not args.no_progress)
     if m:
         print(f"train: step {m['step']}: loss {m['loss']:.3f}, EPE {m['epe']:.3f} px; weights in {args.out}/final.pt")
@@ -331,9 +334,12 @@ def _eval(args: argparse.Namespace) -> int:
 def main(argv: Optional[List[str]] = None) -> int:
     from .evaluation.runner import PROTOCOLS
     from .stereo.train import TrainConfig
+    from .stereo.config import CONFIGS
 
     ap = argparse.ArgumentParser(prog="dualexpo", description="Dual-exposure stereo: ADEC exposure control and more.")
     ap.add_argument("--version", action="version", version=f"dualexpo {__version__}")
+    ap.add_argument("-v", "--verbose", action="count", default=0, help="more log lines (-v info, -v -v debug)")
+    ap.add_argument("-q", "--quiet", action="count", default=0, help="errors only")
     sub = ap.add_subparsers(dest="cmd", required=True)
     d = sub.add_parser("demo", help="ADEC in closed loop on a built-in HDR scene; writes a plot and a summary")
     d.add_argument("--out", default="demo_out", help="output folder (default: demo_out)")
@@ -352,10 +358,16 @@ def main(argv: Optional[List[str]] = None) -> int:
     ds = sub.add_parser("dataset", help="synthetic HDR stereo videos with ground truth")
     dsub = ds.add_subparsers(dest="dataset_cmd", required=True)
     g = dsub.add_parser("generate", help="render a split (resumable; finished videos are skipped)")
-    g.add_argument("--split", choices=["train", "test", "middlebury"], default="train")
+    g.add_argument(
+        "--split",
+        choices=["train", "test", "things", "middlebury"],
+        default="train",
+        help="train / test: the driving videos; things: the FlyingThings-style two-frame scenes that train the "
+        "backbone (docs/data-format.md); middlebury: the relit Middlebury-based videos",
+    )
     g.add_argument("--videos", type=int, default=None, help="videos (default: the paper's 1000 train / 200 test)")
     g.add_argument("--frames", type=int, default=None, help="frames per video (default: 20 train / 100 test)")
-    g.add_argument("--size", default="1280x384", help="WIDTHxHEIGHT (default: the paper's 1280x384)")
+    g.add_argument("--size", default=None, help="WIDTHxHEIGHT (default: the paper's 1280x384; things: 448x320)")
     g.add_argument("--seed", type=int, default=None, help="split seed (default: 0 train, 1 test)")
     g.add_argument("--workers", type=int, default=None, help="parallel processes (default: all CPUs)")
     g.add_argument("--out", default="data_out")
@@ -395,8 +407,15 @@ def main(argv: Optional[List[str]] = None) -> int:
     dp.add_argument("--vis", default=None, help="also a colour-coded PNG")
     dp.set_defaults(func=_depth)
     tr = sub.add_parser("train", help="train the stereo network (single-exposure, then dual-exposure fine-tuning)")
-    tr.add_argument("--config", default="compact", choices=["compact", "realtime", "default"])
+    tr.add_argument("--config", default="compact", choices=sorted(CONFIGS))
     tr.add_argument("--data", default="train_data", help="dataset root (its train split is rendered if missing)")
+    tr.add_argument(
+        "--world",
+        default="driving",
+        choices=["driving", "things"],
+        help="what to train on: the driving videos (split train) or the FlyingThings-style scenes (split things; "
+        "--frames is 2 there)",
+    )
     tr.add_argument(
         "--no-furniture",
         action="store_true",
@@ -409,7 +428,9 @@ def main(argv: Optional[List[str]] = None) -> int:
     )
     tr.add_argument("--videos", type=int, default=60)
     tr.add_argument("--frames", type=int, default=8)
-    tr.add_argument("--size", default="320x96", help="render size of the training videos")
+    tr.add_argument(
+        "--size", default=None, help="WIDTHxHEIGHT of the training videos (default: 320x96; things: 448x320)"
+    )
     tr.add_argument("--init", default=None, help="weights to start from (the single stage's final.pt)")
     tr.add_argument("--out", default="train_out")
     tr.add_argument("--device", default=None)
@@ -482,13 +503,50 @@ def main(argv: Optional[List[str]] = None) -> int:
     cr.add_argument("--no-progress", action="store_true")
     cr.set_defaults(func=_camera_run)
     args = ap.parse_args(argv)
-    from .errors import DualExpoError
+    _setup_logging(args.verbose - args.quiet)
+    return _run(args)
 
+
+# Exit codes, the same for every command: 0 done; 1 it ran and failed (a data file, a camera, the
+# disk, memory); 2 it was used wrongly (argparse's own usage errors, and an argument value that a
+# named error refuses).
+EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+
+
+def _run(args: argparse.Namespace) -> int:
+    """The one error boundary of the CLI: an error dualexpo names, an OSError or a MemoryError is one
+    line on stderr and an exit code, never a traceback (``-v -v`` shows the traceback too)."""
+    from .errors import DTypeError, DualExpoError, InvalidValueError, ShapeError
+    from .data.io import DataFormatError
+
+    log = logging.getLogger("dualexpo")
     try:
         return args.func(args)
-    except DualExpoError as e:
-        print(f"dualexpo {args.cmd}: error: {e}", file=sys.stderr)
-        return 2
+    except (DataFormatError, DualExpoError, OSError, MemoryError) as e:
+        usage = isinstance(e, (InvalidValueError, ShapeError, DTypeError)) and not isinstance(e, DataFormatError)
+        what = "cannot allocate memory" if isinstance(e, MemoryError) and not str(e) else str(e)
+        log.debug("traceback", exc_info=True)
+        print(f"dualexpo {args.cmd}: error: {what}", file=sys.stderr)
+        return EXIT_USAGE if usage else EXIT_FAILED
+    except KeyboardInterrupt:
+        print(f"dualexpo {args.cmd}: interrupted", file=sys.stderr)
+        return 130
+
+
+def _setup_logging(level: int) -> None:
+    """-q / -v: dualexpo's log (warnings by default, info with -v, debug with -v -v) and OpenCV's own
+    (errors only unless -v -v), which otherwise prints its warnings past ours."""
+    logging.basicConfig(
+        level=logging.WARNING - 10 * max(-1, min(level, 2)),
+        format="dualexpo: %(levelname)s: %(message)s",
+        stream=sys.stderr,
+    )
+    try:
+        import cv2
+
+        cv2.setLogLevel(4 if level >= 2 else 2)  # 2: errors, 4: info (OpenCV's scale)
+    except (ImportError, AttributeError):
+        pass
 
 
 if __name__ == "__main__":

@@ -474,10 +474,15 @@ impl GradientParams {
 const SOBEL_MAX: f32 = 4.0 * std::f32::consts::SQRT_2;
 
 /// Shim's gradient information M(gamma) of a gray level image (levels 0..=K) for each anchor.
-pub fn gradient_scores(levels: &ndarray::Array2<u32>, k: u32, p: &GradientParams) -> Vec<f64> {
+/// Its working images are allocated fallibly: too large an image is `Error::Memory`, not an abort.
+pub fn gradient_scores(
+    levels: &ndarray::Array2<u32>,
+    k: u32,
+    p: &GradientParams,
+) -> Result<Vec<f64>> {
     let (h, w) = levels.dim();
     if h < 3 || w < 3 {
-        return vec![0.0; p.anchors.len()];
+        return Ok(vec![0.0; p.anchors.len()]);
     }
     let norm = (p.lambda * (1.0 - p.delta) + 1.0).ln() as f32;
     let (lambda, delta) = (p.lambda as f32, p.delta as f32);
@@ -488,9 +493,14 @@ pub fn gradient_scores(levels: &ndarray::Array2<u32>, k: u32, p: &GradientParams
             let lut: Vec<f32> = (0..=k)
                 .map(|j| (j as f64 / k as f64).powf(gamma) as f32)
                 .collect();
-            levels.mapv(|l| lut[l as usize])
+            let mut v = crate::alloc("img", &[h, w], 0f32)?;
+            for (o, &l) in v.iter_mut().zip(levels.iter()) {
+                *o = lut[l as usize];
+            }
+            ndarray::Array2::from_shape_vec((h, w), v)
+                .map_err(|e| Error::shape("img", "a sampled grid", e.to_string()))
         })
-        .collect();
+        .collect::<Result<_>>()?;
     // Tasks of (anchor, band of rows), so that both cores stay busy whatever the anchor count; each
     // row's sum is f64, the per-pixel terms f32 (their rounding is far below the fit's sensitivity).
     const BAND: usize = 32;
@@ -523,7 +533,7 @@ pub fn gradient_scores(levels: &ndarray::Array2<u32>, k: u32, p: &GradientParams
     for (a, s) in parts {
         out[a] += s;
     }
-    out
+    Ok(out)
 }
 
 /// Least-squares polynomial of `degree` through (x, y); coefficients of (x - c)^i / s, with c, s
@@ -660,7 +670,7 @@ impl Controller for GradientAe {
     ) -> Result<Option<AdecStep>> {
         let bits = self.metrics.bits.unwrap_or(T::BITS);
         let levels = crate::image::sampled_levels(img, &self.metrics.sampling)?;
-        let scores = gradient_scores(&levels, max_level(bits), &self.params);
+        let scores = gradient_scores(&levels, max_level(bits), &self.params)?;
         self.last_gamma = gradient_gamma(&scores, &self.params)?;
         let delta = self
             .last_gamma

@@ -518,7 +518,7 @@ fn volume_in<F: CorrFloat>(
 ) -> Result<Vec<F>> {
     check_features(f1, f2, d, max_disp)?;
     let scale = inv_sqrt::<F>(d.c);
-    let mut out = vec![F::zero(); d.b * d.h * d.w * max_disp];
+    let mut out = crate::alloc("max_disp", &[d.b, d.h, d.w, max_disp], F::zero())?;
     out.par_chunks_mut(d.w * max_disp)
         .enumerate()
         .with_min_len(rows_per_task(d))
@@ -546,8 +546,8 @@ fn volume_backward_in<F: Float + Send + Sync>(
     let row = d.w * d.c;
     // Rows in parallel into channels-last gradients (then, for channels-first maps, one parallel pass
     // to channels-first planes).
-    let mut g1 = vec![F::zero(); f1.len()];
-    let mut g2 = vec![F::zero(); f2.len()];
+    let mut g1 = crate::alloc("fmap1", &[f1.len()], F::zero())?;
+    let mut g2 = crate::alloc("fmap2", &[f2.len()], F::zero())?;
     g1.par_chunks_mut(row)
         .zip(g2.par_chunks_mut(row))
         .zip(g.par_chunks(d.w * max_disp))
@@ -593,7 +593,7 @@ pub fn pool_pairs<F: Float + Send + Sync>(v: &[F], n: usize, disp: usize) -> Res
     }
     let half = F::from(0.5).unwrap_or(F::one());
     let d2 = disp / 2;
-    let mut out = vec![F::zero(); n * d2];
+    let mut out = crate::alloc("volume", &[n, d2], F::zero())?;
     out.par_chunks_mut(d2.max(1) * 256)
         .zip(v.par_chunks(disp * 256))
         .for_each(|(o, s)| {
@@ -621,7 +621,7 @@ pub fn pool_pairs_backward<F: Float + Send + Sync>(
         ));
     }
     let half = F::from(0.5).unwrap_or(F::one());
-    let mut out = vec![F::zero(); n * disp];
+    let mut out = crate::alloc("grad", &[n, disp], F::zero())?;
     out.par_chunks_mut(disp * 256)
         .zip(g.par_chunks(d2 * 256))
         .for_each(|(o, gg)| {
@@ -659,6 +659,20 @@ pub fn lookup<F: Float + Send + Sync>(
     ))
 }
 
+/// The lookup's radius: 2 r + 1 taps per level must fit the volume's band many times over.
+const MAX_RADIUS: usize = 1 << 16;
+
+fn check_radius(radius: usize) -> Result<()> {
+    if radius > MAX_RADIUS {
+        return Err(Error::value(
+            "radius",
+            format!("an integer in 0..={MAX_RADIUS}"),
+            radius,
+        ));
+    }
+    Ok(())
+}
+
 fn check_lookup<F>(vols: &[(&[F], usize)], disp: &[F], b: usize, h: usize, w: usize) -> Result<()> {
     let n = b * h * w;
     if disp.len() != n {
@@ -693,10 +707,11 @@ pub fn lookup_nhwc<F: Float + Send + Sync>(
     radius: usize,
 ) -> Result<Vec<F>> {
     check_lookup(vols, disp, b, h, w)?;
+    check_radius(radius)?;
     let taps = 2 * radius + 1;
     let ch = taps * vols.len();
     let r = F::from(radius).unwrap_or(F::zero());
-    let mut out = vec![F::zero(); b * h * w * ch];
+    let mut out = crate::alloc("volumes", &[b, h, w, ch], F::zero())?;
     out.par_chunks_mut(ch * w).enumerate().for_each(|(row, o)| {
         for x in 0..w {
             let p = row * w + x;
@@ -852,6 +867,7 @@ fn lookup_backward_at<F: Float + Send + Sync>(
     channels: usize,
     index: impl Fn(usize, usize) -> usize + Sync,
 ) -> Result<Vec<F>> {
+    check_radius(radius)?;
     let n = b * h * w;
     let taps = 2 * radius + 1;
     if grad_out.len() != b * channels * h * w || taps > channels || disp.len() != n {
@@ -862,7 +878,7 @@ fn lookup_backward_at<F: Float + Send + Sync>(
         ));
     }
     let inv = F::one() / F::from(1u64 << level).unwrap_or(F::one());
-    let mut gv = vec![F::zero(); n * dl];
+    let mut gv = crate::alloc("grad", &[n, dl], F::zero())?;
     // Parallel over pixels: each owns its volume row and gathers from every tap's gradient.
     gv.par_chunks_mut(dl).enumerate().for_each(|(pix, g)| {
         let Some((i0, t)) = split(disp[pix] * inv + F::from(radius).unwrap_or(F::zero())) else {

@@ -17,6 +17,12 @@ pub enum Error {
         expected: String,
         got: String,
     },
+    /// An output (or a working copy) too large to allocate: `bytes` None when its size overflows.
+    #[error("{arg}: cannot allocate {}", match .bytes { Some(b) => format!("{b} bytes"), None => "more than the address space".to_owned() })]
+    Memory { arg: String, bytes: Option<usize> },
+    /// A bug: a panic caught at the boundary instead of unwinding into the caller.
+    #[error("internal error in {arg}: {what} (a bug: please report it)")]
+    Internal { arg: String, what: String },
 }
 
 impl Error {
@@ -39,7 +45,10 @@ impl Error {
     /// The argument this error names.
     pub fn arg(&self) -> &str {
         match self {
-            Error::Shape { arg, .. } | Error::Value { arg, .. } => arg,
+            Error::Shape { arg, .. }
+            | Error::Value { arg, .. }
+            | Error::Memory { arg, .. }
+            | Error::Internal { arg, .. } => arg,
         }
     }
 
@@ -56,11 +65,48 @@ impl Error {
                 expected,
                 got,
             },
+            Error::Memory { bytes, .. } => Error::Memory {
+                arg: arg.to_owned(),
+                bytes,
+            },
+            Error::Internal { what, .. } => Error::Internal {
+                arg: arg.to_owned(),
+                what,
+            },
         }
     }
 }
 
 pub type Result<T> = std::result::Result<T, Error>;
+
+/// A vector of `dims`' product copies of `v`, allocated fallibly: a size that overflows or memory
+/// that cannot be had is an `Error::Memory` naming `arg`, never an abort.
+pub fn alloc<T: Clone>(arg: &str, dims: &[usize], v: T) -> Result<Vec<T>> {
+    let mut out = reserve(arg, dims)?;
+    out.resize(out.capacity().min(dims.iter().product()), v);
+    Ok(out)
+}
+
+/// An empty vector with room for `dims`' product elements, allocated fallibly (see `alloc`).
+pub fn reserve<T>(arg: &str, dims: &[usize]) -> Result<Vec<T>> {
+    let n = dims.iter().try_fold(1usize, |a, &d| a.checked_mul(d));
+    let bytes = n.and_then(|n| n.checked_mul(std::mem::size_of::<T>().max(1)));
+    let (n, bytes) = match (n, bytes) {
+        (Some(n), Some(b)) if b <= isize::MAX as usize => (n, b),
+        _ => {
+            return Err(Error::Memory {
+                arg: arg.to_owned(),
+                bytes: None,
+            })
+        }
+    };
+    let mut out = Vec::new();
+    out.try_reserve_exact(n).map_err(|_| Error::Memory {
+        arg: arg.to_owned(),
+        bytes: Some(bytes),
+    })?;
+    Ok(out)
+}
 
 /// `Ok(x)` if `x` is finite, else an error naming `arg`.
 pub(crate) fn finite(arg: &str, x: f64) -> Result<f64> {

@@ -237,7 +237,7 @@ pub fn sampled_levels<T: Pixel>(
 ) -> Result<ndarray::Array2<u32>> {
     let grid = sampling.grid(img.height(), img.width())?;
     let (rows, cols) = (grid.rows(), grid.cols());
-    let mut out = Vec::with_capacity(rows * cols);
+    let mut out: Vec<u32> = crate::reserve("img", &[rows, cols])?;
     for i in 0..rows {
         img.for_each_level(grid.row(i), grid.xs.clone(), grid.step, |l| out.push(l));
     }

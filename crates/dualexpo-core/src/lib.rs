@@ -12,7 +12,8 @@ pub mod formation;
 pub mod image;
 pub mod metrics;
 pub mod paper;
+pub mod prims;
 pub mod raycast;
 pub mod rng;
 
-pub use error::{Error, Result};
+pub use error::{alloc, reserve, Error, Result};

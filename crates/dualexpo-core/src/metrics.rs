@@ -166,9 +166,17 @@ fn count_band<T: Pixel>(
 ) -> Vec<u64> {
     let mut out = vec![0u64; nbins];
     let mut fast = [[0u32; 256]; LANES];
-    let mut slow: Vec<u32> = Vec::new();
+    // The u32 lanes are emptied into `out` before any of them could wrap (2^32 counts).
+    let mut pending = 0usize;
+    let mut slow: Vec<u64> = Vec::new();
     for i in rows {
         let y = grid.row(i);
+        let cols = grid.cols();
+        if pending + cols >= 1 << 31 {
+            flush(&mut fast, &mut out);
+            pending = 0;
+        }
+        pending += cols;
         let row = img.row_slice(y);
         match row.and_then(|(s, rgb)| T::bytes(s).map(|b| (b, rgb))) {
             Some((b, false)) => count_gray_u8(&b[grid.xs.clone()], grid.step, &mut fast),
@@ -177,7 +185,7 @@ fn count_band<T: Pixel>(
             }
             None => {
                 if slow.is_empty() {
-                    slow = vec![0u32; 2 * nbins];
+                    slow = vec![0u64; 2 * nbins];
                 }
                 let (h0, h1) = slow.split_at_mut(nbins);
                 let mut k = 0usize;
@@ -192,17 +200,23 @@ fn count_band<T: Pixel>(
             }
         }
     }
-    for lane in &fast {
-        for (o, &c) in out.iter_mut().zip(lane.iter()) {
-            *o += c as u64;
-        }
-    }
+    flush(&mut fast, &mut out);
     if !slow.is_empty() {
         for (j, o) in out.iter_mut().enumerate() {
-            *o += slow[j] as u64 + slow[nbins + j] as u64;
+            *o += slow[j] + slow[nbins + j];
         }
     }
     out
+}
+
+/// Adds the 8-bit lanes' counts to `out` and zeroes them.
+fn flush(fast: &mut [[u32; 256]; LANES], out: &mut [u64]) {
+    for lane in fast.iter_mut() {
+        for (o, c) in out.iter_mut().zip(lane.iter_mut()) {
+            *o += *c as u64;
+            *c = 0;
+        }
+    }
 }
 
 #[inline(always)]
@@ -244,7 +258,8 @@ fn count_rgb_u8(sl: &[u8], step: usize, h: &mut [[u32; 256]; LANES]) {
     }
 }
 
-/// S, L, H (and the mean) from a histogram `h(j)`, j = 0..=K, exactly as paper Eq. 2-3.
+/// S, L, H (and the mean) from a histogram `h(j)`, j = 0..=K, exactly as paper Eq. 2-3 (through
+/// the same exact integer sums as `metrics`, so both give the same bits).
 pub fn metrics_from_histogram(h: &[u64], thresholds: &Thresholds) -> Result<Metrics> {
     thresholds.validate()?;
     if h.len() < 2 || !(h.len()).is_power_of_two() {
@@ -255,44 +270,206 @@ pub fn metrics_from_histogram(h: &[u64], thresholds: &Thresholds) -> Result<Metr
         ));
     }
     let k = (h.len() - 1) as u32;
-    let n: u64 = h.iter().sum();
-    if n == 0 {
+    let (t_low, t_high) = clamp_thresholds(k, thresholds);
+    let mut m = Moments::default();
+    for (j, &c) in h.iter().enumerate() {
+        if c == 0 {
+            continue;
+        }
+        let (jj, cc) = (j as u128, c as u128);
+        m.n += c;
+        m.s1 += jj * cc;
+        m.s2 += jj * jj * cc;
+        m.s3 += jj * jj * jj * cc;
+        m.low += if j as u32 <= t_low { c } else { 0 };
+        m.high += if j as u32 >= t_high { c } else { 0 };
+        m.max = j as u32;
+    }
+    if m.n == 0 {
         return Err(Error::value(
             "histogram",
             "at least one counted pixel",
             "0 pixels",
         ));
     }
-    let (t_low, t_high) = clamp_thresholds(k, thresholds);
-    let half = k as f64 / 2.0;
-    let (mut s, mut lo, mut hi, mut mean) = (0.0f64, 0u64, 0u64, 0.0f64);
-    for (j, &c) in h.iter().enumerate() {
-        if c == 0 {
-            continue;
-        }
-        let u = (j as f64 - half) / half;
-        s += u * u * u * c as f64;
-        mean += j as f64 * c as f64;
-        if j as u32 <= t_low {
-            lo += c;
-        }
-        if j as u32 >= t_high {
-            hi += c;
+    Ok(m.metrics(k))
+}
+
+/// Exact integer sums over the sampled levels j: count, sums of j, j^2 and j^3, the counts at or
+/// below T_low and at or above T_high, and the largest level. S is a cubic polynomial of the level
+/// and L, H are counts, so these are all that Eq. 2-3 need: no histogram, no scatter.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Moments {
+    pub n: u64,
+    pub s1: u128,
+    pub s2: u128,
+    pub s3: u128,
+    pub low: u64,
+    pub high: u64,
+    pub max: u32,
+}
+
+impl Moments {
+    fn add(mut self, o: Moments) -> Moments {
+        self.n += o.n;
+        self.s1 += o.s1;
+        self.s2 += o.s2;
+        self.s3 += o.s3;
+        self.low += o.low;
+        self.high += o.high;
+        self.max = self.max.max(o.max);
+        self
+    }
+
+    /// The metrics for K: S = sum (2j - K)^3 / (N K^3), the cube sum exact in integers
+    /// (8 s3 - 12 K s2 + 6 K^2 s1 - K^3 N), then one rounding.
+    pub fn metrics(&self, k: u32) -> Metrics {
+        let kk = k as i128;
+        let cube = 8 * self.s3 as i128 - 12 * kk * self.s2 as i128 + 6 * kk * kk * self.s1 as i128
+            - kk * kk * kk * self.n as i128;
+        let nf = self.n as f64;
+        let kf = k as f64;
+        Metrics {
+            skewness: cube as f64 / (nf * kf * kf * kf),
+            low_ratio: self.low as f64 / nf,
+            high_ratio: self.high as f64 / nf,
+            mean: self.s1 as f64 / (nf * kf),
+            n: self.n,
         }
     }
-    let nf = n as f64;
-    Ok(Metrics {
-        skewness: s / nf,
-        low_ratio: lo as f64 / nf,
-        high_ratio: hi as f64 / nf,
-        mean: mean / (nf * k as f64),
-        n,
-    })
+}
+
+/// Pixels per block of the 8-bit kernel: 256 x 255^3 < 2^32, so its sums fit u32 lanes.
+const BLOCK_U8: usize = 256;
+
+/// Moments of contiguous 8-bit levels: widening u32 sums per block of 256 (vectorised: no
+/// histogram, no store-to-load chains), then exact u128 totals.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512bw", "x86_64+avx2", "aarch64+neon"))]
+fn moments_u8(sl: &[u8], t_low: u8, t_high: u8) -> Moments {
+    let mut m = Moments::default();
+    let mut mx = 0u8;
+    for c in sl.chunks(BLOCK_U8) {
+        let (mut s1, mut s2, mut s3, mut lo, mut hi) = (0u32, 0u32, 0u32, 0u32, 0u32);
+        for &p in c {
+            let j = p as u32;
+            s1 += j;
+            s2 += j * j;
+            s3 += j * j * j;
+            lo += (p <= t_low) as u32;
+            hi += (p >= t_high) as u32;
+            mx = mx.max(p);
+        }
+        m.s1 += s1 as u128;
+        m.s2 += s2 as u128;
+        m.s3 += s3 as u128;
+        m.low += lo as u64;
+        m.high += hi as u64;
+    }
+    m.n = sl.len() as u64;
+    m.max = mx as u32;
+    m
+}
+
+/// Moments of interleaved 8-bit RGB: the luminance of a block into a buffer, then `moments_u8`.
+fn moments_rgb_u8(sl: &[u8], t_low: u8, t_high: u8) -> Moments {
+    let mut buf = [0u8; BLOCK_U8];
+    let mut m = Moments::default();
+    for c in sl.chunks(3 * BLOCK_U8) {
+        let n = c.len() / 3;
+        for (o, p) in buf.iter_mut().zip(c.chunks_exact(3)) {
+            *o = luma(p[0] as u32, p[1] as u32, p[2] as u32) as u8;
+        }
+        m = m.add(moments_u8(&buf[..n], t_low, t_high));
+    }
+    m
+}
+
+/// Moments of one sampled row: the vectorised kernels for contiguous 8-bit rows read at every
+/// pixel, a per-pixel walk otherwise (strides, 16-bit, non-contiguous views).
+fn moments_row<T: Pixel>(
+    img: &Image<T>,
+    grid: &Grid,
+    y: usize,
+    t_low: u32,
+    t_high: u32,
+) -> Moments {
+    if grid.step == 1 && t_high <= 255 {
+        match img
+            .row_slice(y)
+            .and_then(|(s, rgb)| T::bytes(s).map(|b| (b, rgb)))
+        {
+            Some((b, false)) => return moments_u8(&b[grid.xs.clone()], t_low as u8, t_high as u8),
+            Some((b, true)) => {
+                return moments_rgb_u8(
+                    &b[grid.xs.start * 3..grid.xs.end * 3],
+                    t_low as u8,
+                    t_high as u8,
+                )
+            }
+            None => {}
+        }
+    }
+    let mut m = Moments::default();
+    img.for_each_level(y, grid.xs.clone(), grid.step, |l| {
+        let j = l as u64;
+        m.n += 1;
+        m.s1 += j as u128;
+        m.s2 += (j * j) as u128;
+        // j < 2^16: j^3 < 2^48 fits u64.
+        m.s3 += (j * j * j) as u128;
+        m.low += (l <= t_low) as u64;
+        m.high += (l >= t_high) as u64;
+        m.max = m.max.max(l);
+    });
+    m
+}
+
+/// The moments of the sampled pixels (luminance for RGB) of `img`, in parallel over rows.
+pub fn moments<T: Pixel>(
+    img: &Image<T>,
+    bits: Option<u32>,
+    cfg: &MetricsConfig,
+) -> Result<(Moments, u32)> {
+    let bits = resolve_bits::<T>(bits)?;
+    let grid = cfg.sampling.grid(img.height(), img.width())?;
+    let k = max_level(bits);
+    let (t_low, t_high) = clamp_thresholds(k, &cfg.thresholds);
+    let rows = grid.rows();
+    let row = |i: usize| moments_row(img, &grid, grid.row(i), t_low, t_high);
+    let m = if rows * grid.cols() < SERIAL_PIXELS {
+        (0..rows).map(row).fold(Moments::default(), Moments::add)
+    } else {
+        (0..rows)
+            .into_par_iter()
+            .with_min_len(8)
+            .map(row)
+            .reduce(Moments::default, Moments::add)
+    };
+    if m.max > k {
+        return Err(Error::value(
+            "img",
+            format!(
+                "levels in [0, K = {k}] for a {bits}-bit image (pass bits= for the camera's depth)"
+            ),
+            format!("a pixel at level {}", m.max),
+        ));
+    }
+    Ok((m, k))
 }
 
 /// The metrics of one image under `cfg`.
+///
+/// Computed from the exact integer moments of the levels (`moments`), not from a histogram; the
+/// result is bit for bit `metrics_from_histogram` of `histogram`'s counts.
 pub fn metrics<T: Pixel>(img: &Image<T>, cfg: &MetricsConfig) -> Result<Metrics> {
     cfg.validate()?;
-    let h = histogram(img, cfg.bits, &cfg.sampling)?;
-    metrics_from_histogram(&h, &cfg.thresholds)
+    let (m, k) = moments(img, cfg.bits, cfg)?;
+    if m.n == 0 {
+        return Err(Error::value(
+            "img",
+            "at least one sampled pixel",
+            "0 pixels",
+        ));
+    }
+    Ok(m.metrics(k))
 }

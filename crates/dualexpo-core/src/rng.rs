@@ -32,11 +32,11 @@ pub fn fill_block(out: &mut [f32], seed: u64, view: u64, block: u64) {
 }
 
 /// The standard normals of stream (`seed`, `view`) for `n` elements.
-pub fn standard_normal(n: usize, seed: u64, view: u64) -> Vec<f32> {
+pub fn standard_normal(n: usize, seed: u64, view: u64) -> crate::Result<Vec<f32>> {
     use rayon::prelude::*;
-    let mut out = vec![0f32; n];
+    let mut out = crate::alloc("shape", &[n], 0f32)?;
     out.par_chunks_mut(BLOCK)
         .enumerate()
         .for_each(|(b, chunk)| fill_block(chunk, seed, view, b as u64));
-    out
+    Ok(out)
 }

@@ -370,7 +370,7 @@ fn gradient_scores_match_the_definition() {
     let p = GradientParams::default();
     let want = 2.0 * (p.lambda * (0.5f64.sqrt() - p.delta) + 1.0).ln()
         / (p.lambda * (1.0 - p.delta) + 1.0).ln();
-    for s in gradient_scores(&step, 255, &p) {
+    for s in gradient_scores(&step, 255, &p).unwrap() {
         assert!((s - want).abs() < 1e-5, "{s} != {want}");
     }
     // Textured images of several sizes (band edges included): the parallel f32 kernel == the definition.
@@ -378,7 +378,7 @@ fn gradient_scores_match_the_definition() {
         let img = Array2::from_shape_fn((h, w), |(y, x)| {
             ((x * 37 + y * 91 + (x * y) % 17) % 256) as u32
         });
-        let got = gradient_scores(&img, 255, &p);
+        let got = gradient_scores(&img, 255, &p).unwrap();
         let want = gradient_scores_reference(&img, 255, &p);
         for (g, r) in got.iter().zip(&want) {
             assert!(

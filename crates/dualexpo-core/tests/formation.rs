@@ -185,7 +185,7 @@ fn results_do_not_depend_on_the_thread_count() {
             .build()
             .unwrap()
             .install(|| {
-                let z = standard_normal(r.len(), 5, 2);
+                let z = standard_normal(r.len(), 5, 2).unwrap();
                 let img = capture::<u8>(&r.view(), 0.3, &cam, Noise::Seeded { seed: 5, view: 2 })
                     .unwrap()
                     .0;

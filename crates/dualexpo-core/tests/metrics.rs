@@ -256,3 +256,99 @@ fn bad_inputs_name_their_argument() {
         "low_threshold"
     );
 }
+
+mod moments_path {
+    //! `metrics` runs on exact integer moments, `metrics_from_histogram` on counts: the same bits.
+    use super::*;
+    use proptest::prelude::*;
+
+    fn both<T: dualexpo_core::image::Pixel>(img: &Image<T>, cfg: &MetricsConfig) {
+        let direct = metrics(img, cfg).unwrap();
+        let via = metrics_from_histogram(
+            &histogram(img, cfg.bits, &cfg.sampling).unwrap(),
+            &cfg.thresholds,
+        )
+        .unwrap();
+        assert_eq!(direct, via, "moments and histogram disagree");
+    }
+
+    #[test]
+    fn constant_and_clipped_images_agree() {
+        for v in [0u8, 1, 12, 13, 127, 128, 242, 255] {
+            let a = Array2::from_elem((37, 301), v);
+            both(&Image::gray(a.view()).unwrap(), &MetricsConfig::default());
+        }
+        // A block of 256 all at 255: the widest u32 sums of the kernel.
+        let a = Array2::from_elem((4, 1024), 255u8);
+        let m = metrics(&Image::gray(a.view()).unwrap(), &MetricsConfig::default()).unwrap();
+        assert_eq!(
+            (m.skewness, m.high_ratio, m.mean, m.n),
+            (1.0, 1.0, 1.0, 4096)
+        );
+    }
+
+    #[test]
+    fn a_level_above_k_is_refused_as_before() {
+        let a = arr2(&[[3u8, 200]]);
+        let cfg = MetricsConfig {
+            bits: Some(7),
+            ..Default::default()
+        };
+        let e = metrics(&Image::gray(a.view()).unwrap(), &cfg)
+            .err()
+            .unwrap();
+        assert_eq!(e.arg(), "img");
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(96))]
+        #[test]
+        fn gray_u8_any_sampling(h in 1usize..40, w in 1usize..700, seed in any::<u64>(), stride in 1usize..4,
+                                roi in any::<bool>(), lo in 0.0f64..0.5, hi in 0.5f64..1.0, bits in 1u32..9) {
+            let mut s = seed | 1;
+            let k = (1u32 << bits) - 1;
+            let a = Array2::from_shape_fn((h, w), |_| {
+                s ^= s << 13; s ^= s >> 7; s ^= s << 17;
+                // Runs of extremes as well as spread levels.
+                match s % 4 { 0 => 0u8, 1 => k as u8, _ => ((s >> 8) % (k as u64 + 1)) as u8 }
+            });
+            let roi = if roi && h > 2 && w > 2 { Some(Roi { y: 1, x: 1, height: h - 2, width: w - 2 }) } else { None };
+            let lo = lo.min(hi - 1e-3);
+            let cfg = MetricsConfig {
+                bits: Some(bits),
+                sampling: Sampling { roi, stride },
+                thresholds: Thresholds { low: lo, high: hi },
+            };
+            both(&Image::gray(a.view()).unwrap(), &cfg);
+            // A transposed (non-contiguous) view of the same pixels.
+            let t = a.t().to_owned();
+            both(&Image::gray(t.t()).unwrap(), &cfg);
+        }
+
+        #[test]
+        fn rgb_and_u16(h in 1usize..20, w in 1usize..300, seed in any::<u64>(), stride in 1usize..3) {
+            let mut s = seed | 1;
+            let mut next = || { s ^= s << 13; s ^= s >> 7; s ^= s << 17; s };
+            let rgb = Array3::from_shape_fn((h, w, 3), |_| (next() % 256) as u8);
+            let cfg = MetricsConfig { sampling: Sampling { roi: None, stride }, ..Default::default() };
+            both(&Image::hwc(rgb.view()).unwrap(), &cfg);
+            let g16 = Array2::from_shape_fn((h, w), |_| (next() % 65536) as u16);
+            both(&Image::gray(g16.view()).unwrap(), &cfg);
+            let c12 = MetricsConfig { bits: Some(12), ..cfg };
+            let g12 = Array2::from_shape_fn((h, w), |_| (next() % 4096) as u16);
+            both(&Image::gray(g12.view()).unwrap(), &c12);
+        }
+    }
+}
+
+/// Counters of 2^33 + 16 pixels (a stride-0 view: no memory behind it) do not wrap: the histogram
+/// counted 16 before its slow path's counters became u64.
+#[test]
+fn counts_beyond_u32_do_not_wrap() {
+    let one = ndarray::Array2::from_elem((1, 1), 100u8);
+    let n = (1usize << 33) + 16;
+    let view = one.broadcast((1, n)).unwrap();
+    let h = histogram(&Image::gray(view).unwrap(), None, &Sampling::default()).unwrap();
+    assert_eq!(h.iter().sum::<u64>(), n as u64);
+    assert_eq!(h[100], n as u64);
+}

@@ -7,11 +7,14 @@ use pyo3::prelude::*;
 pyo3::import_exception!(dualexpo.errors, ShapeError);
 pyo3::import_exception!(dualexpo.errors, InvalidValueError);
 pyo3::import_exception!(dualexpo.errors, DTypeError);
+pyo3::import_exception!(dualexpo.errors, DualExpoError);
 
 pub fn core_err(e: CoreError) -> PyErr {
     match e {
         CoreError::Shape { .. } => ShapeError::new_err(e.to_string()),
         CoreError::Value { .. } => InvalidValueError::new_err(e.to_string()),
+        CoreError::Memory { .. } => pyo3::exceptions::PyMemoryError::new_err(e.to_string()),
+        CoreError::Internal { .. } => DualExpoError::new_err(e.to_string()),
     }
 }
 

@@ -307,7 +307,9 @@ pub fn standard_normal<'py>(
             )))
         }
     };
-    let v = py.detach(|| pooled(|| dualexpo_core::rng::standard_normal(n, seed, view)));
+    let v = py
+        .detach(|| pooled(|| dualexpo_core::rng::standard_normal(n, seed, view)))
+        .or_raise("shape")?;
     let a = ndarray::ArrayD::from_shape_vec(ndarray::IxDyn(&shape), v)
         .map_err(|e| core_err(CoreError::shape("shape", "a valid shape", e.to_string())))?;
     Ok(a.into_pyarray(py))

@@ -26,6 +26,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     paper.set_item("ev_max", dualexpo_core::paper::EV_MAX)?;
     m.add("PAPER", paper)?;
     m.add_function(wrap_pyfunction!(pool::_after_fork_in_child, m)?)?;
+    m.add_function(wrap_pyfunction!(pool::_panic_selftest, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::histogram, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::metrics, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::metrics_from_histogram, m)?)?;
@@ -41,6 +42,8 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(formation::standard_normal, m)?)?;
     m.add_function(wrap_pyfunction!(raycast::cast_first, m)?)?;
     m.add_function(wrap_pyfunction!(raycast::cast_any, m)?)?;
+    m.add_function(wrap_pyfunction!(raycast::cast_prims_first, m)?)?;
+    m.add_function(wrap_pyfunction!(raycast::cast_prims_any, m)?)?;
     m.add_function(wrap_pyfunction!(correlation::corr_volume, m)?)?;
     m.add_function(wrap_pyfunction!(correlation::corr_volume_backward, m)?)?;
     m.add_function(wrap_pyfunction!(correlation::corr_pool, m)?)?;

@@ -2,6 +2,7 @@
 
 use crate::errors::{dtype_err, OrRaise};
 use crate::image::{extract_image, metrics_config, mtuple, MetricsTuple};
+use crate::pool::pooled;
 use crate::with_image;
 use dualexpo_core::metrics::{self as cm, Thresholds};
 use dualexpo_core::paper::{HIGH_THRESHOLD, LOW_THRESHOLD};
@@ -64,9 +65,11 @@ pub fn metrics_from_histogram(
     };
     let v = h.as_array();
     let m = py
-        .detach(|| match v.as_slice() {
-            Some(s) => cm::metrics_from_histogram(s, &thr),
-            None => cm::metrics_from_histogram(&v.to_vec(), &thr),
+        .detach(|| {
+            pooled(|| match v.as_slice() {
+                Some(s) => cm::metrics_from_histogram(s, &thr),
+                None => cm::metrics_from_histogram(&v.to_vec(), &thr),
+            })
         })
         .or_raise("hist")?;
     Ok(mtuple(&m))

@@ -15,8 +15,33 @@ pub fn _after_fork_in_child() {
     FORKED.store(true, Ordering::SeqCst);
 }
 
-/// Runs `f` in rayon's global pool, or after a fork in this process's own pool.
-pub fn pooled<T: Send>(f: impl FnOnce() -> T + Send) -> T {
+/// The text of a caught panic's payload.
+fn panic_text(p: &(dyn std::any::Any + Send)) -> String {
+    p.downcast_ref::<&str>()
+        .map(|s| (*s).to_owned())
+        .or_else(|| p.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "a panic".to_owned())
+}
+
+/// Runs the core call `f` in rayon's global pool (or after a fork in this process's own pool),
+/// under a guard: a panic in it or in any of its worker threads (a bug) comes back as
+/// `Error::Internal`, which the bindings raise as a DualExpoError, never as a PanicException (a
+/// BaseException that `except Exception` would not catch).
+pub fn pooled<T: Send>(
+    f: impl FnOnce() -> dualexpo_core::Result<T> + Send,
+) -> dualexpo_core::Result<T> {
+    let guarded = move || {
+        std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).unwrap_or_else(|p| {
+            Err(dualexpo_core::Error::Internal {
+                arg: "the core".to_owned(),
+                what: panic_text(p.as_ref()),
+            })
+        })
+    };
+    run_pooled(guarded)
+}
+
+fn run_pooled<T: Send>(f: impl FnOnce() -> T + Send) -> T {
     if !FORKED.load(Ordering::Relaxed) {
         return f();
     }
@@ -55,4 +80,21 @@ pub fn pooled<T: Send>(f: impl FnOnce() -> T + Send) -> T {
             Err(_) => f(),
         },
     }
+}
+
+/// Panics inside the guard, on a worker thread: the test that a panic comes back as a DualExpoError.
+#[pyfunction]
+pub fn _panic_selftest(py: Python<'_>) -> PyResult<()> {
+    use rayon::prelude::*;
+    py.detach(|| {
+        pooled(|| {
+            (0..64).into_par_iter().for_each(|i| {
+                if i == 63 {
+                    panic!("the guard's self-test");
+                }
+            });
+            Ok(())
+        })
+    })
+    .map_err(crate::errors::core_err)
 }

@@ -106,3 +106,106 @@ pub fn cast_any<'py>(
         .or_raise("origins")?;
     Ok(hit.into_pyarray(py))
 }
+
+/// The primitives of `kinds` (uint8 codes), `xforms` (float32 (M, 3, 4), world -> local) and
+/// `params` (float32 (M,), a torus's minor radius) in a hierarchy.
+fn bvh_of<'py>(
+    kinds: &Bound<'py, PyAny>,
+    xforms: &Bound<'py, PyAny>,
+    params: &Bound<'py, PyAny>,
+) -> PyResult<dualexpo_core::prims::Bvh> {
+    use dualexpo_core::prims::{Bvh, Prim, Shape};
+    let k: PyReadonlyArray1<u8> = kinds
+        .extract()
+        .map_err(|_| dtype_err("kinds", "a uint8 array of shape (M,)", kinds))?;
+    let x: numpy::PyReadonlyArray3<f32> = xforms
+        .extract()
+        .map_err(|_| dtype_err("xforms", "a float32 array of shape (M, 3, 4)", xforms))?;
+    let p: PyReadonlyArray1<f32> = params
+        .extract()
+        .map_err(|_| dtype_err("params", "a float32 array of shape (M,)", params))?;
+    let (k, x, p) = (k.as_array(), x.as_array(), p.as_array());
+    let m = k.len();
+    if x.shape() != [m, 3, 4] {
+        return Err(core_err(CoreError::shape(
+            "xforms",
+            format!("({m}, 3, 4)"),
+            format!("{:?}", x.shape()),
+        )));
+    }
+    if p.len() != m {
+        return Err(core_err(CoreError::shape(
+            "params",
+            format!("({m},)"),
+            format!("({},)", p.len()),
+        )));
+    }
+    let mut prims = Vec::with_capacity(m);
+    for i in 0..m {
+        let mut to_local = [[0.0f32; 4]; 3];
+        for (r, row) in to_local.iter_mut().enumerate() {
+            for (c, v) in row.iter_mut().enumerate() {
+                *v = x[[i, r, c]];
+            }
+        }
+        prims.push(Prim {
+            shape: Shape::from_code(k[i]).map_err(core_err)?,
+            to_local,
+            param: p[i],
+        });
+    }
+    Bvh::new(prims).map_err(core_err)
+}
+
+/// Nearest hits among transformed primitives: (t, id, part) arrays; id -1 = miss.
+#[pyfunction]
+#[pyo3(signature = (kinds, xforms, params, origins, dirs, t_min=1e-4))]
+pub fn cast_prims_first<'py>(
+    py: Python<'py>,
+    kinds: &Bound<'py, PyAny>,
+    xforms: &Bound<'py, PyAny>,
+    params: &Bound<'py, PyAny>,
+    origins: &Bound<'py, PyAny>,
+    dirs: &Bound<'py, PyAny>,
+    t_min: f32,
+) -> PyResult<Hits<'py>> {
+    let bvh = bvh_of(kinds, xforms, params)?;
+    let (o, d) = (rays3("origins", origins)?, rays3("dirs", dirs)?);
+    let hits = py
+        .detach(|| pooled(|| dualexpo_core::prims::cast_first(&bvh, &o, &d, t_min)))
+        .or_raise("origins")?;
+    let t: Vec<f32> = hits.iter().map(|h| h.t).collect();
+    let id: Vec<i32> = hits.iter().map(|h| h.id).collect();
+    let part: Vec<u8> = hits.iter().map(|h| h.part).collect();
+    Ok((
+        t.into_pyarray(py),
+        id.into_pyarray(py),
+        part.into_pyarray(py),
+    ))
+}
+
+/// Whether each segment o + t d, t_min < t < t_max, meets one of the primitives.
+#[pyfunction]
+#[pyo3(signature = (kinds, xforms, params, origins, dirs, t_max, t_min=1e-4))]
+#[allow(clippy::too_many_arguments)]
+pub fn cast_prims_any<'py>(
+    py: Python<'py>,
+    kinds: &Bound<'py, PyAny>,
+    xforms: &Bound<'py, PyAny>,
+    params: &Bound<'py, PyAny>,
+    origins: &Bound<'py, PyAny>,
+    dirs: &Bound<'py, PyAny>,
+    t_max: &Bound<'py, PyAny>,
+    t_min: f32,
+) -> PyResult<Bound<'py, PyArray1<bool>>> {
+    let bvh = bvh_of(kinds, xforms, params)?;
+    let (o, d) = (rays3("origins", origins)?, rays3("dirs", dirs)?);
+    let tm: PyReadonlyArray1<f32> = t_max
+        .extract()
+        .map_err(|_| dtype_err("t_max", "a float32 array of shape (N,)", t_max))?;
+    let tm = tm.as_array().to_vec();
+    let hit = py
+        .detach(|| pooled(|| dualexpo_core::prims::cast_any(&bvh, &o, &d, &tm, t_min)))
+        .or_raise("origins")?;
+    Ok(hit.into_pyarray(py))
+}

@@ -17,6 +17,10 @@ __all__ = ["Calib", "Frame", "Video", "Dataset", "open_dataset", "write_video", 
 
 # Paper sizes (supplement): 1000 training videos of 20 frames, 200 test videos of 100 frames.
 SPLITS = {"train": {"videos": 1000, "frames": 20, "seed": 0}, "test": {"videos": 200, "frames": 100, "seed": 1}}
+# The FlyingThings-style world (``things.py``): two-frame scenes for training the backbone. Not the
+# paper's (its training data are CARLA driving videos); seeds apart from the driving splits'.
+SPLITS["things"] = {"videos": 2000, "frames": 2, "seed": 20}
+WORLDS = ("driving", "things")
 
 
 @dataclass(frozen=True)
@@ -249,8 +253,17 @@ def _scenes_made(done: Dict) -> Optional[bool]:
     return False if done.get("generator") == 2 else None
 
 
-def _is_current(done: Dict, seed: int, frames: int, size, furniture: bool) -> bool:
+def _is_current(done: Dict, seed: int, frames: int, size, furniture: bool, world: str = "driving") -> bool:
     """Whether a finished video's ``done.json`` is the one these settings render."""
+    if world == "things" or done.get("world", "driving") != "driving":
+        from .things import VERSION
+
+        return (
+            done.get("world") == world == "things"
+            and done.get("generator") == VERSION
+            and done.get("size") == list(size)
+            and done.get("seed", seed) == seed
+        )
     return (
         _scenes_made(done) is furniture
         and done.get("frames") == frames
@@ -265,14 +278,14 @@ def _check_finished(root: Path, jobs, overwrite: bool) -> None:
     if overwrite:
         return
     stale = []
-    for _, index, seed, frames, size, furniture in jobs:
+    for _, index, seed, frames, size, furniture, world in jobs:
         p = root / f"video_{index:05d}" / "done.json"
         if p.exists():
             try:
                 done = io.read_json(p)
             except io.DataFormatError:
                 continue  # a damaged record marks no finished work
-            if not _is_current(done, seed, frames, size, furniture):
+            if not _is_current(done, seed, frames, size, furniture, world):
                 stale.append(f"{p.parent.name} ({done.get('frames')} frames at {done.get('size')})")
     if stale:
         raise InvalidValueError(
@@ -286,7 +299,7 @@ def _make_one(args) -> Tuple[int, float, int]:
     """Worker: renders and writes one synthetic video (skipped if already complete)."""
     from .videogen import synthetic_video
 
-    out, index, seed, frames, size, furniture = args
+    out, index, seed, frames, size, furniture, world = args
     d = Path(out) / f"video_{index:05d}"
     if (d / "done.json").exists():
         try:
@@ -294,17 +307,22 @@ def _make_one(args) -> Tuple[int, float, int]:
         except io.DataFormatError:
             done = {}
         # Renders from before the seed was recorded carry none: ``generate`` checks the split's seed.
-        if _is_current(done, seed, frames, size, furniture):
+        if _is_current(done, seed, frames, size, furniture, world):
             return index, 0.0, 0
     if d.exists():  # unfinished, or made by another renderer version, scenes, length or size: render again
         import shutil
 
         shutil.rmtree(d)
     t = time.perf_counter()
-    video = synthetic_video(seed, frames, size, name=d.name, furniture=furniture)
-    write_video(
-        d, video, generator={"generator": GENERATOR_VERSION, "size": list(size), "seed": seed, "furniture": furniture}
-    )
+    if world == "things":
+        from .things import VERSION, things_video
+
+        video = things_video(seed, size, name=d.name)
+        record = {"generator": VERSION, "world": "things", "size": list(size), "seed": seed}
+    else:
+        video = synthetic_video(seed, frames, size, name=d.name, furniture=furniture)
+        record = {"generator": GENERATOR_VERSION, "size": list(size), "seed": seed, "furniture": furniture}
+    write_video(d, video, generator=record)
     nbytes = sum(f.stat().st_size for f in d.rglob("*") if f.is_file())
     return index, time.perf_counter() - t, nbytes
 
@@ -337,20 +355,27 @@ def generate(
     progress: bool = True,
     furniture: bool = True,
     overwrite: bool = False,
+    world: Optional[str] = None,
 ) -> Dict:
     """Renders a split into ``out/<split>/video_NNNNN``: deterministic per (seed, index), resumable
     (finished videos are skipped), parallel over videos. Finished videos of other settings (frames,
     size, scenes) are rendered again only with ``overwrite``; without it that is a named error.
-    ``furniture=False`` renders the scenes without street furniture (generator version 2's). Returns
-    timing and size statistics."""
+    ``furniture=False`` renders the scenes without street furniture (generator version 2's).
+    ``world``: "driving" (the street videos, default) or "things" (``things.py``'s two-frame scenes;
+    the default of split "things"). Returns timing and size statistics."""
     if split not in SPLITS:
         raise InvalidValueError(f"split: expected one of {sorted(SPLITS)}, got {split!r}")
+    world = world or ("things" if split == "things" else "driving")
+    if world not in WORLDS:
+        raise InvalidValueError(f"world: expected one of {list(WORLDS)}, got {world!r}")
     cfg = SPLITS[split]
     videos = cfg["videos"] if videos is None else int(videos)
     frames = cfg["frames"] if frames is None else int(frames)
     seed = cfg["seed"] if seed is None else int(seed)
     if videos < 1 or frames < 1:
         raise InvalidValueError(f"videos, frames: expected >= 1, got {videos}, {frames}")
+    if world == "things" and frames != 2:
+        raise InvalidValueError(f"frames: the things world renders scenes of 2 frames, got {frames}")
     if len(size) != 2 or not all(16 <= int(s) <= 8192 for s in size):
         raise InvalidValueError(f"size: expected (width, height) of 16..8192 pixels each, got {tuple(size)}")
     if not isinstance(furniture, (bool, np.bool_)):
@@ -358,7 +383,7 @@ def generate(
     root = Path(out) / split
     root.mkdir(parents=True, exist_ok=True)
     _check_split_seed(root, seed)
-    jobs = [(str(root), i, _video_seed(seed, i), frames, size, bool(furniture)) for i in range(videos)]
+    jobs = [(str(root), i, _video_seed(seed, i), frames, size, bool(furniture), world) for i in range(videos)]
     _check_finished(root, jobs, overwrite)
     workers = workers or max(1, min(len(jobs), os.cpu_count() or 1))
     t0 = time.perf_counter()
@@ -395,6 +420,7 @@ def generate(
         "size": list(size),
         "seed": seed,
         "furniture": bool(furniture),
+        "world": world,
         "rendered_videos": len(made),
         "skipped_videos": len(done) - len(made),
         "wall_s": round(wall, 2),

@@ -236,6 +236,10 @@ def resolve_fusion(recorded: Optional[Mapping] = None, preset: Optional[str] = N
 CONFIGS = {
     # Made for CPUs: narrow encoders, features at 1/8, one small GRU, few iterations.
     "compact": StereoConfig(),
+    # compact's layers with features, correlation and updates at 1/4 (the paper's RAFT-Stereo scale):
+    # every layer has compact's shape but the upsampling mask's, so compact's weights start it
+    # (``train.adapt_state``).
+    "compact4": StereoConfig(name="compact4", n_downsample=2),
     # RAFT-Stereo's realtime setting: shared backbone, 1/8, two GRU levels, slow-fast, 7 iterations.
     "realtime": StereoConfig(
         name="realtime",

@@ -290,6 +290,33 @@ def model_from_state(
     return model
 
 
+def adapt_state(state: Dict[str, torch.Tensor], model: RAFTStereo) -> Dict[str, torch.Tensor]:
+    """Weights of another scale for ``model``: every tensor whose shape fits is taken as it is; the
+    convex-upsampling mask of a 2^n-times finer factor f is taken at every 2^n-th sub-pixel (the
+    mask is (9, f, f) per pixel), so that a 1/4 network starts from a 1/8 one's weights. A tensor
+    that fits neither way is a named error."""
+    own = model.state_dict()
+    out = {}
+    f = model.cfg.factor
+    for k, v in own.items():
+        w = state.get(k)
+        if w is None:
+            raise InvalidValueError(f"init: the weights have no {k!r} for the {model.cfg.name!r} network")
+        if w.shape == v.shape:
+            out[k] = w
+        elif k.startswith("mask_head.2.") and w.shape[0] % 9 == 0 and w.shape[1:] == v.shape[1:]:
+            g = int(round(math.sqrt(w.shape[0] // 9)))
+            if g % f or g * g * 9 != w.shape[0]:
+                raise InvalidValueError(f"init: {k!r} of shape {tuple(w.shape)} does not reduce to factor {f}")
+            step = g // f
+            out[k] = w.view(9, g, g, *w.shape[1:])[:, ::step, ::step].reshape(v.shape).clone()
+        else:
+            raise InvalidValueError(
+                f"init: {k!r} is {tuple(w.shape)} in the weights, {tuple(v.shape)} in the {model.cfg.name!r} network"
+            )
+    return out
+
+
 def train(
     videos: Sequence,
     out: "str | Path",
@@ -334,8 +361,8 @@ def train(
         sched.load_state_dict(state["scheduler"])
         start = int(state["step"])
     elif init:
-        m, _ = load_checkpoint(init)
-        model.load_state_dict(m.state_dict())
+        # Weights of this network, or of one that differs only in scale (compact -> compact4).
+        model.load_state_dict(adapt_state(read_checkpoint(init)["model"], model))
     net = model
     if world > 1:
         net = torch.nn.parallel.DistributedDataParallel(model)

@@ -1,0 +1,61 @@
+"""The Rust boundary: a panic (a bug) or an allocation that cannot be had comes back as a Python
+exception an `except Exception` catches (DualExpoError, MemoryError), never a PanicException (a
+BaseException) or an aborted interpreter."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from dualexpo import _native
+from dualexpo.errors import DualExpoError, InvalidValueError
+from dualexpo.stereo import corr
+
+
+def test_a_panic_in_a_worker_thread_is_a_dualexpo_error():
+    with pytest.raises(DualExpoError, match="internal error"):
+        _native._panic_selftest()
+
+
+def test_correlation_sizes_that_overflow_or_cannot_be_allocated():
+    f = torch.randn(1, 4, 2, 8)
+    # Each of these panicked (chunk_size zero, a range past the slice) before.
+    with pytest.raises(MemoryError, match="max_disp"):
+        corr.corr_pyramid(f, f, 2**62, 1, 1)
+    with pytest.raises(InvalidValueError, match="radius"):
+        corr.corr_pyramid(f, f, 16, 1, 2**61)(torch.zeros(1, 2, 8))
+    with pytest.raises(MemoryError, match="max_disp: cannot allocate"):
+        _native.corr_volume(f.numpy(), f.numpy(), 2**40)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="ulimit -v is how the test bounds memory")
+def test_an_image_too_large_for_memory_is_a_memory_error_not_an_abort():
+    # 3 x 2^27 pixels of one stored byte: GradientAE's working images need 6 GB, the limit is 3 GB.
+    code = (
+        "import numpy as np\n"
+        "from numpy.lib.stride_tricks import as_strided\n"
+        "from dualexpo import control\n"
+        "img = as_strided(np.full(1, 100, np.uint8), (3, 2**27), (0, 0))\n"
+        "try:\n"
+        "    control.GradientAE().update(img)\n"
+        "except MemoryError as e:\n"
+        "    print('MemoryError', e)\n"
+    )
+    r = subprocess.run(
+        ["bash", "-c", f'ulimit -v 3000000; exec "{sys.executable}" -c "$0"', code],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "MemoryError img: cannot allocate" in r.stdout
+
+
+def test_histogram_of_a_broadcast_view_counts_every_pixel():
+    # A small broadcast view through the same slow (non-contiguous) path the 2^33 case takes
+    # (that case, 40 s, is the core's cargo test counts_beyond_u32_do_not_wrap).
+    view = np.broadcast_to(np.full((1, 1), 7, np.uint8), (3, 100_000))
+    h = _native.histogram(view)
+    assert int(h.sum()) == 300_000 and int(h[7]) == 300_000
