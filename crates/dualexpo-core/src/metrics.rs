@@ -343,31 +343,76 @@ impl Moments {
 const BLOCK_U8: usize = 256;
 
 /// Moments of contiguous 8-bit levels: widening u32 sums per block of 256 (vectorised: no
-/// histogram, no store-to-load chains), then exact u128 totals.
+/// histogram, no store-to-load chains), then exact u128 totals. Compiled for AVX-512 and AVX2
+/// besides the baseline, picked at run time once per row.
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512bw", "x86_64+avx2", "aarch64+neon"))]
 fn moments_u8(sl: &[u8], t_low: u8, t_high: u8) -> Moments {
     let mut m = Moments::default();
-    let mut mx = 0u8;
-    for c in sl.chunks(BLOCK_U8) {
-        let (mut s1, mut s2, mut s3, mut lo, mut hi) = (0u32, 0u32, 0u32, 0u32, 0u32);
-        for &p in c {
-            let j = p as u32;
-            s1 += j;
-            s2 += j * j;
-            s3 += j * j * j;
-            lo += (p <= t_low) as u32;
-            hi += (p >= t_high) as u32;
-            mx = mx.max(p);
-        }
-        m.s1 += s1 as u128;
-        m.s2 += s2 as u128;
-        m.s3 += s3 as u128;
-        m.low += lo as u64;
-        m.high += hi as u64;
+    let mut blocks = sl.chunks_exact(BLOCK_U8);
+    for c in &mut blocks {
+        let b = block_u8(c.try_into().unwrap_or(&[0; BLOCK_U8]), t_low, t_high);
+        m = m.add(b);
     }
-    m.n = sl.len() as u64;
-    m.max = mx as u32;
+    let rest = blocks.remainder();
+    if !rest.is_empty() {
+        let mut pad = [0u8; BLOCK_U8];
+        pad[..rest.len()].copy_from_slice(rest);
+        let mut b = block_u8(&pad, t_low, t_high);
+        // The padding's zeros add nothing to the sums, but count as at or below T_low (and at or
+        // above a T_high of 0).
+        let pad_n = (BLOCK_U8 - rest.len()) as u64;
+        b.low -= pad_n;
+        if t_high == 0 {
+            b.high -= pad_n;
+        }
+        b.n = rest.len() as u64;
+        m = m.add(b);
+    }
     m
+}
+
+/// One block of 256 levels: the power sums and the counts, each its own loop (together in one loop
+/// the compiler keeps them scalar; apart, each is a vector loop of its own lanes: u32 sums, u16
+/// counts and a u8 maximum).
+#[inline(always)]
+fn block_u8(c: &[u8; BLOCK_U8], t_low: u8, t_high: u8) -> Moments {
+    let (s1, s2, s3) = sums_u8(c);
+    let (lo, hi, mx) = counts_u8(c, t_low, t_high);
+    Moments {
+        n: BLOCK_U8 as u64,
+        s1: s1 as u128,
+        s2: s2 as u128,
+        s3: s3 as u128,
+        low: lo as u64,
+        high: hi as u64,
+        max: mx as u32,
+    }
+}
+
+/// Sums of j, j^2, j^3 over a block (256 x 255^3 < 2^32: u32 is exact).
+#[inline(always)]
+fn sums_u8(c: &[u8; BLOCK_U8]) -> (u32, u32, u32) {
+    let (mut a, mut b, mut d) = (0u32, 0u32, 0u32);
+    for &p in c.iter() {
+        let j = p as u32;
+        let q = j * j;
+        a += j;
+        b += q;
+        d += q * j;
+    }
+    (a, b, d)
+}
+
+/// Counts at or below T_low, at or above T_high (at most 256: u16 is exact) and the maximum.
+#[inline(always)]
+fn counts_u8(c: &[u8; BLOCK_U8], t_low: u8, t_high: u8) -> (u16, u16, u8) {
+    let (mut lo, mut hi, mut mx) = (0u16, 0u16, 0u8);
+    for &p in c.iter() {
+        lo += (p <= t_low) as u16;
+        hi += (p >= t_high) as u16;
+        mx = mx.max(p);
+    }
+    (lo, hi, mx)
 }
 
 /// Moments of interleaved 8-bit RGB: the luminance of a block into a buffer, then `moments_u8`.
