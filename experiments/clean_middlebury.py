@@ -1,53 +1,96 @@
-"""How good is the single-exposure path on clean real images? The shipped model on the original
-images of the Middlebury scenes in ../shared (no relighting, no motion) against OpenCV's SGBM (searching
-up to the scene's largest ground-truth disparity) on the same pixels (finite ground truth of the left
-view): EPE and bad-2 per scene, their means, and the
-model minus SGBM with a 95% interval from resampling scenes.
+"""How good is the single-exposure path on clean real images? Models on the original images of the
+Middlebury scenes in ../shared (no relighting, no motion) against OpenCV's SGBM (searching up to the
+scene's largest ground-truth disparity) on the same pixels (finite ground truth of the left view):
+EPE and bad-2 per scene, their means on the declared validation subset
+(``dualexpo.data.middlebury.VALIDATION``), on the other ten (the test scenes) and on all 15, and each
+model minus SGBM (and minus the first model) with a 95% interval from resampling scenes.
 
-    .venv/bin/python experiments/clean_middlebury.py [--weights CKPT] [--out experiments/results/clean_middlebury.json]
+    .venv/bin/python experiments/clean_middlebury.py [--model NAME=CONFIG[:CKPT] ...]
+        [--out experiments/results/clean_middlebury.json]
+
+Default: the shipped compact weights. ``--model things4=compact4:train_out/things/single4/last.pt``
+adds a checkpoint (any number of --model).
 """
 
 import argparse
+import time
 
 import numpy as np
 
-from dualexpo.data.middlebury import load_scene, scene_names
+from dualexpo.data.middlebury import VALIDATION, load_scene, scene_names
 from dualexpo.evaluation.metrics import image_values
 from dualexpo.evaluation.paired import paired_difference
 from dualexpo.evaluation.sgbm import sgbm
 from dualexpo.stereo import DualExposureStereo
 from stamp import write_result
 
+KEYS = ("epe_px", "bad2")
+
+
+def parse_model(s: str):
+    name, _, spec = s.partition("=")
+    config, _, weights = spec.partition(":")
+    if not name or not config:
+        raise SystemExit(f"--model: expected NAME=CONFIG[:CHECKPOINT], got {s!r}")
+    return name, config, weights or None
+
+
+def summary(rows, names, methods, base):
+    out = {"scenes": len(names), "mean": {}, "minus": {}}
+    for m in methods:
+        out["mean"][m] = {k: round(float(np.mean([rows[n][m][k] for n in names])), 4) for k in KEYS}
+    for m in methods:
+        for ref in (base, "sgbm"):
+            if m == ref:
+                continue
+            out["minus"][f"{m} - {ref}"] = {
+                k: paired_difference([rows[n][m][k] - rows[n][ref][k] for n in names], names) for k in KEYS
+            }
+    return out
+
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--weights", default=None, help="a checkpoint instead of the shipped weights")
+    ap.add_argument("--model", action="append", default=None, help="NAME=CONFIG[:CHECKPOINT] (repeatable)")
     ap.add_argument("--out", default="experiments/results/clean_middlebury.json")
     a = ap.parse_args()
+    specs = [parse_model(s) for s in (a.model or ["shipped=compact"])]
     names = scene_names()
     if not names:
         raise SystemExit("clean_middlebury: no Middlebury scenes under ../shared/data")
-    model = DualExposureStereo.from_pretrained("compact", weights=a.weights, precision="float32")
-    rows = {}
+    models = {
+        n: DualExposureStereo.from_pretrained(c, weights=w, precision="float32") for n, c, w in specs
+    }
+    rows, seconds = {}, {n: 0.0 for n in models}
     for name in names:
         left, right, gt, _ = load_scene(name)
         valid = np.isfinite(gt)
-        rows[name] = {
-            m: {k: round(v, 4) for k, v in image_values(d, gt, valid).items() if k in ("epe_px", "bad2")}
-            for m, d in (("model", model(left, right)), ("sgbm", sgbm(left, right, int(np.ceil(np.nanmax(gt))))))
-        }
-        print(name, rows[name])
-    mean = {
-        m: {k: round(float(np.mean([r[m][k] for r in rows.values()])), 4) for k in ("epe_px", "bad2")}
-        for m in ("model", "sgbm")
+        rows[name] = {}
+        for m, model in models.items():
+            t = time.perf_counter()
+            d = model(left, right)
+            seconds[m] += time.perf_counter() - t
+            rows[name][m] = {k: round(v, 4) for k, v in image_values(d, gt, valid).items() if k in KEYS}
+        d = sgbm(left, right, int(np.ceil(np.nanmax(gt))))
+        rows[name]["sgbm"] = {k: round(v, 4) for k, v in image_values(d, gt, valid).items() if k in KEYS}
+        print(name, "(validation)" if name in VALIDATION else "(test)", rows[name], flush=True)
+    methods = list(models) + ["sgbm"]
+    base = specs[0][0]
+    test = [n for n in names if n not in VALIDATION]
+    val = [n for n in names if n in VALIDATION]
+    res = {
+        "models": {n: {"config": c, "weights": w or "shipped"} for n, c, w in specs},
+        "validation": summary(rows, val, methods, base),
+        "test": summary(rows, test, methods, base),
+        "all": summary(rows, names, methods, base),
+        "seconds_per_pair": {m: round(s / len(names), 3) for m, s in seconds.items()},
+        "per_scene": rows,
     }
-    diff = {
-        k: paired_difference([r["model"][k] - r["sgbm"][k] for r in rows.values()], list(rows))
-        for k in ("epe_px", "bad2")
-    }
-    res = {"scenes": len(rows), "mean": mean, "model_minus_sgbm": diff, "per_scene": rows}
-    print(mean, diff)
-    write_result(a.out, res, a.weights)
+    for part in ("validation", "test", "all"):
+        print(part, res[part]["mean"])
+        for k, v in res[part]["minus"].items():
+            print(f"  {k}: " + ", ".join(f"{q} {d['mean']:+.3f} [{d['lo']:+.3f}, {d['hi']:+.3f}]" for q, d in v.items()))
+    write_result(a.out, res, ";".join(w for _, _, w in specs if w) or None)
 
 
 if __name__ == "__main__":

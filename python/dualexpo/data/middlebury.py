@@ -30,7 +30,11 @@ from ..scenes import shared_data_dir
 from .dataset import Calib, Frame, Video
 from .videogen import dynamic_range_db
 
-__all__ = ["middlebury_videos", "scene_names", "load_scene", "MARGIN"]
+__all__ = ["middlebury_videos", "scene_names", "load_scene", "MARGIN", "VALIDATION"]
+
+# The declared validation subset of the 15 scenes in ../shared (every third by name, from the
+# first): choices (checkpoints, settings) are made on these; the other ten are only tested on.
+VALIDATION = ("Baby1", "Bowling1", "Cloth2", "Lampshade1", "Plastic")
 
 MARGIN = 8
 FOCAL_PX = 3740.0 / 3.0
