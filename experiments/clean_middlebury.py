@@ -58,9 +58,7 @@ def main():
     names = scene_names()
     if not names:
         raise SystemExit("clean_middlebury: no Middlebury scenes under ../shared/data")
-    models = {
-        n: DualExposureStereo.from_pretrained(c, weights=w, precision="float32") for n, c, w in specs
-    }
+    models = {n: DualExposureStereo.from_pretrained(c, weights=w, precision="float32") for n, c, w in specs}
     rows, seconds = {}, {n: 0.0 for n in models}
     for name in names:
         left, right, gt, _ = load_scene(name)
@@ -89,7 +87,9 @@ def main():
     for part in ("validation", "test", "all"):
         print(part, res[part]["mean"])
         for k, v in res[part]["minus"].items():
-            print(f"  {k}: " + ", ".join(f"{q} {d['mean']:+.3f} [{d['lo']:+.3f}, {d['hi']:+.3f}]" for q, d in v.items()))
+            print(
+                f"  {k}: " + ", ".join(f"{q} {d['mean']:+.3f} [{d['lo']:+.3f}, {d['hi']:+.3f}]" for q, d in v.items())
+            )
     write_result(a.out, res, ";".join(w for _, _, w in specs if w) or None)
 
 

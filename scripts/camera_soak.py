@@ -45,7 +45,7 @@ def main():
         run_stereo = _KeepOpen(st)
         while done < a.frames:
             n = min(a.chunk, a.frames - done)
-            s = camera.run(run_stereo, ctl, n, out / "chunk", progress=False)
+            s = camera.run(run_stereo, ctl, n, out / "chunk", progress=False, overwrite=True)
             done += s["frames"]
             rows.append({"frames": done, "rss_kb": rss_kb(), "fds": len(os.listdir("/proc/self/fd")),
                          "threads": len(os.listdir("/proc/self/task")), "skipped": s["skipped"], "s": round(time.time() - t0, 1)})

@@ -59,3 +59,47 @@ def test_histogram_of_a_broadcast_view_counts_every_pixel():
     view = np.broadcast_to(np.full((1, 1), 7, np.uint8), (3, 100_000))
     h = _native.histogram(view)
     assert int(h.sum()) == 300_000 and int(h[7]) == 300_000
+
+
+def _procs_with(marker: str):
+    import os
+
+    pids = []
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/cmdline", "rb") as f:
+                    if marker.encode() in f.read():
+                        pids.append(int(d))
+            except OSError:
+                pass
+    return pids
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
+def test_render_workers_die_with_their_parent(tmp_path):
+    import os
+    import signal
+    import time
+
+    marker = str(tmp_path / "pdeathsig-marker")
+    code = (
+        "import sys\n"
+        "from dualexpo import data\n"
+        f"data.generate({marker!r}, 'test', videos=8, frames=6, size=(320, 96), workers=2, progress=False)\n"
+    )
+    p = subprocess.Popen([sys.executable, "-c", code])
+    try:
+        deadline = time.time() + 60
+        while len(_procs_with(marker)) < 3 and time.time() < deadline:  # the parent and its 2 workers
+            time.sleep(0.1)
+        assert len(_procs_with(marker)) >= 3
+        os.kill(p.pid, signal.SIGKILL)
+        p.wait()
+        deadline = time.time() + 10
+        while _procs_with(marker) and time.time() < deadline:
+            time.sleep(0.1)
+        assert _procs_with(marker) == []  # before: both workers lived on, re-parented to PID 1
+    finally:
+        for pid in _procs_with(marker):
+            os.kill(pid, signal.SIGKILL)

@@ -67,3 +67,47 @@ def test_quiet_and_verbose_set_the_log_level():
             assert root.level == want
     finally:
         root.setLevel(old)
+
+
+def test_camera_run_refuses_to_mix_with_an_earlier_run(tmp_path, capsys):
+    from dualexpo import data
+
+    data.generate(tmp_path / "v", "test", videos=1, frames=4, size=(64, 32), progress=False, workers=1)
+    sim = ["--backend", "sim", "--video", str(tmp_path / "v" / "test")]
+    tmp_path = tmp_path / "run"
+    args = ["camera", "run", *sim, "--frames", "3", "--save-every", "1", "--no-progress"]
+    assert cli.main(args + ["--out", str(tmp_path)]) == 0
+    before = (tmp_path / "frames.jsonl").read_text()
+    assert cli.main(args + ["--out", str(tmp_path)]) == 2  # it truncated frames.jsonl before
+    assert "earlier run" in capsys.readouterr().err
+    assert (tmp_path / "frames.jsonl").read_text() == before
+    assert (
+        cli.main(
+            args[:4] + ["--frames", "2", "--save-every", "1", "--no-progress", "--out", str(tmp_path), "--overwrite"]
+        )
+        == 0
+    )
+    assert len((tmp_path / "frames.jsonl").read_text().splitlines()) == 2
+    assert sorted(p.name for p in tmp_path.glob("pair_*_left.png")) == ["pair_000000_left.png", "pair_000001_left.png"]
+
+
+@pytest.mark.parametrize(
+    "flag, value", [("--shutter-max-ms", "-1"), ("--timeout", "nan"), ("--frames", "-1"), ("--exposure-ref-ms", "0")]
+)
+def test_camera_run_refuses_nonsense_settings(tmp_path, flag, value, capsys):
+    assert cli.main(["camera", "run", "--backend", "sim", flag, value, "--out", str(tmp_path), "--no-progress"]) == 2
+    assert flag in capsys.readouterr().err
+
+
+def test_dataset_show_names_videos_by_their_folder(tmp_path, capsys):
+    from dualexpo import data
+
+    data.generate(tmp_path, "test", videos=3, frames=1, size=(64, 32), progress=False, workers=1)
+    (tmp_path / "test" / "video_00001" / "done.json").unlink()  # an unfinished video in the middle
+    out = tmp_path / "s.png"
+    assert cli.main(["dataset", "show", str(tmp_path / "test"), "--video", "2", "--out", str(out)]) == 0
+    assert out.exists()
+    assert cli.main(["dataset", "show", str(tmp_path / "test"), "--video", "1", "--out", str(out)]) == 2
+    assert "no finished video_00001" in capsys.readouterr().err
+    assert cli.main(["dataset", "show", str(tmp_path / "test"), "--frame", "-1", "--out", str(out)]) == 2
+    assert cli.main(["dataset", "show", str(tmp_path / "test"), "--frame", "5", "--out", str(out)]) == 2

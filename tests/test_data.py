@@ -442,3 +442,52 @@ def test_generate_never_deletes_finished_videos_of_other_settings_unasked(tmp_pa
     assert main(args) != 0 and sorted(p.name for p in video.rglob("*")) == before
     assert main([*args, "--overwrite"]) == 0
     assert len(list(data.open_dataset(tmp_path, "test"))[0]) == 1  # rendered again, as asked
+
+
+def test_the_loader_refuses_corrupt_data_it_accepted_before(tmp_path):
+    """Issue 26 item 16: each of these loaded before (a wrong byte order, a broadcast mask, a cast
+    dtype, a video shorter than its record, infinite depths, negative disparities counted valid)."""
+    data.generate(tmp_path, "test", videos=1, frames=2, size=(64, 32), progress=False, workers=1)
+    root = tmp_path / "test" / "video_00000"
+
+    def fresh():
+        return data.open_dataset(tmp_path, "test")[0]
+
+    # PFM scale 0 or NaN: its sign is the byte order.
+    pfm = root / "000000" / "disparity_left.pfm"
+    good = pfm.read_bytes()
+    for scale in (b"0", b"nan"):
+        head, rest = good.split(b"\n", 2)[:2], good.split(b"\n", 3)[3]
+        pfm.write_bytes(b"\n".join(head + [scale, rest]))
+        with pytest.raises(io.DataFormatError, match="scale"):
+            io.read_pfm(pfm)
+    pfm.write_bytes(good)
+    # A (1, W) occlusion mask.
+    m = root / "000000" / "occlusion_left.png"
+    keep = m.read_bytes()
+    cv2.imwrite(str(m), np.zeros((1, 64), np.uint8))
+    with pytest.raises(io.DataFormatError, match="mask"):
+        fresh()[0]
+    m.write_bytes(keep)
+    # Radiance of another dtype.
+    r = root / "000000" / "radiance_left.npy"
+    keep = r.read_bytes()
+    np.save(r, np.zeros((32, 64, 3), bool))
+    with pytest.raises(io.DataFormatError, match="dtype"):
+        fresh()[0]
+    r.write_bytes(keep)
+    # A deleted last frame folder.
+    shutil.move(str(root / "000001"), str(tmp_path / "moved"))
+    with pytest.raises(io.DataFormatError, match="2 frames"):
+        fresh()
+    shutil.move(str(tmp_path / "moved"), str(root / "000001"))
+    # An infinite focal length.
+    calib = json.loads((root / "calib.json").read_text())
+    (root / "calib.json").write_text(json.dumps({**calib, "focal_px": "inf"}))
+    with pytest.raises(io.DataFormatError, match="finite"):
+        fresh()
+    (root / "calib.json").write_text(json.dumps(calib))
+    # Negative disparities are not valid ground truth.
+    f = fresh()[0]
+    f.disparity_left[0, :5] = -3.0
+    assert not f.valid_left()[0, :5].any()

@@ -178,8 +178,17 @@ def _camera_list(args: argparse.Namespace) -> int:
 
 
 def _camera_run(args: argparse.Namespace) -> int:
-    from . import camera, control
+    import math
 
+    from . import camera, control
+    from .errors import InvalidValueError
+
+    for flag in ("exposure_ref_ms", "shutter_max_ms", "timeout"):
+        v = getattr(args, flag)
+        if not (math.isfinite(v) and v > 0):
+            raise InvalidValueError(f"--{flag.replace('_', '-')}: expected a finite number > 0, got {v}")
+    if args.frames < 1:
+        raise InvalidValueError(f"--frames: expected an integer >= 1, got {args.frames}")
     if args.backend == "aravis":
         if not (args.left and args.right):
             print(
@@ -197,13 +206,27 @@ def _camera_run(args: argparse.Namespace) -> int:
     else:
         from .data import open_dataset, synthetic_video
 
-        video = open_dataset(args.video)[0] if args.video else synthetic_video(args.seed, 20, (320, 96))
+        if args.video:
+            ds = open_dataset(args.video)
+            if len(ds) == 0:
+                raise InvalidValueError(f"--video: {args.video} has no finished video (no done.json)")
+            video = ds[0]
+        else:
+            video = synthetic_video(args.seed, 20, (320, 96))
         stereo = camera.open_stereo("sim", video=video, seed=args.seed)
     lo, hi = stereo.ev_bounds()
     params = {"ev_min": lo, "ev_max": hi} if args.controller in ("adec", "average", "gradient", "neural") else {}
     ctl = control.make(args.controller, **params)
     try:
-        s = camera.run(stereo, ctl, args.frames, args.out, save_every=args.save_every, progress=not args.no_progress)
+        s = camera.run(
+            stereo,
+            ctl,
+            args.frames,
+            args.out,
+            save_every=args.save_every,
+            progress=not args.no_progress,
+            overwrite=args.overwrite,
+        )
     except camera.CameraError as e:
         print(f"dualexpo camera run: stopped: {e} (log: {args.out}/frames.jsonl)", file=sys.stderr)
         return EXIT_FAILED
@@ -500,6 +523,9 @@ def main(argv: Optional[List[str]] = None) -> int:
     cr.add_argument("--shutter-max-ms", type=float, default=1000 / 30, help="longest shutter before gain (ms)")
     cr.add_argument("--timeout", type=float, default=2.0, help="seconds to wait for a frame")
     cr.add_argument("--seed", type=int, default=0)
+    cr.add_argument(
+        "--overwrite", action="store_true", help="replace an earlier run's log and pairs in --out (default: refuse)"
+    )
     cr.add_argument("--no-progress", action="store_true")
     cr.set_defaults(func=_camera_run)
     args = ap.parse_args(argv)

@@ -291,7 +291,9 @@ def tabulate(
         import multiprocessing as mp
 
         ctx = mp.get_context("spawn")
-        with ctx.Pool(max(1, workers)) as pool:
+        from ._procs import die_with_parent
+
+        with ctx.Pool(max(1, workers), initializer=die_with_parent) as pool:
             it = pool.imap(_tab_one, [jobs[i] for i in todo], chunksize=4)
             for n_done, (i, r) in enumerate(
                 track(zip(todo, it), progress, desc="neural-ae table", unit="sample", total=len(todo))

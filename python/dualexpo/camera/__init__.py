@@ -46,11 +46,31 @@ def _save_pair(out: Path, frame: int, left: np.ndarray, right: np.ndarray) -> No
 
 
 def run(
-    stereo: StereoCamera, controller, frames: int, out: "str | Path", save_every: int = 0, progress: bool = True
+    stereo: StereoCamera,
+    controller,
+    frames: int,
+    out: "str | Path",
+    save_every: int = 0,
+    progress: bool = True,
+    overwrite: bool = False,
 ) -> Dict:
     """Runs the loop for ``frames`` frames; returns (and writes to ``run.json``) a summary. A
-    CameraError is re-raised after the summary is written."""
+    CameraError is re-raised after the summary is written. A folder that holds an earlier run's log
+    is refused unless ``overwrite`` (its frames.jsonl and saved pairs are then deleted first, so the
+    new run's files never mix with the old)."""
+    from ..errors import InvalidValueError
+
+    if isinstance(frames, bool) or not isinstance(frames, (int, np.integer)) or frames < 1:
+        raise InvalidValueError(f"frames: expected an integer >= 1, got {frames!r}")
     out = Path(out)
+    old = [p for p in (out / "frames.jsonl", out / "run.json") if p.exists()] + sorted(out.glob("pair_*.png"))
+    if old and not overwrite:
+        raise InvalidValueError(
+            f"out: {out} holds an earlier run ({len(old)} files: {old[0].name}, ...); pass overwrite "
+            f"(--overwrite) to replace it, or another folder"
+        )
+    for p in old:
+        p.unlink()
     out.mkdir(parents=True, exist_ok=True)
     log = open(out / "frames.jsonl", "w", buffering=1)
     summary = {"frames_requested": frames, "frames": 0, "skipped": 0, "stopped": "completed", "error": None}

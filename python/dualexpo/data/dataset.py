@@ -51,8 +51,11 @@ class Calib:
             )
         except (KeyError, TypeError, ValueError) as e:
             raise io.DataFormatError(f"{where}: expected width, height, focal_px, baseline_m, cx, cy ({e})") from None
-        if not (c.width > 0 and c.height > 0 and c.focal_px > 0 and c.baseline_m > 0):
-            raise io.DataFormatError(f"{where}: expected positive width, height, focal_px and baseline_m, got {d}")
+        vals = (c.width, c.height, c.focal_px, c.baseline_m, c.cx, c.cy, c.fps)
+        if not (all(np.isfinite(vals)) and c.width > 0 and c.height > 0 and c.focal_px > 0 and c.baseline_m > 0):
+            raise io.DataFormatError(
+                f"{where}: expected finite values and positive width, height, focal_px and baseline_m, got {d}"
+            )
         return c
 
     def as_dict(self) -> Dict:
@@ -93,7 +96,7 @@ class Frame:
 
     def valid_left(self) -> np.ndarray:
         """Pixels with usable disparity ground truth: finite and not occluded in the right view."""
-        v = np.isfinite(self.disparity_left)
+        v = np.isfinite(self.disparity_left) & (self.disparity_left >= 0)  # a negative disparity is no match
         if self.occlusion_left is not None:
             v &= ~self.occlusion_left
         return v
@@ -107,11 +110,19 @@ def _read_frame(d: Path, calib: Calib, index: int) -> Frame:
         a = io.read_pfm(p) if ext == "pfm" else io.read_npy(p)
         if a.shape != shape:
             raise io.DataFormatError(f"{p}: expected shape {shape}, got {a.shape}")
+        # Real numbers only: a bool, integer-coded, complex, date or string array is not radiance.
+        if a.dtype.kind != "f":
+            raise io.DataFormatError(f"{p}: expected a float16/32/64 array, got dtype {a.dtype}")
         return a.astype(np.float32)
 
     def mask(name: str) -> Optional[np.ndarray]:
         p = d / f"{name}.png"
-        return io.read_mask(p) if p.exists() else None
+        if not p.exists():
+            return None
+        m = io.read_mask(p)
+        if m.shape != hw:  # a (1, W) mask would broadcast over every row
+            raise io.DataFormatError(f"{p}: expected a {hw[1]}x{hw[0]} mask, got {m.shape[1]}x{m.shape[0]}")
+        return m
 
     v = {
         f"{k}_{s}": read(f"{k}_{s}", ext, hw + tail)
@@ -150,6 +161,9 @@ class Video(Sequence[Frame]):
         n = len([q for q in p.iterdir() if q.is_dir() and q.name.isdigit()])
         if n == 0:
             raise io.DataFormatError(f"{p}: no frame folders")
+        want = io.read_json(p / "done.json").get("frames")
+        if isinstance(want, int) and want != n:
+            raise io.DataFormatError(f"{p}: done.json records {want} frames, the folder holds {n}")
         return cls(calib, labels, path=p, n_frames=n)
 
     def __len__(self) -> int:
@@ -394,7 +408,9 @@ def generate(
     else:
         import multiprocessing as mp
 
-        pool = mp.get_context("fork" if hasattr(os, "fork") else "spawn").Pool(workers)
+        from .._procs import die_with_parent
+
+        pool = mp.get_context("fork" if hasattr(os, "fork") else "spawn").Pool(workers, initializer=die_with_parent)
         it = pool.imap_unordered(_make_one, jobs)
     try:
         if progress:

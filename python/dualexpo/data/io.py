@@ -21,6 +21,7 @@ Every file is written under a temporary name and renamed, so a killed run leaves
 from __future__ import annotations
 
 import json
+import math
 import os
 import tempfile
 import tokenize
@@ -103,6 +104,11 @@ def read_pfm(path: "str | os.PathLike") -> np.ndarray:
                 raise DataFormatError(f"{p}: not a PFM file (header {kind[:8]!r})")
             dims = f.readline().split()
             scale = float(f.readline().strip())
+            # The scale's sign is the byte order; 0 or NaN says neither (a damaged header).
+            if not (math.isfinite(scale) and scale != 0.0):
+                raise DataFormatError(
+                    f"{p}: PFM scale {scale} (expected a finite non-zero number: its sign is the byte order)"
+                )
             w, h = int(dims[0]), int(dims[1])
             c = 3 if kind == b"PF" else 1
             if not (0 < w <= 1 << 16 and 0 < h <= 1 << 16):

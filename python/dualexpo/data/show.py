@@ -16,8 +16,29 @@ __all__ = ["show"]
 
 
 def show(path: "str | Path", video: int = 0, frame: int = 0, out: Optional["str | Path"] = None) -> Path:
+    """A contact sheet of frame ``frame`` of video ``video``: the folder ``video_{video:05d}`` of a
+    split folder (an unfinished video before it does not shift the numbers), or the video folder
+    ``path`` itself."""
+    from ..errors import InvalidValueError
+
     p = Path(path)
-    vid = Video.open(p) if (p / "done.json").exists() else open_dataset(p)[video]
+    for name, v in (("video", video), ("frame", frame)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+            raise InvalidValueError(f"{name}: expected an integer >= 0, got {v!r}")
+    if (p / "done.json").exists():
+        vid = Video.open(p)
+    else:
+        ds = open_dataset(p)
+        by_name = {v.path.name: v for v in ds}
+        key = f"video_{video:05d}"
+        if key not in by_name:
+            raise InvalidValueError(
+                f"video: {p} has no finished {key} (finished: {', '.join(sorted(by_name)[:5]) or 'none'}"
+                f"{', ...' if len(by_name) > 5 else ''})"
+            )
+        vid = by_name[key]
+    if frame >= len(vid):
+        raise InvalidValueError(f"frame: expected 0..{len(vid) - 1} for {vid.path.name}, got {frame}")
     f = vid[frame]
     cam = CameraModel()
     # Two exposures around the one that puts the median at 18% of full scale, 2.5 EV apart (a

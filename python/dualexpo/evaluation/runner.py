@@ -498,7 +498,9 @@ def _execute(
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
-        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as ex:
+        from .._procs import die_with_parent
+
+        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=die_with_parent) as ex:
             futs = {ex.submit(run_job, j, cd, str(cache_dir), key): j["id"] for j in jobs}
             for fu in as_completed(futs):
                 results[futs[fu]] = fu.result()
