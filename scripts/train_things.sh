@@ -1,15 +1,24 @@
 #!/usr/bin/env bash
 # The backbone on the FlyingThings-style world (python/dualexpo/data/things.py): renders the things
-# split, then trains the compact layers at 1/4 resolution (config compact4) from the shipped compact
-# weights, single exposure (the paper's recipe: single-exposure pretraining first; the dual-exposure
-# fine-tune follows on top of it). Resumable: rerun after an interruption (finished scenes and
-# last.pt are kept). About 20 min of rendering and 1 hour per 1000 steps on 2 CPU cores.
+# split, then fine-tunes single-exposure stereo on it from the shipped compact weights (the paper's
+# recipe: single-exposure pretraining first; the dual-exposure fine-tune follows on top of it).
+#   CONFIG=compact  (default): the shipped layers at 1/8, 900 steps, crops 160x288, lr 1e-4
+#   CONFIG=compact4: the same layers at 1/4 (train.adapt_state starts it from compact), 2000 steps,
+#                    crops 128x256, lr 2e-4
+# Resumable: rerun after an interruption (finished scenes and last.pt are kept). Rendering about
+# 15 min, training about 2.7 s (compact) / 2.3-6 s (compact4) per step on 2 CPU cores.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 DATA=${DATA:-.things_data}
 OUT=${OUT:-train_out/things}
 VIDEOS=${VIDEOS:-360}
+CONFIG=${CONFIG:-compact}
+if [ "$CONFIG" = compact4 ]; then
+  STEPS=${STEPS:-2000}; CROP=${CROP:-128x256}; LR=${LR:-2e-4}; RUN=single4
+else
+  STEPS=${STEPS:-900}; CROP=${CROP:-160x288}; LR=${LR:-1e-4}; RUN=single8
+fi
 .venv/bin/dualexpo dataset generate --split things --videos "$VIDEOS" --out "$DATA" --no-progress
-.venv/bin/dualexpo train --world things --config compact4 --stage single --data "$DATA" --videos "$VIDEOS" \
-  --init python/dualexpo/stereo/weights/compact.pt --out "$OUT/single4" --steps "${STEPS:-2000}" \
-  --crop 128x256 --lr 2e-4 --checkpoint-every 100 --no-progress
+.venv/bin/dualexpo train --world things --config "$CONFIG" --stage single --data "$DATA" --videos "$VIDEOS" \
+  --init python/dualexpo/stereo/weights/compact.pt --out "$OUT/$RUN" --steps "$STEPS" \
+  --crop "$CROP" --lr "$LR" --checkpoint-every 100 --no-progress
