@@ -103,3 +103,26 @@ def test_render_workers_die_with_their_parent(tmp_path):
     finally:
         for pid in _procs_with(marker):
             os.kill(pid, signal.SIGKILL)
+
+
+@pytest.mark.parametrize(
+    "call, arg",
+    [
+        (lambda img: __import__("dualexpo.metrics", fromlist=["x"]).metrics(img, stride=-1), "stride"),
+        (lambda img: __import__("dualexpo.metrics", fromlist=["x"]).metrics(img, roi=(-1, 0, 2, 2)), "roi"),
+        (lambda img: __import__("dualexpo.metrics", fromlist=["x"]).metrics(img, bits=-1), "bits"),
+        (lambda img: __import__("dualexpo.adec", fromlist=["x"]).step(0.0, 0.0, img, img, stride=-1), "stride"),
+        (lambda img: __import__("dualexpo.adec", fromlist=["x"]).ADEC(stride=-1), "stride"),
+        (
+            lambda img: __import__("dualexpo.formation", fromlist=["x"]).capture(
+                np.ones((4, 4, 3), np.float32), 0.0, seed=-1
+            ),
+            "seed",
+        ),
+        (lambda img: _native.standard_normal((-1, 3)), "shape"),
+    ],
+)
+def test_negative_integers_are_named_errors(call, arg):
+    # They were bare OverflowErrors ("can't convert negative int to unsigned") naming nothing.
+    with pytest.raises(InvalidValueError, match=f"^{arg}: expected an integer (>= 0|in \\[0, 4294967295\\]), got -1"):
+        call(np.zeros((4, 4), np.uint8))

@@ -60,9 +60,9 @@ pub fn adec_step_images(
     ev_min: f64,
     ev_max: f64,
     domain: &str,
-    bits: Option<u32>,
-    roi: Option<(usize, usize, usize, usize)>,
-    stride: usize,
+    #[pyo3(from_py_with = crate::errors::bits_arg)] bits: Option<u32>,
+    #[pyo3(from_py_with = crate::errors::roi_arg)] roi: Option<(usize, usize, usize, usize)>,
+    #[pyo3(from_py_with = crate::errors::stride_arg)] stride: usize,
     low_threshold: f64,
     high_threshold: f64,
 ) -> PyResult<(f64, f64, &'static str, MetricsTuple, MetricsTuple)> {
@@ -157,9 +157,9 @@ impl PyAdec {
         ev_min: f64,
         ev_max: f64,
         domain: &str,
-        bits: Option<u32>,
-        roi: Option<(usize, usize, usize, usize)>,
-        stride: usize,
+        #[pyo3(from_py_with = crate::errors::bits_arg)] bits: Option<u32>,
+        #[pyo3(from_py_with = crate::errors::roi_arg)] roi: Option<(usize, usize, usize, usize)>,
+        #[pyo3(from_py_with = crate::errors::stride_arg)] stride: usize,
         low_threshold: f64,
         high_threshold: f64,
     ) -> PyResult<Self> {
@@ -216,9 +216,9 @@ impl PyAverage {
         k: f64,
         ev_min: f64,
         ev_max: f64,
-        bits: Option<u32>,
-        roi: Option<(usize, usize, usize, usize)>,
-        stride: usize,
+        #[pyo3(from_py_with = crate::errors::bits_arg)] bits: Option<u32>,
+        #[pyo3(from_py_with = crate::errors::roi_arg)] roi: Option<(usize, usize, usize, usize)>,
+        #[pyo3(from_py_with = crate::errors::stride_arg)] stride: usize,
     ) -> PyResult<Self> {
         let p = AverageParams {
             target,
@@ -255,9 +255,9 @@ impl PyGradient {
         d: f64,
         ev_min: f64,
         ev_max: f64,
-        bits: Option<u32>,
-        roi: Option<(usize, usize, usize, usize)>,
-        stride: usize,
+        #[pyo3(from_py_with = crate::errors::bits_arg)] bits: Option<u32>,
+        #[pyo3(from_py_with = crate::errors::roi_arg)] roi: Option<(usize, usize, usize, usize)>,
+        #[pyo3(from_py_with = crate::errors::stride_arg)] stride: usize,
     ) -> PyResult<Self> {
         let p = GradientParams {
             anchors: anchors.unwrap_or_else(|| GradientParams::default().anchors),
@@ -295,9 +295,9 @@ impl PyFixed {
     fn new(
         e1: f64,
         e2: f64,
-        bits: Option<u32>,
-        roi: Option<(usize, usize, usize, usize)>,
-        stride: usize,
+        #[pyo3(from_py_with = crate::errors::bits_arg)] bits: Option<u32>,
+        #[pyo3(from_py_with = crate::errors::roi_arg)] roi: Option<(usize, usize, usize, usize)>,
+        #[pyo3(from_py_with = crate::errors::stride_arg)] stride: usize,
     ) -> PyResult<Self> {
         let inner = FixedDual::new(e1, e2, sampling(bits, roi, stride)).or_raise("params")?;
         Ok(PyFixed { inner })

@@ -70,7 +70,7 @@ pub fn corr_volume<'py>(
     py: Python<'py>,
     fmap1: &Bound<'py, PyAny>,
     fmap2: &Bound<'py, PyAny>,
-    max_disp: usize,
+    #[pyo3(from_py_with = crate::errors::max_disp_arg)] max_disp: usize,
     channels_first: bool,
 ) -> PyResult<Bound<'py, PyAny>> {
     float_dispatch!(py, fmap1, F => {
@@ -116,7 +116,7 @@ pub fn corr_volume_backward<'py>(
     fmap1: &Bound<'py, PyAny>,
     fmap2: &Bound<'py, PyAny>,
     grad: &Bound<'py, PyAny>,
-    max_disp: usize,
+    #[pyo3(from_py_with = crate::errors::max_disp_arg)] max_disp: usize,
     channels_first: bool,
 ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
     float_dispatch!(py, fmap1, F => {
@@ -154,7 +154,7 @@ pub fn corr_pool<'py>(py: Python<'py>, volume: &Bound<'py, PyAny>) -> PyResult<B
 pub fn corr_pool_backward<'py>(
     py: Python<'py>,
     grad: &Bound<'py, PyAny>,
-    disp: usize,
+    #[pyo3(from_py_with = crate::errors::disp_arg)] disp: usize,
 ) -> PyResult<Bound<'py, PyAny>> {
     float_dispatch!(py, grad, F => {
         let (s, g) = arr_f::<F>("grad", grad, 4)?;
@@ -173,7 +173,7 @@ pub fn corr_lookup<'py>(
     py: Python<'py>,
     volumes: Vec<Bound<'py, PyAny>>,
     disparity: &Bound<'py, PyAny>,
-    radius: usize,
+    #[pyo3(from_py_with = crate::errors::radius_arg)] radius: usize,
     channels_last: bool,
 ) -> PyResult<Bound<'py, PyAny>> {
     if volumes.is_empty() {
@@ -217,7 +217,7 @@ pub fn corr_lookup_backward<'py>(
     grad: &Bound<'py, PyAny>,
     disparity: &Bound<'py, PyAny>,
     disps: Vec<usize>,
-    radius: usize,
+    #[pyo3(from_py_with = crate::errors::radius_arg)] radius: usize,
     channels_last: bool,
 ) -> PyResult<Vec<Bound<'py, PyAny>>> {
     float_dispatch!(py, grad, F => {

@@ -29,7 +29,7 @@ impl PyCamera {
     #[allow(clippy::too_many_arguments)]
     fn new(
         recipe: &str,
-        bits: u32,
+        #[pyo3(from_py_with = crate::errors::bits_required_arg)] bits: u32,
         exposure_ref_s: f64,
         shutter_min_s: f64,
         shutter_max_s: f64,
@@ -237,8 +237,8 @@ pub fn capture<'py>(
     radiance: &Bound<'py, PyAny>,
     exposure_ev: f64,
     camera: &PyCamera,
-    seed: u64,
-    view: u64,
+    #[pyo3(from_py_with = crate::errors::seed_arg)] seed: u64,
+    #[pyo3(from_py_with = crate::errors::view_arg)] view: u64,
     noise: Option<&Bound<'py, PyAny>>,
     noiseless: bool,
 ) -> PyResult<(Bound<'py, PyAny>, SplitTuple)> {
@@ -266,7 +266,7 @@ pub fn capture_stereo<'py>(
     right: &Bound<'py, PyAny>,
     exposure_ev: f64,
     camera: &PyCamera,
-    seed: u64,
+    #[pyo3(from_py_with = crate::errors::seed_arg)] seed: u64,
     noise_left: Option<&Bound<'py, PyAny>>,
     noise_right: Option<&Bound<'py, PyAny>>,
     noiseless: bool,
@@ -292,9 +292,9 @@ pub fn capture_stereo<'py>(
 #[pyo3(signature = (shape, seed=0, view=0))]
 pub fn standard_normal<'py>(
     py: Python<'py>,
-    shape: Vec<usize>,
-    seed: u64,
-    view: u64,
+    #[pyo3(from_py_with = crate::errors::shape_arg)] shape: Vec<usize>,
+    #[pyo3(from_py_with = crate::errors::seed_arg)] seed: u64,
+    #[pyo3(from_py_with = crate::errors::view_arg)] view: u64,
 ) -> PyResult<Bound<'py, PyArrayDyn<f32>>> {
     let n = shape.iter().try_fold(1usize, |a, &b| a.checked_mul(b));
     let n = match n {

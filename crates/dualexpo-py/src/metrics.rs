@@ -15,9 +15,9 @@ use pyo3::prelude::*;
 pub fn histogram<'py>(
     py: Python<'py>,
     img: &Bound<'py, PyAny>,
-    bits: Option<u32>,
-    roi: Option<(usize, usize, usize, usize)>,
-    stride: usize,
+    #[pyo3(from_py_with = crate::errors::bits_arg)] bits: Option<u32>,
+    #[pyo3(from_py_with = crate::errors::roi_arg)] roi: Option<(usize, usize, usize, usize)>,
+    #[pyo3(from_py_with = crate::errors::stride_arg)] stride: usize,
 ) -> PyResult<Bound<'py, PyArray1<u64>>> {
     let any = extract_image("img", img)?;
     let cfg = metrics_config(bits, roi, stride, LOW_THRESHOLD, HIGH_THRESHOLD);
@@ -35,9 +35,9 @@ pub fn histogram<'py>(
 pub fn metrics(
     py: Python<'_>,
     img: &Bound<'_, PyAny>,
-    bits: Option<u32>,
-    roi: Option<(usize, usize, usize, usize)>,
-    stride: usize,
+    #[pyo3(from_py_with = crate::errors::bits_arg)] bits: Option<u32>,
+    #[pyo3(from_py_with = crate::errors::roi_arg)] roi: Option<(usize, usize, usize, usize)>,
+    #[pyo3(from_py_with = crate::errors::stride_arg)] stride: usize,
     low_threshold: f64,
     high_threshold: f64,
 ) -> PyResult<MetricsTuple> {
