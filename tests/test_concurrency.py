@@ -5,7 +5,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import pytest
 
-from dualexpo import adec, formation, metrics
+from dualexpo import adec, control, formation, metrics
 
 
 def _child(rad, q):
@@ -62,3 +62,28 @@ def test_threads_calling_the_correlation_get_the_serial_results():
         for _ in range(3):
             for got, want in zip(ex.map(work, range(len(feats))), serial):
                 assert torch.equal(got, want)
+
+
+def test_one_controller_shared_by_threads_serialises_its_updates():
+    """Four threads updating one controller: 'RuntimeError: Already borrowed' before; now each
+    update runs whole, one after another (the count of frames is exact)."""
+    import threading
+
+    ctl = control.make("adec")
+    img = np.random.default_rng(0).integers(0, 256, (480, 640), dtype=np.uint8)
+    errors, frames = [], []
+
+    def work():
+        try:
+            for _ in range(25):
+                frames.append(ctl.update(img).frame)
+        except Exception as e:  # noqa: BLE001 - the test reports any
+            errors.append(e)
+
+    threads = [threading.Thread(target=work) for _ in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert errors == []
+    assert sorted(frames) == list(range(100))  # every update whole, each frame number once

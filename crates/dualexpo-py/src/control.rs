@@ -110,26 +110,42 @@ fn utuple(u: &FrameUpdate) -> UpdateTuple {
     )
 }
 
+/// A controller's state, locked with the GIL released (a thread that holds the lock may need the
+/// GIL to finish, so waiting for the lock while holding the GIL could deadlock): one controller
+/// shared by several threads serialises their updates instead of raising "Already borrowed".
+fn lock<'a, T: Send>(py: Python<'_>, m: &'a std::sync::Mutex<T>) -> std::sync::MutexGuard<'a, T> {
+    use std::sync::TryLockError;
+    loop {
+        match m.try_lock() {
+            Ok(g) => return g,
+            Err(TryLockError::Poisoned(e)) => return e.into_inner(),
+            // Busy: wait for the holder without the GIL, then try again with it.
+            Err(TryLockError::WouldBlock) => py.detach(|| drop(m.lock())),
+        }
+    }
+}
+
 /// Controllers share one Python surface; the macro writes it once for each core type.
 macro_rules! controller_methods {
     ($ty:ident) => {
         #[pymethods]
         impl $ty {
             /// The exposure (EV) to capture the next frame with.
-            fn exposure_for_next_frame(&self) -> f64 {
-                self.inner.exposure_for_next_frame()
+            fn exposure_for_next_frame(&self, py: Python<'_>) -> f64 {
+                lock(py, &self.inner).exposure_for_next_frame()
             }
 
             /// Observes one captured image: (frame, exposure_ev, metrics, next_exposure_ev, step).
             #[pyo3(signature = (img, exposure_ev=None))]
             fn update(
-                &mut self,
+                &self,
                 py: Python<'_>,
                 img: &Bound<'_, PyAny>,
                 exposure_ev: Option<f64>,
             ) -> PyResult<UpdateTuple> {
                 let any = extract_image("img", img)?;
-                let inner = &mut self.inner;
+                let mut guard = lock(py, &self.inner);
+                let inner = &mut *guard;
                 let u = with_image!(py, any, "img", |im| inner.update(&im, exposure_ev))?;
                 Ok(utuple(&u))
             }
@@ -137,9 +153,9 @@ macro_rules! controller_methods {
     };
 }
 
-#[pyclass(name = "AdecController", module = "dualexpo._native")]
+#[pyclass(name = "AdecController", module = "dualexpo._native", frozen)]
 pub struct PyAdec {
-    inner: AdecController,
+    inner: std::sync::Mutex<AdecController>,
 }
 
 #[pymethods]
@@ -170,19 +186,22 @@ impl PyAdec {
             metrics_config(bits, roi, stride, low_threshold, high_threshold),
         )
         .or_raise("params")?;
-        Ok(PyAdec { inner })
+        Ok(PyAdec {
+            inner: std::sync::Mutex::new(inner),
+        })
     }
 
     /// The current dual exposure (e1, e2), EV.
-    fn exposures(&self) -> (f64, f64) {
-        self.inner.exposures()
+    fn exposures(&self, py: Python<'_>) -> (f64, f64) {
+        lock(py, &self.inner).exposures()
     }
 
     /// Updates from the full metrics (S, L, H, mean, N) of a frame computed elsewhere: they are
     /// reported back in the update, so none may be made up here.
     #[pyo3(signature = (m, exposure_ev=None))]
     fn update_metrics(
-        &mut self,
+        &self,
+        py: Python<'_>,
         m: MetricsTuple,
         exposure_ev: Option<f64>,
     ) -> PyResult<UpdateTuple> {
@@ -193,15 +212,17 @@ impl PyAdec {
             mean: m.3,
             n: m.4,
         };
-        let u = self.inner.update_metrics(m, exposure_ev).or_raise("m")?;
+        let u = lock(py, &self.inner)
+            .update_metrics(m, exposure_ev)
+            .or_raise("m")?;
         Ok(utuple(&u))
     }
 }
 controller_methods!(PyAdec);
 
-#[pyclass(name = "AverageAe", module = "dualexpo._native")]
+#[pyclass(name = "AverageAe", module = "dualexpo._native", frozen)]
 pub struct PyAverage {
-    inner: AverageAe,
+    inner: std::sync::Mutex<AverageAe>,
 }
 
 #[pymethods]
@@ -230,14 +251,16 @@ impl PyAverage {
         };
         let inner =
             AverageAe::new(exposure_ev, p, sampling(bits, roi, stride)).or_raise("params")?;
-        Ok(PyAverage { inner })
+        Ok(PyAverage {
+            inner: std::sync::Mutex::new(inner),
+        })
     }
 }
 controller_methods!(PyAverage);
 
-#[pyclass(name = "GradientAe", module = "dualexpo._native")]
+#[pyclass(name = "GradientAe", module = "dualexpo._native", frozen)]
 pub struct PyGradient {
-    inner: GradientAe,
+    inner: std::sync::Mutex<GradientAe>,
 }
 
 #[pymethods]
@@ -272,20 +295,22 @@ impl PyGradient {
         };
         let inner =
             GradientAe::new(exposure_ev, p, sampling(bits, roi, stride)).or_raise("params")?;
-        Ok(PyGradient { inner })
+        Ok(PyGradient {
+            inner: std::sync::Mutex::new(inner),
+        })
     }
 
     /// gamma_hat of the last frame (None where it had no gradient information).
     #[getter]
-    fn last_gamma(&self) -> Option<f64> {
-        self.inner.last_gamma
+    fn last_gamma(&self, py: Python<'_>) -> Option<f64> {
+        lock(py, &self.inner).last_gamma
     }
 }
 controller_methods!(PyGradient);
 
-#[pyclass(name = "FixedDual", module = "dualexpo._native")]
+#[pyclass(name = "FixedDual", module = "dualexpo._native", frozen)]
 pub struct PyFixed {
-    inner: FixedDual,
+    inner: std::sync::Mutex<FixedDual>,
 }
 
 #[pymethods]
@@ -300,7 +325,9 @@ impl PyFixed {
         #[pyo3(from_py_with = crate::errors::stride_arg)] stride: usize,
     ) -> PyResult<Self> {
         let inner = FixedDual::new(e1, e2, sampling(bits, roi, stride)).or_raise("params")?;
-        Ok(PyFixed { inner })
+        Ok(PyFixed {
+            inner: std::sync::Mutex::new(inner),
+        })
     }
 }
 controller_methods!(PyFixed);
