@@ -438,17 +438,32 @@ fn moments_row<T: Pixel>(
     t_low: u32,
     t_high: u32,
 ) -> Moments {
-    if grid.step == 1 && t_high <= 255 {
-        match img
+    if t_high <= 255 {
+        let (tl, th) = (t_low as u8, t_high as u8);
+        let row = img
             .row_slice(y)
-            .and_then(|(s, rgb)| T::bytes(s).map(|b| (b, rgb)))
-        {
-            Some((b, false)) => return moments_u8(&b[grid.xs.clone()], t_low as u8, t_high as u8),
+            .and_then(|(s, rgb)| T::bytes(s).map(|b| (b, rgb)));
+        match row {
+            Some((b, false)) if grid.step == 1 => return moments_u8(&b[grid.xs.clone()], tl, th),
+            Some((b, true)) if grid.step == 1 => {
+                return moments_rgb_u8(&b[grid.xs.start * 3..grid.xs.end * 3], tl, th)
+            }
+            // Strided: the sampled levels gathered a block at a time, then the same kernel.
             Some((b, true)) => {
-                return moments_rgb_u8(
-                    &b[grid.xs.start * 3..grid.xs.end * 3],
-                    t_low as u8,
-                    t_high as u8,
+                let px = b[grid.xs.start * 3..grid.xs.end * 3]
+                    .chunks_exact(3)
+                    .step_by(grid.step);
+                return gathered(
+                    px.map(|p| luma(p[0] as u32, p[1] as u32, p[2] as u32) as u8),
+                    tl,
+                    th,
+                );
+            }
+            Some((b, false)) => {
+                return gathered(
+                    b[grid.xs.clone()].iter().step_by(grid.step).copied(),
+                    tl,
+                    th,
                 )
             }
             None => {}
@@ -467,6 +482,22 @@ fn moments_row<T: Pixel>(
         m.max = m.max.max(l);
     });
     m
+}
+
+/// Moments of sampled 8-bit levels: gathered a block at a time into a buffer, then the kernel.
+#[inline(always)]
+fn gathered(levels: impl Iterator<Item = u8>, t_low: u8, t_high: u8) -> Moments {
+    let mut buf = [0u8; BLOCK_U8];
+    let (mut m, mut fill) = (Moments::default(), 0usize);
+    for l in levels {
+        buf[fill] = l;
+        fill += 1;
+        if fill == BLOCK_U8 {
+            m = m.add(moments_u8(&buf, t_low, t_high));
+            fill = 0;
+        }
+    }
+    m.add(moments_u8(&buf[..fill], t_low, t_high))
 }
 
 /// The moments of the sampled pixels (luminance for RGB) of `img`, in parallel over rows.
