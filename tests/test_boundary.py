@@ -126,3 +126,33 @@ def test_negative_integers_are_named_errors(call, arg):
     # They were bare OverflowErrors ("can't convert negative int to unsigned") naming nothing.
     with pytest.raises(InvalidValueError, match=f"^{arg}: expected an integer (>= 0|in \\[0, 4294967295\\]), got -1"):
         call(np.zeros((4, 4), np.uint8))
+
+
+def test_damaged_or_non_finite_weights_are_refused(tmp_path, monkeypatch):
+    """Issue 26 item 10: a packaged weights file with flipped bytes loaded and gave wrong depth; NaN
+    weights gave all-NaN output."""
+    from dualexpo.stereo import DualExposureStereo, api
+    from dualexpo.stereo.train import read_checkpoint
+
+    src = api.weights_path("compact")
+    damaged = tmp_path / "weights"
+    damaged.mkdir()
+    raw = bytearray(src.read_bytes())
+    for i in range(len(raw) // 2, len(raw) // 2 + 2000):
+        raw[i] ^= 0x5A
+    (damaged / "compact.pt").write_bytes(bytes(raw))
+    monkeypatch.setattr(api, "WEIGHTS", damaged)
+    with pytest.raises(InvalidValueError, match="damaged or was replaced"):
+        DualExposureStereo.from_pretrained("compact")
+    state = read_checkpoint(src)
+    state["model"]["disp_head.0.weight"][0, 0, 0, 0] = float("nan")
+    torch.save(state, tmp_path / "nan.pt")
+    with pytest.raises(InvalidValueError, match="non-finite weights"):
+        DualExposureStereo.from_pretrained("compact", weights=tmp_path / "nan.pt")
+
+
+def test_gradient_ae_refuses_a_lambda_beyond_float32():
+    from dualexpo import control
+
+    with pytest.raises(InvalidValueError, match="lambda"):
+        control.GradientAE(lam=1e39)  # it was inf in float32 and pinned gamma at the lowest anchor

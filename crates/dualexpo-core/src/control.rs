@@ -463,6 +463,13 @@ impl GradientParams {
             positive("anchors", g)?;
         }
         positive("lambda", self.lambda)?;
+        // The scores run in float32: a lambda beyond its range would be inf there.
+        in_range(
+            "lambda",
+            self.lambda,
+            f64::MIN_POSITIVE,
+            f32::MAX as f64 / 4.0,
+        )?;
         in_range("delta", self.delta, 0.0, 0.999)?;
         in_range("kp", self.kp, 0.0, 4.0)?;
         positive("d", self.d)?;

@@ -23,6 +23,25 @@ def weights_path(config: str) -> Path:
     return WEIGHTS / f"{config}.pt"
 
 
+# SHA-256 of the weights that ship in the package: a damaged or replaced file is refused by name
+# (a file with 2000 flipped bytes loaded before and gave -6.6..2.7 px where the intact one gives 50..79).
+SHIPPED_SHA256 = {"compact": "ec541a051c47c8156557dac833c4a00f8ff83ad16381c5b019f3e276f63dff64"}
+
+
+def _check_shipped(config: str, path: Path) -> None:
+    import hashlib
+
+    want = SHIPPED_SHA256.get(config)
+    if want is None:
+        return
+    got = hashlib.sha256(path.read_bytes()).hexdigest()
+    if got != want:
+        raise InvalidValueError(
+            f"weights: the packaged {path.name} is damaged or was replaced (SHA-256 {got[:12]}..., expected "
+            f"{want[:12]}...): reinstall dualexpo"
+        )
+
+
 PRECISIONS = ("float32", "bfloat16", "auto")
 # The smallest image side the flows (OpenCV DIS) and the 1/8 encoder take.
 MIN_SIDE = 16
@@ -155,6 +174,8 @@ class DualExposureStereo:
                 f"config: no weights for {config!r} at {path} (only 'compact' ships trained weights;"
                 f" train others with `dualexpo train --config {config}`)"
             )
+        if not weights:
+            _check_shipped(config, path)
         state = read_checkpoint(path)
         fusion = resolve_fusion(FusionConfig.from_checkpoint(state), preset, **switches)
         net = model_from_state(state, path, expect=cfg, fusion=fusion)

@@ -251,6 +251,16 @@ def read_checkpoint(path: "str | Path", map_location="cpu") -> Dict:
         raise InvalidValueError(f"checkpoint: {str(path)!r} is not a loadable weights-only checkpoint ({e})") from None
     if not isinstance(state, dict) or "model" not in state or "config" not in state:
         raise InvalidValueError(f"checkpoint: {str(path)!r} has no model and config")
+    bad = [
+        k
+        for k, v in state["model"].items()
+        if torch.is_tensor(v) and v.is_floating_point() and not torch.isfinite(v).all()
+    ]
+    if bad:
+        raise InvalidValueError(
+            f"checkpoint: {str(path)!r} holds non-finite weights in {len(bad)} tensors ({', '.join(bad[:3])}"
+            f"{', ...' if len(bad) > 3 else ''})"
+        )
     return state
 
 
