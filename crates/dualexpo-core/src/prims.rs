@@ -6,6 +6,7 @@
 //! rays and its result does not depend on the thread count.
 
 use crate::error::{Error, Result};
+use crate::raycast::origin_of;
 use rayon::prelude::*;
 
 /// The unit shapes, in their local frame.
@@ -488,18 +489,6 @@ fn build(
     nodes[me as usize].index = r;
     nodes[me as usize].count = 0;
     me
-}
-
-fn origin_of(origins: &[[f32; 3]], n: usize) -> Result<impl Fn(usize) -> [f32; 3] + Sync + '_> {
-    if origins.len() != 1 && origins.len() != n {
-        return Err(Error::shape(
-            "origins",
-            format!("1 or {n} origins"),
-            format!("{}", origins.len()),
-        ));
-    }
-    let shared = origins.len() == 1;
-    Ok(move |i: usize| if shared { origins[0] } else { origins[i] })
 }
 
 /// The nearest hit of each ray (one origin for all, or one per ray) with t > t_min.

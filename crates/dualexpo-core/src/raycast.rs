@@ -53,7 +53,10 @@ fn check(arg: &str, n: usize, got: usize) -> Result<()> {
 }
 
 /// Origins are one per ray, or a single one shared by all rays (a camera's centre).
-fn origin_of(origins: &[[f32; 3]], n: usize) -> Result<impl Fn(usize) -> [f32; 3] + Sync + '_> {
+pub(crate) fn origin_of(
+    origins: &[[f32; 3]],
+    n: usize,
+) -> Result<impl Fn(usize) -> [f32; 3] + Sync + '_> {
     if origins.len() != 1 && origins.len() != n {
         return Err(Error::shape(
             "origins",

@@ -52,6 +52,21 @@ type Hits<'py> = (
     Bound<'py, PyArray1<u8>>,
 );
 
+/// (t, id, face or part) per ray as three numpy arrays.
+fn hits_to_py<'py>(py: Python<'py>, hits: impl Iterator<Item = (f32, i32, u8)>) -> Hits<'py> {
+    let (mut t, mut id, mut part) = (Vec::new(), Vec::new(), Vec::new());
+    for (a, b, c) in hits {
+        t.push(a);
+        id.push(b);
+        part.push(c);
+    }
+    (
+        t.into_pyarray(py),
+        id.into_pyarray(py),
+        part.into_pyarray(py),
+    )
+}
+
 /// Nearest hits: (t, id, face) arrays; id -1 = miss, M = the plane.
 #[pyfunction]
 #[pyo3(signature = (origins, dirs, boxes, plane_y=None, t_min=1e-4))]
@@ -71,14 +86,7 @@ pub fn cast_first<'py>(
     let hits = py
         .detach(|| pooled(|| dualexpo_core::raycast::cast_first(&o, &d, &b, plane_y, t_min)))
         .or_raise("origins")?;
-    let t: Vec<f32> = hits.iter().map(|h| h.t).collect();
-    let id: Vec<i32> = hits.iter().map(|h| h.id).collect();
-    let face: Vec<u8> = hits.iter().map(|h| h.face).collect();
-    Ok((
-        t.into_pyarray(py),
-        id.into_pyarray(py),
-        face.into_pyarray(py),
-    ))
+    Ok(hits_to_py(py, hits.iter().map(|h| (h.t, h.id, h.face))))
 }
 
 /// Whether each segment o + t d, t_min < t < t_max, meets a box.
@@ -174,14 +182,7 @@ pub fn cast_prims_first<'py>(
     let hits = py
         .detach(|| pooled(|| dualexpo_core::prims::cast_first(&bvh, &o, &d, t_min)))
         .or_raise("origins")?;
-    let t: Vec<f32> = hits.iter().map(|h| h.t).collect();
-    let id: Vec<i32> = hits.iter().map(|h| h.id).collect();
-    let part: Vec<u8> = hits.iter().map(|h| h.part).collect();
-    Ok((
-        t.into_pyarray(py),
-        id.into_pyarray(py),
-        part.into_pyarray(py),
-    ))
+    Ok(hits_to_py(py, hits.iter().map(|h| (h.t, h.id, h.part))))
 }
 
 /// Whether each segment o + t d, t_min < t < t_max, meets one of the primitives.

@@ -419,30 +419,12 @@ def render_scene(scene: ThingsScene, frame: int = 0) -> Dict[str, np.ndarray]:
 
 def things_video(seed: int, size: Tuple[int, int] = (448, 320), name: str = ""):
     """The two-frame stereo 'video' of scene ``seed`` (a ``dataset.Video``, ready for training)."""
-    from .dataset import Calib, Frame, Video
-    from .videogen import dynamic_range_db
+    from .dataset import Calib, Video
+    from .videogen import dynamic_range_db, frame_of
 
     scene = sample_scene(seed, size)
     calib = Calib(scene.width, scene.height, scene.focal_px, scene.baseline_m, scene.cx, scene.cy)
-    frames = []
-    for fr in (0, 1):
-        r = render_scene(scene, fr)
-        frames.append(
-            Frame(
-                r["radiance_left"],
-                r["radiance_right"],
-                r["disparity_left"],
-                r["disparity_right"],
-                r["flow_left"],
-                r["flow_right"],
-                calib,
-                r["occlusion_left"],
-                r["occlusion_right"],
-                r["flow_occlusion_left"],
-                r["flow_occlusion_right"],
-                fr,
-            )
-        )
+    frames = [frame_of(render_scene(scene, fr), calib, fr) for fr in (0, 1)]
     labels = {
         "name": name,
         "seed": int(seed),

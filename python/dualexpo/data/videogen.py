@@ -10,7 +10,7 @@ from .dataset import Calib, Frame, Video
 from .render import Rig, render_frame
 from .synthetic import build_scene, ego_pose, sample_spec
 
-__all__ = ["synthetic_video", "dynamic_range_db"]
+__all__ = ["synthetic_video", "dynamic_range_db", "frame_of"]
 
 
 def dynamic_range_db(radiance: np.ndarray, lo_pct: float = 0.1, hi_pct: float = 99.9) -> float:
@@ -21,6 +21,14 @@ def dynamic_range_db(radiance: np.ndarray, lo_pct: float = 0.1, hi_pct: float = 
         return 0.0
     lo, hi = np.percentile(y, [lo_pct, hi_pct])
     return float(20 * np.log10(hi / lo))
+
+
+def frame_of(r, calib: Calib, index: int) -> Frame:
+    """A ``Frame`` from a renderer's output dict (``render.render_frame``, ``things.render_scene``)."""
+    keys = ("radiance", "disparity", "flow")
+    views = {f"{k}_{s}": r[f"{k}_{s}"] for k in keys for s in ("left", "right")}
+    masks = {f"{k}_{s}": r[f"{k}_{s}"] for k in ("occlusion", "flow_occlusion") for s in ("left", "right")}
+    return Frame(calib=calib, index=index, **views, **masks)
 
 
 def synthetic_video(
@@ -39,25 +47,9 @@ def synthetic_video(
     scene = build_scene(spec, rig, furniture=bool(furniture))
     c = rig.calib()
     calib = Calib(c["width"], c["height"], c["focal_px"], c["baseline_m"], c["cx"], c["cy"], c["fps"], c["hfov_deg"])
-    out = []
-    for f in range(frames):
-        r = render_frame(scene, rig, ego_pose(spec, f), ego_pose(spec, f + 1), f)
-        out.append(
-            Frame(
-                r["radiance_left"],
-                r["radiance_right"],
-                r["disparity_left"],
-                r["disparity_right"],
-                r["flow_left"],
-                r["flow_right"],
-                calib,
-                r["occlusion_left"],
-                r["occlusion_right"],
-                r["flow_occlusion_left"],
-                r["flow_occlusion_right"],
-                f,
-            )
-        )
+    out = [
+        frame_of(render_frame(scene, rig, ego_pose(spec, f), ego_pose(spec, f + 1), f), calib, f) for f in range(frames)
+    ]
     labels = {
         "name": name,
         "seed": int(seed),
