@@ -21,7 +21,7 @@ def test_a_panic_in_a_worker_thread_is_a_dualexpo_error():
 
 def test_correlation_sizes_that_overflow_or_cannot_be_allocated():
     f = torch.randn(1, 4, 2, 8)
-    # Each of these panicked (chunk_size zero, a range past the slice) before.
+    # Sizes whose products overflow or whose taps run past the volume.
     with pytest.raises(MemoryError, match="max_disp"):
         corr.corr_pyramid(f, f, 2**62, 1, 1)
     with pytest.raises(InvalidValueError, match="radius"):
@@ -99,7 +99,7 @@ def test_render_workers_die_with_their_parent(tmp_path):
         deadline = time.time() + 10
         while _procs_with(marker) and time.time() < deadline:
             time.sleep(0.1)
-        assert _procs_with(marker) == []  # before: both workers lived on, re-parented to PID 1
+        assert _procs_with(marker) == []
     finally:
         for pid in _procs_with(marker):
             os.kill(pid, signal.SIGKILL)
@@ -123,14 +123,13 @@ def test_render_workers_die_with_their_parent(tmp_path):
     ],
 )
 def test_negative_integers_are_named_errors(call, arg):
-    # They were bare OverflowErrors ("can't convert negative int to unsigned") naming nothing.
+    # A named error, not pyo3's bare OverflowError ("can't convert negative int to unsigned").
     with pytest.raises(InvalidValueError, match=f"^{arg}: expected an integer (>= 0|in \\[0, 4294967295\\]), got -1"):
         call(np.zeros((4, 4), np.uint8))
 
 
 def test_damaged_or_non_finite_weights_are_refused(tmp_path, monkeypatch):
-    """Issue 26 item 10: a packaged weights file with flipped bytes loaded and gave wrong depth; NaN
-    weights gave all-NaN output."""
+    """A packaged weights file with flipped bytes, and a checkpoint with a NaN weight."""
     from dualexpo.stereo import DualExposureStereo, api
     from dualexpo.stereo.train import read_checkpoint
 
@@ -155,4 +154,4 @@ def test_gradient_ae_refuses_a_lambda_beyond_float32():
     from dualexpo import control
 
     with pytest.raises(InvalidValueError, match="lambda"):
-        control.GradientAE(lam=1e39)  # it was inf in float32 and pinned gamma at the lowest anchor
+        control.GradientAE(lam=1e39)  # inf in float32

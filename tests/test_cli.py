@@ -78,7 +78,7 @@ def test_camera_run_refuses_to_mix_with_an_earlier_run(tmp_path, capsys):
     args = ["camera", "run", *sim, "--frames", "3", "--save-every", "1", "--no-progress"]
     assert cli.main(args + ["--out", str(tmp_path)]) == 0
     before = (tmp_path / "frames.jsonl").read_text()
-    assert cli.main(args + ["--out", str(tmp_path)]) == 2  # it truncated frames.jsonl before
+    assert cli.main(args + ["--out", str(tmp_path)]) == 2
     assert "earlier run" in capsys.readouterr().err
     assert (tmp_path / "frames.jsonl").read_text() == before
     assert (

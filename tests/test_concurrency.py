@@ -65,8 +65,8 @@ def test_threads_calling_the_correlation_get_the_serial_results():
 
 
 def test_one_controller_shared_by_threads_serialises_its_updates():
-    """Four threads updating one controller: 'RuntimeError: Already borrowed' before; now each
-    update runs whole, one after another (the count of frames is exact)."""
+    """Four threads updating one controller: no 'RuntimeError: Already borrowed'; each update runs
+    whole, one after another (every frame number once)."""
     import threading
 
     ctl = control.make("adec")

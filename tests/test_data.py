@@ -444,9 +444,9 @@ def test_generate_never_deletes_finished_videos_of_other_settings_unasked(tmp_pa
     assert len(list(data.open_dataset(tmp_path, "test"))[0]) == 1  # rendered again, as asked
 
 
-def test_the_loader_refuses_corrupt_data_it_accepted_before(tmp_path):
-    """Issue 26 item 16: each of these loaded before (a wrong byte order, a broadcast mask, a cast
-    dtype, a video shorter than its record, infinite depths, negative disparities counted valid)."""
+def test_the_loader_refuses_corrupt_data(tmp_path):
+    """A PFM of no byte order, a mask of another size, radiance of another dtype, a video shorter
+    than its record, an infinite focal length: named errors; negative disparities are not valid."""
     data.generate(tmp_path, "test", videos=1, frames=2, size=(64, 32), progress=False, workers=1)
     root = tmp_path / "test" / "video_00000"
 

@@ -78,7 +78,12 @@ fn dot(a: &[f32; 3], b: &[f32; 3]) -> f32 {
 
 /// Slab test against [lo, hi]: (t_near, t_far, axis of t_near, axis of t_far).
 #[inline(always)]
-fn slab(o: &[f32; 3], inv: &[f32; 3], lo: &[f32; 3], hi: &[f32; 3]) -> (f32, f32, usize, usize) {
+pub(crate) fn slab(
+    o: &[f32; 3],
+    inv: &[f32; 3],
+    lo: &[f32; 3],
+    hi: &[f32; 3],
+) -> (f32, f32, usize, usize) {
     let (mut tn, mut tf) = (f32::NEG_INFINITY, f32::INFINITY);
     let (mut an, mut af) = (0, 0);
     for k in 0..3 {

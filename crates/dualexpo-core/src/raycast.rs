@@ -26,22 +26,7 @@ pub const MISS: i32 = -1;
 /// Slab test: (t_near, t_far, axis of t_near).
 #[inline(always)]
 fn slab(o: &[f32; 3], inv: &[f32; 3], b: &Aabb) -> (f32, f32, usize) {
-    let mut tn = f32::NEG_INFINITY;
-    let mut tf = f32::INFINITY;
-    let mut axis = 0;
-    for k in 0..3 {
-        let t1 = (b.lo[k] - o[k]) * inv[k];
-        let t2 = (b.hi[k] - o[k]) * inv[k];
-        // NaN (origin on a slab plane with a parallel ray) never wins min/max below.
-        let (a, c) = if t1 < t2 { (t1, t2) } else { (t2, t1) };
-        if a > tn {
-            tn = a;
-            axis = k;
-        }
-        if c < tf {
-            tf = c;
-        }
-    }
+    let (tn, tf, axis, _) = crate::prims::slab(o, inv, &b.lo, &b.hi);
     (tn, tf, axis)
 }
 

@@ -288,7 +288,7 @@ mod moments_path {
     }
 
     #[test]
-    fn a_level_above_k_is_refused_as_before() {
+    fn a_level_above_k_is_refused() {
         let a = arr2(&[[3u8, 200]]);
         let cfg = MetricsConfig {
             bits: Some(7),
@@ -341,8 +341,7 @@ mod moments_path {
     }
 }
 
-/// Counters of 2^33 + 16 pixels (a stride-0 view: no memory behind it) do not wrap: the histogram
-/// counted 16 before its slow path's counters became u64.
+/// Counters of 2^33 + 16 pixels (a stride-0 view: no memory behind it) do not wrap at 2^32.
 #[test]
 fn counts_beyond_u32_do_not_wrap() {
     let one = ndarray::Array2::from_elem((1, 1), 100u8);

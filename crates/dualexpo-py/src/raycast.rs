@@ -52,6 +52,14 @@ type Hits<'py> = (
     Bound<'py, PyArray1<u8>>,
 );
 
+/// The segments' ends `t_max` (float32, (N,)).
+fn t_max_of(t_max: &Bound<'_, PyAny>) -> PyResult<Vec<f32>> {
+    let tm: PyReadonlyArray1<f32> = t_max
+        .extract()
+        .map_err(|_| dtype_err("t_max", "a float32 array of shape (N,)", t_max))?;
+    Ok(tm.as_array().to_vec())
+}
+
 /// (t, id, face or part) per ray as three numpy arrays.
 fn hits_to_py<'py>(py: Python<'py>, hits: impl Iterator<Item = (f32, i32, u8)>) -> Hits<'py> {
     let (mut t, mut id, mut part) = (Vec::new(), Vec::new(), Vec::new());
@@ -105,10 +113,7 @@ pub fn cast_any<'py>(
         rays3("dirs", dirs)?,
         boxes6(boxes)?,
     );
-    let tm: PyReadonlyArray1<f32> = t_max
-        .extract()
-        .map_err(|_| dtype_err("t_max", "a float32 array of shape (N,)", t_max))?;
-    let tm = tm.as_array().to_vec();
+    let tm = t_max_of(t_max)?;
     let hit = py
         .detach(|| pooled(|| dualexpo_core::raycast::cast_any(&o, &d, &tm, &b, t_min)))
         .or_raise("origins")?;
@@ -201,10 +206,7 @@ pub fn cast_prims_any<'py>(
 ) -> PyResult<Bound<'py, PyArray1<bool>>> {
     let bvh = bvh_of(kinds, xforms, params)?;
     let (o, d) = (rays3("origins", origins)?, rays3("dirs", dirs)?);
-    let tm: PyReadonlyArray1<f32> = t_max
-        .extract()
-        .map_err(|_| dtype_err("t_max", "a float32 array of shape (N,)", t_max))?;
-    let tm = tm.as_array().to_vec();
+    let tm = t_max_of(t_max)?;
     let hit = py
         .detach(|| pooled(|| dualexpo_core::prims::cast_any(&bvh, &o, &d, &tm, t_min)))
         .or_raise("origins")?;

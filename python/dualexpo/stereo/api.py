@@ -24,7 +24,7 @@ def weights_path(config: str) -> Path:
 
 
 # SHA-256 of the weights that ship in the package: a damaged or replaced file is refused by name
-# (a file with 2000 flipped bytes loaded before and gave -6.6..2.7 px where the intact one gives 50..79).
+# (a file with flipped bytes can still load, and then gives wrong disparities).
 SHIPPED_SHA256 = {"compact": "ec541a051c47c8156557dac833c4a00f8ff83ad16381c5b019f3e276f63dff64"}
 
 
