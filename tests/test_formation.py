@@ -252,3 +252,44 @@ def test_capture_torch_refuses_what_capture_refuses():
             capture_torch(rad, 0.0)
     with pytest.raises(InvalidValueError, match="radiance"):
         capture(np.full((4, 4), -0.5, np.float32), 0.0)
+
+
+@pytest.mark.parametrize("camera", [CameraModel(), CameraModel.paper()], ids=["physical", "paper"])
+@pytest.mark.parametrize("phi, ev", [(3e38, 0.0), (1e35, 8.0), (3.4e38, 12.0)])
+def test_radiance_beyond_the_float32_signal_saturates(camera, phi, ev):
+    """Issue 26 item 11: a finite radiance whose signal overflows float32 is a saturated pixel, with
+    noise as without (it was 0 for half the pixels: inf - inf through the clip)."""
+    rad = np.full((32, 32), phi, np.float32)
+    rad[0, 0] = 0.0  # the paper recipe's min-max needs a span
+    k = camera.max_level
+    noisy = capture(rad, ev, camera, seed=5)
+    quiet = capture(rad, ev, camera, noiseless=True)
+    assert (quiet.ravel()[1:] == k).all()
+    assert (noisy.ravel()[1:] == k).all(), np.unique(noisy)
+    out = formation.capture_torch(torch.from_numpy(rad), ev, camera, generator=torch.Generator().manual_seed(0))
+    assert torch.isfinite(out).all() and (out.flatten()[1:] == 1.0).all()
+
+
+def test_non_finite_noise_and_out_of_range_camera_constants_are_named_errors():
+    """Issue 26 item 11: NaN noise gave all 0 and inf all 255; a full well of 1e39 e- (inf in the
+    float32 capture) gave a black image."""
+    rad = np.full((4, 4), 0.5, np.float32)
+    for bad in (math.nan, math.inf, -math.inf):
+        z = np.zeros((4, 4), np.float32)
+        z[2, 1] = bad
+        with pytest.raises(InvalidValueError, match="noise.*finite"):
+            capture(rad, 0.0, noise=z)
+        with pytest.raises(InvalidValueError, match="noise.*finite"):
+            formation.capture_torch(torch.from_numpy(rad), 0.0, noise=torch.from_numpy(z))
+    for field, value in (
+        ("full_well_e", 1e39),
+        ("full_well_e", 1e-30),
+        ("electrons_per_unit", 1e39),
+        ("sigma_pre", 1e30),
+        ("sigma_post", math.inf),
+    ):
+        with pytest.raises(InvalidValueError, match=f"camera.{field}"):
+            CameraModel(**{field: value})
+    # The limits leave real cameras alone: a 1e6 e- full well with 1e3 e- of read noise captures.
+    img = capture(rad, 0.0, CameraModel(full_well_e=1e6, sigma_pre=1e3), seed=1)
+    assert img.dtype == np.uint8 and 0 < img.mean() < 255

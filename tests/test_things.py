@@ -152,3 +152,39 @@ def test_generate_things_split_and_its_refusals(tmp_path):
         data.generate(tmp_path, "things", videos=1, frames=3, size=(64, 48), progress=False, workers=1)
     with pytest.raises(InvalidValueError, match="world"):
         data.generate(tmp_path, "train", videos=1, size=(64, 48), progress=False, world="moon")
+
+
+def test_moderate_lighting_is_the_same_scene_with_a_narrower_range():
+    """The single-exposure pretraining's world: geometry, motion and textures as in the HDR scene,
+    the lights' levels above the ambient in stops times 0.35."""
+    from dualexpo.data.videogen import dynamic_range_db
+
+    drs = {"hdr": [], "moderate": []}
+    for s in range(6):
+        out = {k: things.render_scene(things.sample_scene(s, (96, 64), k), 0) for k in drs}
+        for k in ("disparity_left", "occlusion_left", "flow_left"):
+            assert np.array_equal(out["hdr"][k], out["moderate"][k], equal_nan=True), k
+        for k in drs:
+            drs[k].append(dynamic_range_db(out[k]["radiance_left"]))
+    # Lower in every scene, by 20 dB or more at the median.
+    assert all(m < h for m, h in zip(drs["moderate"], drs["hdr"])), drs
+    assert np.median(np.subtract(drs["hdr"], drs["moderate"])) > 20.0, drs
+    assert things.sample_scene(3, (64, 48), "moderate").info["lighting"] == "moderate"
+    with pytest.raises(InvalidValueError, match="lighting"):
+        things.sample_scene(3, (64, 48), "dim")
+
+
+def test_generate_the_moderate_split_records_its_world(tmp_path):
+    st = data.generate(tmp_path, "things_moderate", videos=1, size=(64, 48), progress=False, workers=1)
+    assert st["world"] == "things_moderate" and st["rendered_videos"] == 1
+    done = json.loads((tmp_path / "things_moderate" / "video_00000" / "done.json").read_text())
+    assert done["world"] == "things_moderate"
+    v = data.open_dataset(tmp_path, "things_moderate")[0]
+    ref = things.things_video(done["seed"], (64, 48), lighting="moderate")
+    assert np.allclose(v[0].radiance_left, ref[0].radiance_left, rtol=1e-3)
+    assert (
+        data.generate(tmp_path, "things_moderate", videos=1, size=(64, 48), progress=False, workers=1)[
+            "rendered_videos"
+        ]
+        == 0
+    )

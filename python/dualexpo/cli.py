@@ -142,7 +142,7 @@ def _dataset_generate(args: argparse.Namespace) -> int:
         args.split,
         videos=args.videos,
         frames=args.frames,
-        size=parse_size(args.size or ("448x320" if args.split == "things" else "1280x384")),
+        size=parse_size(args.size or ("448x320" if args.split.startswith("things") else "1280x384")),
         seed=args.seed,
         workers=args.workers,
         progress=not args.no_progress,
@@ -249,15 +249,15 @@ def _train(args: argparse.Namespace) -> int:
     cfg = TrainConfig(**_dataclass_values(args, TrainConfig), fusion=base.variant(**_fusion_switches(args)))
     model_cfg = get_config(args.config)
     root = Path(args.data)
-    split = "things" if args.world == "things" else "train"
+    split = args.world if args.world.startswith("things") else "train"
     if not (root / split).is_dir() or not any((root / split).glob("video_*/done.json")):
         print(f"train: rendering {args.videos} training videos into {root}/{split} (resumable)")
     generate(
         root,
         split,
         videos=args.videos,
-        frames=2 if split == "things" else args.frames,
-        size=parse_size(args.size or ("448x320" if split == "things" else "320x96")),
+        frames=2 if split != "train" else args.frames,
+        size=parse_size(args.size or ("448x320" if split != "train" else "320x96")),
         progress=not args.no_progress,
         furniture=not args.no_furniture,
         overwrite=args.overwrite,
@@ -383,10 +383,11 @@ def main(argv: Optional[List[str]] = None) -> int:
     g = dsub.add_parser("generate", help="render a split (resumable; finished videos are skipped)")
     g.add_argument(
         "--split",
-        choices=["train", "test", "things", "middlebury"],
+        choices=["train", "test", "things", "things_moderate", "middlebury"],
         default="train",
         help="train / test: the driving videos; things: the FlyingThings-style two-frame scenes that train the "
-        "backbone (docs/data-format.md); middlebury: the relit Middlebury-based videos",
+        "backbone, lit over 10-20 stops (docs/data-format.md); things_moderate: the same scenes under moderate "
+        "light (about 4-8 stops); middlebury: the relit Middlebury-based videos",
     )
     g.add_argument("--videos", type=int, default=None, help="videos (default: the paper's 1000 train / 200 test)")
     g.add_argument("--frames", type=int, default=None, help="frames per video (default: 20 train / 100 test)")
@@ -435,9 +436,9 @@ def main(argv: Optional[List[str]] = None) -> int:
     tr.add_argument(
         "--world",
         default="driving",
-        choices=["driving", "things"],
-        help="what to train on: the driving videos (split train) or the FlyingThings-style scenes (split things; "
-        "--frames is 2 there)",
+        choices=["driving", "things", "things_moderate"],
+        help="what to train on: the driving videos (split train), the FlyingThings-style scenes (split things; "
+        "--frames is 2 there) or the same scenes under moderate light (split things_moderate)",
     )
     tr.add_argument(
         "--no-furniture",

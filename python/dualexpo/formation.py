@@ -236,6 +236,10 @@ def capture_torch(
             from .errors import ShapeError
 
             raise ShapeError(f"noise: expected the radiance's shape {tuple(phi.shape)}, got {tuple(z.shape)}")
+        if not bool(torch.isfinite(z).all()):
+            from .errors import InvalidValueError
+
+            raise InvalidValueError("noise: expected finite standard normals")
     else:
         z = torch.randn(phi.shape, generator=generator, dtype=phi.dtype, device=phi.device)
     k = float(cam.max_level)
@@ -244,16 +248,20 @@ def capture_torch(
         var = g * g * cam.sigma_pre**2 + cam.sigma_post**2
         if cam.shot_noise:
             var = var + g * g * s
-        x = (g * s + torch.sqrt(var) * z).clamp(0.0, cam.full_well_e)
+        # NaN (inf - inf of a signal beyond float32) saturates, as in ``capture``.
+        x = torch.nan_to_num(g * s + torch.sqrt(var) * z, nan=cam.full_well_e).clamp(0.0, cam.full_well_e)
         level = cam.black_level + x * ((k - cam.black_level) / cam.full_well_e)
     else:
         dims = tuple(range(1, phi.ndim)) if phi.ndim == 4 else tuple(range(phi.ndim))
         phi_max = phi.detach().amax(dim=dims, keepdim=True)
         mid = phi_max / 2.0
-        interval = mid * (cam.dr_range - 1.0) / (cam.dr_range + 1.0)
+        interval = mid * ((cam.dr_range - 1.0) / (cam.dr_range + 1.0))  # no overflow near float32 max
         lo, hi = mid - interval, mid + interval
-        sd = torch.sqrt((g * g * cam.sigma_pre**2 + cam.sigma_post**2) * hi * hi)
-        x = torch.maximum(torch.minimum(g * (phi * t) + sd * z, hi), lo)
+        rel = g * g * cam.sigma_pre**2 + cam.sigma_post**2
+        sd = torch.sqrt(rel * hi * hi)
+        sd = torch.where(torch.isfinite(sd), sd, torch.sqrt(rel) * hi)  # hi^2 beyond float32
+        x = g * (phi * t) + sd * z
+        x = torch.maximum(torch.minimum(torch.where(torch.isnan(x), hi, x), hi), lo)
         mn = x.amin(dim=dims, keepdim=True)
         mx = x.amax(dim=dims, keepdim=True)
         span = mx - mn

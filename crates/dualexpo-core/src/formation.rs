@@ -23,6 +23,15 @@ pub enum Recipe {
     Paper,
 }
 
+/// The largest full well and electrons per radiance unit a camera may have (the capture computes in
+/// float32: a full well of 1e39 e- was inf there, and every pixel black).
+pub const MAX_CONSTANT: f64 = 1e9;
+/// The largest noise sigma: squared and times the largest gain squared (1e18) it stays finite in
+/// float32.
+pub const MAX_SIGMA: f64 = 1e6;
+/// The smallest full well and electrons per radiance unit (their ratio scales the levels).
+pub const MIN_CONSTANT: f64 = 1e-6;
+
 /// A camera: exposure limits, noise, range and bit depth. Fields a recipe does not use are ignored.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CameraModel {
@@ -122,12 +131,22 @@ impl CameraModel {
             ));
         }
         in_range("camera.gain_max", self.gain_max, 1.0, 1e9)?;
-        in_range("camera.sigma_pre", self.sigma_pre, 0.0, f64::MAX)?;
-        in_range("camera.sigma_post", self.sigma_post, 0.0, f64::MAX)?;
+        in_range("camera.sigma_pre", self.sigma_pre, 0.0, MAX_SIGMA)?;
+        in_range("camera.sigma_post", self.sigma_post, 0.0, MAX_SIGMA)?;
         match self.recipe {
             Recipe::Physical => {
-                positive("camera.full_well_e", self.full_well_e)?;
-                positive("camera.electrons_per_unit", self.electrons_per_unit)?;
+                in_range(
+                    "camera.full_well_e",
+                    self.full_well_e,
+                    MIN_CONSTANT,
+                    MAX_CONSTANT,
+                )?;
+                in_range(
+                    "camera.electrons_per_unit",
+                    self.electrons_per_unit,
+                    MIN_CONSTANT,
+                    MAX_CONSTANT,
+                )?;
                 in_range(
                     "camera.black_level",
                     self.black_level,
@@ -313,6 +332,9 @@ struct Affine {
     gain: f32,
     var0: f32,
     var_signal: f32,
+    /// The noise sigma's factor outside the square root: 1, or the paper recipe's upper bound where
+    /// its square is beyond float32 (a radiance near float32's largest).
+    sd_scale: f32,
     lo: f32,
     hi: f32,
 }
@@ -328,19 +350,26 @@ fn affine(cam: &CameraModel, split: &ExposureSplit, phi_max: f32) -> Affine {
                 var0: (g * g * cam.sigma_pre * cam.sigma_pre + cam.sigma_post * cam.sigma_post)
                     as f32,
                 var_signal: if cam.shot_noise { (g * g) as f32 } else { 0.0 },
+                sd_scale: 1.0,
                 lo: 0.0,
                 hi: cam.full_well_e as f32,
             }
         }
         Recipe::Paper => {
             let (lo, hi) = paper_bounds(phi_max as f64, cam.dr_range);
+            // sigma = sqrt(rel) hi: as one square root of rel hi^2 where that is a float32.
+            let rel = g * g * cam.sigma_pre * cam.sigma_pre + cam.sigma_post * cam.sigma_post;
+            let squared = (rel * hi * hi) as f32;
             Affine {
                 a: split.shutter_s as f32,
                 gain: g as f32,
-                var0: ((g * g * cam.sigma_pre * cam.sigma_pre + cam.sigma_post * cam.sigma_post)
-                    * hi
-                    * hi) as f32,
+                var0: if squared.is_finite() {
+                    squared
+                } else {
+                    rel as f32
+                },
                 var_signal: 0.0,
+                sd_scale: if squared.is_finite() { 1.0 } else { hi as f32 },
                 lo: lo as f32,
                 hi: hi as f32,
             }
@@ -353,6 +382,14 @@ pub fn paper_bounds(phi_max: f64, r: f64) -> (f64, f64) {
     let mid = phi_max / 2.0;
     let interval = mid * (r - 1.0) / (r + 1.0);
     (mid - interval, mid + interval)
+}
+
+/// `x` clipped to [lo, hi], NaN to `hi`. With finite radiance and finite noise a NaN signal only
+/// comes from an overflow (inf - inf, inf * 0 of a signal beyond float32): its limit is +inf, a
+/// saturated pixel (`f32::min` returns the operand that is not NaN; the order matters).
+#[inline(always)]
+fn saturate(x: f32, lo: f32, hi: f32) -> f32 {
+    x.min(hi).max(lo)
 }
 
 /// The standard normals of elements `start..start + z.len()` (block-aligned) into `z`; false if off.
@@ -377,12 +414,12 @@ fn clipped_signal(phi: &[f32], out: &mut [f32], aff: Affine, noise: Noise, start
     if noisy {
         for ((o, &p), &z) in out.iter_mut().zip(phi).zip(z.iter()) {
             let s = aff.a * p;
-            let sd = (aff.var0 + aff.var_signal * s).sqrt();
-            *o = (aff.gain * s + sd * z).clamp(aff.lo, aff.hi);
+            let sd = aff.sd_scale * (aff.var0 + aff.var_signal * s).sqrt();
+            *o = saturate(aff.gain * s + sd * z, aff.lo, aff.hi);
         }
     } else {
         for (o, &p) in out.iter_mut().zip(phi) {
-            *o = (aff.gain * aff.a * p).clamp(aff.lo, aff.hi);
+            *o = saturate(aff.gain * aff.a * p, aff.lo, aff.hi);
         }
     }
     ok
@@ -403,7 +440,13 @@ fn physical_block<L: Level>(
     let ok = phi
         .iter()
         .fold(true, |ok, &p| ok & (p.is_finite() & (p >= 0.0)));
-    let level = |x: f32| L::quantise((black + x.max(aff.lo).min(aff.hi) * scale).max(0.0).min(k));
+    let level = |x: f32| {
+        L::quantise(
+            (black + saturate(x, aff.lo, aff.hi) * scale)
+                .max(0.0)
+                .min(k),
+        )
+    };
     let mut z = [0f32; BLOCK];
     let z = &mut z[..phi.len()];
     if normals(z, noise, start) {
@@ -472,6 +515,13 @@ pub fn capture_many<L: Level>(
                     "noise",
                     format!("{} values (one per radiance element)", v.len()),
                     format!("{}", z.len()),
+                ));
+            }
+            if let Some((j, x)) = z.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+                return Err(Error::value(
+                    "noise",
+                    "finite standard normals",
+                    format!("{x} at flat index {j}"),
                 ));
             }
         }

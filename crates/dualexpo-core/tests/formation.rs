@@ -272,6 +272,50 @@ fn bad_radiance_and_parameters_are_named() {
 }
 
 #[test]
+fn a_signal_beyond_float32_saturates_with_noise_in_both_recipes() {
+    // Issue 26 item 11: 3e38 at EV 0 overflows the signal; inf - inf through the clip made half the
+    // pixels 0.
+    let mut r = field(&[16, 16], 3e38);
+    r[[0, 0]] = 0.0;
+    for cam in [CameraModel::physical(), CameraModel::paper()] {
+        for ev in [0.0, 8.0] {
+            let (out, _) =
+                capture::<u8>(&r.view(), ev, &cam, Noise::Seeded { seed: 3, view: 0 }).unwrap();
+            assert!(out.iter().skip(1).all(|&v| v == 255), "{:?}", cam.recipe);
+        }
+    }
+}
+
+#[test]
+fn non_finite_noise_and_constants_beyond_float32_are_named() {
+    let cam = CameraModel::physical();
+    let mut z = vec![0f32; 4];
+    z[2] = f32::NAN;
+    let e = capture::<u8>(&field(&[2, 2], 1.0).view(), 0.0, &cam, Noise::Given(&z)).unwrap_err();
+    assert!(
+        e.arg() == "noise" && e.to_string().contains("flat index 2"),
+        "{e}"
+    );
+    for bad in [
+        CameraModel {
+            full_well_e: 1e39,
+            ..cam
+        },
+        CameraModel {
+            full_well_e: 1e-30,
+            ..cam
+        },
+    ] {
+        assert_eq!(bad.validate().unwrap_err().arg(), "camera.full_well_e");
+    }
+    let bad = CameraModel {
+        sigma_pre: 1e30,
+        ..cam
+    };
+    assert_eq!(bad.validate().unwrap_err().arg(), "camera.sigma_pre");
+}
+
+#[test]
 fn ev_for_level_by_hand_in_both_recipes() {
     // Physical: 18% of 255 = 45.9 levels = 1800 e-; radiance 1.0 gives 2000 e- per unit exposure:
     // 2^EV = 0.9.

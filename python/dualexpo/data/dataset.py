@@ -20,7 +20,12 @@ SPLITS = {"train": {"videos": 1000, "frames": 20, "seed": 0}, "test": {"videos":
 # The FlyingThings-style world (``things.py``): two-frame scenes for training the backbone. Not the
 # paper's (its training data are CARLA driving videos); seeds apart from the driving splits'.
 SPLITS["things"] = {"videos": 2000, "frames": 2, "seed": 20}
-WORLDS = ("driving", "things")
+# The same scenes under moderate light (``things.sample_scene(lighting="moderate")``): the
+# single-exposure pretraining's world.
+SPLITS["things_moderate"] = {"videos": 2000, "frames": 2, "seed": 20}
+WORLDS = ("driving", "things", "things_moderate")
+# The things worlds and their lighting.
+THINGS_LIGHTING = {"things": "hdr", "things_moderate": "moderate"}
 
 
 @dataclass(frozen=True)
@@ -269,11 +274,11 @@ def _scenes_made(done: Dict) -> Optional[bool]:
 
 def _is_current(done: Dict, seed: int, frames: int, size, furniture: bool, world: str = "driving") -> bool:
     """Whether a finished video's ``done.json`` is the one these settings render."""
-    if world == "things" or done.get("world", "driving") != "driving":
+    if world in THINGS_LIGHTING or done.get("world", "driving") != "driving":
         from .things import VERSION
 
         return (
-            done.get("world") == world == "things"
+            done.get("world") == world
             and done.get("generator") == VERSION
             and done.get("size") == list(size)
             and done.get("seed", seed) == seed
@@ -328,11 +333,11 @@ def _make_one(args) -> Tuple[int, float, int]:
 
         shutil.rmtree(d)
     t = time.perf_counter()
-    if world == "things":
+    if world in THINGS_LIGHTING:
         from .things import VERSION, things_video
 
-        video = things_video(seed, size, name=d.name)
-        record = {"generator": VERSION, "world": "things", "size": list(size), "seed": seed}
+        video = things_video(seed, size, name=d.name, lighting=THINGS_LIGHTING[world])
+        record = {"generator": VERSION, "world": world, "size": list(size), "seed": seed}
     else:
         video = synthetic_video(seed, frames, size, name=d.name, furniture=furniture)
         record = {"generator": GENERATOR_VERSION, "size": list(size), "seed": seed, "furniture": furniture}
@@ -375,11 +380,12 @@ def generate(
     (finished videos are skipped), parallel over videos. Finished videos of other settings (frames,
     size, scenes) are rendered again only with ``overwrite``; without it that is a named error.
     ``furniture=False`` renders the scenes without street furniture (generator version 2's).
-    ``world``: "driving" (the street videos, default) or "things" (``things.py``'s two-frame scenes;
-    the default of split "things"). Returns timing and size statistics."""
+    ``world``: "driving" (the street videos, default), "things" (``things.py``'s two-frame scenes;
+    the default of split "things") or "things_moderate" (the same scenes under moderate light; the
+    default of split "things_moderate"). Returns timing and size statistics."""
     if split not in SPLITS:
         raise InvalidValueError(f"split: expected one of {sorted(SPLITS)}, got {split!r}")
-    world = world or ("things" if split == "things" else "driving")
+    world = world or (split if split in THINGS_LIGHTING else "driving")
     if world not in WORLDS:
         raise InvalidValueError(f"world: expected one of {list(WORLDS)}, got {world!r}")
     cfg = SPLITS[split]
@@ -388,7 +394,7 @@ def generate(
     seed = cfg["seed"] if seed is None else int(seed)
     if videos < 1 or frames < 1:
         raise InvalidValueError(f"videos, frames: expected >= 1, got {videos}, {frames}")
-    if world == "things" and frames != 2:
+    if world in THINGS_LIGHTING and frames != 2:
         raise InvalidValueError(f"frames: the things world renders scenes of 2 frames, got {frames}")
     if len(size) != 2 or not all(16 <= int(s) <= 8192 for s in size):
         raise InvalidValueError(f"size: expected (width, height) of 16..8192 pixels each, got {tuple(size)}")

@@ -29,10 +29,22 @@ from ..errors import InvalidValueError
 from . import textures
 from .render import _sample_mip
 
-__all__ = ["Thing", "Light", "ThingsScene", "sample_scene", "render_scene", "things_video", "SHAPES", "VERSION"]
+__all__ = [
+    "Thing",
+    "Light",
+    "ThingsScene",
+    "sample_scene",
+    "render_scene",
+    "things_video",
+    "SHAPES",
+    "VERSION",
+    "LIGHTINGS",
+]
 
 # Bumped when a seed's scene or its rendering changes, so that finished scenes are rendered again.
 VERSION = 1
+# ``sample_scene``'s lightings: the factor on the lights' levels above the ambient, in stops.
+LIGHTINGS = {"hdr": 1.0, "moderate": 0.35}
 
 SHAPES = {"box": 0, "sphere": 1, "cylinder": 2, "torus": 3}
 
@@ -131,11 +143,17 @@ def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
 
 
-def sample_scene(seed: int, size: Tuple[int, int] = (448, 320)) -> ThingsScene:
-    """The scene of ``seed`` at ``size`` = (width, height)."""
+def sample_scene(seed: int, size: Tuple[int, int] = (448, 320), lighting: str = "hdr") -> ThingsScene:
+    """The scene of ``seed`` at ``size`` = (width, height). ``lighting``: "hdr" (10-20 stops) or
+    "moderate": the same scene (geometry, textures, motion, the lights' places) with every light's,
+    the window's and the emitters' level above the ambient in stops times 0.35 (a scene of about 4-8
+    stops, mostly kept by one 8-bit exposure: the single-exposure pretraining's world)."""
     w, h = int(size[0]), int(size[1])
     if not (16 <= w <= 8192 and 16 <= h <= 8192):
         raise InvalidValueError(f"size: expected (width, height) of 16..8192 pixels each, got {tuple(size)}")
+    if lighting not in LIGHTINGS:
+        raise InvalidValueError(f"lighting: expected one of {list(LIGHTINGS)}, got {lighting!r}")
+    k = LIGHTINGS[lighting]
     rng = np.random.default_rng([int(seed), 27])
     hfov = math.radians(rng.uniform(45.0, 70.0))
     f = (w / 2.0) / math.tan(hfov / 2.0)
@@ -176,7 +194,7 @@ def sample_scene(seed: int, size: Tuple[int, int] = (448, 320)) -> ThingsScene:
                 np.array([rng.uniform(0.1, 0.35) * half_w, rng.uniform(0.1, 0.35) * half_h, z_back * 0.002]),
                 texture=int(rng.integers(n_tex)),
                 tex_scale=z_back * 0.2,
-                emission=tuple(2.0 ** rng.uniform(6.0, 11.0) * rng.uniform(0.8, 1.0, 3)),
+                emission=tuple(2.0 ** (k * rng.uniform(6.0, 11.0)) * rng.uniform(0.8, 1.0, 3)),
             )
         )
     n = int(rng.integers(8, 31))
@@ -197,7 +215,7 @@ def sample_scene(seed: int, size: Tuple[int, int] = (448, 320)) -> ThingsScene:
         rot = _rotation(rng.normal(size=3), rng.uniform(0, math.pi))
         emission = (0.0, 0.0, 0.0)
         if rng.random() < 0.08:
-            emission = tuple(2.0 ** rng.uniform(3.0, 9.0) * rng.uniform(0.6, 1.0, 3))
+            emission = tuple(2.0 ** (k * rng.uniform(3.0, 9.0)) * rng.uniform(0.6, 1.0, 3))
         spin = _rotation(rng.normal(size=3), math.radians(rng.normal(0.0, 4.0)))
         shift = rng.normal(0.0, 0.04, 3) * np.linalg.norm(scale) + np.array([0.0, 0.0, rng.normal(0.0, 0.01 * z)])
         things.append(
@@ -221,7 +239,7 @@ def sample_scene(seed: int, size: Tuple[int, int] = (448, 320)) -> ThingsScene:
         zl = rng.uniform(0.05, 0.7) * z_back
         pos = np.array([rng.uniform(-0.8, 0.8) * half_w, rng.uniform(-0.95, 0.2) * half_h, zl])
         # Irradiance at the scene's middle distance 2^U(5, 13) times the ambient's.
-        stops = rng.uniform(5.0, 13.0)
+        stops = k * rng.uniform(5.0, 13.0)
         inten = (2.0**stops) * (0.5 * z_back) ** 2 * rng.uniform(0.7, 1.0, 3)
         direction, cut = None, 0.0
         if rng.random() < 0.6:
@@ -234,7 +252,13 @@ def sample_scene(seed: int, size: Tuple[int, int] = (448, 320)) -> ThingsScene:
     r1 = _rotation(rng.normal(size=3), math.radians(abs(rng.normal(0.0, 1.0))))
     c0 = np.zeros(3)
     c1 = rng.normal(0.0, 0.01, 3) * z_back
-    info = {"n_objects": n, "window": bool(window), "lights": len(lights), "d_max": round(d_max, 2)}
+    info = {
+        "n_objects": n,
+        "window": bool(window),
+        "lights": len(lights),
+        "d_max": round(d_max, 2),
+        "lighting": lighting,
+    }
     return ThingsScene(things, lights, ambient, bank, w, h, f, baseline, ((r0, c0), (r1, c1)), info)
 
 
@@ -417,12 +441,13 @@ def render_scene(scene: ThingsScene, frame: int = 0) -> Dict[str, np.ndarray]:
     return out
 
 
-def things_video(seed: int, size: Tuple[int, int] = (448, 320), name: str = ""):
-    """The two-frame stereo 'video' of scene ``seed`` (a ``dataset.Video``, ready for training)."""
+def things_video(seed: int, size: Tuple[int, int] = (448, 320), name: str = "", lighting: str = "hdr"):
+    """The two-frame stereo 'video' of scene ``seed`` (a ``dataset.Video``, ready for training);
+    ``lighting`` as in ``sample_scene``."""
     from .dataset import Calib, Video
     from .videogen import dynamic_range_db, frame_of
 
-    scene = sample_scene(seed, size)
+    scene = sample_scene(seed, size, lighting)
     calib = Calib(scene.width, scene.height, scene.focal_px, scene.baseline_m, scene.cx, scene.cy)
     frames = [frame_of(render_scene(scene, fr), calib, fr) for fr in (0, 1)]
     labels = {
