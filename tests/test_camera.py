@@ -172,6 +172,35 @@ def test_mismatched_readbacks_are_skipped_and_counted(tmp_path):
     assert all(r["branch"] == "average" for r in rows if not r["skipped"])
 
 
+def test_the_controller_is_told_the_exposure_the_cameras_applied(tmp_path):
+    """Issue 26 item 23: the loop passes the read-back exposure (not the command, not None) to the
+    controller. A 37 us shutter clock applies every command within the 1 % tolerance but not exactly,
+    so the two differ on most frames by 1e-4 EV or more."""
+    video = synthetic_video(2, 4, (64, 24))
+    st = camera.open_stereo("sim", video=video, exposure_step_us=37.0)
+    captured = []  # the EV each grabbed frame was captured at, from the simulated camera itself
+    grab = st.grab
+
+    def grab_and_record():
+        captured.append(st._applied_ev)
+        return grab()
+
+    st.grab = grab_and_record
+    told, commanded = [], []
+
+    class Recording(Hooked):
+        def update(self, img, exposure_ev=None):
+            told.append(exposure_ev)
+            return super().update(img, exposure_ev)
+
+    s = camera.run(st, Recording(control.make("adec"), before=commanded.append), 12, tmp_path, progress=False)
+    assert (s["frames"], s["skipped"]) == (12, 0)
+    assert len(told) == 12 and all(isinstance(e, float) for e in told), told
+    assert told == pytest.approx(captured, abs=1e-9)
+    assert sum(abs(t - c) > 1e-4 for t, c in zip(told, commanded)) >= 6, (told, commanded)
+    assert [r["applied_ev"] for r in _rows(tmp_path)] == pytest.approx(captured, abs=1e-9)
+
+
 def test_interrupt_leaves_consistent_files(tmp_path):
     video = synthetic_video(2, 4, (64, 24))
     st = camera.open_stereo("sim", video=video)

@@ -194,8 +194,19 @@ def test_eval_writes_the_pinned_results_report_and_figures(reference):
             assert np.isfinite(v[k]), (c, k)
         assert v["fps"] > 0 and v["images"] == 2  # 2 videos x the pair at t = 0 (quick: every 4th pair)
     assert set(res["ablation"]) == {"no_adec", "no_weights", "no_motion", "full"}
-    assert res["ablation"]["full"] == {k: v for k, v in res["table1"]["adec"].items() if k != "fps"}
-    assert res["ablation"]["no_adec"]["mae_px"] == res["table1"]["fixed_dual"]["mae_px"]
+    # Table 1 and the ablation recomputed by hand from the jobs' per-image sums in the cache (not
+    # one merged view compared with another): the mean over images of sum |error| / n.
+    cached = [json.loads(p.read_text()) for p in sorted((out / "cache").glob("synthetic_*.json"))]
+    assert len(cached) == 2
+
+    def by_hand(method):
+        rows = [r for job in cached for r in job["rows"][method] if r]
+        return np.mean([r["sum_abs"] / r["n"] for r in rows])
+
+    for method, entry in (("adec", res["ablation"]["full"]), ("fixed_dual", res["ablation"]["no_adec"])):
+        assert entry["mae_px"] == pytest.approx(by_hand(method), abs=1e-4), method
+    for c in res["table1"]:
+        assert res["table1"][c]["mae_px"] == pytest.approx(by_hand(c), abs=1e-4), c
     assert set(res["exposure_ablation"]) == {"gap_2.5", "gap_1.5", "reduced_rate", "unequal_start"}
     pts = res["dr_expansion"]["points"]
     assert [p["contrast"] for p in pts] == [0.75, 1.0, 1.5, 2.0, 2.5]
@@ -229,7 +240,18 @@ def test_eval_writes_the_pinned_results_report_and_figures(reference):
             assert d["mean"] == pytest.approx(want, abs=2e-4), (key, m)
     report = (out / "report.md").read_text()
     assert "Paired differences to ADEC + fusion" in report and "95% interval" in report
-    assert "Table 1" in report and "paper" in report and "2.823" in report
+    # The report's Table 1 rows carry this run's numbers beside the paper's, for every controller.
+    from dualexpo.evaluation.merge import PAPER
+    from dualexpo.evaluation.report import LABEL
+
+    lines = report.split("## Table 1")[1].split("\n## ")[0].splitlines()
+    for c, v in res["table1"].items():
+        row = [line for line in lines if line.startswith(f"| {LABEL[c]} |")]
+        assert len(row) == 1, c
+        cells = [x.strip() for x in row[0].strip("|").split("|")]
+        assert cells[1] == f"{v['mae_px']:.3f}" and cells[4] == f"{v['bad2']:.2f}", (c, cells)
+        if c in PAPER["table1"]:
+            assert cells[2] == f"{PAPER['table1'][c]['mae_px']:.3f}", (c, cells)
     for f in (
         "table1.png",
         "paired.png",
@@ -281,6 +303,9 @@ def test_killed_eval_resumes_to_the_same_result(reference):
     p.wait()
     done = sorted(x.name for x in (out / "cache").glob("*.json"))
     assert done and not (out / "results.json").exists(), done
+    # What the kill left finished: the resumed run must read these entries, not compute them again (a
+    # recomputed entry is written to a temporary and renamed: a new inode).
+    before = {n: (out / "cache" / n).stat() for n in done}
     # What a kill between a temporary's creation and its rename leaves (whether or not this kill did).
     (out / "cache" / ".synthetic_00000_panel.npz.killed.tmp.npz").write_bytes(b"partial")
     r = subprocess.run(
@@ -291,6 +316,10 @@ def test_killed_eval_resumes_to_the_same_result(reference):
     b = json.loads((out / "results.json").read_text())
     assert _strip_timing(a) == _strip_timing(b)
     assert not list(out.rglob("*.tmp*"))
+    for n, st in before.items():
+        now = (out / "cache" / n).stat()
+        assert (now.st_ino, now.st_mtime_ns) == (st.st_ino, st.st_mtime_ns), f"{n} was computed again"
+    assert len(list((out / "cache").glob("*.json"))) > len(before)  # and the rest was computed
 
 
 def test_ray_engine_gives_the_same_result(reference):
