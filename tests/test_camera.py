@@ -239,3 +239,21 @@ def test_cli_camera_run_with_the_sim_backend(tmp_path, capsys):
     assert "6 frames (0 skipped, completed)" in capsys.readouterr().out
     assert len(_rows(tmp_path)) == 6 and (tmp_path / "pair_000003_right.png").exists()
     assert cli.main(["camera", "run", "--backend", "aravis", "--frames", "1", "--out", str(tmp_path)]) == 2
+
+
+def test_camera_list_names_the_fake_pair(fake_pair, capsys):
+    """Issue 26 item 28: `camera list` is run: both fake cameras listed, exit 0."""
+    from dualexpo import cli
+
+    assert cli.main(["camera", "list"]) == 0
+    out = capsys.readouterr().out
+    assert "Aravis-Fake-L01" in out and "Aravis-Fake-R01" in out
+
+
+def test_camera_list_with_no_camera_exits_1(monkeypatch, capsys):
+    from dualexpo import cli
+    from dualexpo.camera import aravis
+
+    monkeypatch.setattr(aravis, "devices", lambda: [])
+    assert cli.main(["camera", "list"]) == 1
+    assert "no cameras found" in capsys.readouterr().err

@@ -181,11 +181,35 @@ def test_bad_exposures_cameras_and_pairs():
         capture(rad, 0.0, noise=np.zeros((4, 4), np.float64))
 
 
-@settings(max_examples=40, deadline=None)
-@given(st.floats(-12, 12), st.floats(0, 50), st.integers(0, 2**63))
-def test_any_exposure_gives_levels_in_range(ev, phi, seed):
-    img = capture(np.full((8, 8), phi, np.float32), ev, seed=seed)
-    assert img.dtype == np.uint8 and img.shape == (8, 8)
+CAM12 = CameraModel(bits=12, black_level=64.0)
+
+
+def _noiseless_by_hand(cam, phi, ev):
+    """Eq. 1 of the physical recipe in float64: black + clip(g a phi, 0, full well) (K - black) / full
+    well, rounded half to even."""
+    sp = cam.split(ev)
+    x = min(max(sp.gain * cam.electrons_per_unit * sp.shutter_s / cam.exposure_ref_s * phi, 0.0), cam.full_well_e)
+    return np.round(cam.black_level + x * (cam.max_level - cam.black_level) / cam.full_well_e)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(-12, 12), st.floats(0, 50), st.integers(0, 2**63), st.sampled_from(["8bit", "12bit"]))
+def test_any_exposure_gives_the_levels_of_eq1(ev, phi, seed, bits):
+    """Noiseless: the level computed by hand (float32 may land one level apart on a rounding
+    boundary). Noisy: within 8 sigma of it per pixel (sigma from the model's variance), and in the
+    camera's range (a 12-bit camera's uint16 levels at most 4095)."""
+    cam = CameraModel() if bits == "8bit" else CAM12
+    rad = np.full((8, 8), phi, np.float32)
+    want = _noiseless_by_hand(cam, float(np.float32(phi)), ev)
+    quiet = capture(rad, ev, cam, noiseless=True).astype(np.int64)
+    assert np.abs(quiet - want).max() <= 1, (quiet[0, 0], want)
+    noisy = capture(rad, ev, cam, seed=seed).astype(np.int64)
+    sp = cam.split(ev)
+    s = cam.electrons_per_unit * sp.shutter_s / cam.exposure_ref_s * float(np.float32(phi))
+    sd_e = math.sqrt(sp.gain**2 * (cam.sigma_pre**2 + s) + cam.sigma_post**2)
+    sd = sd_e * (cam.max_level - cam.black_level) / cam.full_well_e
+    assert noisy.min() >= 0 and noisy.max() <= cam.max_level
+    assert np.abs(noisy - want).max() <= 8 * sd + 1, (noisy.min(), noisy.max(), want, sd)
 
 
 import torch

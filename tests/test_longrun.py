@@ -16,6 +16,7 @@ def test_a_million_steps_in_constant_memory():
     m = (0.05, 0.2, 0.2, 0.5, 1000)  # S, L, H, mean, N of a wide scene: diverge, then hold
     for _ in range(10_000):
         ctl._native.update_metrics(m)
+    settled = ctl.exposures
     before = _rss_kb()
     for _ in range(1_000_000):
         ctl._native.update_metrics(m)
@@ -23,7 +24,8 @@ def test_a_million_steps_in_constant_memory():
     assert grown < 2048, f"RSS grew by {grown} kB over 10^6 frames"
     e1, e2 = ctl.exposures
     assert 2.5 < abs(e1 - e2) <= 3.5
-    assert ctl._native.update_metrics(m)[2] == m  # the metrics reported are the ones given
+    # The hold state is a fixed point: 10^6 more frames of the same scene move neither exposure.
+    assert (e1, e2) == settled
 
 
 def test_closed_loop_on_a_static_scene_does_not_drift_or_oscillate():

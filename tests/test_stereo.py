@@ -196,8 +196,57 @@ def test_two_process_gloo_training_with_torchrun(tmp_path):
     assert len(lines) == 2  # rank 0 logs; both ranks stepped together
     from dualexpo.stereo.train import load_checkpoint
 
-    _, state = load_checkpoint(tmp_path / "o" / "final.pt")
+    m, state = load_checkpoint(tmp_path / "o" / "final.pt")
     assert state["step"] == 2
+    # Both ranks' parameters, compared bit for bit at the end of training, and equal to what was saved.
+    from dualexpo.stereo.train import weights_checksum
+
+    assert len(state["replicas"]) == 2 and len(set(state["replicas"])) == 1, state["replicas"]
+    assert state["replicas"][0] == weights_checksum(m, buffers=False)
+
+
+def test_an_interrupted_training_resumes_to_the_uninterrupted_weights(tmp_path, monkeypatch):
+    """Issue 26 item 26: the optimiser, the schedule and the sample stream come back from last.pt, so
+    4 steps interrupted after step 2 (a KeyboardInterrupt in the 3rd step's sampling) and resumed end
+    with the same weights, bit for bit, as 4 steps in one go."""
+    from dualexpo import data
+    from dualexpo.stereo import train as tr
+
+    data.generate(tmp_path / "d", "train", videos=2, frames=2, size=(64, 32), workers=1, progress=False)
+    videos = list(data.open_dataset(tmp_path / "d", "train"))
+    cfg = tr.TrainConfig(steps=4, batch=1, crop=(32, 64), iters=2, checkpoint_every=1, lr=1e-3)
+    small = get_config("compact")
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # one reduction order for both runs
+    try:
+        _interrupt_and_resume(tr, videos, cfg, small, tmp_path, monkeypatch)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _interrupt_and_resume(tr, videos, cfg, small, tmp_path, monkeypatch):
+    whole = tr.train(videos, tmp_path / "whole", small, cfg, progress=False)
+    real, calls = tr.sample_batch, []
+
+    def interrupted(*a, **k):
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real(*a, **k)
+
+    monkeypatch.setattr(tr, "sample_batch", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        tr.train(videos, tmp_path / "resumed", small, cfg, progress=False)
+    assert tr.read_checkpoint(tmp_path / "resumed" / "last.pt")["step"] == 2
+    assert not (tmp_path / "resumed" / "final.pt").exists()
+    monkeypatch.setattr(tr, "sample_batch", real)
+    again = tr.train(videos, tmp_path / "resumed", small, cfg, progress=False)
+    a, _ = tr.load_checkpoint(tmp_path / "whole" / "final.pt")
+    b, _ = tr.load_checkpoint(tmp_path / "resumed" / "final.pt")
+    assert tr.weights_checksum(a) == tr.weights_checksum(b)
+    assert again["loss"] == whole["loss"] and again["step"] == 4
+    # The log holds each step once per run: 4 lines, then 2 + 2.
+    assert len((tmp_path / "resumed" / "log.jsonl").read_text().splitlines()) == 4
 
 
 def test_video_streaming_encodes_each_frame_once_and_matches_pairs():

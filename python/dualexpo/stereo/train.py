@@ -40,6 +40,7 @@ __all__ = [
     "load_checkpoint",
     "read_checkpoint",
     "save_checkpoint",
+    "weights_checksum",
 ]
 
 
@@ -221,8 +222,10 @@ def sequence_loss(preds: List[torch.Tensor], gt: torch.Tensor, valid: torch.Tens
 
 
 def save_checkpoint(
-    path: "str | Path", model: RAFTStereo, step: int, train_cfg: TrainConfig, opt=None, sched=None
+    path: "str | Path", model: RAFTStereo, step: int, train_cfg: TrainConfig, opt=None, sched=None, replicas=None
 ) -> None:
+    """``replicas``: the data-parallel ranks' ``weights_checksum(buffers=False)`` at the end of
+    training (recorded in the final weights; all equal)."""
     from ..data.io import atomic_path
 
     state = {
@@ -236,6 +239,8 @@ def save_checkpoint(
         state["optimizer"] = opt.state_dict()
     if sched is not None:
         state["scheduler"] = sched.state_dict()
+    if replicas is not None:
+        state["replicas"] = list(replicas)
     with atomic_path(path) as tmp:
         torch.save(state, tmp)
 
@@ -380,7 +385,6 @@ def train(
     hmin = min(v.calib.height for v in videos)
     wmin = min(v.calib.width for v in videos)
     crop = (min(cfg.crop[0], hmin), min(cfg.crop[1], wmin))
-    rng = np.random.default_rng([cfg.seed, rank, start])
     log = open(out / "log.jsonl", "a")
     bar = None
     if progress and rank == 0:
@@ -398,6 +402,9 @@ def train(
                 mod.eval()
     t0 = time.time()
     for step in range(start, cfg.steps):
+        # One sample stream per (seed, rank, step): a run resumed from last.pt draws what the
+        # uninterrupted run would have drawn, so the two end with the same weights.
+        rng = np.random.default_rng([cfg.seed, rank, step])
         batch = sample_batch(videos, rng, cfg.batch, camera, crop, mcfg.max_disp_px, dual, dev, cfg)
         preds = net(
             batch["left1"],
@@ -429,9 +436,33 @@ def train(
     if bar is not None:
         bar.close()
     log.close()
+    replicas = None
+    if world > 1:
+        # Data-parallel replicas must end with equal parameters: each rank's checksum, compared on
+        # every rank. (The batch-norm statistics are each rank's own after the last step, as DDP
+        # leaves them; the saved weights carry rank 0's.)
+        replicas = [None] * world
+        torch.distributed.all_gather_object(replicas, weights_checksum(model, buffers=False))
+        if len(set(replicas)) != 1:
+            torch.distributed.destroy_process_group()
+            raise RuntimeError(f"train: the {world} ranks' parameters differ after training: checksums {replicas}")
     if rank == 0:
-        save_checkpoint(out / "final.pt", model, cfg.steps, cfg)
+        save_checkpoint(out / "final.pt", model, cfg.steps, cfg, replicas=replicas)
     if world > 1:
         torch.distributed.barrier()
         torch.distributed.destroy_process_group()
     return metrics
+
+
+def weights_checksum(model: torch.nn.Module, buffers: bool = True) -> str:
+    """SHA-256 of a model's parameters (and buffers: the batch-norm statistics), bit for bit (names,
+    dtypes, shapes, values)."""
+    import hashlib
+
+    h = hashlib.sha256()
+    tensors = model.state_dict() if buffers else dict(model.named_parameters())
+    for name, t in sorted(tensors.items()):
+        t = t.detach().cpu().contiguous()
+        h.update(f"{name}:{t.dtype}:{tuple(t.shape)}".encode())
+        h.update(t.reshape(-1).view(torch.uint8).numpy().tobytes())
+    return h.hexdigest()
