@@ -355,6 +355,13 @@ def _eval(args: argparse.Namespace) -> int:
 
 
 def main(argv: Optional[List[str]] = None) -> int:
+    args = build_parser().parse_args(argv)
+    _setup_logging(args.verbose - args.quiet)
+    return _run(args)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of every command (``main`` runs it; the fuzz tests read its options)."""
     from .evaluation.runner import PROTOCOLS
     from .stereo.train import TrainConfig
     from .stereo.config import CONFIGS
@@ -529,9 +536,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     )
     cr.add_argument("--no-progress", action="store_true")
     cr.set_defaults(func=_camera_run)
-    args = ap.parse_args(argv)
-    _setup_logging(args.verbose - args.quiet)
-    return _run(args)
+    return ap
 
 
 # Exit codes, the same for every command: 0 done; 1 it ran and failed (a data file, a camera, the

@@ -45,6 +45,9 @@ def _check_shipped(config: str, path: Path) -> None:
 PRECISIONS = ("float32", "bfloat16", "auto")
 # The smallest image side the flows (OpenCV DIS) and the 1/8 encoder take.
 MIN_SIDE = 16
+# The most refinement iterations a call may ask for (RAFT-Stereo infers with up to 32; 10^9 would
+# run for days instead of failing).
+MAX_ITERS = 256
 # The largest exposure difference |ev2 - ev1| a pair may have (a ratio of 2^30).
 MAX_GAP_EV = 30.0
 
@@ -61,7 +64,12 @@ def _check_exposures(ev1, ev2) -> None:
     if ev1 is None:
         return
     for name, v in (("ev1", ev1), ("ev2", ev2)):
-        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not np.isfinite(v):
+        ok = not isinstance(v, bool) and isinstance(v, (int, float, np.integer, np.floating))
+        try:
+            ok = ok and math.isfinite(float(v))
+        except OverflowError:  # an int beyond float64
+            ok = False
+        if not ok:
             raise InvalidValueError(f"{name}: expected a finite exposure in EV, got {v!r}")
     if abs(float(ev2) - float(ev1)) > MAX_GAP_EV:
         raise InvalidValueError(f"ev2: expected at most {MAX_GAP_EV:g} EV from ev1, got {float(ev2) - float(ev1):g}")
@@ -312,8 +320,12 @@ class DualExposureStereo:
                     f"{name}: expected the same kind as left1 ({'numpy' if numpy_in else 'a tensor'}), "
                     f"got {type(img).__name__}"
                 )
-        if iters is not None and (isinstance(iters, bool) or not isinstance(iters, (int, np.integer)) or iters < 1):
-            raise InvalidValueError(f"iters: expected an integer >= 1 (None: the config's), got {iters!r}")
+        if iters is not None and (
+            isinstance(iters, bool) or not isinstance(iters, (int, np.integer)) or not 1 <= iters <= MAX_ITERS
+        ):
+            raise InvalidValueError(
+                f"iters: expected an integer in [1, {MAX_ITERS}] (None: the config's), got {iters!r}"
+            )
         _check_exposures(ev1, ev2)
         l1, r1 = self._as_tensor(left1, "left1"), self._as_tensor(right1, "right1")
         if l1.shape != r1.shape:

@@ -1,0 +1,276 @@
+"""Property-based fuzzing of the stereo API and of the CLI's argument surface (issue 26): whatever
+comes in, the stereo model returns a finite disparity of the input's size or raises a DualExpoError
+(or MemoryError); the CLI returns 0, 1 or 2 (argparse's usage errors exit 2) with no traceback, and
+an exit 0 leaves the output it promised.
+
+40 examples per target in the suite; DUALEXPO_FUZZ_EXAMPLES=N for a longer budget (docs/reliability.md
+records the long runs). Left out of the CLI fuzz, each for its own tests: `train`, `eval` and `demo`
+(any valid value starts minutes of work) and `camera run --backend aravis` (needs cameras)."""
+
+import os
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import torch
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+from dualexpo.errors import DualExpoError
+
+FUZZ = settings(
+    max_examples=int(os.environ.get("DUALEXPO_FUZZ_EXAMPLES", "40")),
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture, HealthCheck.data_too_large],
+    database=None,
+)
+ALLOWED = (DualExpoError, MemoryError)
+
+_MODEL = {}
+
+
+def _model():
+    if "m" not in _MODEL:
+        from dualexpo.stereo import DualExposureStereo
+
+        _MODEL["m"] = DualExposureStereo.from_pretrained("compact", precision="float32")
+    return _MODEL["m"]
+
+
+SHAPES = [(16, 16, 3), (24, 20, 3), (16, 16), (16, 16, 1), (16, 16, 4), (0, 16, 3), (1, 1, 3), (15, 16, 3), (3,)]
+TENSOR_SHAPES = [(1, 3, 16, 16), (2, 3, 16, 24), (3, 16, 16), (1, 1, 16, 16), (1, 16, 16, 3), (1, 3, 0, 16)]
+NUMBERS = [None, 0, 1, -1, 0.5, 3.0, -2.5, 1e300, -1e300, float("nan"), float("inf"), True, "2", 10**40]
+
+
+@st.composite
+def image(draw, shape=None):
+    kind = draw(
+        st.sampled_from(["u8", "u8", "u8", "u16", "f32", "f64", "i32", "bool", "tensor", "list", "none", "str"])
+    )
+    if kind == "none":
+        return None
+    if kind == "str":
+        return "left.png"
+    if kind == "tensor":
+        tshape = shape if shape is not None and len(shape) == 4 else draw(st.sampled_from(TENSOR_SHAPES))
+        dtype = draw(st.sampled_from([torch.float32, torch.float64, torch.float16, torch.int32, torch.uint8]))
+        t = torch.rand(tshape).to(dtype) if dtype.is_floating_point else torch.randint(0, 255, tshape, dtype=dtype)
+        if dtype.is_floating_point and t.numel() and draw(st.booleans()):
+            t.view(-1)[0] = draw(st.sampled_from([float("nan"), float("inf"), -1.0, 255.0]))
+        return t
+    shape = shape if shape is not None and len(shape) != 4 else draw(st.sampled_from(SHAPES))
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    a = rng.integers(0, 256, shape)
+    a = {
+        "u8": a.astype(np.uint8),
+        "u16": (a * 257).astype(np.uint16),
+        "f32": (a / 255).astype(np.float32),
+        "f64": a.astype(np.float64),
+        "i32": a.astype(np.int32),
+        "bool": a > 127,
+        "list": a.astype(np.uint8).tolist(),
+    }[kind]
+    if kind in ("f32", "f64") and a.size and draw(st.booleans()):
+        a.reshape(-1)[0] = draw(st.sampled_from([np.nan, np.inf, -1.0]))
+    if kind == "u8" and a.ndim >= 2 and draw(st.integers(0, 4)) == 0:
+        a = a[:, ::-1]  # a negative-stride view
+    return a
+
+
+@st.composite
+def calls(draw):
+    left1 = draw(image())
+    shape = getattr(left1, "shape", None)
+    same = draw(st.integers(0, 9)) < 8  # mostly the same shape and kind for the other three
+    images = [left1] + [draw(image(tuple(shape) if (same and shape is not None) else None)) for _ in range(3)]
+    if draw(st.booleans()):
+        images[2] = images[3] = None  # a single pair
+    elif same and isinstance(left1, np.ndarray) and left1.dtype == np.uint8 and left1.ndim >= 2:
+        images = [left1] + [
+            draw(image(tuple(shape))) if draw(st.integers(0, 4)) == 0 else np.roll(left1, k, axis=1)
+            for k in (-2, 1, -1)
+        ]
+    kw = {}
+    if draw(st.booleans()):
+        kw["ev1"], kw["ev2"] = draw(st.sampled_from(NUMBERS)), draw(st.sampled_from(NUMBERS))
+    if draw(st.integers(0, 3)) == 0:
+        kw["iters"] = draw(st.sampled_from([None, 0, 1, 2, -1, 1.5, "3", True, 10**9]))
+    if draw(st.integers(0, 4)) == 0 and shape is not None and len(shape) >= 2:
+        h, w = shape[:2]
+        f = np.zeros((h, w, 2), np.float32)
+        kw["flows"] = draw(
+            st.sampled_from([(f, f), (f, None), f, (f[:1], f), (np.full_like(f, np.inf), f), (f.astype(int), f)])
+        )
+    return images, kw
+
+
+@FUZZ
+@given(calls())
+def test_the_stereo_model_survives_anything(call):
+    images, kw = call
+    try:
+        out = _model()(*images, **kw)
+    except ALLOWED:
+        return
+    left1 = images[0]
+    if isinstance(left1, np.ndarray):
+        assert isinstance(out, np.ndarray) and out.dtype == np.float32 and out.shape == left1.shape[:2]
+        assert np.isfinite(out).all()
+    else:
+        assert torch.is_tensor(out) and out.shape[-2:] == left1.shape[-2:] and bool(torch.isfinite(out).all())
+
+
+# -- the CLI ----------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    """Inputs of every kind the CLI may be pointed at."""
+    from dualexpo import data
+
+    root = tmp_path_factory.mktemp("cli_fuzz")
+    rng = np.random.default_rng(0)
+    img = rng.integers(20, 230, (24, 32, 3), dtype=np.uint8)
+    paths = {
+        "rgb": root / "rgb.png",
+        "rgb_shifted": root / "rgb_shifted.png",
+        "gray": root / "gray.png",
+        "rgb16": root / "rgb16.png",
+        "other_size": root / "other.png",
+        "garbage": root / "garbage.png",
+        "missing": root / "missing.png",
+        "dir": root,
+        "text": root / "notes.txt",
+    }
+    cv2.imwrite(str(paths["rgb"]), img)
+    cv2.imwrite(str(paths["rgb_shifted"]), np.roll(img, -2, axis=1))
+    cv2.imwrite(str(paths["gray"]), img[..., 0])
+    cv2.imwrite(str(paths["rgb16"]), img.astype(np.uint16) * 257)
+    cv2.imwrite(str(paths["other_size"]), img[:20])
+    paths["garbage"].write_bytes(b"\x89PNG garbage")
+    paths["text"].write_text("not an image\n")
+    data.generate(root / "ds", "train", videos=1, frames=2, size=(32, 24), workers=1, progress=False)
+    paths["dataset"] = root / "ds" / "train"
+    paths["video"] = root / "ds" / "train" / "video_00000"
+    return root, paths
+
+
+GENERIC = ["-1", "0", "1", "2", "nan", "inf", "-inf", "1e309", "", "x", "1.5", "16x16", "0x0", "-5x3", "99999x9", "--"]
+
+
+def _values(action, paths, out):
+    """What a fuzzed option is given: its choices, junk, numbers, and paths of every kind."""
+    pool = list(GENERIC)
+    if action.choices:
+        pool += [str(c) for c in action.choices] * 3
+    pool += [str(p) for p in paths.values()]
+    pool += [str(out / "o.pfm"), str(out / "o.png"), str(out / "sub" / "o.pfm"), str(out), str(out / "v.jpgx")]
+    return pool
+
+
+def _options(parser):
+    return [a for a in parser._actions if a.option_strings and a.dest not in ("help", "version")]
+
+
+def _subparser(parser, path):
+    for name in path:
+        sub = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
+        parser = sub.choices[name]
+    return parser
+
+
+# Options set on every case of a command, from small pools, so that a case whose other options are
+# all valid does seconds of work, not hours (the defaults render 1000 videos of 1280x384).
+FORCED = {
+    ("dataset", "generate"): [("--videos", ["1", "0", "-1", "x"]), ("--size", ["32x24", "16x16", "8x8", "0x5", "ax"])],
+    ("camera", "run"): [("--backend", ["sim", "sim", "x"]), ("--frames", ["1", "3", "0", "-1", "x"])],
+}
+
+
+@st.composite
+def argvs(draw, parser, paths, out):
+    path = draw(
+        st.sampled_from(
+            [
+                ("depth",),
+                ("depth",),
+                ("dataset", "generate"),
+                ("dataset", "show"),
+                ("camera", "run"),
+                ("camera", "list"),
+            ]
+        )
+    )
+    sp = _subparser(parser, path)
+    argv = list(path)
+    if path == ("depth",):
+        for flag, choices in (
+            ("--left1", ["rgb"] * 4 + ["gray", "rgb16", "garbage", "missing", "dir", "other_size"]),
+            ("--right1", ["rgb_shifted"] * 4 + ["rgb", "other_size", "missing", "gray"]),
+        ):
+            if draw(st.integers(0, 9)):
+                argv += [flag, str(paths[draw(st.sampled_from(choices))])]
+        argv += ["--out", str(out / "d.pfm")] if draw(st.booleans()) else []
+    if path == ("dataset", "show"):
+        argv.append(
+            draw(
+                st.sampled_from(
+                    [str(paths["dataset"]), str(paths["video"]), str(paths["missing"]), str(paths["text"]), ""]
+                )
+            )
+        )
+        argv += ["--out", str(out / "show.png")] if draw(st.booleans()) else []
+    if path == ("camera", "run"):
+        argv += [
+            "--video",
+            draw(
+                st.sampled_from([str(paths["dataset"]), str(paths["video"]), str(paths["missing"]), str(paths["text"])])
+            ),
+        ]
+        argv += ["--out", str(out / "cam"), "--no-progress", "--overwrite"]
+    if path == ("dataset", "generate"):
+        argv += ["--out", str(out / "gen"), "--no-progress", "--workers", "1"]
+    for flag, pool in FORCED.get(path, []):
+        argv += [flag, draw(st.sampled_from(pool))]
+    opts = _options(sp)
+    for _ in range(draw(st.integers(0, 5)) if opts else 0):
+        a = draw(st.sampled_from(opts))
+        flag = draw(st.sampled_from(a.option_strings))
+        if a.nargs == 0:
+            argv.append(flag)
+        elif a.dest == "workers":
+            argv += [flag, draw(st.sampled_from(["1", "0", "-1", "x"]))]
+        else:
+            argv += [flag, draw(st.sampled_from(_values(a, paths, out)))]
+    if draw(st.integers(0, 9)) == 0:
+        argv.insert(draw(st.integers(0, len(argv))), draw(st.sampled_from(GENERIC + ["-v", "-q", "--help"])))
+    return argv
+
+
+def test_the_cli_survives_any_arguments(files, tmp_path_factory, capsys):
+    from dualexpo import cli
+
+    root, paths = files
+    parser = cli.build_parser()
+    out = tmp_path_factory.mktemp("cli_out")
+
+    @FUZZ
+    @given(argvs(parser, paths, out))
+    def case(argv):
+        try:
+            code = cli.main(argv)
+        except SystemExit as e:  # argparse: --help (0) and usage errors (2)
+            code = e.code
+        captured = capsys.readouterr()
+        assert code in (0, 1, 2), (argv, code, captured.err[-500:])
+        assert "Traceback" not in captured.err, (argv, captured.err[-2000:])
+        if code == 0 and argv[0] == "depth" and "--help" not in argv and "-h" not in argv:
+            target = argv[len(argv) - 1 - argv[::-1].index("--out") + 1] if "--out" in argv else "disparity.pfm"
+            assert Path(target).is_file(), (argv, target)
+
+    cwd = os.getcwd()
+    os.chdir(out)  # the default outputs (disparity.pfm, camera_out/) land in the fuzz's own folder
+    try:
+        case()
+    finally:
+        os.chdir(cwd)
