@@ -30,10 +30,23 @@ _MODEL = {}
 
 
 def _model():
+    """The shipped compact model; with DUALEXPO_FUZZ_NET=tiny (the long runs) the same API over a
+    network of compact's structure with narrow layers, one iteration and random weights, and flows
+    on the images as they are: every line of the API runs, at a fiftieth of the cost."""
     if "m" not in _MODEL:
         from dualexpo.stereo import DualExposureStereo
 
-        _MODEL["m"] = DualExposureStereo.from_pretrained("compact", precision="float32")
+        if os.environ.get("DUALEXPO_FUZZ_NET") == "tiny":
+            from dualexpo.stereo.config import PRESETS, get_config
+            from dualexpo.stereo.model import RAFTStereo
+
+            torch.manual_seed(0)
+            cfg = get_config("compact").variant(
+                widths=(8, 8, 8, 8), feat_dim=8, context_dim=8, hidden_dims=(8,), iters=1
+            )
+            _MODEL["m"] = DualExposureStereo(RAFTStereo(cfg, PRESETS["shipped"].variant(flow_min_width=0)))
+        else:
+            _MODEL["m"] = DualExposureStereo.from_pretrained("compact", precision="float32")
     return _MODEL["m"]
 
 
