@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import sys
 from typing import List, Optional
 
@@ -271,45 +272,212 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
+IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".pgm", ".ppm", ".webp")
+
+
+def _frames_of(arg: str, flag: str) -> list:
+    """The image files a folder holds (sorted by name), or those a glob names."""
+    import glob
+    from pathlib import Path
+
+    from .errors import InvalidValueError
+
+    p = Path(arg)
+    files = (
+        sorted(x for x in p.iterdir() if x.suffix.lower() in IMAGE_EXTENSIONS)
+        if p.is_dir()
+        else sorted(Path(x) for x in glob.glob(arg))
+    )
+    if not files:
+        raise InvalidValueError(f"{flag}: {arg!r} names no image files (a folder of images, or a glob)")
+    return files
+
+
+def _sequence(args, read):
+    """(name, left, right) of each frame of --left/--right (alternating exposures) or --video."""
+    from .errors import InvalidValueError
+
+    if args.video is not None:
+        import cv2
+
+        cap = cv2.VideoCapture(args.video)
+        if not cap.isOpened():
+            raise InvalidValueError(f"video: OpenCV cannot open {args.video!r}")
+        n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) or None
+
+        def frames():
+            t = 0
+            try:
+                while True:
+                    ok, img = cap.read()
+                    if not ok:
+                        break
+                    if img.shape[1] % 2:
+                        raise InvalidValueError(f"video: a side-by-side frame needs an even width, got {img.shape[1]}")
+                    rgb = img[..., ::-1]
+                    half = rgb.shape[1] // 2
+                    yield f"frame_{t:06d}", rgb[:, :half].copy(), rgb[:, half:].copy()
+                    t += 1
+            finally:
+                cap.release()
+
+        return frames(), n
+    lefts, rights = _frames_of(args.left, "left"), _frames_of(args.right, "right")
+    if len(lefts) != len(rights):
+        raise InvalidValueError(f"right: expected as many frames as --left ({len(lefts)}), got {len(rights)}")
+    return ((a.stem, read(a), read(b)) for a, b in zip(lefts, rights)), len(lefts)
+
+
+def _depth_outputs(args) -> None:
+    """Every output checked before the network runs: a folder that exists, a known extension, a
+    calibration for a point cloud, an image format OpenCV/matplotlib can write."""
+    from pathlib import Path
+
+    from .depthio import OUTPUTS
+    from .errors import InvalidValueError
+
+    if args.sequence:
+        if not Path(args.out_dir).is_dir():
+            raise InvalidValueError(f"out: {args.out_dir!r} is not a folder (sequences write one file per frame)")
+        for f in args.formats:
+            if f not in SEQUENCE_FORMATS:
+                raise InvalidValueError(f"formats: expected some of {sorted(SEQUENCE_FORMATS)}, got {f!r}")
+        if "ply" in args.formats and args.calib is None:
+            raise InvalidValueError("formats: ply needs a calibration (--calib)")
+        return
+    for path in args.out_files:
+        if not Path(path).resolve().parent.is_dir():
+            raise InvalidValueError(f"out: the folder of {path!r} does not exist")
+        ext = Path(path).suffix.lower()
+        if ext not in OUTPUTS:
+            raise InvalidValueError(f"out: {path!r}: expected one of {sorted(OUTPUTS)}")
+        if ext == ".ply" and args.calib is None:
+            raise InvalidValueError(f"out: {path!r}: a point cloud needs a calibration (--calib)")
+    if args.vis is not None:
+        if not Path(args.vis).resolve().parent.is_dir():
+            raise InvalidValueError(f"vis: the folder of {args.vis!r} does not exist")
+        if Path(args.vis).suffix.lower() not in (".png", ".jpg", ".jpeg", ".pdf", ".svg"):
+            raise InvalidValueError(f"vis: {args.vis!r}: expected a .png, .jpg, .pdf or .svg name")
+
+
+# A sequence's outputs: one file per frame in --out, named after its left image.
+SEQUENCE_FORMATS = {"pfm": ".pfm", "png": ".png", "npy": ".npy", "ply": ".ply", "vis": "_vis.png"}
+
+
+def _vis_range(text):
+    from .errors import InvalidValueError
+
+    if text is None:
+        return None
+    try:
+        lo, hi = (float(x) for x in text.split(","))
+    except ValueError:
+        raise InvalidValueError(f"--vis-range: expected MIN,MAX, got {text!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi) and hi > lo):
+        raise InvalidValueError(f"--vis-range: expected finite MIN < MAX, got {text!r}")
+    return lo, hi
+
+
 def _depth(args: argparse.Namespace) -> int:
-    import cv2
     import numpy as np
 
-    from .data.io import write_pfm
+    from .depthio import read_calib, read_image, save_picture, write_disparity
     from .errors import InvalidValueError
     from .stereo import DualExposureStereo
 
-    def read(p):
-        if p is None:
-            return None
-        img = cv2.imread(p, cv2.IMREAD_UNCHANGED)
-        if img is None:
-            raise InvalidValueError(f"image: could not read {p!r}")
-        if img.dtype != np.uint8:
-            raise InvalidValueError(f"image: expected an 8-bit image, got {img.dtype} in {p!r}")
-        return img[..., ::-1].copy() if img.ndim == 3 else img
+    pair = args.left1 is not None or args.right1 is not None
+    seq = args.left is not None or args.right is not None
+    modes = [pair, seq, args.video is not None]
+    if sum(modes) != 1:
+        raise InvalidValueError(
+            "depth: give one input: --left1/--right1 [--left2/--right2] (one pair), --left/--right (folders or "
+            "globs of frames at alternating exposures) or --video (a side-by-side stereo video)"
+        )
+    if pair and (args.left1 is None or args.right1 is None):
+        raise InvalidValueError("right1: --left1 and --right1 are both needed")
+    if seq and (args.left is None or args.right is None):
+        raise InvalidValueError("right: --left and --right are both needed")
+    if (args.left2 is None) != (args.right2 is None):
+        raise InvalidValueError("right2: --left2 and --right2 go together")
+    if not pair and (args.left2 or args.ev1 is not None or args.ev2 is not None):
+        raise InvalidValueError("left2: --left2/--right2 and --ev1/--ev2 are for one pair (--left1 ...)")
+    args.sequence = not pair
+    args.out_files = args.out or ["disparity.pfm"]
+    args.out_dir = (args.out or ["depth_out"])[0]
+    if args.sequence and len(args.out or []) > 1:
+        raise InvalidValueError("out: a sequence writes into one folder (--out DIR); --formats picks the files")
+    args.formats = [f.strip() for f in (args.formats or "pfm,vis").split(",") if f.strip()]
+    vis_range = _vis_range(args.vis_range)
+    _depth_outputs(args)
+    calib = read_calib(args.calib) if args.calib else None
 
+    def read(p):
+        return None if p is None else read_image(p, args.bits)
+
+    model = DualExposureStereo.from_pretrained(
+        args.config,
+        weights=args.weights,
+        device=args.device,
+        precision=args.precision,
+        preset=args.preset,
+        **_fusion_switches(args),
+    )
+    log = logging.getLogger("dualexpo")
+    if not args.sequence:
+        imgs = [read(p) for p in (args.left1, args.right1, args.left2, args.right2)]
+        dual = imgs[2] is not None
+        if dual and args.ev1 is None:
+            ratio = model._ratio(imgs[0], imgs[2], None, None)
+            print(f"exposures: frame 2 / frame 1 = {ratio:.3f} (2^{math.log2(ratio):+.2f}), estimated from the images")
+        log.info("running %s on a %dx%d pair", model.cfg.name, imgs[0].shape[1], imgs[0].shape[0])
+        disp = model(*imgs, ev1=args.ev1, ev2=args.ev2, iters=args.iters)
+        for path in args.out_files:
+            write_disparity(path, disp, imgs[0], calib)
+        if args.vis:
+            save_picture(args.vis, disp, calib, vis_range, title=f"dualexpo {model.cfg.name}")
+        if calib is not None:
+            from .depthio import depth_m
+
+            z = depth_m(disp, calib)
+            unit = f"{float(np.nanmedian(z)):.3f} m median depth" if np.isfinite(z).any() else "no finite depth"
+        else:
+            unit = f"{float(np.median(disp)):.2f} px median"
+        print(f"disparity {disp.shape[1]}x{disp.shape[0]}: {unit} -> {', '.join(args.out_files)}")
+        return 0
     from pathlib import Path
 
-    # Checked before the network runs: an output that cannot be written is a named error, not a
-    # silent exit 0 or a folder made behind the user's back.
-    for flag, path in (("out", args.out), ("vis", args.vis)):
-        if path is not None and not Path(path).resolve().parent.is_dir():
-            raise InvalidValueError(f"{flag}: the folder of {path!r} does not exist")
-    if args.vis is not None and not cv2.haveImageWriter(args.vis):
-        raise InvalidValueError(f"vis: OpenCV cannot write an image named {args.vis!r} (use .png or .jpg)")
-    model = DualExposureStereo.from_pretrained(
-        args.config, weights=args.weights, precision=args.precision, preset=args.preset, **_fusion_switches(args)
-    )
-    imgs = [read(p) for p in (args.left1, args.right1, args.left2, args.right2)]
-    disp = model(*imgs, ev1=args.ev1, ev2=args.ev2)
-    write_pfm(args.out, disp)
-    if args.vis:
-        from .data.viz import colour_disparity
+    frames, total = _sequence(args, read)
+    names = []
 
-        if not cv2.imwrite(args.vis, (colour_disparity(disp)[..., ::-1] * 255).astype(np.uint8)):
-            raise InvalidValueError(f"vis: could not write {args.vis!r}")
-    print(f"disparity {disp.shape[1]}x{disp.shape[0]}: {float(np.median(disp)):.2f} px median -> {args.out}")
+    def stream():
+        for name, left, right in frames:
+            names.append(name)
+            yield left, right, None
+
+    it = model.video(stream(), iters=args.iters)
+    bar = None
+    if not args.no_progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=None if total is None else max(total - 1, 0), desc="depth", unit="pair")
+    out = Path(args.out_dir)
+    n = 0
+    for disp in it:
+        name = names[-2]  # the disparity of frame t-1, from frames (t-1, t)
+        for f in args.formats:
+            target = out / f"{name}{SEQUENCE_FORMATS[f]}"
+            if f == "vis":
+                save_picture(target, disp, calib, vis_range, title=name)
+            else:
+                write_disparity(target, disp, None, calib)
+        n += 1
+        if bar is not None:
+            bar.update(1)
+    if bar is not None:
+        bar.close()
+    if n == 0:
+        raise InvalidValueError("depth: a sequence needs at least 2 frames (each disparity uses frames t and t + 1)")
+    print(f"{n} disparities ({', '.join(args.formats)}) -> {out}/")
     return 0
 
 
@@ -418,15 +586,29 @@ def build_parser() -> argparse.ArgumentParser:
     sh.add_argument("--frame", type=int, default=0)
     sh.add_argument("--out", default=None, help="PNG path (default: DIR/show.png)")
     sh.set_defaults(func=_dataset_show)
-    dp = sub.add_parser("depth", help="disparity of one dual-exposure stereo pair (or a single pair)")
-    dp.add_argument("--left1", required=True)
-    dp.add_argument("--right1", required=True)
-    dp.add_argument("--left2")
-    dp.add_argument("--right2")
+    dp = sub.add_parser(
+        "depth",
+        help="disparity (and depth, point clouds) of one dual-exposure pair, a single pair, or a sequence",
+        description="Inputs: one pair (--left1 --right1, optionally --left2 --right2 taken at another "
+        "exposure), a sequence of frames at alternating exposures (--left DIR|GLOB --right DIR|GLOB), or a "
+        "side-by-side stereo video (--video). Outputs by extension: .pfm (float px), .png (KITTI 16-bit: "
+        "d x 256), .npy, .ply (a point cloud in metres; needs --calib); --vis draws it with a colour bar.",
+    )
+    dp.add_argument("--left1", help="left image of frame 1 (8- or 16-bit, RGB or gray)")
+    dp.add_argument("--right1", help="right image of frame 1")
+    dp.add_argument("--left2", help="left image of frame 2, taken at another exposure (optional)")
+    dp.add_argument("--right2", help="right image of frame 2")
     dp.add_argument("--ev1", type=float, default=None, help="exposure of frame 1 (EV); default: estimated")
-    dp.add_argument("--ev2", type=float, default=None)
-    dp.add_argument("--config", default="compact")
+    dp.add_argument("--ev2", type=float, default=None, help="exposure of frame 2 (EV); give both or neither")
+    dp.add_argument("--left", help="sequence: a folder (sorted by name) or a glob of left frames")
+    dp.add_argument("--right", help="sequence: the right frames, as many as --left")
+    dp.add_argument("--video", help="sequence: a side-by-side stereo video file (left half | right half)")
+    dp.add_argument("--calib", help="Middlebury calib.txt, KITTI calib_cam_to_cam.txt or OpenCV YAML/JSON: depth in m")
+    dp.add_argument("--bits", type=int, default=None, help="bit depth of 16-bit input (default 16; e.g. 12)")
+    dp.add_argument("--iters", type=int, default=None, help="refinement iterations (default: the config's)")
+    dp.add_argument("--config", default="compact", help="network configuration of the weights (default compact)")
     dp.add_argument("--weights", default=None, help="a checkpoint instead of the shipped weights")
+    dp.add_argument("--device", default=None, help="torch device, e.g. cpu or cuda (default cpu)")
     dp.add_argument(
         "--precision",
         default="auto",
@@ -434,8 +616,21 @@ def build_parser() -> argparse.ArgumentParser:
         help="auto (default): bfloat16 where the hardware multiplies it (CPUs with AMX), else float32",
     )
     _add_fusion_arguments(dp)
-    dp.add_argument("--out", default="disparity.pfm")
-    dp.add_argument("--vis", default=None, help="also a colour-coded PNG")
+    dp.add_argument(
+        "--out",
+        nargs="+",
+        default=None,
+        help="one pair: the files to write, by extension (.pfm .png .npy .ply; default disparity.pfm); "
+        "a sequence: the folder (default depth_out, which must exist)",
+    )
+    dp.add_argument(
+        "--formats",
+        default=None,
+        help="sequence: what to write per frame, of pfm,png,npy,ply,vis (default pfm,vis)",
+    )
+    dp.add_argument("--vis", default=None, help="one pair: a picture with a colour bar (.png, .jpg, .pdf, .svg)")
+    dp.add_argument("--vis-range", default=None, help="MIN,MAX of the picture's colour bar (px, or m with --calib)")
+    dp.add_argument("--no-progress", action="store_true", help="no progress bar (sequences)")
     dp.set_defaults(func=_depth)
     tr = sub.add_parser("train", help="train the stereo network (single-exposure, then dual-exposure fine-tuning)")
     tr.add_argument("--config", default="compact", choices=sorted(CONFIGS))

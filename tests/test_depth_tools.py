@@ -1,0 +1,173 @@
+"""`dualexpo depth` and its file formats (issue 23): calibrations from Middlebury, KITTI and OpenCV
+files checked by hand, depth in metres, KITTI 16-bit PNG, PLY point clouds, 16-bit input, pictures
+with a colour bar, and sequences from folders, globs and side-by-side videos."""
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from dualexpo import depthio
+from dualexpo.cli import main
+from dualexpo.data.io import DataFormatError, read_npy, read_pfm
+from dualexpo.errors import InvalidValueError
+
+MIDDLEBURY = """cam0=[713.189 0 356.021; 0 713.189 238.263; 0 0 1]
+cam1=[713.189 0 387.361; 0 713.189 238.263; 0 0 1]
+doffs=31.34
+baseline=178.089
+width=707
+height=481
+"""
+KITTI = (
+    "calib_time: 09-Jan-2012 13:57:47\n"
+    "P_rect_02: 7.215377e+02 0.000000e+00 6.095593e+02 4.485728e+01 0.000000e+00 7.215377e+02 1.728540e+02 "
+    "2.163791e-01 0 0 1 2.745884e-03\n"
+    "P_rect_03: 7.215377e+02 0.000000e+00 6.095593e+02 -3.395242e+02 0.000000e+00 7.215377e+02 1.728540e+02 "
+    "2.199936e+00 0 0 1 2.729905e-03\n"
+)
+
+
+def test_calibrations_by_hand(tmp_path):
+    p = tmp_path / "calib.txt"
+    p.write_text(MIDDLEBURY)
+    c = depthio.read_calib(p)
+    assert (c.focal_px, c.cx, c.cy, c.doffs) == (713.189, 356.021, 238.263, 31.34)
+    assert c.baseline_m == pytest.approx(0.178089)
+    # Z = f B / (d + doffs): d = 40 px -> 713.189 * 0.178089 / 71.34 m.
+    assert depthio.depth_m(np.array([[40.0]]), c)[0, 0] == pytest.approx(713.189 * 0.178089 / 71.34, rel=1e-6)
+    k = tmp_path / "calib_cam_to_cam.txt"
+    k.write_text(KITTI)
+    c = depthio.read_calib(k)
+    # B = (P2[0, 3] - P3[0, 3]) / f = (44.85728 + 339.5242) / 721.5377 = 0.5327 m (KITTI's 0.54 m rig).
+    assert c.focal_px == pytest.approx(721.5377) and c.baseline_m == pytest.approx(384.38148 / 721.5377)
+    assert (c.cx, c.cy, c.doffs) == (pytest.approx(609.5593), pytest.approx(172.854), 0.0)
+    y = tmp_path / "stereo.yaml"
+    fs = cv2.FileStorage(str(y), cv2.FILE_STORAGE_WRITE)
+    fs.write("K", np.array([[500.0, 0, 320], [0, 500, 240], [0, 0, 1]]))
+    fs.write("T", np.array([[-120.0], [0.0], [0.0]]))
+    fs.write("T_unit_m", 0.001)
+    fs.release()
+    c = depthio.read_calib(y)
+    assert (c.focal_px, c.cx, c.cy) == (500.0, 320.0, 240.0) and c.baseline_m == pytest.approx(0.12)
+    j = tmp_path / "stereo.json"
+    j.write_text(json.dumps({"focal_px": 400.0, "baseline_m": 0.1, "cx": 10.0, "cy": 8.0}))
+    c = depthio.read_calib(j)
+    assert (c.focal_px, c.baseline_m, c.cx, c.cy) == (400.0, 0.1, 10.0, 8.0)
+    bad = tmp_path / "bad.txt"
+    bad.write_text("hello\n")
+    with pytest.raises(DataFormatError, match="bad.txt"):
+        depthio.read_calib(bad)
+    j.write_text(json.dumps({"focal_px": 400.0, "baseline_m": -0.1, "cx": 10.0, "cy": 8.0}))
+    with pytest.raises(InvalidValueError, match="baseline_m"):
+        depthio.read_calib(j)
+    with pytest.raises(InvalidValueError, match="does not exist"):
+        depthio.read_calib(tmp_path / "none.txt")
+
+
+def test_kitti_png_ply_and_16_bit_input(tmp_path):
+    d = np.array([[1.5, 0.0, np.nan], [300.0, 20.25, -2.0]], np.float32)
+    depthio.write_kitti_png(tmp_path / "d.png", d)
+    raw = cv2.imread(str(tmp_path / "d.png"), cv2.IMREAD_UNCHANGED)
+    assert raw.dtype == np.uint16 and raw.tolist() == [[384, 0, 0], [65535, 5184, 0]]
+    back = depthio.read_kitti_png(tmp_path / "d.png")
+    assert back[0, 0] == 1.5 and back[1, 1] == 20.25 and np.isnan(back[0, 1]) and np.isnan(back[1, 2])
+    calib = depthio.StereoCalib(focal_px=100.0, baseline_m=0.5, cx=0.0, cy=0.0)
+    img = np.arange(18, dtype=np.uint8).reshape(2, 3, 3)
+    n = depthio.write_ply(tmp_path / "c.ply", np.array([[10.0, 0.0, 5.0], [np.nan, 25.0, 50.0]]), img, calib)
+    assert n == 4  # the zero and the NaN disparity have no point
+    raw = (tmp_path / "c.ply").read_bytes()
+    head, body = raw.split(b"end_header\n")
+    assert b"element vertex 4" in head and len(body) == 4 * 15
+    rec = np.frombuffer(body, dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("r", "u1"), ("g", "u1"), ("b", "u1")])
+    # Pixel (u=2, v=0), d = 5: Z = 100 * 0.5 / 5 = 10 m, X = (2 - 0) * 10 / 100 = 0.2 m, colour img[0, 2].
+    assert rec[1]["z"] == pytest.approx(10.0) and rec[1]["x"] == pytest.approx(0.2) and rec[1]["r"] == 6
+    # 16-bit files: the top 8 of the camera's bits.
+    cv2.imwrite(str(tmp_path / "g16.png"), np.full((4, 4), 4095, np.uint16))
+    assert depthio.read_image(tmp_path / "g16.png", bits=12).max() == 255
+    assert depthio.read_image(tmp_path / "g16.png").max() == 15
+    with pytest.raises(InvalidValueError, match="bits"):
+        depthio.read_image(tmp_path / "g16.png", bits=10)
+    with pytest.raises(InvalidValueError, match="could not read"):
+        depthio.read_image(tmp_path / "none.png")
+
+
+def _pair(tmp_path, shift=4):
+    rng = np.random.default_rng(3)
+    left = cv2.GaussianBlur(rng.integers(0, 255, (48, 96, 3), dtype=np.uint8), (3, 3), 0)
+    right = np.roll(left, -shift, axis=1)
+    for name, img in (("l.png", left), ("r.png", right)):
+        cv2.imwrite(str(tmp_path / name), img)
+    return left, right
+
+
+def test_depth_cli_writes_every_output_of_one_pair(tmp_path, capsys):
+    _pair(tmp_path)
+    (tmp_path / "calib.json").write_text(json.dumps({"focal_px": 100.0, "baseline_m": 0.2, "cx": 48.0, "cy": 24.0}))
+    outs = [str(tmp_path / f) for f in ("d.pfm", "d.png", "d.npy", "d.ply")]
+    args = ["depth", "--left1", str(tmp_path / "l.png"), "--right1", str(tmp_path / "r.png"), "--precision", "float32"]
+    args += ["--calib", str(tmp_path / "calib.json"), "--out", *outs, "--vis", str(tmp_path / "v.png")]
+    assert main(args + ["--vis-range", "1,30"]) == 0
+    assert "m median depth" in capsys.readouterr().out
+    d = read_pfm(outs[0])
+    assert d.shape == (48, 96) and np.array_equal(read_npy(outs[2]), d)
+    assert np.allclose(depthio.read_kitti_png(outs[1]), d, atol=1 / 512 + 1e-6, equal_nan=True)
+    assert b"element vertex" in (tmp_path / "d.ply").read_bytes()[:200]
+    assert cv2.imread(str(tmp_path / "v.png")).shape[1] > 96  # the picture has its colour bar beside it
+    # Named errors before the network runs, each exit 2.
+    base = args[:7]
+    for extra, word in (
+        (["--out", str(tmp_path / "x.ply")], "calibration"),
+        (["--out", str(tmp_path / "x.tiff")], "expected one of"),
+        (["--vis", str(tmp_path / "v.gif")], "vis"),
+        (["--vis", str(tmp_path / "v.png"), "--vis-range", "5,1"], "vis-range"),
+        (["--left", str(tmp_path)], "one input"),
+        (["--left2", str(tmp_path / "l.png")], "right2"),
+    ):
+        assert main(base + extra) == 2, extra
+        assert word in capsys.readouterr().err, extra
+    assert main(["depth", "--right1", str(tmp_path / "r.png")]) == 2
+
+
+def test_depth_cli_runs_sequences_from_folders_globs_and_videos(tmp_path, capsys):
+    left, right = _pair(tmp_path)
+    frames = tmp_path / "frames"
+    (frames / "L").mkdir(parents=True)
+    (frames / "R").mkdir()
+    for t in range(3):
+        gain = 1.0 if t % 2 == 0 else 0.5  # alternating exposures
+        for side, img in (("L", left), ("R", right)):
+            cv2.imwrite(str(frames / side / f"f{t:03d}.png"), (img * gain).astype(np.uint8))
+    out = tmp_path / "out"
+    out.mkdir()
+    base = ["depth", "--precision", "float32", "--no-progress", "--out", str(out)]
+    assert main([*base, "--left", str(frames / "L"), "--right", str(frames / "R"), "--formats", "pfm,png,vis"]) == 0
+    assert "2 disparities" in capsys.readouterr().out
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["f000.pfm", "f000.png", "f000_vis.png", "f001.pfm", "f001.png", "f001_vis.png"]
+    glob_out = tmp_path / "glob_out"
+    glob_out.mkdir()
+    args = [
+        *base[:-1],
+        str(glob_out),
+        "--left",
+        str(frames / "L" / "f00[01].png"),
+        "--right",
+        str(frames / "R" / "*.png"),
+    ]
+    assert main(args) == 2 and "as many frames" in capsys.readouterr().err
+    # A side-by-side video (MJPG in AVI, which every OpenCV build writes).
+    video = tmp_path / "sbs.avi"
+    vw = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 10, (192, 48))
+    for t in range(3):
+        vw.write(np.concatenate([left, right], axis=1))
+    vw.release()
+    vout = tmp_path / "vout"
+    vout.mkdir()
+    assert main([*base[:-1], str(vout), "--video", str(video), "--formats", "npy"]) == 0
+    assert sorted(p.name for p in vout.iterdir()) == ["frame_000000.npy", "frame_000001.npy"]
+    assert read_npy(vout / "frame_000000.npy").shape == (48, 96)
+    assert main([*base[:-1], str(tmp_path / "missing"), "--video", str(video)]) == 2
+    assert "not a folder" in capsys.readouterr().err
+    assert main([*base, "--video", str(tmp_path / "none.avi")]) == 2
