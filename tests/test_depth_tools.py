@@ -171,3 +171,57 @@ def test_depth_cli_runs_sequences_from_folders_globs_and_videos(tmp_path, capsys
     assert main([*base[:-1], str(tmp_path / "missing"), "--video", str(video)]) == 2
     assert "not a folder" in capsys.readouterr().err
     assert main([*base, "--video", str(tmp_path / "none.avi")]) == 2
+
+
+def _layouts(tmp_path):
+    """One image in each layout: ground truth 10 px (a 4 px unknown strip), images 24x32."""
+    rng = np.random.default_rng(0)
+    img = rng.integers(0, 255, (24, 32, 3), dtype=np.uint8)
+    gt = np.full((24, 32), 10.0, np.float32)
+    gt[:, :4] = np.nan
+    m6 = tmp_path / "m2006" / "Toy"
+    m6.mkdir(parents=True)
+    cv2.imwrite(str(m6 / "view1.png"), img)
+    cv2.imwrite(str(m6 / "view5.png"), img)
+    cv2.imwrite(str(m6 / "disp1.png"), np.nan_to_num(gt * 3, nan=0).astype(np.uint8))
+    m14 = tmp_path / "m2014" / "Toy"
+    m14.mkdir(parents=True)
+    cv2.imwrite(str(m14 / "im0.png"), img)
+    cv2.imwrite(str(m14 / "im1.png"), img)
+    from dualexpo.data.io import write_pfm
+
+    write_pfm(m14 / "disp0GT.pfm", np.nan_to_num(gt, nan=np.inf))
+    k = tmp_path / "kitti"
+    for d in ("image_2", "image_3", "disp_occ_0"):
+        (k / d).mkdir(parents=True)
+    cv2.imwrite(str(k / "image_2" / "000000_10.png"), img)
+    cv2.imwrite(str(k / "image_3" / "000000_10.png"), img)
+    depthio.write_kitti_png(k / "disp_occ_0" / "000000_10.png", gt)
+    return {"middlebury2006": m6.parent, "middlebury2014": m14.parent, "kitti2015": k}, gt
+
+
+def test_score_finds_each_layout_and_scores_predictions_by_hand(tmp_path, capsys):
+    from dualexpo.evaluation.score import find_layout, score
+
+    roots, gt = _layouts(tmp_path)
+    pred = tmp_path / "pred"
+    pred.mkdir()
+    # 11.5 px everywhere: EPE 1.5, bad-1 100 %, bad-2 0 %, D1 0 % (1.5 px is not > 3 px).
+    for layout, root in roots.items():
+        assert find_layout(root) == layout
+        name = "000000_10" if layout == "kitti2015" else "Toy"
+        depthio.write_disparity(pred / f"{name}.npy", np.full(gt.shape, 11.5, np.float32))
+        res = score(root, pred, progress=False)
+        assert res["layout"] == layout and res["images"] == 1
+        m = res["mean"]["pred"]
+        assert (m["epe_px"], m["bad1"], m["bad2"], m["d1"]) == (1.5, 100.0, 0.0, 0.0), (layout, m)
+    # The CLI: the model run on the pairs (and SGBM), a table and score.json; the predictions saved.
+    out = tmp_path / "score_out"
+    assert main(["score", "--gt", str(roots["kitti2015"]), "--sgbm", "--no-progress", "--out", str(out)]) == 0
+    res = json.loads((out / "score.json").read_text())
+    assert res["methods"] == ["model", "sgbm"] and set(res["mean"]["model"]) == {"epe_px", "bad1", "bad2", "bad3", "d1"}
+    assert (out / "pred" / "000000_10.pfm").exists() and "mean" in capsys.readouterr().out
+    assert main(["score", "--gt", str(tmp_path / "pred"), "--out", str(out)]) == 2
+    assert "none of the layouts" in capsys.readouterr().err
+    assert main(["score", "--gt", str(roots["kitti2015"]), "--pred", str(tmp_path), "--out", str(out)]) == 2
+    assert "000000_10" in capsys.readouterr().err

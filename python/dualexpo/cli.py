@@ -481,6 +481,47 @@ def _depth(args: argparse.Namespace) -> int:
     return 0
 
 
+def _score(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .data.io import write_json
+    from .evaluation.score import METRICS, score
+    from .errors import InvalidValueError
+
+    out = Path(args.out)
+    if not out.resolve().parent.is_dir():
+        raise InvalidValueError(f"out: the folder of {args.out!r} does not exist")
+    model, save = None, None
+    if args.pred is None:
+        from .stereo import DualExposureStereo
+
+        model = DualExposureStereo.from_pretrained(
+            args.config, weights=args.weights, device=args.device, precision=args.precision
+        )
+        save = out / "pred"
+        save.mkdir(parents=True, exist_ok=True)
+    res = score(
+        args.gt,
+        args.pred,
+        args.layout,
+        args.gt_scale,
+        model=model,
+        sgbm=args.sgbm,
+        save_pred=save,
+        progress=not args.no_progress,
+    )
+    out.mkdir(exist_ok=True)
+    write_json(out / "score.json", res)
+    head = ["image"] + [f"{m} {k}" for m in res["methods"] for k in METRICS]
+    lines = ["  ".join(f"{h:>14}" for h in head)]
+    for name, row in list(res["per_image"].items()) + [("mean", res["mean"])]:
+        lines.append("  ".join([f"{name[:14]:>14}"] + [f"{row[m][k]:>14.3f}" for m in res["methods"] for k in METRICS]))
+    print("\n".join(lines))
+    what = "the predictions in " + str(args.pred) if args.pred else f"{model.cfg.name} (saved in {save})"
+    print(f"{res['images']} {res['layout']} images, {what}; EPE px, bad-n and D1 % -> {out / 'score.json'}")
+    return 0
+
+
 def _eval(args: argparse.Namespace) -> int:
     from .data.dataset import parse_size
     from .evaluation import protocol, run
@@ -632,6 +673,29 @@ def build_parser() -> argparse.ArgumentParser:
     dp.add_argument("--vis-range", default=None, help="MIN,MAX of the picture's colour bar (px, or m with --calib)")
     dp.add_argument("--no-progress", action="store_true", help="no progress bar (sequences)")
     dp.set_defaults(func=_depth)
+    sc = sub.add_parser(
+        "score",
+        help="EPE, bad-1/2/3 and D1 on your own data with ground truth (Middlebury 2005/2006/2014, KITTI 2015)",
+    )
+    sc.add_argument("--gt", required=True, help="the dataset folder (Middlebury scene folders, or KITTI's training/)")
+    sc.add_argument(
+        "--pred", default=None, help="a folder of predictions (<scene>.pfm/.npy/.png); default: run the model"
+    )
+    sc.add_argument("--layout", default="auto", choices=["auto", "middlebury2006", "middlebury2014", "kitti2015"])
+    sc.add_argument(
+        "--gt-scale",
+        type=float,
+        default=3.0,
+        help="middlebury2006: disparity = disp1.png value / this (3 for third size, 1 for full size; default 3)",
+    )
+    sc.add_argument("--sgbm", action="store_true", help="also score OpenCV's StereoSGBM on the same pixels")
+    sc.add_argument("--config", default="compact", help="network configuration (without --pred)")
+    sc.add_argument("--weights", default=None, help="a checkpoint instead of the shipped weights")
+    sc.add_argument("--device", default=None, help="torch device (default cpu)")
+    sc.add_argument("--precision", default="float32", choices=["float32", "bfloat16", "auto"])
+    sc.add_argument("--out", default="score_out", help="output folder: score.json, and pred/ when the model runs")
+    sc.add_argument("--no-progress", action="store_true")
+    sc.set_defaults(func=_score)
     tr = sub.add_parser("train", help="train the stereo network (single-exposure, then dual-exposure fine-tuning)")
     tr.add_argument("--config", default="compact", choices=sorted(CONFIGS))
     tr.add_argument("--data", default="train_data", help="dataset root (its train split is rendered if missing)")
