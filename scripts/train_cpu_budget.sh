@@ -3,7 +3,7 @@
 # can be stated on this project's 2-core machine: single-exposure training on the furnished 320x96
 # renders, then dual-exposure fine-tuning on those and the 640x192 renders, as inference runs it (frame
 # 2's image warped before encoding, DIS medium with the forward-backward check, a weight floor of 0.1).
-# Step times here (batch 4, crops 96x320): realtime about 2.5-3.3 s single / 3.7-4.8 s dual, default
+# Step times here (batch 4, crops 320x96 = WxH): realtime about 2.5-3.3 s single / 3.7-4.8 s dual, default
 # about 7.3-7.9 s single / 8-12 s dual (2026-12-19: 1.9 hours in all). Both are far below compact's
 # 19,200-step recipe for networks several times its size, so the weights are under-trained and do not
 # ship (experiments/stereo_model_history.md, "Realtime configuration on a CPU budget" and "Default configuration on a
@@ -21,7 +21,7 @@ esac
 # the same videos (320x96 seed 0, 640x192 seed 10), rendered once for every script.
 DATA=${DATA:-.train_data_f}
 OUT=${OUT:-train_out/$CONFIG}
-.venv/bin/dualexpo train --config "$CONFIG" --stage single --steps "${SINGLE_STEPS:-$single_steps}" --batch 4 --crop 96x320 \
+.venv/bin/dualexpo train --config "$CONFIG" --stage single --steps "${SINGLE_STEPS:-$single_steps}" --batch 4 --crop 320x96 \
   --data "$DATA" --out "$OUT/single" --seed "$seed" --checkpoint-every "${CHECKPOINT_EVERY:-100}" --no-progress
 .venv/bin/python - "$DATA" "${DATA}2" "$OUT" "${DUAL_STEPS:-$dual_steps}" "$CONFIG" "$((seed + 1))" "${CHECKPOINT_EVERY:-100}" <<'PY'
 import sys

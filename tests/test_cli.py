@@ -111,3 +111,21 @@ def test_dataset_show_names_videos_by_their_folder(tmp_path, capsys):
     assert "no finished video_00001" in capsys.readouterr().err
     assert cli.main(["dataset", "show", str(tmp_path / "test"), "--frame", "-1", "--out", str(out)]) == 2
     assert cli.main(["dataset", "show", str(tmp_path / "test"), "--frame", "5", "--out", str(out)]) == 2
+
+
+def test_every_option_of_every_command_has_help():
+    """Issue 23: no option without a line in --help."""
+    from dualexpo.cli import build_parser
+
+    missing = []
+
+    def walk(parser, path):
+        for a in parser._actions:
+            if a.__class__.__name__ == "_SubParsersAction":
+                for name, sp in a.choices.items():
+                    walk(sp, path + [name])
+            elif a.option_strings and not a.help:
+                missing.append(f"{' '.join(path)} {a.option_strings[0]}")
+
+    walk(build_parser(), ["dualexpo"])
+    assert not missing, missing

@@ -173,7 +173,7 @@ def test_two_process_gloo_training_with_torchrun(tmp_path):
         "--batch",
         "1",
         "--crop",
-        "32x64",
+        "64x32",
         "--iters",
         "2",
         "--data",
@@ -492,7 +492,7 @@ def test_train_cli_takes_the_exposure_and_flow_options(tmp_path, capsys):
         "--size",
         "96x32",
         "--crop",
-        "32x96",
+        "96x32",
         "--gap-ev",
         "0,3",
         "--contrast-max",
@@ -520,6 +520,7 @@ def test_train_cli_takes_the_exposure_and_flow_options(tmp_path, capsys):
     assert net.fcfg.warp == "images" and net.fcfg.context == "fused" and net.fcfg.flow_confidence == 0.5
     t = state["train"]
     assert t["gap_ev"] == [0.0, 3.0] and t["contrast_max"] == 2.0
+    assert list(t["crop"]) == [32, 96]  # --crop 96x32 is WIDTHxHEIGHT, as every size on the command line
     assert t["fusion"]["flow_preset"] == 2 and t["fusion"]["flow_check"] is True and state["fusion"] == t["fusion"]
     # What inference reads from that file: the switches training used.
     m = DualExposureStereo.from_pretrained(weights=out / "final.pt", precision="float32")

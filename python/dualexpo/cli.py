@@ -59,8 +59,8 @@ def _add_fusion_arguments(p: argparse.ArgumentParser, ablations: bool = True) ->
 def _shown(value, meta) -> str:
     if "default_text" in meta:
         return meta["default_text"]
-    if meta.get("parse") == "HxW" and value is not None:
-        return "x".join(str(v) for v in value)
+    if meta.get("parse") == "WxH" and value is not None:
+        return f"{value[1]}x{value[0]}"  # the field is (height, width); the command line says WxH
     if meta.get("parse") == "LO,HI" and value is not None:
         return ",".join(str(v) for v in value)
     return str(value)
@@ -68,7 +68,7 @@ def _shown(value, meta) -> str:
 
 def _dataclass_values(args: argparse.Namespace, cls) -> dict:
     """The fields of ``cls`` from ``args`` (as ``_add_dataclass_arguments`` made them), parsed; an
-    option given as text ("96x320", "0,3") not given falls back to the field's default."""
+    option given as text ("320x96", "0,3") not given falls back to the field's default."""
     from dataclasses import fields
 
     from .errors import InvalidValueError
@@ -79,11 +79,13 @@ def _dataclass_values(args: argparse.Namespace, cls) -> dict:
             continue
         v, parse = getattr(args, f.name), f.metadata.get("parse")
         if parse is not None and v is not None:
-            sep, kind = ("x", int) if parse == "HxW" else (",", float)
+            sep, kind = ("x", int) if parse == "WxH" else (",", float)
             try:
                 v = tuple(kind(x) for x in str(v).lower().split(sep))
             except ValueError:
                 v = ()
+            if parse == "WxH":
+                v = v[::-1]  # WIDTHxHEIGHT on the command line, as every size there; (height, width) in the field
             if len(v) != 2:
                 raise InvalidValueError(f"{f.name.replace('_', '-')}: expected {parse}, got {getattr(args, f.name)!r}")
         out[f.name] = f.default if v is None else v
@@ -590,7 +592,7 @@ def build_parser() -> argparse.ArgumentParser:
         "(default: memorial where present, else generated)",
     )
     d.add_argument("--camera", choices=["physical", "paper"], default="physical", help="image-formation recipe")
-    d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--seed", type=int, default=0, help="seed of the noise and the generated scene (default 0)")
     d.add_argument("--no-progress", action="store_true", help="no progress bar")
     d.add_argument("--no-depth", action="store_true", help="the exposure control only, without the stereo network")
     d.set_defaults(func=_demo)
@@ -610,7 +612,7 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--size", default=None, help="WIDTHxHEIGHT (default: the paper's 1280x384; things: 448x320)")
     g.add_argument("--seed", type=int, default=None, help="split seed (default: 0 train, 1 test)")
     g.add_argument("--workers", type=int, default=None, help="parallel processes (default: all CPUs)")
-    g.add_argument("--out", default="data_out")
+    g.add_argument("--out", default="data_out", help="output folder; the split goes to OUT/SPLIT (default data_out)")
     g.add_argument(
         "--no-furniture", action="store_true", help="the scenes without street furniture (generator version 2's)"
     )
@@ -619,12 +621,12 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help=_OVERWRITE,
     )
-    g.add_argument("--no-progress", action="store_true")
+    g.add_argument("--no-progress", action="store_true", help="no progress bar")
     g.set_defaults(func=_dataset_generate)
     sh = dsub.add_parser("show", help="a contact sheet PNG of one frame: radiance, captures, disparity, flow")
     sh.add_argument("dir", help="a split folder (or a video folder)")
-    sh.add_argument("--video", type=int, default=0)
-    sh.add_argument("--frame", type=int, default=0)
+    sh.add_argument("--video", type=int, default=0, help="index of the video in the split (default 0)")
+    sh.add_argument("--frame", type=int, default=0, help="index of the frame in the video (default 0)")
     sh.add_argument("--out", default=None, help="PNG path (default: DIR/show.png)")
     sh.set_defaults(func=_dataset_show)
     dp = sub.add_parser(
@@ -681,7 +683,12 @@ def build_parser() -> argparse.ArgumentParser:
     sc.add_argument(
         "--pred", default=None, help="a folder of predictions (<scene>.pfm/.npy/.png); default: run the model"
     )
-    sc.add_argument("--layout", default="auto", choices=["auto", "middlebury2006", "middlebury2014", "kitti2015"])
+    sc.add_argument(
+        "--layout",
+        default="auto",
+        choices=["auto", "middlebury2006", "middlebury2014", "kitti2015"],
+        help="the folder's layout (default: found from its contents)",
+    )
     sc.add_argument(
         "--gt-scale",
         type=float,
@@ -692,12 +699,19 @@ def build_parser() -> argparse.ArgumentParser:
     sc.add_argument("--config", default="compact", help="network configuration (without --pred)")
     sc.add_argument("--weights", default=None, help="a checkpoint instead of the shipped weights")
     sc.add_argument("--device", default=None, help="torch device (default cpu)")
-    sc.add_argument("--precision", default="float32", choices=["float32", "bfloat16", "auto"])
+    sc.add_argument(
+        "--precision",
+        default="float32",
+        choices=["float32", "bfloat16", "auto"],
+        help="network precision (default float32)",
+    )
     sc.add_argument("--out", default="score_out", help="output folder: score.json, and pred/ when the model runs")
-    sc.add_argument("--no-progress", action="store_true")
+    sc.add_argument("--no-progress", action="store_true", help="no progress bar")
     sc.set_defaults(func=_score)
     tr = sub.add_parser("train", help="train the stereo network (single-exposure, then dual-exposure fine-tuning)")
-    tr.add_argument("--config", default="compact", choices=sorted(CONFIGS))
+    tr.add_argument(
+        "--config", default="compact", choices=sorted(CONFIGS), help="network configuration (default compact)"
+    )
     tr.add_argument("--data", default="train_data", help="dataset root (its train split is rendered if missing)")
     tr.add_argument(
         "--world",
@@ -716,17 +730,19 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help=_OVERWRITE,
     )
-    tr.add_argument("--videos", type=int, default=60)
-    tr.add_argument("--frames", type=int, default=8)
+    tr.add_argument("--videos", type=int, default=60, help="training videos (scenes) to render and use (default 60)")
+    tr.add_argument("--frames", type=int, default=8, help="frames per driving video (default 8; things: 2)")
     tr.add_argument(
         "--size", default=None, help="WIDTHxHEIGHT of the training videos (default: 320x96; things: 448x320)"
     )
     tr.add_argument("--init", default=None, help="weights to start from (the single stage's final.pt)")
-    tr.add_argument("--out", default="train_out")
-    tr.add_argument("--device", default=None)
+    tr.add_argument(
+        "--out", default="train_out", help="output folder: last.pt, final.pt, log.jsonl (default train_out)"
+    )
+    tr.add_argument("--device", default=None, help="torch device (default: cuda where present, else cpu)")
     _add_dataclass_arguments(tr, TrainConfig)
     _add_fusion_arguments(tr, ablations=False)  # training's default: the paper's form (--preset shipped: the shipped)
-    tr.add_argument("--no-progress", action="store_true")
+    tr.add_argument("--no-progress", action="store_true", help="no progress bar")
     tr.set_defaults(func=_train)
     ev = sub.add_parser(
         "eval", help="the paper's tables and figures: every controller in closed loop, ablations, DR sweep"
@@ -743,8 +759,8 @@ def build_parser() -> argparse.ArgumentParser:
         "Middlebury), middlebury, or full (the paper's test split; default)",
     )
     ev.add_argument("--quick", action="store_true", help="the same as --protocol quick")
-    ev.add_argument("--videos", type=int, default=None)
-    ev.add_argument("--frames", type=int, default=None)
+    ev.add_argument("--videos", type=int, default=None, help="synthetic test videos (default: the protocol's)")
+    ev.add_argument("--frames", type=int, default=None, help="frames per video (default: the protocol's)")
     ev.add_argument("--size", default=None, help="WIDTHxHEIGHT of the synthetic videos")
     ev.add_argument("--seed", type=int, default=None, help="split seed (default: the split's, 1 for test)")
     ev.add_argument("--middlebury", type=int, default=None, help="Middlebury-based scenes (0: none; skipped if absent)")
@@ -771,29 +787,38 @@ def build_parser() -> argparse.ArgumentParser:
         help="process pool (default), serial, or a Ray cluster (optional extra)",
     )
     ev.add_argument("--workers", type=int, default=None, help="parallel videos (default: 2)")
-    ev.add_argument("--no-progress", action="store_true")
+    ev.add_argument("--no-progress", action="store_true", help="no progress bar")
     ev.set_defaults(func=_eval)
     cam = sub.add_parser("camera", help="the live stereo camera loop (GenICam through Aravis, or simulated)")
     csub = cam.add_subparsers(dest="camera_cmd", required=True)
     cl = csub.add_parser("list", help="cameras Aravis discovers")
     cl.set_defaults(func=_camera_list)
     cr = csub.add_parser("run", help="drive a stereo pair with an exposure controller, logging every frame")
-    cr.add_argument("--backend", choices=["aravis", "sim"], default="aravis")
+    cr.add_argument(
+        "--backend", choices=["aravis", "sim"], default="aravis", help="GenICam cameras (aravis) or a simulated pair"
+    )
     cr.add_argument("--left", help="left camera id (see `dualexpo camera list`)")
     cr.add_argument("--right", help="right camera id")
     cr.add_argument("--video", help="sim: a dataset folder (default: a generated video)")
-    cr.add_argument("--controller", choices=["adec", "average", "gradient", "neural", "fixed_dual"], default="adec")
-    cr.add_argument("--frames", type=int, default=100)
-    cr.add_argument("--out", default="camera_out")
+    cr.add_argument(
+        "--controller",
+        choices=["adec", "average", "gradient", "neural", "fixed_dual"],
+        default="adec",
+        help="exposure controller (default adec)",
+    )
+    cr.add_argument("--frames", type=int, default=100, help="frames to run (default 100)")
+    cr.add_argument(
+        "--out", default="camera_out", help="output folder: frames.jsonl, run.json, pairs (default camera_out)"
+    )
     cr.add_argument("--save-every", type=int, default=10, help="save every k-th pair as PNG (0: none)")
     cr.add_argument("--exposure-ref-ms", type=float, default=5.0, help="the exposure EV 0 means (ms)")
     cr.add_argument("--shutter-max-ms", type=float, default=1000 / 30, help="longest shutter before gain (ms)")
     cr.add_argument("--timeout", type=float, default=2.0, help="seconds to wait for a frame")
-    cr.add_argument("--seed", type=int, default=0)
+    cr.add_argument("--seed", type=int, default=0, help="sim: seed of the capture noise (default 0)")
     cr.add_argument(
         "--overwrite", action="store_true", help="replace an earlier run's log and pairs in --out (default: refuse)"
     )
-    cr.add_argument("--no-progress", action="store_true")
+    cr.add_argument("--no-progress", action="store_true", help="no progress bar")
     cr.set_defaults(func=_camera_run)
     return ap
 

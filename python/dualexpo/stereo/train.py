@@ -54,7 +54,8 @@ class TrainConfig:
 
     steps: int = _opt(2000, "optimiser steps")
     batch: int = _opt(4, "samples per step")
-    crop: Tuple[int, int] = _opt((96, 256), "HEIGHTxWIDTH of the training crops", parse="HxW")
+    # (height, width); the command line takes WIDTHxHEIGHT as for every size.
+    crop: Tuple[int, int] = _opt((96, 256), "WIDTHxHEIGHT of the training crops", parse="WxH")
     lr: float = _opt(4e-4, "peak learning rate of the one-cycle schedule (AdamW)")
     weight_decay: float = _opt(1e-5, "AdamW weight decay")
     gamma: float = _opt(0.9, "the sequence loss's decay over the iterations")
