@@ -401,3 +401,24 @@ def test_sgbm_scores_every_pixel_and_searches_the_range_it_is_given(monkeypatch)
     d = sgbm(img, img, 70)
     np.testing.assert_array_equal(d, [[2, 2, 2, 2, 3], [1, 1, 1, 4, 4], [0, 0, 0, 0, 0]])
     assert seen["numDisparities"] == 80 and seen["minDisparity"] == 0
+
+
+def test_traces_carry_each_pairs_error_and_the_panel_is_where_adecs_gap_is_widest(reference):
+    """Issue 23: per-frame errors in the traces (the figure's fourth row) and the panel's pair chosen
+    where ADEC's two exposures are furthest apart among the scored pairs."""
+    out = reference / "ref"
+    traces = json.loads((out / "traces.json").read_text())
+    res = json.loads((out / "results.json").read_text())
+    for vid, tr in traces.items():
+        errors = tr["errors"]
+        assert set(errors) == set(res["table1"]), vid
+        # The per-pair errors average to the video's share of Table 1 (2 videos, one scored pair each here).
+        assert all(len(e) >= 1 and all(r["mae_px"] >= 0 for r in e) for e in errors.values())
+        ad = {r["frame"]: r["exposure_ev"] for r in tr["controllers"]["adec"]}
+        scored = [r["frame"] for r in errors["adec"]]
+        widest = max(scored, key=lambda t: abs(ad[t + 1] - ad[t]))
+        assert tr["panel_frame"] == widest
+        assert tr["panel_gap_ev"] == pytest.approx(abs(ad[widest + 1] - ad[widest]), abs=1e-3)
+    means = {c: np.mean([r["mae_px"] for tr in traces.values() for r in tr["errors"][c]]) for c in res["table1"]}
+    for c, v in res["table1"].items():
+        assert means[c] == pytest.approx(v["mae_px"], abs=1e-3), c

@@ -164,8 +164,31 @@ def merge(results: Sequence[Dict], cfg) -> Dict[str, Any]:
 
 
 def traces(results: Sequence[Dict]) -> Dict[str, Any]:
-    return {
-        r["id"]: {"labels": r.get("labels"), "base_ev": r.get("base_ev"), "controllers": r["traces"]}
-        for r in results
-        if r["kind"] == "synthetic"
-    }
+    """Per synthetic video: its labels, the controllers' exposure traces, each Table 1 method's MAE
+    on every scored pair ("errors": frame, px) and the panel's pair and ADEC gap there."""
+    from .metrics import row_values
+    from .runner import TABLE1
+
+    out = {}
+    for r in results:
+        if r["kind"] != "synthetic":
+            continue
+        frames = r.get("frames_evaluated") or []
+        errors = {
+            m: [
+                {"frame": int(t), "mae_px": round(row_values(row)["mae_px"], 4)}
+                for t, row in zip(frames, r["rows"].get(m, []))
+                if row
+            ]
+            for m in TABLE1
+            if m in r["rows"]
+        }
+        out[r["id"]] = {
+            "labels": r.get("labels"),
+            "base_ev": r.get("base_ev"),
+            "controllers": r["traces"],
+            "errors": errors,
+            "panel_frame": r.get("panel_frame"),
+            "panel_gap_ev": r.get("panel_gap_ev"),
+        }
+    return out

@@ -53,6 +53,15 @@ def _plt():
     return plt
 
 
+TRACE_COLOURS = (
+    ("adec", "tab:red"),
+    ("average", "tab:blue"),
+    ("gradient", "tab:purple"),
+    ("neural", "tab:green"),
+    ("fixed_dual", "tab:gray"),
+)
+
+
 def figures(out: Path, res: Dict[str, Any], traces: Dict[str, Any], max_traces: int = 3) -> List[str]:
     plt = _plt()
     files: List[str] = []
@@ -60,12 +69,34 @@ def figures(out: Path, res: Dict[str, Any], traces: Dict[str, Any], max_traces: 
     t1 = res["table1"]
     names = [c for c in t1 if t1[c].get("mae_px") is not None]
     if names:
-        fig, axes = plt.subplots(1, 2, figsize=(10, 3.4))
-        vals = [t1[c]["mae_px"] for c in names]
-        axes[0].bar([_short(c) for c in names], vals, color="tab:blue")
-        axes[0].set_ylim(0.97 * min(vals), 1.02 * max(vals))  # the differences, not the common level
+        fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+        vals = np.array([t1[c]["mae_px"] for c in names])
+        # Each controller's bar with the 95% interval of its paired difference to ADEC + fusion,
+        # drawn about its own value: a bar whose interval does not reach ADEC's line differs from it.
+        pv = (res.get("paired_vs_adec") or {}).get("synthetic") or {}
+        err = np.array(
+            [
+                [vals[k] - (t1["adec"]["mae_px"] + pv[c]["lo"]), t1["adec"]["mae_px"] + pv[c]["hi"] - vals[k]]
+                if c in pv and "adec" in t1
+                else [0.0, 0.0]
+                for k, c in enumerate(names)
+            ]
+        ).T.clip(min=0)
+        cols = [
+            {"worse": "tab:green", "better": "tab:red"}.get(pv.get(c, {}).get("verdict"), "tab:blue") for c in names
+        ]
+        axes[0].bar([_short(c) for c in names], vals, color=cols, yerr=err, capsize=4, ecolor="k")
+        lo, hi = float((vals - err[0]).min()), float((vals + err[1]).max())
+        pad = 0.15 * max(hi - lo, 1e-3)
+        axes[0].set_ylim(lo - pad, hi + pad)  # the differences, not the common level: the axis does not start at 0
+        if "adec" in t1:
+            axes[0].axhline(t1["adec"]["mae_px"], color="tab:red", ls=":", lw=1)
+        for k, v in enumerate(vals):
+            axes[0].annotate(f"{v:.3f}", (k, v), textcoords="offset points", xytext=(0, 3), ha="center", fontsize=7)
         axes[0].set_ylabel("disparity MAE [px]")
-        axes[0].set_title("synthetic test split")
+        axes[0].set_title(
+            "synthetic test split (bars: paired 95% interval to ADEC; green: ADEC better, not 0-based)", fontsize=8
+        )
         dm = [c for c in names if t1[c].get("depth_mae_m") is not None]
         if dm:
             dv = [t1[c]["depth_mae_m"] for c in dm]
@@ -145,7 +176,7 @@ def figures(out: Path, res: Dict[str, Any], traces: Dict[str, Any], max_traces: 
     ids = sorted(traces, key=lambda i: (not (traces[i].get("labels") or {}).get("events"), i))[:max_traces]
     for vid in ids:
         tr = traces[vid]
-        fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+        fig, axes = plt.subplots(4, 1, figsize=(10.5, 8.6), sharex=True)
         for name, col in (
             ("average", "tab:blue"),
             ("gradient", "tab:purple"),
@@ -172,7 +203,7 @@ def figures(out: Path, res: Dict[str, Any], traces: Dict[str, Any], max_traces: 
             axes[0].scatter([r["frame"] for r in rr], [r["exposure_ev"] for r in rr], c=cols, marker=mk, s=18, zorder=3)
             axes[0].scatter([], [], c="k", marker=mk, s=18, label=f"ADEC e{par + 1}")
         axes[0].set_ylabel("exposure [EV]")
-        axes[0].legend(fontsize=7, ncol=3)
+        axes[0].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # beside, not over, the markers
         axes[0].set_title(
             f"{vid}: {(tr.get('labels') or {}).get('time_of_day', '')} (ADEC markers: red diverge, "
             "orange hold, blue skewness)",
@@ -186,7 +217,18 @@ def figures(out: Path, res: Dict[str, Any], traces: Dict[str, Any], max_traces: 
         axes[2].plot([r["frame"] for r in ad], [r["S"] for r in ad], "-", color="tab:green")
         axes[2].axhline(0, color="k", lw=0.5)
         axes[2].set_ylabel("ADEC S")
-        axes[2].set_xlabel("frame")
+        # The error of each scored pair, per controller: where the second exposure pays.
+        for name, col in TRACE_COLOURS:
+            e = (tr.get("errors") or {}).get(name) or []
+            if e:
+                axes[3].plot(
+                    [r["frame"] for r in e], [r["mae_px"] for r in e], "o-", color=col, ms=3, lw=1, label=_short(name)
+                )
+        if tr.get("panel_frame") is not None:
+            axes[3].axvline(tr["panel_frame"], color="k", ls=":", lw=0.8)
+        axes[3].set_ylabel("MAE [px]")
+        axes[3].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+        axes[3].set_xlabel("frame")
         for ev in (tr.get("labels") or {}).get("events") or []:
             for a in axes:
                 a.axvline(ev["frame"], color="tab:orange", ls="--", lw=0.8)
@@ -196,13 +238,17 @@ def figures(out: Path, res: Dict[str, Any], traces: Dict[str, Any], max_traces: 
         plt.close(fig)
         files.append(f"traces_{vid}.png")
     # Qualitative panels.
-    for p in sorted((out / "cache").glob("synthetic_*_panel.npz")):
+    # Panels of the videos where ADEC's gap is widest at the panel's pair (of those that kept one).
+    candidates = sorted((out / "cache").glob("synthetic_*_panel.npz"))
+    gap = {p: (traces.get(p.name.replace("_panel.npz", "")) or {}).get("panel_gap_ev") or 0.0 for p in candidates}
+    n_panels = int((res.get("config") or {}).get("panels", 2))
+    for p in sorted(sorted(candidates, key=lambda q: -gap[q])[:n_panels]):
         z = np.load(p)
         vid = p.name.replace("_panel.npz", "")
         preds = [k for k in ("pred_adec", "pred_average", "pred_gradient", "pred_neural", "pred_fixed_dual") if k in z]
         gt = z["gt"]
         vmax = float(np.nanpercentile(gt, 99)) if np.isfinite(gt).any() else 1.0
-        fig, axes = plt.subplots(3, 4, figsize=(14, 5.4))
+        fig, axes = plt.subplots(4, 4, figsize=(14, 7.2))
         ims = [
             ("ADEC frame 1", z["adec_1"]),
             ("ADEC frame 2", z["adec_2"]),
@@ -224,6 +270,15 @@ def figures(out: Path, res: Dict[str, Any], traces: Dict[str, Any], max_traces: 
         for a, k in zip(axes[2], preds[:4]):
             a.imshow(np.abs(z[k] - gt), cmap="inferno", vmin=0, vmax=3)
             a.set_title(f"|error| {_short(k[5:])} (0-3 px)", fontsize=9)
+        # Where the dual exposure wins: each single-exposure controller's |error| minus ADEC's.
+        if "pred_adec" in z:
+            ea = np.abs(z["pred_adec"] - gt)
+            for a, k in zip(axes[3], [k for k in preds if k != "pred_adec"][:4]):
+                a.imshow(np.abs(z[k] - gt) - ea, cmap="RdBu_r", vmin=-2, vmax=2)
+                a.set_title(f"|err| {_short(k[5:])} - |err| ADEC (red: ADEC better, +-2 px)", fontsize=8)
+        gap_text = f"; ADEC gap {traces[vid]['panel_gap_ev']:.2f} EV" if traces.get(vid, {}).get("panel_gap_ev") else ""
+        frame_text = f"frame {traces[vid]['panel_frame']}" if traces.get(vid, {}).get("panel_frame") is not None else ""
+        fig.suptitle(f"{vid} {frame_text}{gap_text}", fontsize=9)
         for a in axes.ravel():
             a.axis("off")
         fig.tight_layout()

@@ -203,7 +203,7 @@ def settings_key(cfg: EvalConfig) -> str:
         "neural": _file_hash(neural_weights()),
         "native": _file_hash(Path(_native.__file__)),
         "presets": {k: v.as_dict() for k, v in PRESETS.items()},
-        "version": 3,
+        "version": 4,
     }
     return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:20]
 
@@ -271,6 +271,10 @@ def _disparity_range(gt: np.ndarray, valid: np.ndarray, model) -> int:
     return int(min(max(np.ceil(top), 16), model.cfg.max_disp_px))
 
 
+# Videos that keep a panel, per panel the report shows (it shows those where ADEC's gap is widest).
+PANEL_CANDIDATES = 3
+
+
 def _job_seed(job_id: str) -> int:
     return int(hashlib.sha256(job_id.encode()).hexdigest()[:8], 16)
 
@@ -296,18 +300,27 @@ def _closed_loop(
     frames = scored_frames(len(video), warmup, 2 * cfg.pair_stride)
     gaps, dr = [], []
     panel_gt = None
+    # The panel's pair: the scored pair where ADEC's two exposures are furthest apart (its gap open).
+    ad = caps.get("adec")
+    t_panel = (
+        max(frames, key=lambda t: abs(ad.exposure_ev[t + 1] - ad.exposure_ev[t]))
+        if (ad is not None and frames)
+        else None
+    )
+    if t_panel is None and frames:
+        t_panel = frames[0]
     fb = dict(focal_px=calib.focal_px, baseline_m=calib.baseline_m) if calib is not None else {}
     for t in frames:
         f = video[t]
         valid = f.valid_left()
         gt = f.disparity_left  # image_row scores finite values under `valid` only
         dr.append(dynamic_range_db(f.radiance_left))
-        if panel and t == frames[0]:
+        if panel and t == t_panel:
             panel_gt = np.where(valid, gt, np.nan)
 
         def add(method, pred):
             rows.setdefault(method, []).append(image_row(pred, gt, valid, **fb))
-            if t == frames[0]:
+            if t == t_panel:
                 preds_first[method] = pred
 
         for n in names:
@@ -350,8 +363,10 @@ def _closed_loop(
         },
     }
     if panel and frames:
-        t = frames[0]
+        t = t_panel
         single = "average" if "average" in caps else None
+        out["panel_frame"] = t
+        out["panel_gap_ev"] = abs(ad.exposure_ev[t + 1] - ad.exposure_ev[t]) if ad is not None else None
         out["_panel"] = {
             "adec_1": caps["adec"].left[t],
             "adec_2": caps["adec"].left[t + 1],
@@ -446,7 +461,14 @@ def _compute(job: Dict[str, Any], cfg: EvalConfig) -> Dict[str, Any]:
 
         video = Video.open(job["path"])
         res = _closed_loop(
-            video, cfg.controllers, cfg, seed, models, cfg.warmup, panel=job["index"] < cfg.panels, ablations=True
+            video,
+            cfg.controllers,
+            cfg,
+            seed,
+            models,
+            cfg.warmup,
+            panel=job["index"] < PANEL_CANDIDATES * cfg.panels,
+            ablations=True,
         )
         res["labels"] = {k: video.labels.get(k) for k in ("time_of_day", "events", "dr_db")}
         return res
