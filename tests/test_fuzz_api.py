@@ -287,3 +287,19 @@ def test_the_cli_survives_any_arguments(files, tmp_path_factory, capsys):
         case()
     finally:
         os.chdir(cwd)
+
+
+def test_defects_the_fuzz_found_stay_fixed():
+    """Each found by the runs above, each a named error now: an exposure int beyond float64 (a
+    TypeError), 10^9 iterations (a hang), a gray frame 2 with an RGB frame 1 (a numpy broadcast
+    ValueError)."""
+    from dualexpo.errors import InvalidValueError, ShapeError
+
+    m = _model()
+    rgb = np.random.default_rng(0).integers(0, 255, (16, 16, 3), dtype=np.uint8)
+    with pytest.raises(InvalidValueError, match="ev2"):
+        m(rgb, rgb, rgb, rgb, ev1=0, ev2=10**40)
+    with pytest.raises(InvalidValueError, match="iters"):
+        m(rgb, rgb, iters=10**9)
+    with pytest.raises(ShapeError, match="left2"):
+        m(rgb, rgb, rgb[..., 0], rgb[..., 0])

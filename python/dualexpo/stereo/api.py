@@ -327,6 +327,10 @@ class DualExposureStereo:
                 f"iters: expected an integer in [1, {MAX_ITERS}] (None: the config's), got {iters!r}"
             )
         _check_exposures(ev1, ev2)
+        if numpy_in:  # gray and RGB images are not mixed (the flows and the exposure ratio compare them)
+            for name, img in (("right1", right1), ("left2", left2), ("right2", right2)):
+                if img is not None and img.shape != left1.shape:
+                    raise ShapeError(f"{name}: expected left1's shape {left1.shape}, got {img.shape}")
         l1, r1 = self._as_tensor(left1, "left1"), self._as_tensor(right1, "right1")
         if l1.shape != r1.shape:
             raise ShapeError(f"right1: expected left1's shape {tuple(l1.shape)}, got {tuple(r1.shape)}")
