@@ -7,6 +7,7 @@ an exit 0 leaves the output it promised.
 records the long runs). Left out of the CLI fuzz, each for its own tests: `train`, `eval` and `demo`
 (any valid value starts minutes of work) and `camera run --backend aravis` (needs cameras)."""
 
+import json
 import os
 from pathlib import Path
 
@@ -163,6 +164,12 @@ def files(tmp_path_factory):
     paths["garbage"].write_bytes(b"\x89PNG garbage")
     paths["text"].write_text("not an image\n")
     data.generate(root / "ds", "train", videos=1, frames=2, size=(32, 24), workers=1, progress=False)
+    scene = root / "mb" / "Toy"  # a Middlebury 2006 layout for `score`
+    scene.mkdir(parents=True)
+    cv2.imwrite(str(scene / "view1.png"), img)
+    cv2.imwrite(str(scene / "view5.png"), np.roll(img, -2, axis=1))
+    cv2.imwrite(str(scene / "disp1.png"), np.full(img.shape[:2], 6, np.uint8))
+    paths["middlebury"] = root / "mb"
     paths["dataset"] = root / "ds" / "train"
     paths["video"] = root / "ds" / "train" / "video_00000"
     return root, paths
@@ -211,6 +218,7 @@ def argvs(draw, parser, paths, out):
                 ("dataset", "show"),
                 ("camera", "run"),
                 ("camera", "list"),
+                ("score",),
             ]
         )
     )
@@ -241,6 +249,8 @@ def argvs(draw, parser, paths, out):
             ),
         ]
         argv += ["--out", str(out / "cam"), "--no-progress", "--overwrite"]
+    if path == ("score",) and draw(st.integers(0, 4)):
+        argv += ["--gt", str(paths["middlebury"]), "--no-progress", "--out", str(out / "score")]
     if path == ("dataset", "generate"):
         argv += ["--out", str(out / "gen"), "--no-progress", "--workers", "1"]
     for flag, pool in FORCED.get(path, []):
@@ -275,18 +285,22 @@ def test_the_cli_survives_any_arguments(files, tmp_path_factory, capsys):
         except SystemExit as e:  # argparse: --help (0) and usage errors (2)
             code = e.code
         captured = capsys.readouterr()
+        tally[f"{argv[0]} exit {code}"] = tally.get(f"{argv[0]} exit {code}", 0) + 1
         assert code in (0, 1, 2), (argv, code, captured.err[-500:])
         assert "Traceback" not in captured.err, (argv, captured.err[-2000:])
         if code == 0 and argv[0] == "depth" and "--help" not in argv and "-h" not in argv:
             target = argv[len(argv) - 1 - argv[::-1].index("--out") + 1] if "--out" in argv else "disparity.pfm"
             assert Path(target).is_file(), (argv, target)
 
+    tally = {}
     cwd = os.getcwd()
     os.chdir(out)  # the default outputs (disparity.pfm, camera_out/) land in the fuzz's own folder
     try:
         case()
     finally:
         os.chdir(cwd)
+        if os.environ.get("DUALEXPO_FUZZ_TALLY"):  # the long runs record what the cases did
+            Path(os.environ["DUALEXPO_FUZZ_TALLY"]).write_text(json.dumps(dict(sorted(tally.items())), indent=1))
 
 
 def test_defects_the_fuzz_found_stay_fixed():
