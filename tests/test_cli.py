@@ -129,3 +129,65 @@ def test_every_option_of_every_command_has_help():
 
     walk(build_parser(), ["dualexpo"])
     assert not missing, missing
+
+
+def test_the_rest_of_issue_26_item_6_are_named_errors(tmp_path, capsys):
+    """Each was a traceback: a gray left1 with RGB others, an empty or giant-header .hdr scene, a
+    string .npy scene, dataset generate --workers -1 and --seed -1."""
+    import cv2
+    import numpy as np
+
+    from dualexpo.cli import main
+
+    img = np.random.default_rng(0).integers(0, 255, (32, 48, 3), dtype=np.uint8)
+    cv2.imwrite(str(tmp_path / "l.png"), img)
+    cv2.imwrite(str(tmp_path / "g.png"), img[..., 0])
+    (tmp_path / "empty.hdr").write_bytes(b"")
+    (tmp_path / "huge.hdr").write_bytes(b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 999999999 +X 999999999\n")
+    np.save(tmp_path / "s.npy", np.array(["a", "b"]))
+    l, g = str(tmp_path / "l.png"), str(tmp_path / "g.png")
+    cases = [
+        (
+            ["depth", "--left1", g, "--right1", l, "--left2", l, "--right2", l, "--out", str(tmp_path / "d.pfm")],
+            "right1",
+        ),
+        *[
+            (
+                [
+                    "demo",
+                    "--scene",
+                    str(tmp_path / f),
+                    "--frames",
+                    "12",
+                    "--no-depth",
+                    "--out",
+                    str(tmp_path / f"o{k}"),
+                ],
+                "path",
+            )
+            for k, f in enumerate(("empty.hdr", "huge.hdr", "s.npy"))
+        ],
+        (
+            [
+                "dataset",
+                "generate",
+                "--workers",
+                "-1",
+                "--videos",
+                "1",
+                "--size",
+                "32x24",
+                "--out",
+                str(tmp_path / "g1"),
+            ],
+            "workers",
+        ),
+        (
+            ["dataset", "generate", "--seed", "-1", "--videos", "1", "--size", "32x24", "--out", str(tmp_path / "g2")],
+            "seed",
+        ),
+    ]
+    for argv, word in cases:
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert word in err and "Traceback" not in err, (argv, err[-300:])

@@ -427,12 +427,11 @@ def _depth(args: argparse.Namespace) -> int:
     log = logging.getLogger("dualexpo")
     if not args.sequence:
         imgs = [read(p) for p in (args.left1, args.right1, args.left2, args.right2)]
-        dual = imgs[2] is not None
-        if dual and args.ev1 is None:
-            ratio = model._ratio(imgs[0], imgs[2], None, None)
-            print(f"exposures: frame 2 / frame 1 = {ratio:.3f} (2^{math.log2(ratio):+.2f}), estimated from the images")
         log.info("running %s on a %dx%d pair", model.cfg.name, imgs[0].shape[1], imgs[0].shape[0])
         disp = model(*imgs, ev1=args.ev1, ev2=args.ev2, iters=args.iters)
+        if imgs[2] is not None and args.ev1 is None:  # after the call, which checked the images
+            ratio = model._ratio(imgs[0], imgs[2], None, None)
+            print(f"exposures: frame 2 / frame 1 = {ratio:.3f} (2^{math.log2(ratio):+.2f}), estimated from the images")
         for path in args.out_files:
             write_disparity(path, disp, imgs[0], calib)
         if args.vis:

@@ -66,13 +66,20 @@ def load_radiance(path: "str | os.PathLike") -> np.ndarray:
         magic = buf.find(b"#?")
         if suffix != ".pfm" and magic > 0:
             buf = buf[magic:]
-        img = cv2.imdecode(np.frombuffer(buf, np.uint8), cv2.IMREAD_UNCHANGED)
+        try:
+            img = cv2.imdecode(np.frombuffer(buf, np.uint8), cv2.IMREAD_UNCHANGED) if buf else None
+        except cv2.error as e:  # an empty file, or a header claiming an image beyond OpenCV's limits
+            raise InvalidValueError(
+                f"path: OpenCV could not decode {str(p)!r} ({str(e).strip().splitlines()[-1][:120]})"
+            ) from None
         if img is None:
             raise InvalidValueError(f"path: OpenCV could not decode {str(p)!r} as {suffix}")
         if img.ndim == 3:
             img = img[..., ::-1]  # BGR -> RGB
     else:
         raise InvalidValueError(f"path: expected a .hdr, .exr, .pfm or .npy radiance map, got {p.suffix!r}")
+    if not (np.issubdtype(img.dtype, np.floating) or np.issubdtype(img.dtype, np.integer)) or img.dtype == np.bool_:
+        raise InvalidValueError(f"path: expected numbers in {str(p)!r}, got dtype {img.dtype}")
     img = np.ascontiguousarray(img, dtype=np.float32)
     if img.ndim == 2:
         img = np.repeat(img[..., None], 3, axis=2)

@@ -394,6 +394,10 @@ def generate(
     seed = cfg["seed"] if seed is None else int(seed)
     if videos < 1 or frames < 1:
         raise InvalidValueError(f"videos, frames: expected >= 1, got {videos}, {frames}")
+    if seed < 0:
+        raise InvalidValueError(f"seed: expected an integer >= 0, got {seed}")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise InvalidValueError(f"workers: expected an integer >= 1 (None: every CPU), got {workers!r}")
     if world in THINGS_LIGHTING and frames != 2:
         raise InvalidValueError(f"frames: the things world renders scenes of 2 frames, got {frames}")
     if len(size) != 2 or not all(16 <= int(s) <= 8192 for s in size):
