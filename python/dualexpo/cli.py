@@ -523,6 +523,30 @@ def _score(args: argparse.Namespace) -> int:
     return 0
 
 
+def _export(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .data.dataset import parse_size
+    from .errors import InvalidValueError
+    from .stereo import DualExposureStereo
+    from .stereo.export import export_onnx
+
+    if Path(args.out).suffix.lower() != ".onnx":
+        raise InvalidValueError(f"out: expected a .onnx file name, got {args.out!r}")
+    if not Path(args.out).resolve().parent.is_dir():
+        raise InvalidValueError(f"out: the folder of {args.out!r} does not exist")
+    size = parse_size(args.size)
+    model = DualExposureStereo.from_pretrained(
+        args.config, weights=args.weights, precision="float32", preset=args.preset, **_fusion_switches(args)
+    )
+    if args.iters is not None and not 1 <= args.iters <= 256:
+        raise InvalidValueError(f"--iters: expected 1..256, got {args.iters}")
+    export_onnx(model.net, args.out, size, dual=args.dual, iters=args.iters)
+    inputs = "left1 right1 left2 right2 flow_left flow_right ratio" if args.dual else "left right"
+    print(f"wrote {args.out}: {model.cfg.name} at {size[0]}x{size[1]}, inputs {inputs} -> disparity")
+    return 0
+
+
 def _eval(args: argparse.Namespace) -> int:
     from .data.dataset import parse_size
     from .evaluation import protocol, run
@@ -707,6 +731,17 @@ def build_parser() -> argparse.ArgumentParser:
     sc.add_argument("--out", default="score_out", help="output folder: score.json, and pred/ when the model runs")
     sc.add_argument("--no-progress", action="store_true", help="no progress bar")
     sc.set_defaults(func=_score)
+    ex = sub.add_parser("export", help="the stereo network as an ONNX graph (for ONNX Runtime, OpenVINO, TensorRT)")
+    ex.add_argument("--config", default="compact", help="network configuration (default compact)")
+    ex.add_argument("--weights", default=None, help="a checkpoint instead of the shipped weights")
+    ex.add_argument("--size", default="640x384", help="WIDTHxHEIGHT of the images the graph takes (default 640x384)")
+    ex.add_argument("--dual", action="store_true", help="the two-exposure graph (flows and ratio as inputs)")
+    ex.add_argument(
+        "--iters", type=int, default=None, help="refinement iterations in the graph (default: the config's)"
+    )
+    _add_fusion_arguments(ex)
+    ex.add_argument("--out", default="dualexpo.onnx", help="the .onnx file (default dualexpo.onnx)")
+    ex.set_defaults(func=_export)
     tr = sub.add_parser("train", help="train the stereo network (single-exposure, then dual-exposure fine-tuning)")
     tr.add_argument(
         "--config", default="compact", choices=sorted(CONFIGS), help="network configuration (default compact)"

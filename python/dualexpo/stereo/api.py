@@ -140,11 +140,25 @@ class DualExposureStereo:
     rounding. Each new input size compiles again (seconds to tens of seconds), and torch compiles one
     function at most ``torch._dynamo.config.recompile_limit`` times in a process before it runs it
     eager: it pays in a camera loop at a fixed size. On CPUs inductor needs a C++ compiler.
-    docs/benchmarks.md has the measured gain."""
+    docs/benchmarks.md has the measured gain.
+
+    ``runtime``: "torch" (eager, the Rust correlation on CPU) or "onnxruntime": the network exported
+    to ONNX (``export.export_onnx``, the correlation in standard ops) at each input size on first use,
+    cached on disk, and run by ONNX Runtime on the CPU in float32; the flows and the exposure ratio
+    are computed as for torch and fed to the graph."""
 
     def __init__(
-        self, net: RAFTStereo, device: Optional[str] = None, precision: str = "float32", compile: bool = False
+        self,
+        net: RAFTStereo,
+        device: Optional[str] = None,
+        precision: str = "float32",
+        compile: bool = False,
+        runtime: str = "torch",
     ) -> None:
+        from .export import RUNTIMES
+
+        if runtime not in RUNTIMES:
+            raise InvalidValueError(f"runtime: expected one of {RUNTIMES}, got {runtime!r}")
         self.device = torch.device(device or "cpu")
         self.precision = resolve_precision(precision, self.device)
         dtype = torch.bfloat16 if self.precision == "bfloat16" else torch.float32
@@ -157,6 +171,16 @@ class DualExposureStereo:
         self.compiled = compile
         if compile:
             _compile_parts(self.net, self.device)
+        self.runtime = runtime
+        self._onnx = None
+        if runtime == "onnxruntime":
+            from .export import OnnxEngine
+
+            if self.device.type != "cpu" or self.precision != "float32" or compile:
+                raise InvalidValueError(
+                    "runtime: onnxruntime runs float32 on the CPU here (device cpu, precision float32, no compile)"
+                )
+            self._onnx = OnnxEngine(self.net)
 
     @classmethod
     def from_pretrained(
@@ -167,12 +191,13 @@ class DualExposureStereo:
         precision: str = "auto",
         preset: Optional[str] = None,
         compile: bool = False,
+        runtime: str = "torch",
         **switches,
     ) -> "DualExposureStereo":
         """The shipped weights of ``config`` (or the checkpoint ``weights``). ``switches`` are
         ``FusionConfig`` fields (e.g. ``fusion="image"``, ``flow_confidence=0``); each one given wins,
         then ``preset`` ("paper" or "shipped") where given, then what the weights file records, then
-        the shipped preset. ``compile``: see ``DualExposureStereo``."""
+        the shipped preset. ``compile`` and ``runtime``: see ``DualExposureStereo``."""
         from .train import model_from_state, read_checkpoint
 
         cfg = get_config(config)
@@ -187,13 +212,15 @@ class DualExposureStereo:
         state = read_checkpoint(path)
         fusion = resolve_fusion(FusionConfig.from_checkpoint(state), preset, **switches)
         net = model_from_state(state, path, expect=cfg, fusion=fusion)
-        return cls(net, device, precision, compile)
+        if runtime == "onnxruntime" and precision == "auto":
+            precision = "float32"  # the exported graph is float32
+        return cls(net, device, precision, compile, runtime)
 
     def with_variant(self, **changes) -> "DualExposureStereo":
         """The same weights with other fusion switches (``FusionConfig`` fields: the paper's ablations)."""
         net = RAFTStereo(self.cfg, self.fusion.variant(**changes))
         net.load_state_dict({k: v.float() for k, v in self.net.state_dict().items()})
-        return DualExposureStereo(net, str(self.device), self.precision, self.compiled)
+        return DualExposureStereo(net, str(self.device), self.precision, self.compiled, self.runtime)
 
     @staticmethod
     def _as_tensor(img, arg: str) -> torch.Tensor:
@@ -235,7 +262,11 @@ class DualExposureStereo:
         prev = None
         for left, right, ev in frames:
             l, r = self._as_tensor(left, "left"), self._as_tensor(right, "right")
-            feats = self.net.encode(l.to(self.device), r.to(self.device)) if self.fusion.fusion == "feature" else None
+            feats = (
+                self.net.encode(l.to(self.device), r.to(self.device))
+                if self.fusion.fusion == "feature" and self._onnx is None
+                else None
+            )
             if prev is not None:
                 pl, pr, pev, pfeats = prev
                 yield self(
@@ -364,5 +395,9 @@ class DualExposureStereo:
                 ratio=torch.tensor(ratios, device=self.device),
                 features=_features,
             )
-        out = self.net(l1.to(self.device), r1.to(self.device), iters=iters, final_only=True, **kw)[-1]
+        if self._onnx is not None:  # the exported graph (the flows and the ratio as computed above)
+            kw.pop("features", None)
+            out = self._onnx(l1, r1, iters=iters, **kw)
+        else:
+            out = self.net(l1.to(self.device), r1.to(self.device), iters=iters, final_only=True, **kw)[-1]
         return out[0, 0].cpu().numpy().astype(np.float32) if numpy_in else out

@@ -116,6 +116,15 @@ def _pool2(x):
     return F.avg_pool2d(x, 3, stride=2, padding=1)
 
 
+def _pool_to(x, size):
+    """``F.adaptive_avg_pool2d(x, size)``; where the sides divide (always, for the padded images) as a
+    plain average pool with a constant kernel, which an ONNX export can take (the same values)."""
+    h, w = int(x.shape[-2]), int(x.shape[-1])
+    if h % size[0] == 0 and w % size[1] == 0:
+        return F.avg_pool2d(x, (h // size[0], w // size[1]))
+    return F.adaptive_avg_pool2d(x, size)
+
+
 def _interp(x, like):
     return F.interpolate(x, size=like.shape[-2:], mode="bilinear", align_corners=True)
 
@@ -128,6 +137,9 @@ class RAFTStereo(nn.Module):
         super().__init__()
         self.cfg = cfg
         self.fcfg = fusion if fusion is not None else FusionConfig()
+        # The correlation's implementation (``CorrPyramid``'s impl): "auto" (the Rust kernel on CPU),
+        # or "torch" (standard ops only: what an ONNX export traces).
+        self.corr_impl = "auto"
         hd = cfg.hidden_dims
         self.fnet = Encoder(cfg.widths, cfg.feat_dim, "instance", cfg.n_downsample)
         ctx_out = hd[0] + cfg.context_dim
@@ -227,21 +239,21 @@ class RAFTStereo(nn.Module):
     def _fuse_features(self, feats, imgs, flows, confs=(None, None)):
         l1, r1, l2, r2 = (f.float() for f in feats)  # fusion and warping in float32 (sub-pixel positions)
         il1, ir1, il2, ir2 = imgs
-        size = l1.shape[-2:]
+        size = (int(l1.shape[-2]), int(l1.shape[-1]))  # plain ints: an ONNX export takes them as constants
         out = []
         for f1, f2, i1, i2, flow, conf in (
             (l1, l2, il1, il2, flows[0], confs[0]),
             (r1, r2, ir1, ir2, flows[1], confs[1]),
         ):
-            w1 = F.adaptive_avg_pool2d(self._weight(i1), size)
-            w2 = F.adaptive_avg_pool2d(self._weight(i2), size)
+            w1 = _pool_to(self._weight(i1), size)
+            w2 = _pool_to(self._weight(i2), size)
             # A feature cell keeps the fraction of its pixels that have a match in frame 2 (each
             # counted with its deformation confidence, where ``flow_confidence`` is on).
             flow, ok = self._motion(flow, i1)
             # With warp="images" frame 2 is on frame 1's grid already (``_prewarp``: its flows are 0
             # where it has a match), and ``warp`` returns a zero-flow input as it is.
             f2w, w2w = self._warp_with_weight(f2, w2, resize_flow(flow, size))
-            out.append(fuse(f1, f2w, w1, w2w * F.adaptive_avg_pool2d(self._soft_match(ok, conf), size)))
+            out.append(fuse(f1, f2w, w1, w2w * _pool_to(self._soft_match(ok, conf), size)))
         return out[0], out[1]
 
     def _prewarp(self, left2, right2, flow_left, flow_right):
@@ -299,7 +311,9 @@ class RAFTStereo(nn.Module):
             levels.append(_pool2(levels[-1]))
         hs = [torch.tanh(self.hinit[k](c)) for k, c in enumerate(levels)]
         czqr = [self.czqr[k](F.relu(self.cinit[k](c))).chunk(3, dim=1) for k, c in enumerate(levels)]
-        corr = CorrPyramid(fmap_l.float(), fmap_r.float(), cfg.band, cfg.corr_levels, cfg.corr_radius)
+        corr = CorrPyramid(
+            fmap_l.float(), fmap_r.float(), cfg.band, cfg.corr_levels, cfg.corr_radius, impl=self.corr_impl
+        )
         b, _, h, w = fmap_l.shape
         # The disparity stays float32 whatever the network's dtype (bfloat16 would round it to 1/128).
         disp = torch.zeros(b, 1, h, w, dtype=torch.float32, device=fmap_l.device)

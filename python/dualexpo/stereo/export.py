@@ -1,0 +1,168 @@
+"""The stereo network as an ONNX graph, and ONNX Runtime as the engine behind ``DualExposureStereo``.
+
+``export_onnx`` traces the network at one input size with the correlation in standard ops
+(``corr.volume_torch`` / ``lookup_torch``: the same band volume, pyramid and lookup as the Rust
+kernel, which stays the torch path). Two graphs per size:
+
+* single: inputs ``left``, ``right`` (1, 3, H, W) float32 in [0, 1] -> ``disparity`` (1, 1, H, W);
+* dual: inputs ``left1``, ``right1``, ``left2``, ``right2``, ``flow_left``, ``flow_right`` (1, 2, H, W,
+  px from frame 1 to frame 2, NaN = no match) and ``ratio`` (1,) = e2 / e1 -> ``disparity``. The fusion
+  (warping, intensity weights, deformation confidence) is in the graph; the flows are computed
+  outside it as for the torch path (OpenCV DIS), so both engines fuse the same flows. One departure
+  from the torch path: torch skips the resampling of a flow that is zero everywhere (the graph
+  resamples it, which moves values by about 1e-5 before the GRU).
+
+The graph's refinement iterations are fixed when it is exported. ``OnnxEngine`` keeps one session per
+(size, single or dual, iterations), exported on first use into a cache folder
+(``DUALEXPO_CACHE`` or ``~/.cache/dualexpo``) and reused by the weights' SHA-256.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import warnings
+from pathlib import Path
+from typing import Dict, Optional, Tuple
+
+import numpy as np
+import torch
+
+from ..errors import InvalidValueError
+
+__all__ = ["export_onnx", "OnnxEngine", "RUNTIMES", "cache_dir"]
+
+RUNTIMES = ("torch", "onnxruntime")
+OPSET = 18
+
+
+class _Single(torch.nn.Module):
+    def __init__(self, net, iters: int) -> None:
+        super().__init__()
+        self.net, self.iters = net, iters
+
+    def forward(self, left, right):
+        return self.net(left, right, iters=self.iters, final_only=True)[-1]
+
+
+class _Dual(torch.nn.Module):
+    def __init__(self, net, iters: int) -> None:
+        super().__init__()
+        self.net, self.iters = net, iters
+
+    def forward(self, left1, right1, left2, right2, flow_left, flow_right, ratio):
+        return self.net(left1, right1, left2, right2, flow_left, flow_right, ratio, iters=self.iters, final_only=True)[
+            -1
+        ]
+
+
+def _float_copy(net):
+    """A float32, contiguous-format copy of ``net`` whose correlation is the torch one."""
+    from .model import RAFTStereo
+
+    copy = RAFTStereo(net.cfg, net.fcfg)
+    copy.load_state_dict({k: v.float() for k, v in net.state_dict().items()})
+    copy.corr_impl = "torch"
+    return copy.eval()
+
+
+def export_onnx(
+    net, path: "str | os.PathLike", size: Tuple[int, int], dual: bool = False, iters: Optional[int] = None
+) -> Path:
+    """Writes ``net`` (a ``RAFTStereo``, or a ``DualExposureStereo``'s ``.net``) as ONNX for images of
+    ``size`` = (width, height); ``dual``: the two-exposure graph (see the module doc)."""
+    from ..data.io import atomic_path
+
+    w, h = (int(x) for x in size)
+    if not (16 <= w <= 8192 and 16 <= h <= 8192):
+        raise InvalidValueError(f"size: expected (width, height) of 16..8192 px, got {tuple(size)}")
+    model = _float_copy(net)
+    iters = int(iters or model.cfg.iters)
+    img = torch.rand(1, 3, h, w, generator=torch.Generator().manual_seed(0))
+    if dual:
+        wrapper = _Dual(model, iters)
+        # A flow that moves: ``fusion.warp`` returns a zero-flow input as it is, and the tracer would
+        # record that branch (the graph would then ignore every flow).
+        flow = 0.5 + 0.25 * torch.rand(1, 2, h, w, generator=torch.Generator().manual_seed(1))
+        args = (img, img, img, img, flow, flow, torch.ones(1))
+        names = ["left1", "right1", "left2", "right2", "flow_left", "flow_right", "ratio"]
+    else:
+        wrapper = _Single(model, iters)
+        args = (img, img)
+        names = ["left", "right"]
+    path = Path(path)
+    with atomic_path(path) as tmp, torch.no_grad(), warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the tracer's notes on Python ints in the graph
+        torch.onnx.export(
+            wrapper, args, str(tmp), input_names=names, output_names=["disparity"], opset_version=OPSET, dynamo=False
+        )
+    return path
+
+
+def cache_dir() -> Path:
+    return Path(os.environ.get("DUALEXPO_CACHE") or Path.home() / ".cache" / "dualexpo") / "onnx"
+
+
+class OnnxEngine:
+    """ONNX Runtime sessions of one network, one per (height, width, dual, iterations)."""
+
+    def __init__(self, net, threads: Optional[int] = None) -> None:
+        try:
+            import onnxruntime  # noqa: F401
+        except ImportError:
+            raise InvalidValueError(
+                "runtime: onnxruntime is not installed (pip install 'dualexpo[onnx]', or onnxruntime)"
+            ) from None
+        self.net = net
+        self.threads = threads
+        h = hashlib.sha256()
+        for k, v in sorted(net.state_dict().items()):
+            h.update(k.encode())
+            h.update(v.detach().float().contiguous().numpy().tobytes())
+        h.update(repr((net.cfg.as_dict(), net.fcfg.as_dict(), OPSET, torch.__version__)).encode())
+        self.key = h.hexdigest()[:16]
+        self.sessions: Dict[Tuple[int, int, bool, int], object] = {}
+
+    def _session(self, h: int, w: int, dual: bool, iters: int):
+        import onnxruntime as ort
+
+        k = (h, w, dual, iters)
+        if k not in self.sessions:
+            path = cache_dir() / f"{self.net.cfg.name}_{self.key}_{w}x{h}_{'dual' if dual else 'single'}_{iters}.onnx"
+            if not path.exists():
+                export_onnx(self.net, path, (w, h), dual=dual, iters=iters)
+            so = ort.SessionOptions()
+            so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+            if self.threads:
+                so.intra_op_num_threads = int(self.threads)
+            self.sessions[k] = ort.InferenceSession(str(path), so, providers=["CPUExecutionProvider"])
+        return self.sessions[k]
+
+    def __call__(self, left1, right1, left2=None, right2=None, flow_left=None, flow_right=None, ratio=None, iters=None):
+        """The network's final disparity (B, 1, H, W) for (B, 3, H, W) inputs, one image at a time."""
+        iters = int(iters or self.net.cfg.iters)
+        dual = left2 is not None and self.net.fcfg.fusion != "none"
+        b, _, h, w = left1.shape
+        sess = self._session(h, w, dual, iters)
+        outs = []
+        for i in range(b):
+
+            def np1(t):
+                return t[i : i + 1].detach().float().cpu().contiguous().numpy()
+
+            if dual:
+                feed = {
+                    "left1": np1(left1),
+                    "right1": np1(right1),
+                    "left2": np1(left2),
+                    "right2": np1(right2),
+                    "flow_left": np1(flow_left),
+                    "flow_right": np1(flow_right),
+                    "ratio": np.asarray(ratio[i : i + 1].detach().float().cpu().numpy(), np.float32).reshape(1),
+                }
+            else:
+                feed = {"left": np1(left1), "right": np1(right1)}
+            # An input the graph does not use (the ratio, without fused context) is not in it.
+            names = {i.name for i in sess.get_inputs()}
+            outs.append(torch.from_numpy(sess.run(None, {k: v for k, v in feed.items() if k in names})[0]))
+        return torch.cat(outs, dim=0)

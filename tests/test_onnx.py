@@ -1,0 +1,75 @@
+"""The ONNX export and the ONNX Runtime engine (issue 24 item 3): the exported graph's disparities
+equal the torch path's within 1e-3 px, single and dual, for the fusions and both presets; the
+flows reach the graph (a traced shortcut once made it ignore them); named errors."""
+
+import numpy as np
+import pytest
+
+from dualexpo.errors import InvalidValueError
+from dualexpo.stereo import DualExposureStereo
+
+onnxruntime = pytest.importorskip("onnxruntime", reason="the onnx extra is not installed")
+
+
+@pytest.fixture(autouse=True)
+def _cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("DUALEXPO_CACHE", str(tmp_path / "cache"))
+
+
+def _frames(seed=0, h=64, w=96):
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    l1 = cv2.GaussianBlur(rng.integers(10, 240, (h, w, 3), dtype=np.uint8), (3, 3), 0)
+    r1 = np.roll(l1, -3, axis=1)
+    # Frame 2: 1 EV darker and moved 2 px down and 1 px right, so the flows are not zero.
+    l2, r2 = (np.roll(x // 2, (2, 1), axis=(0, 1)) for x in (l1, r1))
+    return l1, r1, l2, r2
+
+
+@pytest.mark.parametrize(
+    "switches",
+    [{}, {"fusion": "image"}, {"preset": "paper"}],
+    ids=["shipped-feature", "shipped-image", "paper"],
+)
+def test_onnx_runtime_matches_torch(switches):
+    torch_model = DualExposureStereo.from_pretrained(precision="float32", **switches)
+    onnx_model = DualExposureStereo.from_pretrained(runtime="onnxruntime", **switches)
+    l1, r1, l2, r2 = _frames()
+    for args, kw in (((l1, r1), {}), ((l1, r1, l2, r2), {"ev1": 0.0, "ev2": -1.0}), ((l1, r1, l2, r2), {})):
+        a, b = torch_model(*args, **kw), onnx_model(*args, **kw)
+        assert a.shape == b.shape == l1.shape[:2]
+        assert np.abs(a - b).max() < 1e-3, (switches, len(args), float(np.abs(a - b).max()))
+    # The graph uses the flows: other flows, other disparities (as in torch).
+    zero = np.zeros((*l1.shape[:2], 2), np.float32)
+    moved = np.full_like(zero, 1.5)
+    d0 = onnx_model(l1, r1, l2, r2, ev1=0.0, ev2=-1.0, flows=(zero, zero))
+    d1 = onnx_model(l1, r1, l2, r2, ev1=0.0, ev2=-1.0, flows=(moved, moved))
+    t1 = torch_model(l1, r1, l2, r2, ev1=0.0, ev2=-1.0, flows=(moved, moved))
+    assert np.abs(d1 - t1).max() < 1e-3 and np.abs(d1 - d0).max() > 0.01
+
+
+def test_export_cli_writes_a_graph_onnx_runtime_runs(tmp_path, capsys):
+    import onnx
+
+    from dualexpo.cli import main
+
+    out = tmp_path / "m.onnx"
+    assert main(["export", "--size", "96x64", "--out", str(out)]) == 0
+    onnx.checker.check_model(str(out))
+    sess = onnxruntime.InferenceSession(str(out), providers=["CPUExecutionProvider"])
+    assert [i.name for i in sess.get_inputs()] == ["left", "right"]
+    l1, r1, _, _ = _frames()
+    x = [(np.asarray(i, np.float32).transpose(2, 0, 1)[None] / 255.0).astype(np.float32) for i in (l1, r1)]
+    d = sess.run(None, {"left": x[0], "right": x[1]})[0]
+    ref = DualExposureStereo.from_pretrained(precision="float32")(l1, r1)
+    assert d.shape == (1, 1, 64, 96) and np.abs(d[0, 0] - ref).max() < 1e-3
+    assert main(["export", "--size", "96x64", "--out", str(tmp_path / "m.txt")]) == 2
+    assert "onnx" in capsys.readouterr().err
+
+
+def test_runtime_is_checked():
+    with pytest.raises(InvalidValueError, match="runtime"):
+        DualExposureStereo.from_pretrained(runtime="tensorflow")
+    with pytest.raises(InvalidValueError, match="runtime"):
+        DualExposureStereo.from_pretrained(runtime="onnxruntime", precision="bfloat16")
