@@ -306,7 +306,7 @@ def test_the_cli_survives_any_arguments(files, tmp_path_factory, capsys):
 def test_defects_the_fuzz_found_stay_fixed():
     """Each found by the runs above, each a named error now: an exposure int beyond float64 (a
     TypeError), 10^9 iterations (a hang), a gray frame 2 with an RGB frame 1 (a numpy broadcast
-    ValueError)."""
+    ValueError), a device torch does not know or this machine does not have (a RuntimeError)."""
     from dualexpo.errors import InvalidValueError, ShapeError
 
     m = _model()
@@ -317,3 +317,8 @@ def test_defects_the_fuzz_found_stay_fixed():
         m(rgb, rgb, iters=10**9)
     with pytest.raises(ShapeError, match="left2"):
         m(rgb, rgb, rgb[..., 0], rgb[..., 0])
+    from dualexpo.stereo import DualExposureStereo
+
+    for device in ("-1", "npu", "cuda:99"):  # `--device -1` was a torch RuntimeError through the CLI
+        with pytest.raises(InvalidValueError, match="device"):
+            DualExposureStereo.from_pretrained(device=device)

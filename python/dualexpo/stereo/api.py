@@ -42,6 +42,19 @@ def _check_shipped(config: str, path: Path) -> None:
         )
 
 
+def _device(device) -> torch.device:
+    """``device`` as a torch device this machine has (cpu, cuda, cuda:1 ...), else a named error."""
+    try:
+        dev = torch.device(device or "cpu")
+    except (RuntimeError, TypeError, ValueError):
+        raise InvalidValueError(f"device: expected a torch device such as 'cpu' or 'cuda', got {device!r}") from None
+    try:
+        torch.zeros(1, device=dev)
+    except (RuntimeError, AssertionError, ValueError) as e:  # no such device here (no CUDA, index past the count)
+        raise InvalidValueError(f"device: {device!r} is not available here ({str(e).splitlines()[0][:100]})") from None
+    return dev
+
+
 PRECISIONS = ("float32", "bfloat16", "auto")
 # The smallest image side the flows (OpenCV DIS) and the 1/8 encoder take.
 MIN_SIDE = 16
@@ -159,7 +172,7 @@ class DualExposureStereo:
 
         if runtime not in RUNTIMES:
             raise InvalidValueError(f"runtime: expected one of {RUNTIMES}, got {runtime!r}")
-        self.device = torch.device(device or "cpu")
+        self.device = _device(device)
         self.precision = resolve_precision(precision, self.device)
         dtype = torch.bfloat16 if self.precision == "bfloat16" else torch.float32
         # Channels-last: oneDNN's convolutions run on it without reordering (10x faster in bfloat16).
