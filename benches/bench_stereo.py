@@ -9,12 +9,14 @@ iteration upsampled, as the sequence loss needs) with the same flows (DIS preset
 API's defaults). Prints pairs/s and the ratio against the reference, and the flows' share.
 
     python benches/bench_stereo.py [--quick] [--configs compact,realtime,default] [--precisions auto] [--compile]
+        [--onnx]
 
 ``--precisions auto`` (the default) times float32, and bfloat16 where the CPU has it natively (AMX):
 emulated bfloat16 is several times slower than float32 and no setting of the API picks it there.
 ``--compile`` adds a column: the float32 pair with ``compile=True`` (torch.compile on the encoders,
 GRUs and heads; compiled before timing, the compile time printed), and its largest difference from the
-eager disparity.
+eager disparity. ``--onnx`` adds the same pair through ``runtime="onnxruntime"`` (the exported graph;
+the first call exports it, its time printed) and the single pair through both engines.
 """
 
 from __future__ import annotations
@@ -42,7 +44,7 @@ def speed_inputs(width: int, height: int):
     return l1, r1, l2, r2
 
 
-def timing_model(config: str, precision: str = "float32", compile: bool = False):
+def timing_model(config: str, precision: str = "float32", compile: bool = False, runtime: str = "torch"):
     """The model a timing runs: the shipped weights where they exist (compact), else seeded random
     ones with the shipped fusion switches (the same speed)."""
     from dualexpo.stereo import DualExposureStereo
@@ -51,9 +53,10 @@ def timing_model(config: str, precision: str = "float32", compile: bool = False)
     from dualexpo.stereo.model import RAFTStereo
 
     if weights_path(config).exists():
-        return DualExposureStereo.from_pretrained(config, precision=precision, compile=compile)
+        return DualExposureStereo.from_pretrained(config, precision=precision, compile=compile, runtime=runtime)
     torch.manual_seed(0)
-    return DualExposureStereo(RAFTStereo(get_config(config), PRESETS["shipped"]), precision=precision, compile=compile)
+    net = RAFTStereo(get_config(config), PRESETS["shipped"])
+    return DualExposureStereo(net, precision=precision, compile=compile, runtime=runtime)
 
 
 from dualexpo.stereo.model import InstanceNorm, RAFTStereo
@@ -86,6 +89,7 @@ def main():
     ap.add_argument("--quick", action="store_true", help="one size, shorter timing")
     ap.add_argument("--configs", default="compact,realtime,default")
     ap.add_argument("--compile", action="store_true", help="also time the float32 pair with compile=True")
+    ap.add_argument("--onnx", action="store_true", help="also time runtime='onnxruntime' (the exported graph, float32)")
     ap.add_argument(
         "--precisions",
         default="auto",
@@ -145,6 +149,20 @@ def main():
                 cells += (
                     f" | compiled float32: pair {cp:5.2f} ({cp / ref_pairs:4.2f}x; first call {took:.0f} s,"
                     f" max |d disp| {diff:.1e} px)"
+                )
+            if a.onnx:
+                mo = timing_model(config, "float32", runtime="onnxruntime")
+                t0 = time.perf_counter()
+                out = mo(l1, r1, l2, r2, ev1=0.0, ev2=-2.0)  # exports the graph (or reads it from the cache)
+                took = time.perf_counter() - t0
+                diff = float(abs(out - api(l1, r1, l2, r2, ev1=0.0, ev2=-2.0)).max())
+                op = 1.0 / bench(lambda: mo(l1, r1, l2, r2, ev1=0.0, ev2=-2.0), t, 3)
+                mo(l1, r1)  # the single-pair graph
+                single_o = 1.0 / bench(lambda: mo(l1, r1), t, 3)
+                single_t = 1.0 / bench(lambda: api(l1, r1), t, 3)
+                cells += (
+                    f" | onnxruntime float32: pair {op:5.2f} ({op / ref_pairs:4.2f}x; first call {took:.0f} s,"
+                    f" max |d disp| {diff:.1e} px); single pair torch {single_t:5.2f}, onnxruntime {single_o:5.2f}"
                 )
             print(
                 f"{config:8s} {w}x{h}: pairs/s reference {ref_pairs:5.2f} | {cells} | both flows {flow_s * 1e3:.0f} ms"
