@@ -128,6 +128,11 @@ def test_depth_cli_writes_every_output_of_one_pair(tmp_path, capsys):
         assert main(base + extra) == 2, extra
         assert word in capsys.readouterr().err, extra
     assert main(["depth", "--right1", str(tmp_path / "r.png")]) == 2
+    # --max-disp sets the correlation band: the same disparities here (all below 64 px), and a band
+    # too narrow for the pyramid is refused by name.
+    assert main(base + ["--out", str(tmp_path / "m.pfm"), "--max-disp", "64"]) == 0
+    assert np.abs(read_pfm(tmp_path / "m.pfm") - d).max() < 0.5
+    assert main(base + ["--max-disp", "20"]) == 2 and "max_disp" in capsys.readouterr().err
 
 
 def test_depth_cli_runs_sequences_from_folders_globs_and_videos(tmp_path, capsys):

@@ -422,6 +422,7 @@ def _depth(args: argparse.Namespace) -> int:
         device=args.device,
         precision=args.precision,
         preset=args.preset,
+        max_disp=args.max_disp,
         **_fusion_switches(args),
     )
     log = logging.getLogger("dualexpo")
@@ -672,6 +673,9 @@ def build_parser() -> argparse.ArgumentParser:
     dp.add_argument("--calib", help="Middlebury calib.txt, KITTI calib_cam_to_cam.txt or OpenCV YAML/JSON: depth in m")
     dp.add_argument("--bits", type=int, default=None, help="bit depth of 16-bit input (default 16; e.g. 12)")
     dp.add_argument("--iters", type=int, default=None, help="refinement iterations (default: the config's)")
+    dp.add_argument(
+        "--max-disp", type=int, default=None, help="widest disparity searched, px (default: the config's, 192)"
+    )
     dp.add_argument("--config", default="compact", help="network configuration of the weights (default compact)")
     dp.add_argument("--weights", default=None, help="a checkpoint instead of the shipped weights")
     dp.add_argument("--device", default=None, help="torch device, e.g. cpu or cuda (default cpu)")

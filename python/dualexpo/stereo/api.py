@@ -205,12 +205,15 @@ class DualExposureStereo:
         preset: Optional[str] = None,
         compile: bool = False,
         runtime: str = "torch",
+        max_disp: Optional[int] = None,
         **switches,
     ) -> "DualExposureStereo":
         """The shipped weights of ``config`` (or the checkpoint ``weights``). ``switches`` are
         ``FusionConfig`` fields (e.g. ``fusion="image"``, ``flow_confidence=0``); each one given wins,
         then ``preset`` ("paper" or "shipped") where given, then what the weights file records, then
-        the shipped preset. ``compile`` and ``runtime``: see ``DualExposureStereo``."""
+        the shipped preset. ``compile`` and ``runtime``: see ``DualExposureStereo``. ``max_disp``: the
+        widest disparity the correlation band covers, px (default: the config's, 192 for compact; no
+        learned layer depends on it, but disparities beyond those trained on are not learned)."""
         from .train import model_from_state, read_checkpoint
 
         cfg = get_config(config)
@@ -225,6 +228,10 @@ class DualExposureStereo:
         state = read_checkpoint(path)
         fusion = resolve_fusion(FusionConfig.from_checkpoint(state), preset, **switches)
         net = model_from_state(state, path, expect=cfg, fusion=fusion)
+        if max_disp is not None:
+            if isinstance(max_disp, bool) or not isinstance(max_disp, (int, np.integer)) or not 1 <= max_disp <= 4096:
+                raise InvalidValueError(f"max_disp: expected an integer in [1, 4096] px, got {max_disp!r}")
+            net.cfg = net.cfg.variant(max_disp_px=int(max_disp))  # checks the band against the pyramid
         if runtime == "onnxruntime" and precision == "auto":
             precision = "float32"  # the exported graph is float32
         return cls(net, device, precision, compile, runtime)
