@@ -256,7 +256,8 @@ def argvs(draw, parser, paths, out):
     for flag, pool in FORCED.get(path, []):
         argv += [flag, draw(st.sampled_from(pool))]
     opts = _options(sp)
-    for _ in range(draw(st.integers(0, 5)) if opts else 0):
+    # Few options on most cases, so that a fair share of them are valid and run to the end.
+    for _ in range(draw(st.sampled_from([0, 0, 0, 1, 1, 2, 3, 5])) if opts else 0):
         a = draw(st.sampled_from(opts))
         flag = draw(st.sampled_from(a.option_strings))
         if a.nargs == 0:
