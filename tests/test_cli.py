@@ -191,3 +191,16 @@ def test_the_rest_of_issue_26_item_6_are_named_errors(tmp_path, capsys):
         assert main(argv) == 2, argv
         err = capsys.readouterr().err
         assert word in err and "Traceback" not in err, (argv, err[-300:])
+
+
+def test_opencvs_own_warnings_stay_quiet(tmp_path):
+    """Issue 23: OpenCV's log (its "[ WARN ] ... imread_" lines) no longer leaks past ours; -v -v
+    lets it through. (cv2.setLogLevel is gone in OpenCV 5: cv2.utils.logging is used.)"""
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-m", "dualexpo.cli", "depth", "--left1", "nothere.png", "--right1", "nothere.png"]
+    quiet = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    assert quiet.returncode == 2 and "could not read" in quiet.stderr and "WARN" not in quiet.stderr, quiet.stderr
+    loud = subprocess.run(cmd[:3] + ["-v", "-v"] + cmd[3:], capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    assert loud.returncode == 2 and "WARN" in loud.stderr, loud.stderr

@@ -897,10 +897,13 @@ def _setup_logging(level: int) -> None:
     )
     try:
         import cv2
-
-        cv2.setLogLevel(4 if level >= 2 else 2)  # 2: errors, 4: info (OpenCV's scale)
-    except (ImportError, AttributeError):
-        pass
+    except ImportError:
+        return
+    logs = getattr(getattr(cv2, "utils", None), "logging", None)
+    if logs is not None and hasattr(logs, "setLogLevel"):  # OpenCV 4.5+ and 5
+        logs.setLogLevel(logs.LOG_LEVEL_INFO if level >= 2 else logs.LOG_LEVEL_ERROR)
+    elif hasattr(cv2, "setLogLevel"):  # older builds: 2 errors, 4 info
+        cv2.setLogLevel(4 if level >= 2 else 2)
 
 
 if __name__ == "__main__":
