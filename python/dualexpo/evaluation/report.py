@@ -139,22 +139,19 @@ def figures(out: Path, res: Dict[str, Any], traces: Dict[str, Any], max_traces: 
     pts = res["dr_expansion"]["points"]
     if pts:
         fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
-        x = [p["expansion_pct"] for p in pts]
-        y = [p["mae_px"].get("adec") for p in pts]
-        axes[0].plot(x, y, "o-", color="tab:red")
-        for p in pts:
-            axes[0].annotate(
-                f"{p['scene_dr_db']:.0f} dB",
-                (p["expansion_pct"], p["mae_px"].get("adec") or 0),
-                textcoords="offset points",
-                xytext=(4, 4),
-                fontsize=8,
-            )
-        axes[0].set_xlabel(
-            f"DR covered by the two exposures [% of the {res['dr_expansion']['native_dr_db']:.0f} dB native]"
-        )
-        axes[0].set_ylabel("disparity MAE [px]")
-        axes[0].set_title("(a) ADEC: accuracy vs DR expansion")
+        # (a) How much of each scene's range ADEC's two exposures cover, against the scene's range:
+        # the camera alone covers its native range (flat line), the pair more as the scene needs it.
+        native = res["dr_expansion"]["native_dr_db"]
+        sd = [p["scene_dr_db"] for p in pts]
+        covered = [native * p["expansion_pct"] / 100.0 for p in pts]
+        axes[0].plot(sd, covered, "o-", color="tab:red", label="ADEC's two exposures")
+        axes[0].axhline(native, color="tab:blue", ls="--", lw=1, label=f"one exposure ({native:.0f} dB native)")
+        lim = [min(sd + covered + [native]) * 0.95, max(sd + covered + [native]) * 1.05]
+        axes[0].plot(lim, lim, color="k", ls=":", lw=0.8, label="all of the scene")
+        axes[0].set_xlabel("scene dynamic range [dB]")
+        axes[0].set_ylabel("dynamic range covered [dB]")
+        axes[0].set_title("(a) DR covered by ADEC vs the scene's")
+        axes[0].legend(fontsize=8)
         for m, col in (
             ("adec", "tab:red"),
             ("average", "tab:blue"),
