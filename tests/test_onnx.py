@@ -3,12 +3,11 @@ equal the torch path's within 1e-3 px, single and dual, for the fusions and both
 flows reach the graph (a traced shortcut once made it ignore them); named errors."""
 
 import numpy as np
+import onnxruntime  # a dev dependency: where it is missing these tests fail rather than skip
 import pytest
 
 from dualexpo.errors import InvalidValueError
 from dualexpo.stereo import DualExposureStereo
-
-onnxruntime = pytest.importorskip("onnxruntime", reason="the onnx extra is not installed")
 
 
 @pytest.fixture(autouse=True)
