@@ -132,8 +132,9 @@ def test_every_option_of_every_command_has_help():
 
 
 def test_the_rest_of_issue_26_item_6_are_named_errors(tmp_path, capsys):
-    """Each was a traceback: a gray left1 with RGB others, an empty or giant-header .hdr scene, a
-    string .npy scene, dataset generate --workers -1 and --seed -1."""
+    """A gray left1 with RGB others, an empty or giant-header .hdr scene, a string .npy scene,
+    dataset generate --workers -1 and --seed -1: each one line naming the argument, exit 2, no
+    traceback."""
     import cv2
     import numpy as np
 
@@ -194,8 +195,8 @@ def test_the_rest_of_issue_26_item_6_are_named_errors(tmp_path, capsys):
 
 
 def test_opencvs_own_warnings_stay_quiet(tmp_path):
-    """Issue 23: OpenCV's log (its "[ WARN ] ... imread_" lines) no longer leaks past ours; -v -v
-    lets it through. (cv2.setLogLevel is gone in OpenCV 5: cv2.utils.logging is used.)"""
+    """Issue 23: OpenCV's own log (its "[ WARN ] ... imread_" lines) stays quiet unless -v -v, set
+    through cv2.utils.logging (OpenCV 5 has no cv2.setLogLevel)."""
     import subprocess
     import sys
 

@@ -175,6 +175,9 @@ def test_depth_cli_runs_sequences_from_folders_globs_and_videos(tmp_path, capsys
     assert read_npy(vout / "frame_000000.npy").shape == (48, 96)
     assert main([*base[:-1], str(tmp_path / "missing"), "--video", str(video)]) == 2
     assert "not a folder" in capsys.readouterr().err
+    # A sequence draws its pictures with --formats vis: a --vis path is refused, not ignored.
+    assert main([*base, "--video", str(video), "--vis", str(tmp_path / "v.png")]) == 2
+    assert "--formats vis" in capsys.readouterr().err
     assert main([*base, "--video", str(tmp_path / "none.avi")]) == 2
 
 

@@ -282,7 +282,7 @@ def test_capture_torch_refuses_what_capture_refuses():
 @pytest.mark.parametrize("phi, ev", [(3e38, 0.0), (1e35, 8.0), (3.4e38, 12.0)])
 def test_radiance_beyond_the_float32_signal_saturates(camera, phi, ev):
     """Issue 26 item 11: a finite radiance whose signal overflows float32 is a saturated pixel, with
-    noise as without (it was 0 for half the pixels: inf - inf through the clip)."""
+    noise as without (the noisy signal is inf - inf there, which must clip to the top, not to 0)."""
     rad = np.full((32, 32), phi, np.float32)
     rad[0, 0] = 0.0  # the paper recipe's min-max needs a span
     k = camera.max_level
@@ -295,8 +295,8 @@ def test_radiance_beyond_the_float32_signal_saturates(camera, phi, ev):
 
 
 def test_non_finite_noise_and_out_of_range_camera_constants_are_named_errors():
-    """Issue 26 item 11: NaN noise gave all 0 and inf all 255; a full well of 1e39 e- (inf in the
-    float32 capture) gave a black image."""
+    """Issue 26 item 11: NaN or infinite given noise, and a full well of 1e39 e- (inf in the float32
+    capture), are named errors, not a black or white image."""
     rad = np.full((4, 4), 0.5, np.float32)
     for bad in (math.nan, math.inf, -math.inf):
         z = np.zeros((4, 4), np.float32)

@@ -305,9 +305,9 @@ def test_the_cli_survives_any_arguments(files, tmp_path_factory, capsys):
 
 
 def test_defects_the_fuzz_found_stay_fixed():
-    """Each found by the runs above, each a named error now: an exposure int beyond float64 (a
-    TypeError), 10^9 iterations (a hang), a gray frame 2 with an RGB frame 1 (a numpy broadcast
-    ValueError), a device torch does not know or this machine does not have (a RuntimeError)."""
+    """The inputs the fuzz runs above found, each a named error: an exposure int beyond float64,
+    10^9 iterations, a gray frame 2 with an RGB frame 1, a device torch does not know or this
+    machine does not have (docs/reliability.md lists what each raised before)."""
     from dualexpo.errors import InvalidValueError, ShapeError
 
     m = _model()
@@ -320,6 +320,6 @@ def test_defects_the_fuzz_found_stay_fixed():
         m(rgb, rgb, rgb[..., 0], rgb[..., 0])
     from dualexpo.stereo import DualExposureStereo
 
-    for device in ("-1", "npu", "cuda:99"):  # `--device -1` was a torch RuntimeError through the CLI
+    for device in ("-1", "npu", "cuda:99"):  # through the CLI's --device too
         with pytest.raises(InvalidValueError, match="device"):
             DualExposureStereo.from_pretrained(device=device)

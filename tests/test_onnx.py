@@ -1,6 +1,6 @@
 """The ONNX export and the ONNX Runtime engine (issue 24 item 3): the exported graph's disparities
 equal the torch path's within 1e-3 px, single and dual, for the fusions and both presets; the
-flows reach the graph (a traced shortcut once made it ignore them); named errors."""
+flows reach the graph (a zero-flow shortcut must not be traced into it); named errors."""
 
 import numpy as np
 import onnxruntime  # a dev dependency: where it is missing these tests fail rather than skip

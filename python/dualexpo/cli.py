@@ -122,7 +122,7 @@ def _demo(args: argparse.Namespace) -> int:
 
 def _dataset_generate(args: argparse.Namespace) -> int:
     from .data import generate
-    from .data.dataset import parse_size
+    from .data.dataset import THINGS_LIGHTING, parse_size
 
     if args.split == "middlebury":
         from pathlib import Path
@@ -145,7 +145,7 @@ def _dataset_generate(args: argparse.Namespace) -> int:
         args.split,
         videos=args.videos,
         frames=args.frames,
-        size=parse_size(args.size or ("448x320" if args.split.startswith("things") else "1280x384")),
+        size=parse_size(args.size or ("448x320" if args.split in THINGS_LIGHTING else "1280x384")),
         seed=args.seed,
         workers=args.workers,
         progress=not args.no_progress,
@@ -239,7 +239,7 @@ def _camera_run(args: argparse.Namespace) -> int:
 
 def _train(args: argparse.Namespace) -> int:
     from .data import generate, open_dataset
-    from .data.dataset import parse_size
+    from .data.dataset import THINGS_LIGHTING, parse_size
     from .stereo.config import get_config
     from .stereo.train import TrainConfig, train
 
@@ -252,7 +252,7 @@ def _train(args: argparse.Namespace) -> int:
     cfg = TrainConfig(**_dataclass_values(args, TrainConfig), fusion=base.variant(**_fusion_switches(args)))
     model_cfg = get_config(args.config)
     root = Path(args.data)
-    split = args.world if args.world.startswith("things") else "train"
+    split = args.world if args.world in THINGS_LIGHTING else "train"  # a things world is its own split
     if not (root / split).is_dir() or not any((root / split).glob("video_*/done.json")):
         print(f"train: rendering {args.videos} training videos into {root}/{split} (resumable)")
     generate(
@@ -346,6 +346,8 @@ def _depth_outputs(args) -> None:
                 raise InvalidValueError(f"formats: expected some of {sorted(SEQUENCE_FORMATS)}, got {f!r}")
         if "ply" in args.formats and args.calib is None:
             raise InvalidValueError("formats: ply needs a calibration (--calib)")
+        if args.vis is not None:
+            raise InvalidValueError("vis: one pair's picture; a sequence draws one per frame with --formats vis")
         return
     for path in args.out_files:
         if not Path(path).resolve().parent.is_dir():
@@ -448,12 +450,14 @@ def _depth(args: argparse.Namespace) -> int:
         return 0
     from pathlib import Path
 
+    from collections import deque
+
     frames, total = _sequence(args, read)
-    names = []
+    recent = deque(maxlen=2)  # (name, left image) of frames t-1 and t
 
     def stream():
         for name, left, right in frames:
-            names.append(name)
+            recent.append((name, left))
             yield left, right, None
 
     it = model.video(stream(), iters=args.iters)
@@ -465,13 +469,13 @@ def _depth(args: argparse.Namespace) -> int:
     out = Path(args.out_dir)
     n = 0
     for disp in it:
-        name = names[-2]  # the disparity of frame t-1, from frames (t-1, t)
+        name, left = recent[0]  # the disparity of frame t-1, from frames (t-1, t); its left image colours a PLY
         for f in args.formats:
             target = out / f"{name}{SEQUENCE_FORMATS[f]}"
             if f == "vis":
                 save_picture(target, disp, calib, vis_range, title=name)
             else:
-                write_disparity(target, disp, None, calib)
+                write_disparity(target, disp, left, calib)
         n += 1
         if bar is not None:
             bar.update(1)
@@ -597,6 +601,7 @@ def main(argv: Optional[List[str]] = None) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The parser of every command (``main`` runs it; the fuzz tests read its options)."""
+    from .data.dataset import SPLITS, WORLDS
     from .evaluation.runner import PROTOCOLS
     from .stereo.train import TrainConfig
     from .stereo.config import CONFIGS
@@ -625,7 +630,7 @@ def build_parser() -> argparse.ArgumentParser:
     g = dsub.add_parser("generate", help="render a split (resumable; finished videos are skipped)")
     g.add_argument(
         "--split",
-        choices=["train", "test", "things", "things_moderate", "middlebury"],
+        choices=[*SPLITS, "middlebury"],
         default="train",
         help="train / test: the driving videos; things: the FlyingThings-style two-frame scenes that train the "
         "backbone, lit over 10-20 stops (docs/data-format.md); things_moderate: the same scenes under moderate "
@@ -754,7 +759,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument(
         "--world",
         default="driving",
-        choices=["driving", "things", "things_moderate"],
+        choices=list(WORLDS),
         help="what to train on: the driving videos (split train), the FlyingThings-style scenes (split things; "
         "--frames is 2 there) or the same scenes under moderate light (split things_moderate)",
     )

@@ -110,7 +110,7 @@ def _opencv(path: str) -> StereoCalib:
         def num(*names):
             for n in names:
                 node = fs.getNode(n)
-                if not node.empty() and node.isReal() or (not node.empty() and node.isInt()):
+                if not node.empty() and (node.isReal() or node.isInt()):
                     return float(node.real())
             return None
 

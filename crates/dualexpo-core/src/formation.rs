@@ -24,7 +24,7 @@ pub enum Recipe {
 }
 
 /// The largest full well and electrons per radiance unit a camera may have (the capture computes in
-/// float32: a full well of 1e39 e- was inf there, and every pixel black).
+/// float32, where a full well of 1e39 e- would be inf and every pixel black).
 pub const MAX_CONSTANT: f64 = 1e9;
 /// The largest noise sigma: squared and times the largest gain squared (1e18) it stays finite in
 /// float32.

@@ -23,9 +23,9 @@ SPLITS["things"] = {"videos": 2000, "frames": 2, "seed": 20}
 # The same scenes under moderate light (``things.sample_scene(lighting="moderate")``): the
 # single-exposure pretraining's world.
 SPLITS["things_moderate"] = {"videos": 2000, "frames": 2, "seed": 20}
-WORLDS = ("driving", "things", "things_moderate")
-# The things worlds and their lighting.
+# The things worlds and their lighting (``things.LIGHTINGS``); every world a split can be rendered in.
 THINGS_LIGHTING = {"things": "hdr", "things_moderate": "moderate"}
+WORLDS = ("driving", *THINGS_LIGHTING)
 
 
 @dataclass(frozen=True)

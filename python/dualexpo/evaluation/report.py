@@ -53,7 +53,8 @@ def _plt():
     return plt
 
 
-TRACE_COLOURS = (
+# One colour per controller in every figure.
+CONTROLLER_COLOURS = (
     ("adec", "tab:red"),
     ("average", "tab:blue"),
     ("gradient", "tab:purple"),
@@ -152,12 +153,7 @@ def figures(out: Path, res: Dict[str, Any], traces: Dict[str, Any], max_traces: 
         axes[0].set_ylabel("dynamic range covered [dB]")
         axes[0].set_title("(a) DR covered by ADEC vs the scene's")
         axes[0].legend(fontsize=8)
-        for m, col in (
-            ("adec", "tab:red"),
-            ("average", "tab:blue"),
-            ("gradient", "tab:purple"),
-            ("neural", "tab:green"),
-        ):
+        for m, col in CONTROLLER_COLOURS[:4]:  # the closed-loop controllers (not the fixed pair)
             axes[1].plot(
                 [p["scene_dr_db"] for p in pts], [p["mae_px"].get(m) for p in pts], "o-", color=col, label=_short(m)
             )
@@ -174,12 +170,7 @@ def figures(out: Path, res: Dict[str, Any], traces: Dict[str, Any], max_traces: 
     for vid in ids:
         tr = traces[vid]
         fig, axes = plt.subplots(4, 1, figsize=(10.5, 8.6), sharex=True)
-        for name, col in (
-            ("average", "tab:blue"),
-            ("gradient", "tab:purple"),
-            ("neural", "tab:green"),
-            ("fixed_dual", "tab:gray"),
-        ):
+        for name, col in CONTROLLER_COLOURS[1:]:  # ADEC's two exposures are drawn below
             rows = tr["controllers"].get(name)
             if rows:
                 axes[0].plot(
@@ -215,7 +206,7 @@ def figures(out: Path, res: Dict[str, Any], traces: Dict[str, Any], max_traces: 
         axes[2].axhline(0, color="k", lw=0.5)
         axes[2].set_ylabel("ADEC S")
         # The error of each scored pair, per controller: where the second exposure pays.
-        for name, col in TRACE_COLOURS:
+        for name, col in CONTROLLER_COLOURS:
             e = (tr.get("errors") or {}).get(name) or []
             if e:
                 axes[3].plot(

@@ -296,19 +296,18 @@ def _closed_loop(
 
     b, caps = run_controllers(video, names, CameraModel(), seed, cfg.fixed_half_gap)
     rows: Dict[str, List[Dict]] = {}
-    preds_first: Dict[str, np.ndarray] = {}
+    preds_panel: Dict[str, np.ndarray] = {}
     frames = scored_frames(len(video), warmup, 2 * cfg.pair_stride)
     gaps, dr = [], []
     panel_gt = None
-    # The panel's pair: the scored pair where ADEC's two exposures are furthest apart (its gap open).
+    # The panel's pair: the scored pair where ADEC's two exposures are furthest apart (its gap open;
+    # without ADEC every gap is 0 and ``max`` keeps the first pair).
     ad = caps.get("adec")
-    t_panel = (
-        max(frames, key=lambda t: abs(ad.exposure_ev[t + 1] - ad.exposure_ev[t]))
-        if (ad is not None and frames)
-        else None
-    )
-    if t_panel is None and frames:
-        t_panel = frames[0]
+
+    def adec_gap(t):
+        return abs(ad.exposure_ev[t + 1] - ad.exposure_ev[t]) if ad is not None else 0.0
+
+    t_panel = max(frames, key=adec_gap) if frames else None
     fb = dict(focal_px=calib.focal_px, baseline_m=calib.baseline_m) if calib is not None else {}
     for t in frames:
         f = video[t]
@@ -321,7 +320,7 @@ def _closed_loop(
         def add(method, pred):
             rows.setdefault(method, []).append(image_row(pred, gt, valid, **fb))
             if t == t_panel:
-                preds_first[method] = pred
+                preds_panel[method] = pred
 
         for n in names:
             c = caps[n]
@@ -366,13 +365,13 @@ def _closed_loop(
         t = t_panel
         single = "average" if "average" in caps else None
         out["panel_frame"] = t
-        out["panel_gap_ev"] = abs(ad.exposure_ev[t + 1] - ad.exposure_ev[t]) if ad is not None else None
+        out["panel_gap_ev"] = adec_gap(t) if ad is not None else None
         out["_panel"] = {
             "adec_1": caps["adec"].left[t],
             "adec_2": caps["adec"].left[t + 1],
             **({"average": caps[single].left[t]} if single else {}),
             "gt": panel_gt,
-            **{f"pred_{k}": v for k, v in preds_first.items()},
+            **{f"pred_{k}": v for k, v in preds_panel.items()},
         }
     return out
 

@@ -49,7 +49,11 @@ def find_layout(root: Path) -> str:
 
 def samples(root: Path, layout: str, gt_scale: float = 3.0) -> List[Dict]:
     """(name, left, right paths, ground-truth loader) of every image of ``root``."""
+    import functools
+
     import cv2
+
+    from ..depthio import read_kitti_png
 
     def png_disp(p, scale):
         def load():
@@ -76,7 +80,7 @@ def samples(root: Path, layout: str, gt_scale: float = 3.0) -> List[Dict]:
                     "name": g.stem,
                     "left": root / "image_2" / g.name,
                     "right": root / "image_3" / g.name,
-                    "gt": png_disp(g, 256.0),
+                    "gt": functools.partial(read_kitti_png, g),
                 }
             )
     else:
@@ -156,10 +160,11 @@ def score(
         if not valid.any():
             skipped.append(s["name"])
             continue
+        if pred is None or sgbm:  # each image read once, for the model and SGBM both
+            left, right = read_image(s["left"]), read_image(s["right"])
         if pred is not None:
             d = _read_pred(Path(pred), s["name"])
         else:
-            left, right = read_image(s["left"]), read_image(s["right"])
             d = model(left, right)
             if save_pred is not None:
                 write_pfm(Path(save_pred) / f"{s['name']}.pfm", d)
@@ -171,7 +176,6 @@ def score(
         if sgbm:
             from .sgbm import sgbm as run_sgbm
 
-            left, right = read_image(s["left"]), read_image(s["right"])
             if left.ndim == 2:
                 left, right = (np.repeat(x[..., None], 3, 2) for x in (left, right))
             row["sgbm"] = _values(run_sgbm(left, right, int(np.ceil(np.nanmax(g)))), g, valid)

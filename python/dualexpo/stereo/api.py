@@ -42,7 +42,7 @@ def _check_shipped(config: str, path: Path) -> None:
         )
 
 
-def _device(device) -> torch.device:
+def resolve_device(device) -> torch.device:
     """``device`` as a torch device this machine has (cpu, cuda, cuda:1 ...), else a named error."""
     try:
         dev = torch.device(device or "cpu")
@@ -172,7 +172,7 @@ class DualExposureStereo:
 
         if runtime not in RUNTIMES:
             raise InvalidValueError(f"runtime: expected one of {RUNTIMES}, got {runtime!r}")
-        self.device = _device(device)
+        self.device = resolve_device(device)
         self.precision = resolve_precision(precision, self.device)
         dtype = torch.bfloat16 if self.precision == "bfloat16" else torch.float32
         # Channels-last: oneDNN's convolutions run on it without reordering (10x faster in bfloat16).

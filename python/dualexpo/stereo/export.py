@@ -113,15 +113,15 @@ class OnnxEngine:
             raise InvalidValueError(
                 "runtime: onnxruntime is not installed (pip install 'dualexpo[onnx]', or onnxruntime)"
             ) from None
+        from .train import weights_checksum
+
         self.net = net
         self.threads = threads
-        h = hashlib.sha256()
-        for k, v in sorted(net.state_dict().items()):
-            h.update(k.encode())
-            h.update(v.detach().float().contiguous().numpy().tobytes())
-        h.update(repr((net.cfg.as_dict(), net.fcfg.as_dict(), OPSET, torch.__version__)).encode())
-        self.key = h.hexdigest()[:16]
-        self.sessions: Dict[Tuple[int, int, bool, int], object] = {}
+        # The cache's key: the weights bit for bit, the layers, the switches, the exporter.
+        what = repr((weights_checksum(net), net.cfg.as_dict(), net.fcfg.as_dict(), OPSET, torch.__version__))
+        self.key = hashlib.sha256(what.encode()).hexdigest()[:16]
+        # (session, the names of its inputs) per (height, width, dual, iterations).
+        self.sessions: Dict[Tuple[int, int, bool, int], Tuple[object, set]] = {}
 
     def _session(self, h: int, w: int, dual: bool, iters: int):
         import onnxruntime as ort
@@ -135,7 +135,9 @@ class OnnxEngine:
             so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
             if self.threads:
                 so.intra_op_num_threads = int(self.threads)
-            self.sessions[k] = ort.InferenceSession(str(path), so, providers=["CPUExecutionProvider"])
+            sess = ort.InferenceSession(str(path), so, providers=["CPUExecutionProvider"])
+            # An input the graph does not use (the ratio, without fused context) is not in it.
+            self.sessions[k] = (sess, {x.name for x in sess.get_inputs()})
         return self.sessions[k]
 
     def __call__(self, left1, right1, left2=None, right2=None, flow_left=None, flow_right=None, ratio=None, iters=None):
@@ -143,26 +145,12 @@ class OnnxEngine:
         iters = int(iters or self.net.cfg.iters)
         dual = left2 is not None and self.net.fcfg.fusion != "none"
         b, _, h, w = left1.shape
-        sess = self._session(h, w, dual, iters)
-        outs = []
-        for i in range(b):
-
-            def np1(t):
-                return t[i : i + 1].detach().float().cpu().contiguous().numpy()
-
-            if dual:
-                feed = {
-                    "left1": np1(left1),
-                    "right1": np1(right1),
-                    "left2": np1(left2),
-                    "right2": np1(right2),
-                    "flow_left": np1(flow_left),
-                    "flow_right": np1(flow_right),
-                    "ratio": np.asarray(ratio[i : i + 1].detach().float().cpu().numpy(), np.float32).reshape(1),
-                }
-            else:
-                feed = {"left": np1(left1), "right": np1(right1)}
-            # An input the graph does not use (the ratio, without fused context) is not in it.
-            names = {i.name for i in sess.get_inputs()}
-            outs.append(torch.from_numpy(sess.run(None, {k: v for k, v in feed.items() if k in names})[0]))
-        return torch.cat(outs, dim=0)
+        sess, names = self._session(h, w, dual, iters)
+        if dual:
+            given = dict(left1=left1, right1=right1, left2=left2, right2=right2, flow_left=flow_left)
+            given.update(flow_right=flow_right, ratio=ratio.reshape(-1))
+        else:
+            given = dict(left=left1, right=right1)
+        given = {k: v.detach().float().cpu().contiguous().numpy() for k, v in given.items() if k in names}
+        outs = [sess.run(None, {k: v[i : i + 1] for k, v in given.items()})[0] for i in range(b)]
+        return torch.from_numpy(np.concatenate(outs, axis=0))

@@ -349,9 +349,9 @@ def train(
     out.mkdir(parents=True, exist_ok=True)
     world = int(os.environ.get("WORLD_SIZE", "1"))
     rank = int(os.environ.get("RANK", "0"))
-    from .api import _device
+    from .api import resolve_device
 
-    dev = _device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
+    dev = resolve_device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
     if world > 1 and not torch.distributed.is_initialized():
         torch.distributed.init_process_group("nccl" if dev.type == "cuda" else "gloo")
     camera = camera or CameraModel()
