@@ -271,9 +271,29 @@ def argvs(draw, parser, paths, out):
     return argv
 
 
-def test_the_cli_survives_any_arguments(files, tmp_path_factory, capsys):
+def _tiny_like(real):
+    """``train.model_from_state`` for the long CLI runs (DUALEXPO_FUZZ_NET=tiny): the real one runs
+    (every check of the checkpoint and the fusion), then the network it built is swapped for one of
+    the same config and fusion with narrow layers, one iteration and seeded random weights, so that a
+    case that runs the model costs milliseconds, not a second."""
+    from dualexpo.stereo.model import RAFTStereo
+
+    def model_from_state(*args, **kwargs):
+        net = real(*args, **kwargs)
+        torch.manual_seed(0)
+        cfg = net.cfg.variant(widths=(8, 8, 8, 8), feat_dim=8, context_dim=8, hidden_dims=(8,), iters=1)
+        return RAFTStereo(cfg, net.fcfg)
+
+    return model_from_state
+
+
+def test_the_cli_survives_any_arguments(files, tmp_path_factory, capsys, monkeypatch):
     from dualexpo import cli
 
+    if os.environ.get("DUALEXPO_FUZZ_NET") == "tiny":
+        from dualexpo.stereo import train
+
+        monkeypatch.setattr(train, "model_from_state", _tiny_like(train.model_from_state))
     root, paths = files
     parser = cli.build_parser()
     out = tmp_path_factory.mktemp("cli_out")
@@ -323,3 +343,20 @@ def test_defects_the_fuzz_found_stay_fixed():
     for device in ("-1", "npu", "cuda:99"):  # through the CLI's --device too
         with pytest.raises(InvalidValueError, match="device"):
             DualExposureStereo.from_pretrained(device=device)
+
+
+def test_cli_defects_the_fuzz_found_stay_fixed(files, tmp_path, capsys):
+    """The CLI fuzz's finds, each a usage error on one line: `dataset show --out x.pfm` was a
+    matplotlib ValueError traceback (a format it has no writer for)."""
+    from dualexpo import cli
+
+    _, paths = files
+    for name in ("o.pfm", "o.jpgx", "o"):
+        assert cli.main(["dataset", "show", str(paths["dataset"]), "--out", str(tmp_path / name)]) == 2
+        err = capsys.readouterr().err
+        assert "error: out:" in err and "Traceback" not in err, err
+        assert not (tmp_path / name).exists()
+    assert cli.main(["dataset", "show", str(paths["dataset"]), "--out", str(tmp_path / "missing" / "o.png")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert cli.main(["dataset", "show", str(paths["dataset"]), "--out", str(tmp_path / "o.png")]) == 0
+    assert (tmp_path / "o.png").stat().st_size > 0

@@ -358,10 +358,9 @@ def _depth_outputs(args) -> None:
         if ext == ".ply" and args.calib is None:
             raise InvalidValueError(f"out: {path!r}: a point cloud needs a calibration (--calib)")
     if args.vis is not None:
-        if not Path(args.vis).resolve().parent.is_dir():
-            raise InvalidValueError(f"vis: the folder of {args.vis!r} does not exist")
-        if Path(args.vis).suffix.lower() not in (".png", ".jpg", ".jpeg", ".pdf", ".svg"):
-            raise InvalidValueError(f"vis: {args.vis!r}: expected a .png, .jpg, .pdf or .svg name")
+        from .data.viz import check_figure_path
+
+        check_figure_path("vis", args.vis)
 
 
 # A sequence's outputs: one file per frame in --out, named after its left image.
@@ -656,7 +655,7 @@ def build_parser() -> argparse.ArgumentParser:
     sh.add_argument("dir", help="a split folder (or a video folder)")
     sh.add_argument("--video", type=int, default=0, help="index of the video in the split (default 0)")
     sh.add_argument("--frame", type=int, default=0, help="index of the frame in the video (default 0)")
-    sh.add_argument("--out", default=None, help="PNG path (default: DIR/show.png)")
+    sh.add_argument("--out", default=None, help="picture path, .png/.jpg/.pdf/.svg (default: DIR/show.png)")
     sh.set_defaults(func=_dataset_show)
     dp = sub.add_parser(
         "depth",

@@ -426,7 +426,14 @@ fn clipped_signal(phi: &[f32], out: &mut [f32], aff: Affine, noise: Noise, start
 }
 
 /// The physical recipe for one block, fused from radiance to levels; false if a radiance is bad.
+/// Compiled for AVX-512 and AVX2 besides the baseline (8 or 16 lanes, not SSE2's 4), picked at run
+/// time; plain IEEE arithmetic, so every target gives the same levels.
 #[allow(clippy::too_many_arguments)]
+#[multiversion::multiversion(targets(
+    "x86_64+avx512f+avx512bw+avx512vl",
+    "x86_64+avx2",
+    "aarch64+neon"
+))]
 fn physical_block<L: Level>(
     phi: &[f32],
     lv: &mut [L],

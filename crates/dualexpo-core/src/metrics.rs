@@ -339,47 +339,29 @@ impl Moments {
     }
 }
 
-/// Pixels per block of the 8-bit kernel: 256 x 255^3 < 2^32, so its sums fit u32 lanes.
-const BLOCK_U8: usize = 256;
+/// Pixels per block of the 8-bit kernel: the centred cubes |j - 128|^3 <= 2^21 of 1024 pixels sum
+/// within i32.
+const BLOCK_U8: usize = 1024;
 
-/// Moments of contiguous 8-bit levels: widening u32 sums per block of 256 (vectorised: no
-/// histogram, no store-to-load chains), then exact u128 totals. Compiled for AVX-512 and AVX2
-/// besides the baseline, picked at run time once per row.
+/// Moments of contiguous 8-bit levels: widening i32 sums of the centred levels per block of 1024
+/// (vectorised: no histogram, no store-to-load chains), then exact u128 totals. Compiled for
+/// AVX-512 and AVX2 besides the baseline, picked at run time once per row.
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512bw", "x86_64+avx2", "aarch64+neon"))]
 fn moments_u8(sl: &[u8], t_low: u8, t_high: u8) -> Moments {
-    let mut m = Moments::default();
-    let mut blocks = sl.chunks_exact(BLOCK_U8);
-    for c in &mut blocks {
-        let b = block_u8(c.try_into().unwrap_or(&[0; BLOCK_U8]), t_low, t_high);
-        m = m.add(b);
-    }
-    let rest = blocks.remainder();
-    if !rest.is_empty() {
-        let mut pad = [0u8; BLOCK_U8];
-        pad[..rest.len()].copy_from_slice(rest);
-        let mut b = block_u8(&pad, t_low, t_high);
-        // The padding's zeros add nothing to the sums, but count as at or below T_low (and at or
-        // above a T_high of 0).
-        let pad_n = (BLOCK_U8 - rest.len()) as u64;
-        b.low -= pad_n;
-        if t_high == 0 {
-            b.high -= pad_n;
-        }
-        b.n = rest.len() as u64;
-        m = m.add(b);
-    }
-    m
+    sl.chunks(BLOCK_U8)
+        .map(|c| block_u8(c, t_low, t_high))
+        .fold(Moments::default(), Moments::add)
 }
 
-/// One block of 256 levels: the power sums and the counts, each its own loop (together in one loop
-/// the compiler keeps them scalar; apart, each is a vector loop of its own lanes: u32 sums, u16
-/// counts and a u8 maximum).
+/// One block of at most 1024 levels: the power sums and the counts, each its own loop (together in
+/// one loop the compiler keeps them scalar; apart, each is a vector loop of its own lanes: i32
+/// sums, u16 counts and a u8 maximum).
 #[inline(always)]
-fn block_u8(c: &[u8; BLOCK_U8], t_low: u8, t_high: u8) -> Moments {
+fn block_u8(c: &[u8], t_low: u8, t_high: u8) -> Moments {
     let (s1, s2, s3) = sums_u8(c);
     let (lo, hi, mx) = counts_u8(c, t_low, t_high);
     Moments {
-        n: BLOCK_U8 as u64,
+        n: c.len() as u64,
         s1: s1 as u128,
         s2: s2 as u128,
         s3: s3 as u128,
@@ -389,23 +371,32 @@ fn block_u8(c: &[u8; BLOCK_U8], t_low: u8, t_high: u8) -> Moments {
     }
 }
 
-/// Sums of j, j^2, j^3 over a block (256 x 255^3 < 2^32: u32 is exact).
+/// Sums of j, j^2, j^3 over a block, exact: the sums of the centred x = j - 128 in i32 lanes
+/// (|x|^3 <= 2^21, 1024 of them within i32; centring is what lets a block be 4x longer than raw
+/// u32 cubes allow, so the lanes are reduced 4x less often), then j's sums from x's with n pixels:
+/// sum j = sum x + 128 n, sum j^2 = sum x^2 + 256 sum x + 128^2 n,
+/// sum j^3 = sum x^3 + 384 sum x^2 + 3 128^2 sum x + 128^3 n.
 #[inline(always)]
-fn sums_u8(c: &[u8; BLOCK_U8]) -> (u32, u32, u32) {
-    let (mut a, mut b, mut d) = (0u32, 0u32, 0u32);
+fn sums_u8(c: &[u8]) -> (u64, u64, u64) {
+    let (mut x1, mut x2, mut x3) = (0i32, 0i32, 0i32);
     for &p in c.iter() {
-        let j = p as u32;
-        let q = j * j;
-        a += j;
-        b += q;
-        d += q * j;
+        let x = p as i32 - 128;
+        let q = x * x;
+        x1 += x;
+        x2 += q;
+        x3 += q * x;
     }
-    (a, b, d)
+    let n = c.len() as i64;
+    let (x1, x2, x3) = (x1 as i64, x2 as i64, x3 as i64);
+    let s1 = x1 + 128 * n;
+    let s2 = x2 + 256 * x1 + 16_384 * n;
+    let s3 = x3 + 384 * x2 + 49_152 * x1 + 2_097_152 * n;
+    (s1 as u64, s2 as u64, s3 as u64)
 }
 
-/// Counts at or below T_low, at or above T_high (at most 256: u16 is exact) and the maximum.
+/// Counts at or below T_low, at or above T_high (at most 1024: u16 is exact) and the maximum.
 #[inline(always)]
-fn counts_u8(c: &[u8; BLOCK_U8], t_low: u8, t_high: u8) -> (u16, u16, u8) {
+fn counts_u8(c: &[u8], t_low: u8, t_high: u8) -> (u16, u16, u8) {
     let (mut lo, mut hi, mut mx) = (0u16, 0u16, 0u8);
     for &p in c.iter() {
         lo += (p <= t_low) as u16;
@@ -416,17 +407,26 @@ fn counts_u8(c: &[u8; BLOCK_U8], t_low: u8, t_high: u8) -> (u16, u16, u8) {
 }
 
 /// Moments of interleaved 8-bit RGB: the luminance of a block into a buffer, then `moments_u8`.
+/// Compiled for AVX-512 and AVX2 besides the baseline, like `moments_u8`.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512bw", "x86_64+avx2", "aarch64+neon"))]
 fn moments_rgb_u8(sl: &[u8], t_low: u8, t_high: u8) -> Moments {
     let mut buf = [0u8; BLOCK_U8];
     let mut m = Moments::default();
     for c in sl.chunks(3 * BLOCK_U8) {
         let n = c.len() / 3;
         for (o, p) in buf.iter_mut().zip(c.chunks_exact(3)) {
-            *o = luma(p[0] as u32, p[1] as u32, p[2] as u32) as u8;
+            *o = luma_u16(p[0], p[1], p[2]);
         }
         m = m.add(moments_u8(&buf[..n], t_low, t_high));
     }
     m
+}
+
+/// `luma` of 8-bit levels in u16 lanes (twice as many per vector as u32): its largest sum,
+/// 256 x 255 + 128, fits u16, so the result is the same.
+#[inline(always)]
+fn luma_u16(r: u8, g: u8, b: u8) -> u8 {
+    ((54 * r as u16 + 183 * g as u16 + 19 * b as u16 + 128) >> 8) as u8
 }
 
 /// Moments of one sampled row: the vectorised kernels for contiguous 8-bit rows read at every
@@ -548,4 +548,19 @@ pub fn metrics<T: Pixel>(img: &Image<T>, cfg: &MetricsConfig) -> Result<Metrics>
         ));
     }
     Ok(m.metrics(k))
+}
+
+#[cfg(test)]
+mod luma_tests {
+    #[test]
+    fn luma_u16_is_luma_on_every_colour() {
+        for r in 0..=255u8 {
+            for g in 0..=255u8 {
+                for b in 0..=255u8 {
+                    let want = crate::image::luma(r as u32, g as u32, b as u32) as u8;
+                    assert_eq!(super::luma_u16(r, g, b), want, "({r}, {g}, {b})");
+                }
+            }
+        }
+    }
 }

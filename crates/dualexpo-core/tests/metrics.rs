@@ -278,13 +278,23 @@ mod moments_path {
             let a = Array2::from_elem((37, 301), v);
             both(&Image::gray(a.view()).unwrap(), &MetricsConfig::default());
         }
-        // A block of 256 all at 255: the widest u32 sums of the kernel.
-        let a = Array2::from_elem((4, 1024), 255u8);
-        let m = metrics(&Image::gray(a.view()).unwrap(), &MetricsConfig::default()).unwrap();
-        assert_eq!(
-            (m.skewness, m.high_ratio, m.mean, m.n),
-            (1.0, 1.0, 1.0, 4096)
-        );
+        // Blocks of 1024 all at 255 and all at 0: the widest i32 sums of the kernel (127^3 x 1024
+        // and -128^3 x 1024 = i32::MIN), and rows of 1024 + 1 and 3 x 1024 - 1.
+        for w in [1024usize, 1025, 3071] {
+            let a = Array2::from_elem((4, w), 255u8);
+            let m = metrics(&Image::gray(a.view()).unwrap(), &MetricsConfig::default()).unwrap();
+            assert_eq!(
+                (m.skewness, m.high_ratio, m.mean, m.n),
+                (1.0, 1.0, 1.0, 4 * w as u64)
+            );
+            let a = Array2::from_elem((4, w), 0u8);
+            let m = metrics(&Image::gray(a.view()).unwrap(), &MetricsConfig::default()).unwrap();
+            assert_eq!(
+                (m.skewness, m.low_ratio, m.mean, m.n),
+                (-1.0, 1.0, 0.0, 4 * w as u64)
+            );
+            both(&Image::gray(a.view()).unwrap(), &MetricsConfig::default());
+        }
     }
 
     #[test]
@@ -303,7 +313,7 @@ mod moments_path {
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(96))]
         #[test]
-        fn gray_u8_any_sampling(h in 1usize..40, w in 1usize..700, seed in any::<u64>(), stride in 1usize..4,
+        fn gray_u8_any_sampling(h in 1usize..40, w in 1usize..2600, seed in any::<u64>(), stride in 1usize..4,
                                 roi in any::<bool>(), lo in 0.0f64..0.5, hi in 0.5f64..1.0, bits in 1u32..9) {
             let mut s = seed | 1;
             let k = (1u32 << bits) - 1;

@@ -10,7 +10,7 @@ import numpy as np
 from ..formation import CameraModel, capture
 from ..scenes import base_ev
 from .dataset import Video, open_dataset
-from .viz import colour_disparity, colour_flow, contact_sheet, tonemap
+from .viz import check_figure_path, colour_disparity, colour_flow, contact_sheet, tonemap
 
 __all__ = ["show"]
 
@@ -25,6 +25,8 @@ def show(path: "str | Path", video: int = 0, frame: int = 0, out: Optional["str 
     for name, v in (("video", video), ("frame", frame)):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
             raise InvalidValueError(f"{name}: expected an integer >= 0, got {v!r}")
+    if out is not None:
+        check_figure_path("out", out)
     if (p / "done.json").exists():
         vid = Video.open(p)
     else:

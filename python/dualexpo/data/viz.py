@@ -37,6 +37,20 @@ def colour_flow(flow: np.ndarray, vmax: Optional[float] = None) -> np.ndarray:
     return mc.hsv_to_rgb(hsv)
 
 
+# The picture files the figures are written as (matplotlib's writers, by the name's suffix).
+FIGURE_SUFFIXES = (".png", ".jpg", ".jpeg", ".pdf", ".svg")
+
+
+def check_figure_path(arg: str, path: "str | Path") -> None:
+    """A named error unless ``path`` is a picture name (``FIGURE_SUFFIXES``) in a folder that exists."""
+    from ..errors import InvalidValueError
+
+    if Path(path).suffix.lower() not in FIGURE_SUFFIXES:
+        raise InvalidValueError(f"{arg}: {str(path)!r}: expected a .png, .jpg, .pdf or .svg name")
+    if not Path(path).resolve().parent.is_dir():
+        raise InvalidValueError(f"{arg}: the folder of {str(path)!r} does not exist")
+
+
 def contact_sheet(
     rows: Sequence[Sequence[np.ndarray]], titles: Sequence[Sequence[str]], path: "str | Path", suptitle: str = ""
 ) -> None:
