@@ -58,7 +58,7 @@ fn ln_poly(f: f32) -> f32 {
     y = y * f - 1.666_805_8e-1;
     y = y * f + 2.000_071_4e-1;
     y = y * f - 2.499_999_4e-1;
-    y * f + 3.333_333_1e-1
+    y * f + 3.333_333e-1
 }
 
 #[inline(always)]
@@ -187,6 +187,7 @@ pub fn standard_normal(n: usize, seed: u64, view: u64) -> crate::Result<Vec<f32>
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)] // tests fail loudly by design
 mod tests {
     use super::*;
 
