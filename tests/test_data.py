@@ -491,3 +491,30 @@ def test_the_loader_refuses_corrupt_data(tmp_path):
     f = fresh()[0]
     f.disparity_left[0, :5] = -3.0
     assert not f.valid_left()[0, :5].any()
+
+
+def test_middlebury_split_resumes_and_never_replaces_finished_work(tmp_path, capsys):
+    """`dataset generate --split middlebury` keeps a finished video of the same settings, refuses
+    (exit 2, nothing touched) to replace one of other settings without --overwrite, and honours
+    --videos; --size does not apply. It ignored --videos and rewrote every scene in place."""
+    from dualexpo import cli
+    from dualexpo.data.middlebury import scene_names
+
+    if not scene_names():
+        pytest.skip("shared/data/middlebury2006_thirdsize is absent here")
+    base = ["dataset", "generate", "--split", "middlebury", "--out", str(tmp_path), "--no-progress"]
+    assert cli.main(base + ["--videos", "1", "--frames", "2"]) == 0
+    made = sorted((tmp_path / "middlebury").iterdir())
+    assert len(made) == 1 and io.read_json(made[0] / "done.json")["frames"] == 2
+    stamp = (made[0] / "000001" / "radiance_left.npy").stat().st_mtime_ns
+    capsys.readouterr()
+    assert cli.main(base + ["--videos", "1", "--frames", "2"]) == 0  # the same: kept
+    assert "0 videos rendered, 1 already done" in capsys.readouterr().out
+    assert cli.main(base + ["--videos", "1", "--frames", "1"]) == 2  # other frames: refused
+    assert "--overwrite" in capsys.readouterr().err
+    assert (made[0] / "000001" / "radiance_left.npy").stat().st_mtime_ns == stamp
+    assert cli.main(base + ["--videos", "1", "--frames", "1", "--overwrite"]) == 0
+    assert io.read_json(made[0] / "done.json")["frames"] == 1 and not (made[0] / "000001").exists()
+    for bad in (["--videos", "0"], ["--videos", "99"], ["--frames", "0"], ["--seed", "-1"], ["--size", "64x64"]):
+        assert cli.main(base + bad) == 2, bad
+        assert "Traceback" not in capsys.readouterr().err

@@ -125,20 +125,24 @@ def _dataset_generate(args: argparse.Namespace) -> int:
     from .data.dataset import THINGS_LIGHTING, parse_size
 
     if args.split == "middlebury":
-        from pathlib import Path
+        from .data.middlebury import generate_middlebury
+        from .errors import InvalidValueError
 
-        from .data import middlebury_videos, write_video
-
-        vids = middlebury_videos(frames=args.frames or 20, seed=args.seed or 0)
-        if not vids:
-            print(
-                "dualexpo dataset: shared/data/middlebury2006_thirdsize is absent here; nothing to build",
-                file=sys.stderr,
-            )
-            return 2
-        for v in vids:
-            write_video(Path(args.out) / "middlebury" / v.labels["name"].replace("middlebury_", "video_"), v)
-        print(f"wrote {len(vids)} Middlebury-based videos to {args.out}/middlebury")
+        # The scenes keep their own size and have no street furniture: options that cannot apply.
+        for flag, given in (("--size", args.size is not None), ("--no-furniture", args.no_furniture)):
+            if given:
+                raise InvalidValueError(
+                    f"{flag}: does not apply to --split middlebury (the scenes' own size and content)"
+                )
+        st = generate_middlebury(
+            args.out,
+            frames=20 if args.frames is None else args.frames,
+            seed=0 if args.seed is None else args.seed,
+            videos=args.videos,
+            overwrite=args.overwrite,
+            progress=not args.no_progress,
+        )
+        print(f"middlebury: {st['rendered']} videos rendered, {st['skipped']} already done -> {st['out']}")
         return 0
     st = generate(
         args.out,
@@ -635,11 +639,21 @@ def build_parser() -> argparse.ArgumentParser:
         "backbone, lit over 10-20 stops (docs/data-format.md); things_moderate: the same scenes under moderate "
         "light (about 4-8 stops); middlebury: the relit Middlebury-based videos",
     )
-    g.add_argument("--videos", type=int, default=None, help="videos (default: the paper's 1000 train / 200 test)")
+    g.add_argument(
+        "--videos",
+        type=int,
+        default=None,
+        help="videos (default: the paper's 1000 train / 200 test; middlebury: every scene)",
+    )
     g.add_argument("--frames", type=int, default=None, help="frames per video (default: 20 train / 100 test)")
     g.add_argument("--size", default=None, help="WIDTHxHEIGHT (default: the paper's 1280x384; things: 448x320)")
     g.add_argument("--seed", type=int, default=None, help="split seed (default: 0 train, 1 test)")
-    g.add_argument("--workers", type=int, default=None, help="parallel processes (default: all CPUs)")
+    g.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="parallel processes (default: all CPUs; middlebury renders one at a time)",
+    )
     g.add_argument("--out", default="data_out", help="output folder; the split goes to OUT/SPLIT (default data_out)")
     g.add_argument(
         "--no-furniture", action="store_true", help="the scenes without street furniture (generator version 2's)"

@@ -21,7 +21,7 @@ methods. Cite Scharstein & Pal (CVPR 2007) and Hirschmueller & Scharstein (CVPR 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import List, Optional, Sequence
+from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
@@ -131,6 +131,72 @@ def middlebury_videos(
     for k, name in enumerate(names):
         out.append(_video(name, root, frames, seed * 1000 + k))
     return out
+
+
+# What a stored Middlebury-based video's done.json records, besides its frames.
+WORLD = "middlebury"
+
+
+def generate_middlebury(
+    out: "str | Path",
+    frames: int = 20,
+    seed: int = 0,
+    videos: Optional[int] = None,
+    root=None,
+    overwrite: bool = False,
+    progress: bool = True,
+) -> Dict:
+    """Writes the Middlebury-based videos (the first ``videos`` scenes; all by default) into
+    ``out/middlebury/video_<Scene>``, one scene at a time. Resumable: a finished video of the same
+    frames and seed is kept; finished videos of other settings (or of a version that did not record
+    them) are rendered again only with ``overwrite``, otherwise a named error lists them. Returns
+    {"rendered", "skipped", "out"}; raises a named error where the data is absent."""
+    import shutil
+
+    from . import io
+    from .dataset import write_video
+
+    for name, v, lo in (("frames", frames, 1), ("seed", seed, 0)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
+            raise InvalidValueError(f"{name}: expected an integer >= {lo}, got {v!r}")
+    names = scene_names(root)
+    if not names:
+        raise InvalidValueError(
+            "split: the Middlebury-based videos need shared/data/middlebury2006_thirdsize, absent here"
+        )
+    if videos is not None:
+        if isinstance(videos, bool) or not isinstance(videos, (int, np.integer)) or not 1 <= videos <= len(names):
+            raise InvalidValueError(f"videos: expected an integer in [1, {len(names)}] (the scenes), got {videos!r}")
+        names = names[: int(videos)]
+    dest = Path(out) / WORLD
+    record = lambda k: {"world": WORLD, "seed": int(seed), "scene_seed": int(seed) * 1000 + k}  # noqa: E731
+    todo, stale = [], []
+    for k, name in enumerate(names):
+        d = dest / f"video_{name}"
+        done = None
+        if (d / "done.json").exists():
+            try:
+                done = io.read_json(d / "done.json")
+            except io.DataFormatError:
+                done = None  # a damaged record marks no finished work
+        if done is not None and done == {"frames": int(frames), **record(k)}:
+            continue
+        if done is not None and not overwrite:
+            stale.append(f"{d.name} ({done.get('frames')} frames, seed {done.get('seed', 'not recorded')})")
+        todo.append((k, name, d))
+    if stale:
+        raise InvalidValueError(
+            f"out: {dest} holds {len(stale)} finished videos made with other settings ({', '.join(stale[:3])}"
+            f"{', ...' if len(stale) > 3 else ''}); rendering would replace them: pass overwrite (--overwrite) or "
+            f"write into another folder"
+        )
+    from tqdm import tqdm
+
+    for k, name, d in tqdm(todo, desc="middlebury", unit="video", disable=not progress):
+        if d.exists():  # unfinished, or replaced with overwrite: no frame of the old one stays
+            shutil.rmtree(d)
+        write_video(d, _video(name, root, int(frames), int(seed) * 1000 + k), generator=record(k))
+    return {"rendered": len(todo), "skipped": len(names) - len(todo), "out": str(dest)}
 
 
 def _video(name: str, root, frames: int, seed: int) -> Video:
