@@ -394,14 +394,21 @@ fn sums_u8(c: &[u8]) -> (u64, u64, u64) {
     (s1 as u64, s2 as u64, s3 as u64)
 }
 
-/// Counts at or below T_low, at or above T_high (at most 1024: u16 is exact) and the maximum.
+/// Counts at or below T_low, at or above T_high (at most 1024: u16 is exact) and the maximum. The
+/// counts of each 128 pixels are u8 sums (one byte lane per pixel, 32 to a vector on AVX2), widened
+/// once per 128.
 #[inline(always)]
 fn counts_u8(c: &[u8], t_low: u8, t_high: u8) -> (u16, u16, u8) {
     let (mut lo, mut hi, mut mx) = (0u16, 0u16, 0u8);
-    for &p in c.iter() {
-        lo += (p <= t_low) as u16;
-        hi += (p >= t_high) as u16;
-        mx = mx.max(p);
+    for sub in c.chunks(128) {
+        let (mut l, mut h) = (0u8, 0u8);
+        for &p in sub {
+            l += (p <= t_low) as u8;
+            h += (p >= t_high) as u8;
+            mx = mx.max(p);
+        }
+        lo += l as u16;
+        hi += h as u16;
     }
     (lo, hi, mx)
 }
