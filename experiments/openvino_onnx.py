@@ -2,6 +2,7 @@
 CPU): graphs/s of each in the same run, and how far OpenVINO's disparities are from ONNX Runtime's on
 the same inputs (random images, a flow of 0.5 px everywhere for the dual graph).
 
+    .venv/bin/pip install openvino   # not a project dependency: this probe alone uses it
     .venv/bin/python experiments/openvino_onnx.py --size 640x384
 """
 
