@@ -13,6 +13,7 @@ pair at the exposure that puts the median at 18 % and the dual-exposure pair 2.5
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 
@@ -37,9 +38,6 @@ class Recorder:
     def run(self, out, feeds):
         self.log.append({k: v.copy() for k, v in feeds.items()})
         return self.sess.run(out, feeds)
-
-    def get_inputs(self):
-        return self.sess.get_inputs()
 
 
 def frames_of(split_seed: int, videos: int, frames: int, size, cam, first: int = 0):
@@ -75,17 +73,23 @@ def quantised_session(path: Path, feeds, out: Path):
             return next(self.it, None)
 
     pre = out.with_suffix(".pre.onnx")
-    quant_pre_process(str(path), str(pre), skip_symbolic_shape=True)
-    quantize_static(
-        str(pre),
-        str(out),
-        Reader(),
-        quant_format=QuantFormat.QDQ,
-        activation_type=QuantType.QUInt8,
-        weight_type=QuantType.QInt8,
-        op_types_to_quantize=["Conv"],
-        per_channel=True,
-    )
+    # Both tools write temporaries into the working folder: run them in the graphs' own.
+    cwd = os.getcwd()
+    os.chdir(out.parent)
+    try:
+        quant_pre_process(str(path), str(pre), skip_symbolic_shape=True)
+        quantize_static(
+            str(pre),
+            str(out),
+            Reader(),
+            quant_format=QuantFormat.QDQ,
+            activation_type=QuantType.QUInt8,
+            weight_type=QuantType.QInt8,
+            op_types_to_quantize=["Conv"],
+            per_channel=True,
+        )
+    finally:
+        os.chdir(cwd)
     so = ort.SessionOptions()
     so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
     return ort.InferenceSession(str(out), so, providers=["CPUExecutionProvider"])
@@ -101,10 +105,8 @@ def main() -> None:
     ap.add_argument("--out", default="experiments/results/int8_onnx.json")
     args = ap.parse_args()
     cam = CameraModel()
-    work = Path(args.work)
+    work = Path(args.work).resolve()
     work.mkdir(parents=True, exist_ok=True)
-    import os
-
     os.environ["DUALEXPO_CACHE"] = str(work)
     model = DualExposureStereo.from_pretrained("compact", runtime="onnxruntime")
     eng = model._onnx

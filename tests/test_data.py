@@ -496,7 +496,8 @@ def test_the_loader_refuses_corrupt_data(tmp_path):
 def test_middlebury_split_resumes_and_never_replaces_finished_work(tmp_path, capsys):
     """`dataset generate --split middlebury` keeps a finished video of the same settings, refuses
     (exit 2, nothing touched) to replace one of other settings without --overwrite, and honours
-    --videos; --size does not apply. It ignored --videos and rewrote every scene in place."""
+    --videos (the first N scenes) and --overwrite (no frame of the old video stays); --size, zero or
+    too many videos, zero frames and a negative seed are usage errors."""
     from dualexpo import cli
     from dualexpo.data.middlebury import scene_names
 

@@ -233,3 +233,20 @@ def test_score_finds_each_layout_and_scores_predictions_by_hand(tmp_path, capsys
     assert "none of the layouts" in capsys.readouterr().err
     assert main(["score", "--gt", str(roots["kitti2015"]), "--pred", str(tmp_path), "--out", str(out)]) == 2
     assert "000000_10" in capsys.readouterr().err
+
+
+def test_picture_writers_refuse_names_matplotlib_cannot_write(tmp_path):
+    """The two figure writers check the name themselves, for API callers as for the CLI."""
+    from dualexpo import depthio
+    from dualexpo.data.viz import contact_sheet
+    from dualexpo.errors import InvalidValueError
+
+    img = np.zeros((8, 8), np.float32)
+    for name in ("p.pfm", "p"):
+        with pytest.raises(InvalidValueError, match="path"):
+            depthio.save_picture(tmp_path / name, img)
+        with pytest.raises(InvalidValueError, match="path"):
+            contact_sheet([[img]], [["x"]], tmp_path / name)
+        assert not (tmp_path / name).exists()
+    depthio.save_picture(tmp_path / "p.png", img + 1.0)
+    assert (tmp_path / "p.png").stat().st_size > 0

@@ -30,6 +30,15 @@ ALLOWED = (DualExpoError, MemoryError)
 _MODEL = {}
 
 
+def _tiny_net(cfg, fusion):
+    """A network of ``cfg``'s structure with narrow layers, one iteration and seeded random weights
+    (the long runs, DUALEXPO_FUZZ_NET=tiny): every line of the API at a fiftieth of the cost."""
+    from dualexpo.stereo.model import RAFTStereo
+
+    torch.manual_seed(0)
+    return RAFTStereo(cfg.variant(widths=(8, 8, 8, 8), feat_dim=8, context_dim=8, hidden_dims=(8,), iters=1), fusion)
+
+
 def _model():
     """The shipped compact model; with DUALEXPO_FUZZ_NET=tiny (the long runs) the same API over a
     network of compact's structure with narrow layers, one iteration and random weights, and flows
@@ -39,13 +48,10 @@ def _model():
 
         if os.environ.get("DUALEXPO_FUZZ_NET") == "tiny":
             from dualexpo.stereo.config import PRESETS, get_config
-            from dualexpo.stereo.model import RAFTStereo
 
-            torch.manual_seed(0)
-            cfg = get_config("compact").variant(
-                widths=(8, 8, 8, 8), feat_dim=8, context_dim=8, hidden_dims=(8,), iters=1
+            _MODEL["m"] = DualExposureStereo(
+                _tiny_net(get_config("compact"), PRESETS["shipped"].variant(flow_min_width=0))
             )
-            _MODEL["m"] = DualExposureStereo(RAFTStereo(cfg, PRESETS["shipped"].variant(flow_min_width=0)))
         else:
             _MODEL["m"] = DualExposureStereo.from_pretrained("compact", precision="float32")
     return _MODEL["m"]
@@ -273,16 +279,12 @@ def argvs(draw, parser, paths, out):
 
 def _tiny_like(real):
     """``train.model_from_state`` for the long CLI runs (DUALEXPO_FUZZ_NET=tiny): the real one runs
-    (every check of the checkpoint and the fusion), then the network it built is swapped for one of
-    the same config and fusion with narrow layers, one iteration and seeded random weights, so that a
-    case that runs the model costs milliseconds, not a second."""
-    from dualexpo.stereo.model import RAFTStereo
+    (every check of the checkpoint and the fusion), then its network is swapped for ``_tiny_net`` of
+    the same config and fusion, so that a case that runs the model costs milliseconds, not a second."""
 
     def model_from_state(*args, **kwargs):
         net = real(*args, **kwargs)
-        torch.manual_seed(0)
-        cfg = net.cfg.variant(widths=(8, 8, 8, 8), feat_dim=8, context_dim=8, hidden_dims=(8,), iters=1)
-        return RAFTStereo(cfg, net.fcfg)
+        return _tiny_net(net.cfg, net.fcfg)
 
     return model_from_state
 
@@ -346,8 +348,8 @@ def test_defects_the_fuzz_found_stay_fixed():
 
 
 def test_cli_defects_the_fuzz_found_stay_fixed(files, tmp_path, capsys):
-    """The CLI fuzz's finds, each a usage error on one line: `dataset show --out x.pfm` was a
-    matplotlib ValueError traceback (a format it has no writer for)."""
+    """The CLI fuzz's finds, each a usage error on one line and no file: `dataset show --out` with a
+    name matplotlib has no writer for (.pfm, .jpgx, no suffix) or in a missing folder."""
     from dualexpo import cli
 
     _, paths = files

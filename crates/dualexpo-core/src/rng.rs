@@ -144,13 +144,13 @@ fn group(key: u64, g: u64, out: &mut [f32; GROUP]) {
 }
 
 /// Fills `out` with elements `first..first + out.len()` of stream (`seed`, `view`); `first` a
-/// multiple of `GROUP` (every `BLOCK` start is).
+/// multiple of `GROUP` (every `BLOCK` start is: `fill_block` is the entry point).
 #[multiversion::multiversion(targets(
     "x86_64+avx512f+avx512dq+avx512vl+avx512bw",
     "x86_64+avx2",
     "aarch64+neon"
 ))]
-pub fn fill(out: &mut [f32], seed: u64, view: u64, first: usize) {
+fn fill(out: &mut [f32], seed: u64, view: u64, first: usize) {
     debug_assert_eq!(first % GROUP, 0);
     let key = stream_key(seed, view);
     let g0 = (first / GROUP) as u64;

@@ -129,8 +129,13 @@ def middlebury_videos(
     names = scene_names(root) if scenes is None else list(scenes)
     out = []
     for k, name in enumerate(names):
-        out.append(_video(name, root, frames, seed * 1000 + k))
+        out.append(_video(name, root, frames, _scene_seed(seed, k)))
     return out
+
+
+def _scene_seed(seed: int, k: int) -> int:
+    """The seed of scene ``k`` (in ``scene_names`` order) of the videos of ``seed``."""
+    return int(seed) * 1000 + k
 
 
 # What a stored Middlebury-based video's done.json records, besides its frames.
@@ -169,7 +174,7 @@ def generate_middlebury(
             raise InvalidValueError(f"videos: expected an integer in [1, {len(names)}] (the scenes), got {videos!r}")
         names = names[: int(videos)]
     dest = Path(out) / WORLD
-    record = lambda k: {"world": WORLD, "seed": int(seed), "scene_seed": int(seed) * 1000 + k}  # noqa: E731
+    record = lambda k: {"world": WORLD, "seed": int(seed), "scene_seed": _scene_seed(seed, k)}  # noqa: E731
     todo, stale = [], []
     for k, name in enumerate(names):
         d = dest / f"video_{name}"
@@ -195,7 +200,7 @@ def generate_middlebury(
     for k, name, d in tqdm(todo, desc="middlebury", unit="video", disable=not progress):
         if d.exists():  # unfinished, or replaced with overwrite: no frame of the old one stays
             shutil.rmtree(d)
-        write_video(d, _video(name, root, int(frames), int(seed) * 1000 + k), generator=record(k))
+        write_video(d, _video(name, root, int(frames), _scene_seed(seed, k)), generator=record(k))
     return {"rendered": len(todo), "skipped": len(names) - len(todo), "out": str(dest)}
 
 

@@ -54,7 +54,8 @@ def check_figure_path(arg: str, path: "str | Path") -> None:
 def contact_sheet(
     rows: Sequence[Sequence[np.ndarray]], titles: Sequence[Sequence[str]], path: "str | Path", suptitle: str = ""
 ) -> None:
-    """A grid of images (RGB float [0, 1], uint8, or 2-D) saved as PNG."""
+    """A grid of images (RGB float [0, 1], uint8, or 2-D) saved as ``path`` (``check_figure_path``)."""
+    check_figure_path("path", path)
     import matplotlib
 
     matplotlib.use("Agg")
