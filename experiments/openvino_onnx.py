@@ -1,6 +1,7 @@
 """Issue 24: OpenVINO against ONNX Runtime on the exported graphs of the shipped weights (float32, the
 CPU): graphs/s of each in the same run, and how far OpenVINO's disparities are from ONNX Runtime's on
-the same inputs (random images, a flow of 0.5 px everywhere for the dual graph).
+the same inputs (random images, a flow of 0.5 px everywhere for the dual graph); and the cause of
+the dual graph's disagreement, on a graph of four operators (``nan_sentinel``).
 
     .venv/bin/pip install openvino   # not a project dependency: this probe alone uses it
     .venv/bin/python experiments/openvino_onnx.py --size 640x384
@@ -29,6 +30,31 @@ def rate(f, n: int = 5) -> float:
         f()
         ts.append(time.perf_counter() - t)
     return round(1.0 / float(np.median(ts)), 3)
+
+
+def nan_sentinel(ov, ort, work: Path) -> dict:
+    """The dual graph marks frame 2's pixels without a match by a NaN flow (``_prewarp``:
+    where(match, 0, NaN)) and reads the mark back with isfinite (``flow_validity``). This graph is
+    those operators alone: OpenVINO's count of finite values against ONNX Runtime's and torch's."""
+    import torch
+
+    class Sentinel(torch.nn.Module):
+        def forward(self, f):
+            match = f[:, :1] < 0.5
+            g = torch.where(match, torch.zeros_like(f), torch.full_like(f, float("nan")))
+            return torch.isfinite(g).all(dim=1, keepdim=True).float()
+
+    f = torch.rand(1, 2, 12, 16, generator=torch.Generator().manual_seed(0))
+    path = work / "nan_sentinel.onnx"
+    torch.onnx.export(Sentinel(), (f,), str(path), input_names=["f"], opset_version=18, dynamo=False)
+    compiled = ov.Core().compile_model(str(path), "CPU")
+    ort_out = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"]).run(None, {"f": f.numpy()})[0]
+    return {
+        "pixels": int(f[0, 0].numel()),
+        "finite_torch": int(Sentinel()(f).sum()),
+        "finite_onnxruntime": int(ort_out.sum()),
+        "finite_openvino": int(compiled({"f": f.numpy()})[compiled.outputs[0]].sum()),
+    }
 
 
 def main() -> None:
@@ -72,6 +98,8 @@ def main() -> None:
             "mean_abs_difference_px": round(float(np.abs(a - b).mean()), 6),
         }
         print(what, res[what], flush=True)
+    res["nan_sentinel"] = nan_sentinel(ov, ort, work)
+    print("nan_sentinel", res["nan_sentinel"], flush=True)
     write_result(args.out, res)
 
 

@@ -139,6 +139,21 @@ impl<'a, T: Pixel> Image<'a, T> {
             Image::Rgb(a) => a.index_axis_move(Axis(0), y).to_slice().map(|s| (s, true)),
         }
     }
+
+    /// Rows `ys` of the whole width as one slice (and whether RGB), where they lie contiguous in
+    /// memory (a C-contiguous image): one pass over many rows instead of one per row.
+    pub(crate) fn rows_slice(&self, ys: Range<usize>) -> Option<(&'a [T], bool)> {
+        match self {
+            Image::Gray(a) => a
+                .slice_move(ndarray::s![ys, ..])
+                .to_slice()
+                .map(|s| (s, false)),
+            Image::Rgb(a) => a
+                .slice_move(ndarray::s![ys, .., ..])
+                .to_slice()
+                .map(|s| (s, true)),
+        }
+    }
 }
 
 /// Luminance of an RGB pixel in the same integer levels: Rec. 709 weights in 8-bit fixed point

@@ -343,11 +343,22 @@ impl Moments {
 /// within i32.
 const BLOCK_U8: usize = 1024;
 
-/// Moments of contiguous 8-bit levels: widening i32 sums of the centred levels per block of 1024
-/// (vectorised: no histogram, no store-to-load chains), then exact u128 totals. Compiled for
-/// AVX-512 and AVX2 besides the baseline, picked at run time once per row.
-#[multiversion::multiversion(targets("x86_64+avx512f+avx512bw", "x86_64+avx2", "aarch64+neon"))]
+/// Moments of contiguous 8-bit levels: the AVX2 kernel (`avx2`) where the CPU has it, the portable
+/// one otherwise; both give the same integers.
+#[inline]
 fn moments_u8(sl: &[u8], t_low: u8, t_high: u8) -> Moments {
+    #[cfg(target_arch = "x86_64")]
+    if let Some(m) = avx2::moments_u8(sl, t_low, t_high) {
+        return m;
+    }
+    moments_u8_portable(sl, t_low, t_high)
+}
+
+/// Moments of contiguous 8-bit levels, portable: widening i32 sums of the centred levels per block
+/// of 1024 (left to the compiler's vectoriser: no histogram, no store-to-load chains), then exact
+/// u128 totals. Compiled for AVX-512 and NEON besides the baseline, picked at run time once per row.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512bw", "x86_64+avx2", "aarch64+neon"))]
+fn moments_u8_portable(sl: &[u8], t_low: u8, t_high: u8) -> Moments {
     sl.chunks(BLOCK_U8)
         .map(|c| block_u8(c, t_low, t_high))
         .fold(Moments::default(), Moments::add)
@@ -411,6 +422,102 @@ fn counts_u8(c: &[u8], t_low: u8, t_high: u8) -> (u16, u16, u8) {
         hi += h as u16;
     }
     (lo, hi, mx)
+}
+
+/// The 8-bit kernel written for AVX2, which the compiler does not find on its own: 16-bit lanes and
+/// `vpmaddwd` (pairwise products summed into i32) for the centred squares and cubes, `vpsadbw` for
+/// the level sum, and the threshold counts and the maximum in byte lanes, all in one pass over each
+/// 32 pixels. The only `unsafe` is the unaligned load of 32 in-bounds bytes, the store of a vector
+/// into a local array, and the call once AVX2 is detected.
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+mod avx2 {
+    use super::Moments;
+    use std::arch::x86_64::*;
+
+    /// Vectors of 32 pixels per block: a byte-lane count grows by at most 1 per vector (255 max), and
+    /// each i32 cube lane takes 4 cubes per vector: 4 x 255 = 1020 cubes of magnitude <= 128^3 = 2^21
+    /// sum within i32 (2^31 / 2^21 = 1024).
+    const VECTORS: usize = 255;
+
+    /// The moments of `sl`, or None without AVX2.
+    pub(super) fn moments_u8(sl: &[u8], t_low: u8, t_high: u8) -> Option<Moments> {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            return None;
+        }
+        // SAFETY: AVX2 is present (detected above), the only requirement of `kernel`.
+        Some(unsafe { kernel(sl, t_low, t_high) })
+    }
+
+    #[target_feature(enable = "avx2")]
+    fn store<T: Default + Copy, const N: usize>(v: __m256i) -> [T; N] {
+        const { assert!(std::mem::size_of::<[T; N]>() == 32) };
+        let mut a = [T::default(); N];
+        // SAFETY: `a` is 32 writable bytes (asserted); storeu needs no alignment.
+        unsafe { _mm256_storeu_si256(a.as_mut_ptr().cast(), v) };
+        a
+    }
+
+    #[target_feature(enable = "avx2")]
+    fn kernel(sl: &[u8], t_low: u8, t_high: u8) -> Moments {
+        let z = _mm256_setzero_si256();
+        let bias = _mm256_set1_epi16(128);
+        let tl = _mm256_set1_epi8(t_low as i8);
+        let th = _mm256_set1_epi8(t_high as i8);
+        let mut total = Moments::default();
+        for block in sl.chunks(32 * VECTORS) {
+            let mut vs = block.chunks_exact(32);
+            let (mut s1, mut x2, mut x3) = (z, z, z);
+            let (mut lo, mut hi, mut mx) = (z, z, z);
+            for v in &mut vs {
+                // SAFETY: `v` is 32 in-bounds bytes; loadu needs no alignment.
+                let p = unsafe { _mm256_loadu_si256(v.as_ptr().cast()) };
+                s1 = _mm256_add_epi64(s1, _mm256_sad_epu8(p, z));
+                // x = j - 128 in i16 lanes (the lanes' order does not matter to a sum).
+                let xl = _mm256_sub_epi16(_mm256_unpacklo_epi8(p, z), bias);
+                let xh = _mm256_sub_epi16(_mm256_unpackhi_epi8(p, z), bias);
+                let sq = _mm256_add_epi32(_mm256_madd_epi16(xl, xl), _mm256_madd_epi16(xh, xh));
+                x2 = _mm256_add_epi32(x2, sq);
+                // x^2 <= 2^14 fits i16; x^2 * x summed in pairs fits i32.
+                let ql = _mm256_mullo_epi16(xl, xl);
+                let qh = _mm256_mullo_epi16(xh, xh);
+                let cu = _mm256_add_epi32(_mm256_madd_epi16(ql, xl), _mm256_madd_epi16(qh, xh));
+                x3 = _mm256_add_epi32(x3, cu);
+                // p <= t_low where min(p, t_low) == p; p >= t_high where max(p, t_high) == p. The
+                // masks are -1 (0xff) where true: subtracting them counts.
+                lo = _mm256_sub_epi8(lo, _mm256_cmpeq_epi8(_mm256_min_epu8(p, tl), p));
+                hi = _mm256_sub_epi8(hi, _mm256_cmpeq_epi8(_mm256_max_epu8(p, th), p));
+                mx = _mm256_max_epu8(mx, p);
+            }
+            let n = (block.len() - vs.remainder().len()) as i64;
+            let s1: i64 = store::<u64, 4>(s1).iter().sum::<u64>() as i64;
+            let x1 = s1 - 128 * n;
+            let x2: i64 = store::<i32, 8>(x2).iter().map(|&v| v as i64).sum();
+            let x3: i64 = store::<i32, 8>(x3).iter().map(|&v| v as i64).sum();
+            let lo: u64 = store::<u64, 4>(_mm256_sad_epu8(lo, z)).iter().sum();
+            let hi: u64 = store::<u64, 4>(_mm256_sad_epu8(hi, z)).iter().sum();
+            let mx = store::<u8, 32>(mx).iter().copied().max().unwrap_or(0);
+            let s2 = x2 + 256 * x1 + 16_384 * n;
+            let s3 = x3 + 384 * x2 + 49_152 * x1 + 2_097_152 * n;
+            let vec_part = Moments {
+                n: n as u64,
+                s1: s1 as u128,
+                s2: s2 as u128,
+                s3: s3 as u128,
+                low: lo,
+                high: hi,
+                max: if n > 0 { mx as u32 } else { 0 },
+            };
+            let rest = vs.remainder();
+            let tail = if rest.is_empty() {
+                Moments::default()
+            } else {
+                super::block_u8(rest, t_low, t_high)
+            };
+            total = total.add(vec_part).add(tail);
+        }
+        total
+    }
 }
 
 /// Moments of interleaved 8-bit RGB: the luminance of a block into a buffer, then `moments_u8`.
@@ -491,6 +598,30 @@ fn moments_row<T: Pixel>(
     m
 }
 
+/// Moments of the whole-width image rows `ys` (stride 1): one kernel pass over them where they are
+/// contiguous 8-bit memory, row by row otherwise.
+fn moments_band<T: Pixel>(
+    img: &Image<T>,
+    grid: &Grid,
+    ys: std::ops::Range<usize>,
+    t_low: u32,
+    t_high: u32,
+) -> Moments {
+    if t_high <= 255 {
+        let (tl, th) = (t_low as u8, t_high as u8);
+        match img
+            .rows_slice(ys.clone())
+            .and_then(|(s, rgb)| T::bytes(s).map(|b| (b, rgb)))
+        {
+            Some((b, false)) => return moments_u8(b, tl, th),
+            Some((b, true)) => return moments_rgb_u8(b, tl, th),
+            None => {}
+        }
+    }
+    ys.map(|y| moments_row(img, grid, y, t_low, t_high))
+        .fold(Moments::default(), Moments::add)
+}
+
 /// Moments of sampled 8-bit levels: gathered a block at a time into a buffer, then the kernel.
 #[inline(always)]
 fn gathered(levels: impl Iterator<Item = u8>, t_low: u8, t_high: u8) -> Moments {
@@ -518,15 +649,40 @@ pub fn moments<T: Pixel>(
     let k = max_level(bits);
     let (t_low, t_high) = clamp_thresholds(k, &cfg.thresholds);
     let rows = grid.rows();
-    let row = |i: usize| moments_row(img, &grid, grid.row(i), t_low, t_high);
-    let m = if rows * grid.cols() < SERIAL_PIXELS {
-        (0..rows).map(row).fold(Moments::default(), Moments::add)
+    let serial = rows * grid.cols() < SERIAL_PIXELS;
+    let m = if grid.step == 1 && grid.xs == (0..img.width()) {
+        // Whole rows: bands of them, each one pass where the band lies contiguous in memory.
+        let bands = if serial {
+            1
+        } else {
+            (rayon::current_num_threads() * 4).clamp(1, rows)
+        };
+        let band_rows = rows.div_ceil(bands.max(1)).max(1);
+        let band = |b: usize| {
+            let lo = grid.ys.start + b * band_rows;
+            let hi = (lo + band_rows).min(grid.ys.end);
+            moments_band(img, &grid, lo..hi, t_low, t_high)
+        };
+        let n = rows.div_ceil(band_rows);
+        if n <= 1 {
+            (0..n).map(band).fold(Moments::default(), Moments::add)
+        } else {
+            (0..n)
+                .into_par_iter()
+                .map(band)
+                .reduce(Moments::default, Moments::add)
+        }
     } else {
-        (0..rows)
-            .into_par_iter()
-            .with_min_len(8)
-            .map(row)
-            .reduce(Moments::default, Moments::add)
+        let row = |i: usize| moments_row(img, &grid, grid.row(i), t_low, t_high);
+        if serial {
+            (0..rows).map(row).fold(Moments::default(), Moments::add)
+        } else {
+            (0..rows)
+                .into_par_iter()
+                .with_min_len(8)
+                .map(row)
+                .reduce(Moments::default, Moments::add)
+        }
     };
     if m.max > k {
         return Err(Error::value(
@@ -555,6 +711,82 @@ pub fn metrics<T: Pixel>(img: &Image<T>, cfg: &MetricsConfig) -> Result<Metrics>
         ));
     }
     Ok(m.metrics(k))
+}
+
+#[cfg(test)]
+mod kernel_tests {
+    use super::*;
+
+    /// A deterministic xorshift stream of levels.
+    fn levels(n: usize, seed: u64) -> Vec<u8> {
+        let mut s = seed | 1;
+        (0..n)
+            .map(|_| {
+                s ^= s << 13;
+                s ^= s >> 7;
+                s ^= s << 17;
+                (s >> 56) as u8
+            })
+            .collect()
+    }
+
+    /// The moments summed pixel by pixel in u128, the definition.
+    fn by_definition(sl: &[u8], t_low: u8, t_high: u8) -> Moments {
+        let mut m = Moments::default();
+        for &p in sl {
+            let j = p as u128;
+            m.n += 1;
+            m.s1 += j;
+            m.s2 += j * j;
+            m.s3 += j * j * j;
+            m.low += (p <= t_low) as u64;
+            m.high += (p >= t_high) as u64;
+            m.max = m.max.max(p as u32);
+        }
+        m
+    }
+
+    #[test]
+    fn the_kernels_are_the_definition_at_every_block_edge() {
+        let v = levels(40_000, 7);
+        let lens = [
+            0, 1, 2, 31, 32, 33, 63, 64, 1023, 1024, 1025, 8159, 8160, 8161, 16_320, 16_353, 40_000,
+        ];
+        for &(tl, th) in &[(5u8, 250u8), (0, 255), (127, 128), (254, 255), (0, 1)] {
+            for &n in &lens {
+                let want = by_definition(&v[..n], tl, th);
+                assert_eq!(moments_u8(&v[..n], tl, th), want, "n {n} ({tl}, {th})");
+                assert_eq!(moments_u8_portable(&v[..n], tl, th), want, "n {n}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_kernels_hold_the_extreme_levels_over_long_runs() {
+        // All 0 makes every cube -2^21, the i32 lanes' worst case; all 255 the largest positive.
+        for level in [0u8, 1, 127, 128, 129, 254, 255] {
+            let v = vec![level; 3 * 8160 + 17];
+            let want = by_definition(&v, 5, 250);
+            assert_eq!(moments_u8(&v, 5, 250), want, "level {level}");
+            assert_eq!(moments_u8_portable(&v, 5, 250), want, "level {level}");
+        }
+        // Alternating extremes.
+        let v: Vec<u8> = (0..20_000)
+            .map(|i| if i % 2 == 0 { 0 } else { 255 })
+            .collect();
+        assert_eq!(moments_u8(&v, 5, 250), by_definition(&v, 5, 250));
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_avx2_kernel_runs_where_the_cpu_has_it() {
+        let v = levels(5000, 3);
+        let got = avx2::moments_u8(&v, 5, 250);
+        assert_eq!(got.is_some(), std::arch::is_x86_feature_detected!("avx2"));
+        if let Some(m) = got {
+            assert_eq!(m, by_definition(&v, 5, 250));
+        }
+    }
 }
 
 #[cfg(test)]

@@ -273,6 +273,45 @@ mod moments_path {
     }
 
     #[test]
+    fn whole_row_bands_agree_in_every_memory_layout() {
+        // Large enough for the parallel bands; C order (one pass per band), a column crop (rows
+        // apart in memory: row by row), a row crop of a C-order image (contiguous again), RGB.
+        let mut s = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            s
+        };
+        let big = Array2::from_shape_fn((517, 611), |_| (next() % 256) as u8);
+        let cfg = MetricsConfig::default();
+        both(&Image::gray(big.view()).unwrap(), &cfg);
+        both(
+            &Image::gray(big.slice(ndarray::s![.., 3..600])).unwrap(),
+            &cfg,
+        );
+        both(
+            &Image::gray(big.slice(ndarray::s![5..500, ..])).unwrap(),
+            &cfg,
+        );
+        let crop = big.slice(ndarray::s![5..500, ..]).to_owned();
+        assert_eq!(
+            metrics(
+                &Image::gray(big.slice(ndarray::s![5..500, ..])).unwrap(),
+                &cfg
+            )
+            .unwrap(),
+            metrics(&Image::gray(crop.view()).unwrap(), &cfg).unwrap()
+        );
+        let rgb = Array3::from_shape_fn((233, 301, 3), |_| (next() % 256) as u8);
+        both(&Image::hwc(rgb.view()).unwrap(), &cfg);
+        both(
+            &Image::hwc(rgb.slice(ndarray::s![.., 1..300, ..])).unwrap(),
+            &cfg,
+        );
+    }
+
+    #[test]
     fn constant_and_clipped_images_agree() {
         for v in [0u8, 1, 12, 13, 127, 128, 242, 255] {
             let a = Array2::from_elem((37, 301), v);
