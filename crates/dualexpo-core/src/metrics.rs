@@ -427,8 +427,9 @@ fn counts_u8(c: &[u8], t_low: u8, t_high: u8) -> (u16, u16, u8) {
 /// The 8-bit kernel written for AVX2, which the compiler does not find on its own: 16-bit lanes and
 /// `vpmaddwd` (pairwise products summed into i32) for the centred squares and cubes, `vpsadbw` for
 /// the level sum, and the threshold counts and the maximum in byte lanes, all in one pass over each
-/// 32 pixels. The only `unsafe` is the unaligned load of 32 in-bounds bytes, the store of a vector
-/// into a local array, and the call once AVX2 is detected.
+/// 32 pixels; every other pixel (stride 2) is packed from 64 bytes into one such vector. The only
+/// `unsafe` is the unaligned load of in-bounds bytes, the store of a vector into a local array, and
+/// the call once AVX2 is detected.
 #[cfg(target_arch = "x86_64")]
 #[allow(unsafe_code)]
 mod avx2 {
@@ -440,13 +441,22 @@ mod avx2 {
     /// sum within i32 (2^31 / 2^21 = 1024).
     const VECTORS: usize = 255;
 
-    /// The moments of `sl`, or None without AVX2.
+    /// The moments of `sl` (every pixel), or None without AVX2.
     pub(super) fn moments_u8(sl: &[u8], t_low: u8, t_high: u8) -> Option<Moments> {
         if !std::arch::is_x86_feature_detected!("avx2") {
             return None;
         }
         // SAFETY: AVX2 is present (detected above), the only requirement of `kernel`.
-        Some(unsafe { kernel(sl, t_low, t_high) })
+        Some(unsafe { kernel(sl, 1, t_low, t_high) })
+    }
+
+    /// The moments of `sl[0], sl[2], sl[4], ...`, or None without AVX2.
+    pub(super) fn moments_u8_even(sl: &[u8], t_low: u8, t_high: u8) -> Option<Moments> {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            return None;
+        }
+        // SAFETY: as in `moments_u8`.
+        Some(unsafe { kernel(sl, 2, t_low, t_high) })
     }
 
     #[target_feature(enable = "avx2")]
@@ -459,62 +469,124 @@ mod avx2 {
     }
 
     #[target_feature(enable = "avx2")]
-    fn kernel(sl: &[u8], t_low: u8, t_high: u8) -> Moments {
-        let z = _mm256_setzero_si256();
-        let bias = _mm256_set1_epi16(128);
-        let tl = _mm256_set1_epi8(t_low as i8);
-        let th = _mm256_set1_epi8(t_high as i8);
-        let mut total = Moments::default();
-        for block in sl.chunks(32 * VECTORS) {
-            let mut vs = block.chunks_exact(32);
-            let (mut s1, mut x2, mut x3) = (z, z, z);
-            let (mut lo, mut hi, mut mx) = (z, z, z);
-            for v in &mut vs {
-                // SAFETY: `v` is 32 in-bounds bytes; loadu needs no alignment.
-                let p = unsafe { _mm256_loadu_si256(v.as_ptr().cast()) };
-                s1 = _mm256_add_epi64(s1, _mm256_sad_epu8(p, z));
-                // x = j - 128 in i16 lanes (the lanes' order does not matter to a sum).
-                let xl = _mm256_sub_epi16(_mm256_unpacklo_epi8(p, z), bias);
-                let xh = _mm256_sub_epi16(_mm256_unpackhi_epi8(p, z), bias);
-                let sq = _mm256_add_epi32(_mm256_madd_epi16(xl, xl), _mm256_madd_epi16(xh, xh));
-                x2 = _mm256_add_epi32(x2, sq);
-                // x^2 <= 2^14 fits i16; x^2 * x summed in pairs fits i32.
-                let ql = _mm256_mullo_epi16(xl, xl);
-                let qh = _mm256_mullo_epi16(xh, xh);
-                let cu = _mm256_add_epi32(_mm256_madd_epi16(ql, xl), _mm256_madd_epi16(qh, xh));
-                x3 = _mm256_add_epi32(x3, cu);
-                // p <= t_low where min(p, t_low) == p; p >= t_high where max(p, t_high) == p. The
-                // masks are -1 (0xff) where true: subtracting them counts.
-                lo = _mm256_sub_epi8(lo, _mm256_cmpeq_epi8(_mm256_min_epu8(p, tl), p));
-                hi = _mm256_sub_epi8(hi, _mm256_cmpeq_epi8(_mm256_max_epu8(p, th), p));
-                mx = _mm256_max_epu8(mx, p);
+    fn load(v: &[u8]) -> __m256i {
+        assert!(v.len() >= 32);
+        // SAFETY: `v` has at least 32 in-bounds bytes (asserted); loadu needs no alignment.
+        unsafe { _mm256_loadu_si256(v.as_ptr().cast()) }
+    }
+
+    /// One block's vector sums.
+    struct Acc {
+        s1: __m256i,
+        x2: __m256i,
+        x3: __m256i,
+        lo: __m256i,
+        hi: __m256i,
+        mx: __m256i,
+    }
+
+    impl Acc {
+        #[target_feature(enable = "avx2")]
+        fn new() -> Acc {
+            let z = _mm256_setzero_si256();
+            Acc {
+                s1: z,
+                x2: z,
+                x3: z,
+                lo: z,
+                hi: z,
+                mx: z,
             }
-            let n = (block.len() - vs.remainder().len()) as i64;
-            let s1: i64 = store::<u64, 4>(s1).iter().sum::<u64>() as i64;
+        }
+
+        /// Adds 32 levels `p` (their order does not matter to any of the sums).
+        #[target_feature(enable = "avx2")]
+        fn add(&mut self, p: __m256i, tl: __m256i, th: __m256i) {
+            let z = _mm256_setzero_si256();
+            let bias = _mm256_set1_epi16(128);
+            self.s1 = _mm256_add_epi64(self.s1, _mm256_sad_epu8(p, z));
+            // x = j - 128 in i16 lanes.
+            let xl = _mm256_sub_epi16(_mm256_unpacklo_epi8(p, z), bias);
+            let xh = _mm256_sub_epi16(_mm256_unpackhi_epi8(p, z), bias);
+            let sq = _mm256_add_epi32(_mm256_madd_epi16(xl, xl), _mm256_madd_epi16(xh, xh));
+            self.x2 = _mm256_add_epi32(self.x2, sq);
+            // x^2 <= 2^14 fits i16; x^2 * x summed in pairs fits i32.
+            let ql = _mm256_mullo_epi16(xl, xl);
+            let qh = _mm256_mullo_epi16(xh, xh);
+            let cu = _mm256_add_epi32(_mm256_madd_epi16(ql, xl), _mm256_madd_epi16(qh, xh));
+            self.x3 = _mm256_add_epi32(self.x3, cu);
+            // p <= t_low where min(p, t_low) == p; p >= t_high where max(p, t_high) == p. The
+            // masks are -1 (0xff) where true: subtracting them counts.
+            let lo = _mm256_cmpeq_epi8(_mm256_min_epu8(p, tl), p);
+            let hi = _mm256_cmpeq_epi8(_mm256_max_epu8(p, th), p);
+            self.lo = _mm256_sub_epi8(self.lo, lo);
+            self.hi = _mm256_sub_epi8(self.hi, hi);
+            self.mx = _mm256_max_epu8(self.mx, p);
+        }
+
+        /// The exact moments of the `n` levels added.
+        #[target_feature(enable = "avx2")]
+        fn moments(&self, n: usize) -> Moments {
+            if n == 0 {
+                return Moments::default();
+            }
+            let z = _mm256_setzero_si256();
+            let n = n as i64;
+            let s1 = store::<u64, 4>(self.s1).iter().sum::<u64>() as i64;
             let x1 = s1 - 128 * n;
-            let x2: i64 = store::<i32, 8>(x2).iter().map(|&v| v as i64).sum();
-            let x3: i64 = store::<i32, 8>(x3).iter().map(|&v| v as i64).sum();
-            let lo: u64 = store::<u64, 4>(_mm256_sad_epu8(lo, z)).iter().sum();
-            let hi: u64 = store::<u64, 4>(_mm256_sad_epu8(hi, z)).iter().sum();
-            let mx = store::<u8, 32>(mx).iter().copied().max().unwrap_or(0);
+            let x2: i64 = store::<i32, 8>(self.x2).iter().map(|&v| v as i64).sum();
+            let x3: i64 = store::<i32, 8>(self.x3).iter().map(|&v| v as i64).sum();
             let s2 = x2 + 256 * x1 + 16_384 * n;
             let s3 = x3 + 384 * x2 + 49_152 * x1 + 2_097_152 * n;
-            let vec_part = Moments {
+            Moments {
                 n: n as u64,
                 s1: s1 as u128,
                 s2: s2 as u128,
                 s3: s3 as u128,
-                low: lo,
-                high: hi,
-                max: if n > 0 { mx as u32 } else { 0 },
-            };
+                low: store::<u64, 4>(_mm256_sad_epu8(self.lo, z)).iter().sum(),
+                high: store::<u64, 4>(_mm256_sad_epu8(self.hi, z)).iter().sum(),
+                max: store::<u8, 32>(self.mx).iter().copied().max().unwrap_or(0) as u32,
+            }
+        }
+    }
+
+    /// The moments of every `step`-th level of `sl` from the first (step 1 or 2).
+    #[target_feature(enable = "avx2")]
+    fn kernel(sl: &[u8], step: usize, t_low: u8, t_high: u8) -> Moments {
+        let tl = _mm256_set1_epi8(t_low as i8);
+        let th = _mm256_set1_epi8(t_high as i8);
+        let even = _mm256_set1_epi16(0xff);
+        let width = 32 * step; // bytes per vector of 32 levels
+        let mut total = Moments::default();
+        for block in sl.chunks(width * VECTORS) {
+            let mut acc = Acc::new();
+            let mut vs = block.chunks_exact(width);
+            for v in &mut vs {
+                let p = if step == 1 {
+                    load(v)
+                } else {
+                    // The even bytes of 64: the low byte of each 16-bit lane, packed with
+                    // unsigned saturation (exact: each is <= 255).
+                    let a = _mm256_and_si256(load(&v[..32]), even);
+                    let b = _mm256_and_si256(load(&v[32..]), even);
+                    _mm256_packus_epi16(a, b)
+                };
+                acc.add(p, tl, th);
+            }
+            let n = (block.len() - vs.remainder().len()) / step;
             let rest = vs.remainder();
-            let tail = if rest.is_empty() {
-                Moments::default()
-            } else {
+            let tail = if step == 1 {
                 super::block_u8(rest, t_low, t_high)
+            } else {
+                let mut buf = [0u8; 32];
+                let mut k = 0usize;
+                for (o, &l) in buf.iter_mut().zip(rest.iter().step_by(2)) {
+                    *o = l;
+                    k += 1;
+                }
+                super::block_u8(&buf[..k], t_low, t_high)
             };
-            total = total.add(vec_part).add(tail);
+            total = total.add(acc.moments(n)).add(tail);
         }
         total
     }
@@ -574,11 +646,17 @@ fn moments_row<T: Pixel>(
                 );
             }
             Some((b, false)) => {
+                #[cfg(target_arch = "x86_64")]
+                if grid.step == 2 {
+                    if let Some(m) = avx2::moments_u8_even(&b[grid.xs.clone()], tl, th) {
+                        return m;
+                    }
+                }
                 return gathered(
                     b[grid.xs.clone()].iter().step_by(grid.step).copied(),
                     tl,
                     th,
-                )
+                );
             }
             None => {}
         }
@@ -775,6 +853,34 @@ mod kernel_tests {
             .map(|i| if i % 2 == 0 { 0 } else { 255 })
             .collect();
         assert_eq!(moments_u8(&v, 5, 250), by_definition(&v, 5, 250));
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_every_other_pixel_kernel_is_the_definition() {
+        let v = levels(40_000, 11);
+        let lens = [
+            0, 1, 2, 3, 63, 64, 65, 127, 128, 129, 16_319, 16_320, 16_321, 16_384, 39_999, 40_000,
+        ];
+        for &(tl, th) in &[(5u8, 250u8), (0, 255), (127, 128)] {
+            for &n in &lens {
+                let even: Vec<u8> = v[..n].iter().step_by(2).copied().collect();
+                let want = by_definition(&even, tl, th);
+                if let Some(m) = avx2::moments_u8_even(&v[..n], tl, th) {
+                    assert_eq!(m, want, "n {n} ({tl}, {th})");
+                }
+            }
+        }
+        for level in [0u8, 255] {
+            // The odd bytes differ from the even ones: they must not leak into the sums.
+            let v: Vec<u8> = (0..3 * 16_320 + 9)
+                .map(|i| if i % 2 == 0 { level } else { 255 - level })
+                .collect();
+            let even: Vec<u8> = v.iter().step_by(2).copied().collect();
+            if let Some(m) = avx2::moments_u8_even(&v, 5, 250) {
+                assert_eq!(m, by_definition(&even, 5, 250), "level {level}");
+            }
+        }
     }
 
     #[cfg(target_arch = "x86_64")]
