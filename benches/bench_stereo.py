@@ -15,8 +15,9 @@ API's defaults). Prints pairs/s and the ratio against the reference, and the flo
 emulated bfloat16 is several times slower than float32 and no setting of the API picks it there.
 ``--compile`` adds a column: the float32 pair with ``compile=True`` (torch.compile on the encoders,
 GRUs and heads; compiled before timing, the compile time printed), and its largest difference from the
-eager disparity. ``--onnx`` adds the same pair through ``runtime="onnxruntime"`` (the exported graph;
-the first call exports it, its time printed) and the single pair through both engines.
+eager disparity. ``--onnx`` adds the same pair through ``runtime="onnxruntime"`` and
+``runtime="openvino"`` (the exported graph; the first call exports it, its time printed) and the
+single pair through each engine and torch.
 """
 
 from __future__ import annotations
@@ -89,7 +90,11 @@ def main():
     ap.add_argument("--quick", action="store_true", help="one size, shorter timing")
     ap.add_argument("--configs", default="compact,realtime,default")
     ap.add_argument("--compile", action="store_true", help="also time the float32 pair with compile=True")
-    ap.add_argument("--onnx", action="store_true", help="also time runtime='onnxruntime' (the exported graph, float32)")
+    ap.add_argument(
+        "--onnx",
+        action="store_true",
+        help="also time runtime='onnxruntime' and 'openvino' (the exported graph, float32)",
+    )
     ap.add_argument(
         "--precisions",
         default="auto",
@@ -151,19 +156,21 @@ def main():
                     f" max |d disp| {diff:.1e} px)"
                 )
             if a.onnx:
-                mo = timing_model(config, "float32", runtime="onnxruntime")
-                t0 = time.perf_counter()
-                out = mo(l1, r1, l2, r2, ev1=0.0, ev2=-2.0)  # exports the graph (or reads it from the cache)
-                took = time.perf_counter() - t0
-                diff = float(abs(out - api(l1, r1, l2, r2, ev1=0.0, ev2=-2.0)).max())
-                op = 1.0 / bench(lambda: mo(l1, r1, l2, r2, ev1=0.0, ev2=-2.0), t, 3)
-                mo(l1, r1)  # the single-pair graph
-                single_o = 1.0 / bench(lambda: mo(l1, r1), t, 3)
-                single_t = 1.0 / bench(lambda: api(l1, r1), t, 3)
-                cells += (
-                    f" | onnxruntime float32: pair {op:5.2f} ({op / ref_pairs:4.2f}x; first call {took:.0f} s,"
-                    f" max |d disp| {diff:.1e} px); single pair torch {single_t:5.2f}, onnxruntime {single_o:5.2f}"
-                )
+                singles = [f"torch {1.0 / bench(lambda: api(l1, r1), t, 3):5.2f}"]
+                for runtime in ("onnxruntime", "openvino"):
+                    mo = timing_model(config, "float32", runtime=runtime)
+                    t0 = time.perf_counter()
+                    out = mo(l1, r1, l2, r2, ev1=0.0, ev2=-2.0)  # exports the graph (or reads it from the cache)
+                    took = time.perf_counter() - t0
+                    diff = float(abs(out - api(l1, r1, l2, r2, ev1=0.0, ev2=-2.0)).max())
+                    op = 1.0 / bench(lambda: mo(l1, r1, l2, r2, ev1=0.0, ev2=-2.0), t, 3)
+                    mo(l1, r1)  # the single-pair graph
+                    singles.append(f"{runtime} {1.0 / bench(lambda: mo(l1, r1), t, 3):5.2f}")
+                    cells += (
+                        f" | {runtime} float32: pair {op:5.2f} ({op / ref_pairs:4.2f}x; first call {took:.0f} s,"
+                        f" max |d disp| {diff:.1e} px)"
+                    )
+                cells += " | single pair " + ", ".join(singles)
             print(
                 f"{config:8s} {w}x{h}: pairs/s reference {ref_pairs:5.2f} | {cells} | both flows {flow_s * 1e3:.0f} ms"
             )

@@ -182,8 +182,8 @@ def test_from_pretrained_takes_the_weight_floor_the_weights_were_trained_with(tm
 
 def test_image_warp_moves_frame_2_onto_frame_1_before_encoding():
     """warp="images": frame 2 = frame 1 moved 2 px to the right (img1(x) = img2(x + 2)), flow +2: the
-    pre-warped frame 2 is frame 1 where the sample stays inside the image, and the flows handed to the
-    fusion are 0 there (nothing resampled) and NaN (no match, no weight) in the last 2 columns."""
+    pre-warped frame 2 is frame 1 where the sample stays inside the image, and the match masks handed
+    to the fusion are 1 there and 0 (no match, no weight) in the last 2 columns."""
     from dualexpo.errors import InvalidValueError
     from dualexpo.stereo.config import get_config
     from dualexpo.stereo.model import RAFTStereo
@@ -194,10 +194,11 @@ def test_image_warp_moves_frame_2_onto_frame_1_before_encoding():
     i2 = torch.roll(i1, 2, dims=-1)
     flow = torch.zeros(1, 2, 8, 16)
     flow[:, 0] = 2.0
-    w_l, w_r, f_l, f_r = net._prewarp(i2, i2, flow, flow)
+    w_l, w_r, m_l, m_r = net._prewarp(i2, i2, flow, flow)
     torch.testing.assert_close(w_l[..., :14], i1[..., :14])
-    assert bool(torch.isnan(f_l[..., 14:]).all()) and bool((f_l[..., :14] == 0).all())
-    torch.testing.assert_close(f_l, f_r, equal_nan=True)
+    assert m_l.shape == (1, 1, 8, 16)
+    assert bool((m_l[..., 14:] == 0).all()) and bool((m_l[..., :14] == 1).all())
+    torch.testing.assert_close(m_l, m_r)
     with pytest.raises(InvalidValueError, match="warp"):
         FusionConfig(warp="flow")
 

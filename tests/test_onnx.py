@@ -1,9 +1,11 @@
-"""The ONNX export and the ONNX Runtime engine (issue 24 item 3): the exported graph's disparities
-equal the torch path's within 1e-3 px, single and dual, for the fusions and both presets; the
-flows reach the graph (a zero-flow shortcut must not be traced into it); named errors."""
+"""The ONNX export and its engines, ONNX Runtime and OpenVINO (issue 24 item 3): the exported graph's
+disparities equal the torch path's within 1e-3 px, single and dual, for the fusions and both
+presets, with flows that move and flows with no-match (NaN) pixels; the flows reach the graph (a
+zero-flow shortcut must not be traced into it); named errors."""
 
 import numpy as np
-import onnxruntime  # a dev dependency: where it is missing these tests fail rather than skip
+import onnxruntime  # dev dependencies: where they are missing these tests fail rather than skip
+import openvino  # noqa: F401
 import pytest
 
 from dualexpo.errors import InvalidValueError
@@ -26,14 +28,15 @@ def _frames(seed=0, h=64, w=96):
     return l1, r1, l2, r2
 
 
+@pytest.mark.parametrize("runtime", ["onnxruntime", "openvino"])
 @pytest.mark.parametrize(
     "switches",
     [{}, {"fusion": "image"}, {"preset": "paper"}],
     ids=["shipped-feature", "shipped-image", "paper"],
 )
-def test_onnx_runtime_matches_torch(switches):
+def test_exported_graph_matches_torch(switches, runtime):
     torch_model = DualExposureStereo.from_pretrained(precision="float32", **switches)
-    onnx_model = DualExposureStereo.from_pretrained(runtime="onnxruntime", **switches)
+    onnx_model = DualExposureStereo.from_pretrained(runtime=runtime, **switches)
     l1, r1, l2, r2 = _frames()
     for args, kw in (((l1, r1), {}), ((l1, r1, l2, r2), {"ev1": 0.0, "ev2": -1.0}), ((l1, r1, l2, r2), {})):
         a, b = torch_model(*args, **kw), onnx_model(*args, **kw)
@@ -46,6 +49,17 @@ def test_onnx_runtime_matches_torch(switches):
     d1 = onnx_model(l1, r1, l2, r2, ev1=0.0, ev2=-1.0, flows=(moved, moved))
     t1 = torch_model(l1, r1, l2, r2, ev1=0.0, ev2=-1.0, flows=(moved, moved))
     assert np.abs(d1 - t1).max() < 1e-3 and np.abs(d1 - d0).max() > 0.01
+    # Flows that vary (the deformation confidence is not 1) with no-match pixels (NaN), and samples
+    # that leave the image: the graph's no-match and out-of-image paths, where OpenVINO went wrong.
+    rng = np.random.default_rng(5)
+    rough = (rng.standard_normal(zero.shape) * 2).astype(np.float32)
+    rough[:8, :12] = np.nan
+    flows = (rough, rough[:, ::-1].copy())
+    d2, t2 = (
+        onnx_model(l1, r1, l2, r2, ev1=0.0, ev2=2.0, flows=flows),
+        torch_model(l1, r1, l2, r2, ev1=0.0, ev2=2.0, flows=flows),
+    )
+    assert np.abs(d2 - t2).max() < 1e-3, (switches, float(np.abs(d2 - t2).max()))
 
 
 def test_export_cli_writes_a_graph_onnx_runtime_runs(tmp_path, capsys):
@@ -72,3 +86,22 @@ def test_runtime_is_checked():
         DualExposureStereo.from_pretrained(runtime="tensorflow")
     with pytest.raises(InvalidValueError, match="runtime"):
         DualExposureStereo.from_pretrained(runtime="onnxruntime", precision="bfloat16")
+    with pytest.raises(InvalidValueError, match="runtime: openvino runs float32 on the CPU"):
+        DualExposureStereo.from_pretrained(runtime="openvino", precision="bfloat16")
+
+
+def test_a_missing_engine_is_named(monkeypatch):
+    """Without the runtime's package: an InvalidValueError that says how to install it."""
+    import builtins
+
+    real = builtins.__import__
+
+    def no_openvino(name, *a, **kw):
+        if name == "openvino" or name.startswith("openvino."):
+            raise ImportError(name)
+        return real(name, *a, **kw)
+
+    monkeypatch.delitem(__import__("sys").modules, "openvino", raising=False)
+    monkeypatch.setattr(builtins, "__import__", no_openvino)
+    with pytest.raises(InvalidValueError, match=r"openvino is not installed \(pip install 'dualexpo\[openvino\]'"):
+        DualExposureStereo.from_pretrained(runtime="openvino")

@@ -155,10 +155,10 @@ class DualExposureStereo:
     eager: it pays in a camera loop at a fixed size. On CPUs inductor needs a C++ compiler.
     docs/benchmarks.md has the measured gain.
 
-    ``runtime``: "torch" (eager, the Rust correlation on CPU) or "onnxruntime": the network exported
-    to ONNX (``export.export_onnx``, the correlation in standard ops) at each input size on first use,
-    cached on disk, and run by ONNX Runtime on the CPU in float32; the flows and the exposure ratio
-    are computed as for torch and fed to the graph."""
+    ``runtime``: "torch" (eager, the Rust correlation on CPU), "onnxruntime" or "openvino": the network
+    exported to ONNX (``export.export_onnx``, the correlation in standard ops) at each input size on
+    first use, cached on disk, and run by ONNX Runtime or OpenVINO on the CPU in float32; the flows and
+    the exposure ratio are computed as for torch and fed to the graph."""
 
     def __init__(
         self,
@@ -186,14 +186,14 @@ class DualExposureStereo:
             _compile_parts(self.net, self.device)
         self.runtime = runtime
         self._onnx = None
-        if runtime == "onnxruntime":
+        if runtime != "torch":
             from .export import OnnxEngine
 
             if self.device.type != "cpu" or self.precision != "float32" or compile:
                 raise InvalidValueError(
-                    "runtime: onnxruntime runs float32 on the CPU here (device cpu, precision float32, no compile)"
+                    f"runtime: {runtime} runs float32 on the CPU here (device cpu, precision float32, no compile)"
                 )
-            self._onnx = OnnxEngine(self.net)
+            self._onnx = OnnxEngine(self.net, runtime=runtime)
 
     @classmethod
     def from_pretrained(
@@ -232,7 +232,7 @@ class DualExposureStereo:
             if isinstance(max_disp, bool) or not isinstance(max_disp, (int, np.integer)) or not 1 <= max_disp <= 4096:
                 raise InvalidValueError(f"max_disp: expected an integer in [1, 4096] px, got {max_disp!r}")
             net.cfg = net.cfg.variant(max_disp_px=int(max_disp))  # checks the band against the pyramid
-        if runtime == "onnxruntime" and precision == "auto":
+        if runtime != "torch" and precision == "auto":
             precision = "float32"  # the exported graph is float32
         return cls(net, device, precision, compile, runtime)
 

@@ -1,4 +1,5 @@
-"""The stereo network as an ONNX graph, and ONNX Runtime as the engine behind ``DualExposureStereo``.
+"""The stereo network as an ONNX graph, and ONNX Runtime or OpenVINO as the engine behind
+``DualExposureStereo``.
 
 ``export_onnx`` traces the network at one input size with the correlation in standard ops
 (``corr.volume_torch`` / ``lookup_torch``: the same band volume, pyramid and lookup as the Rust
@@ -14,7 +15,11 @@ kernel, which stays the torch path). Two graphs per size:
 
 The graph's refinement iterations are fixed when it is exported. ``OnnxEngine`` keeps one session per
 (size, single or dual, iterations), exported on first use into a cache folder
-(``DUALEXPO_CACHE`` or ``~/.cache/dualexpo``) and reused by the weights' SHA-256.
+(``DUALEXPO_CACHE`` or ``~/.cache/dualexpo``) and reused by the weights' SHA-256; ``runtime`` picks
+ONNX Runtime (all graph optimisations) or OpenVINO (its CPU plugin, float32, latency hint) to run it.
+The graph carries no NaN from one operator to the next (frame 2's match masks are tensors of their
+own, and no-match flows are read with where(isfinite)): OpenVINO 2026.5 evaluates
+isfinite(where(mask, 0, NaN)) and nan_to_num's export wrong (experiments/openvino_onnx.py).
 """
 
 from __future__ import annotations
@@ -32,7 +37,12 @@ from ..errors import InvalidValueError
 
 __all__ = ["export_onnx", "OnnxEngine", "RUNTIMES", "cache_dir"]
 
-RUNTIMES = ("torch", "onnxruntime")
+RUNTIMES = ("torch", "onnxruntime", "openvino")
+# The engines of the exported graph: the runtime's name, its Python package and how to install it.
+_PACKAGES = {
+    "onnxruntime": ("onnxruntime", "pip install 'dualexpo[onnx]', or onnxruntime"),
+    "openvino": ("openvino", "pip install 'dualexpo[openvino]', or openvino"),
+}
 OPSET = 18
 
 
@@ -64,6 +74,10 @@ def _float_copy(net):
     copy.load_state_dict({k: v.float() for k, v in net.state_dict().items()})
     copy.corr_impl = "torch"
     return copy.eval()
+
+
+# The graphs' input names, single and dual.
+INPUTS = ("left", "right", "left1", "right1", "left2", "right2", "flow_left", "flow_right", "ratio")
 
 
 def export_onnx(
@@ -104,19 +118,31 @@ def cache_dir() -> Path:
 
 
 class OnnxEngine:
-    """ONNX Runtime sessions of one network, one per (height, width, dual, iterations)."""
+    """Sessions of one network's exported graphs in ``runtime`` ("onnxruntime" or "openvino"), one per
+    (height, width, dual, iterations)."""
 
-    def __init__(self, net, threads: Optional[int] = None) -> None:
-        try:
-            import onnxruntime  # noqa: F401
-        except ImportError:
+    def __init__(self, net, threads: Optional[int] = None, runtime: str = "onnxruntime") -> None:
+        import importlib
+
+        if runtime not in _PACKAGES:
             raise InvalidValueError(
-                "runtime: onnxruntime is not installed (pip install 'dualexpo[onnx]', or onnxruntime)"
-            ) from None
+                f"runtime: expected one of {sorted(_PACKAGES)} for an exported graph, got {runtime!r}"
+            )
+        package, how = _PACKAGES[runtime]
+        try:
+            importlib.import_module(package)
+        except ImportError:
+            raise InvalidValueError(f"runtime: {package} is not installed ({how})") from None
+        # An export needs the onnx package whichever runtime runs the graph.
+        try:
+            importlib.import_module("onnx")
+        except ImportError:
+            raise InvalidValueError("runtime: onnx is not installed (pip install 'dualexpo[onnx]')") from None
         from .train import weights_checksum
 
         self.net = net
         self.threads = threads
+        self.runtime = runtime
         # The cache's key: the weights bit for bit, the layers, the switches, the exporter.
         what = repr((weights_checksum(net), net.cfg.as_dict(), net.fcfg.as_dict(), OPSET, torch.__version__))
         self.key = hashlib.sha256(what.encode()).hexdigest()[:16]
@@ -124,33 +150,63 @@ class OnnxEngine:
         self.sessions: Dict[Tuple[int, int, bool, int], Tuple[object, set]] = {}
 
     def _session(self, h: int, w: int, dual: bool, iters: int):
-        import onnxruntime as ort
-
+        """(run: feeds -> disparity, the names of the graph's inputs)."""
         k = (h, w, dual, iters)
         if k not in self.sessions:
             path = cache_dir() / f"{self.net.cfg.name}_{self.key}_{w}x{h}_{'dual' if dual else 'single'}_{iters}.onnx"
             if not path.exists():
                 export_onnx(self.net, path, (w, h), dual=dual, iters=iters)
-            so = ort.SessionOptions()
-            so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-            if self.threads:
-                so.intra_op_num_threads = int(self.threads)
-            sess = ort.InferenceSession(str(path), so, providers=["CPUExecutionProvider"])
             # An input the graph does not use (the ratio, without fused context) is not in it.
-            self.sessions[k] = (sess, {x.name for x in sess.get_inputs()})
+            self.sessions[k] = self._open_openvino(path) if self.runtime == "openvino" else self._open_ort(path)
         return self.sessions[k]
+
+    def _open_ort(self, path: Path):
+        import onnxruntime as ort
+
+        so = ort.SessionOptions()
+        so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        if self.threads:
+            so.intra_op_num_threads = int(self.threads)
+        sess = ort.InferenceSession(str(path), so, providers=["CPUExecutionProvider"])
+        return (lambda feeds: sess.run(None, feeds)[0]), {x.name for x in sess.get_inputs()}
+
+    def _open_openvino(self, path: Path):
+        import openvino as ov
+
+        props = {"PERFORMANCE_HINT": "LATENCY", "INFERENCE_PRECISION_HINT": "f32"}
+        if self.threads:
+            props["INFERENCE_NUM_THREADS"] = int(self.threads)
+        compiled = ov.Core().compile_model(str(path), "CPU", props)
+        request = compiled.create_infer_request()
+        # OpenVINO lists a tensor under several names (an input's and those of the operators it merged
+        # with, e.g. "/net/Cast_4_output_0"): the graph's own is the one among ours.
+        ports = {}
+        for port in compiled.inputs:
+            name = [n for n in port.get_names() if n in INPUTS]
+            if len(name) != 1:
+                raise InvalidValueError(f"runtime: openvino names an input of {path.name} {sorted(port.get_names())}")
+            ports[name[0]] = port
+        out = compiled.outputs[0]
+
+        def run(feeds):
+            # OpenVINO runs a request with inputs left unset (on stale memory): every one must be given.
+            if set(feeds) != set(ports):
+                raise InvalidValueError(f"runtime: the graph takes {sorted(ports)}, given {sorted(feeds)}")
+            return np.array(request.infer({ports[k]: v for k, v in feeds.items()})[out])
+
+        return run, set(ports)
 
     def __call__(self, left1, right1, left2=None, right2=None, flow_left=None, flow_right=None, ratio=None, iters=None):
         """The network's final disparity (B, 1, H, W) for (B, 3, H, W) inputs, one image at a time."""
         iters = int(iters or self.net.cfg.iters)
         dual = left2 is not None and self.net.fcfg.fusion != "none"
         b, _, h, w = left1.shape
-        sess, names = self._session(h, w, dual, iters)
+        run, names = self._session(h, w, dual, iters)
         if dual:
             given = dict(left1=left1, right1=right1, left2=left2, right2=right2, flow_left=flow_left)
             given.update(flow_right=flow_right, ratio=ratio.reshape(-1))
         else:
             given = dict(left=left1, right=right1)
         given = {k: v.detach().float().cpu().contiguous().numpy() for k, v in given.items() if k in names}
-        outs = [sess.run(None, {k: v[i : i + 1] for k, v in given.items()})[0] for i in range(b)]
+        outs = [run({k: v[i : i + 1] for k, v in given.items()}) for i in range(b)]
         return torch.from_numpy(np.concatenate(outs, axis=0))

@@ -194,12 +194,15 @@ class RAFTStereo(nn.Module):
         """Features of each (prepared) image, encoded in one batch: instance norm keeps them per image."""
         return self.fnet(torch.cat(images, dim=0)).chunk(len(images), dim=0)
 
-    def _motion(self, flow, like):
+    def _motion(self, flow, like, match=None):
         """(flow, match (B, 1, H, W)) for warping frame 2: the flow with NaN (no match: the consistency
-        check) as 0 and match 0 there; zero flow and full match without motion compensation."""
+        check) as 0 and match 0 there; zero flow and full match without motion compensation. A given
+        ``match`` (``_prewarp``'s: frame 2 is on frame 1's grid already) gives zero flow and it."""
+        b, _, h, w = like.shape
+        if match is not None:
+            return like.new_zeros(b, 2, h, w), match
         if self.fcfg.motion and flow is not None:
             return flow_validity(flow)
-        b, _, h, w = like.shape
         return like.new_zeros(b, 2, h, w), like.new_ones(b, 1, h, w)
 
     def _weight(self, img):
@@ -225,10 +228,13 @@ class RAFTStereo(nn.Module):
         tau = self.fcfg.flow_confidence
         if not tau or not self.fcfg.motion or flow is None:
             return None
-        f = torch.nan_to_num(flow.float(), nan=0.0)
-        gx, gy = torch.zeros_like(f), torch.zeros_like(f)
-        gx[..., :, 1:-1] = 0.5 * (f[..., :, 2:] - f[..., :, :-2])
-        gy[..., 1:-1, :] = 0.5 * (f[..., 2:, :] - f[..., :-2, :])
+        # where(isfinite) rather than nan_to_num, and padding rather than writing into slices: the same
+        # values (the API refuses infinite flows), and OpenVINO 2026.5 computes nan_to_num's export wrong.
+        f = flow.float()
+        f = torch.where(torch.isfinite(f), f, torch.zeros_like(f))
+        h, w = f.shape[-2:]
+        gx = F.pad(0.5 * (f[..., :, 2:] - f[..., :, :-2]), (1, 1, 0, 0))[..., :h, :w]
+        gy = F.pad(0.5 * (f[..., 2:, :] - f[..., :-2, :]), (0, 0, 1, 1))[..., :h, :w]
         return torch.exp(-(gx.abs() + gy.abs()).sum(dim=1, keepdim=True) / tau)
 
     @staticmethod
@@ -236,46 +242,47 @@ class RAFTStereo(nn.Module):
         """The match mask times the deformation confidence (where there is one)."""
         return ok if conf is None else ok * conf.to(ok.dtype)
 
-    def _fuse_features(self, feats, imgs, flows, confs=(None, None)):
+    def _fuse_features(self, feats, imgs, flows, confs=(None, None), matches=(None, None)):
+        """``matches``: ``_prewarp``'s (frame 2 on frame 1's grid already), else None."""
         l1, r1, l2, r2 = (f.float() for f in feats)  # fusion and warping in float32 (sub-pixel positions)
         il1, ir1, il2, ir2 = imgs
         size = (int(l1.shape[-2]), int(l1.shape[-1]))  # plain ints: an ONNX export takes them as constants
         out = []
-        for f1, f2, i1, i2, flow, conf in (
-            (l1, l2, il1, il2, flows[0], confs[0]),
-            (r1, r2, ir1, ir2, flows[1], confs[1]),
+        for f1, f2, i1, i2, flow, conf, match in (
+            (l1, l2, il1, il2, flows[0], confs[0], matches[0]),
+            (r1, r2, ir1, ir2, flows[1], confs[1], matches[1]),
         ):
             w1 = _pool_to(self._weight(i1), size)
             w2 = _pool_to(self._weight(i2), size)
             # A feature cell keeps the fraction of its pixels that have a match in frame 2 (each
             # counted with its deformation confidence, where ``flow_confidence`` is on).
-            flow, ok = self._motion(flow, i1)
-            # With warp="images" frame 2 is on frame 1's grid already (``_prewarp``: its flows are 0
-            # where it has a match), and ``warp`` returns a zero-flow input as it is.
+            flow, ok = self._motion(flow, i1, match)
+            # With warp="images" frame 2 is on frame 1's grid already (``_prewarp``: zero flow and
+            # its match mask), and ``warp`` returns a zero-flow input as it is.
             f2w, w2w = self._warp_with_weight(f2, w2, resize_flow(flow, size))
             out.append(fuse(f1, f2w, w1, w2w * _pool_to(self._soft_match(ok, conf), size)))
         return out[0], out[1]
 
     def _prewarp(self, left2, right2, flow_left, flow_right):
         """``warp="images"``: frame 2's images sampled at x + flow(x) at full resolution (bilinear),
-        and flows that then say "no motion" where frame 2 has a match and NaN (no match: no weight)
-        where the flow had none or the sample left the image; the feature fusion then resamples
-        nothing."""
+        and their match masks (B, 1, H, W): 1 where frame 2 has a match, 0 (no weight) where the flow
+        had none or the sample left the image; the feature fusion then resamples nothing. The masks
+        are tensors of their own, not NaN flows: OpenVINO 2026.5 reads every value of
+        where(mask, 0, NaN) as finite (experiments/openvino_onnx.py)."""
         out = []
         for img, flow in ((left2, flow_left), (right2, flow_right)):
             fz, ok = self._motion(flow, img)
             warped, valid = warp(img, fz)
-            match = (ok * valid) > 0
-            out.append((warped, torch.where(match, torch.zeros_like(fz), torch.full_like(fz, float("nan")))))
+            out.append((warped, ((ok * valid) > 0).to(img.dtype)))
         return out[0][0], out[1][0], out[0][1], out[1][1]
 
-    def _fused_context(self, left1, left2, flow_left, ratio, conf=None):
+    def _fused_context(self, left1, left2, flow_left, ratio, conf=None, match=None):
         """``context="fused"``: the context encoder's input, the left images fused by Eq. 11 with
         frame 2 warped to frame 1 (after ``_prewarp`` its flow is 0 where it has a match), both in the
         brighter frame's units: the darker frame times r = e2 / e1 (or frame 2 times 1 / r), clipped
         to 1; the ablation switches apply (no weights: W = 1; no motion: flow 0)."""
         r = left1.new_ones(left1.shape[0], 1, 1, 1) if ratio is None else ratio.view(-1, 1, 1, 1).to(left1.dtype)
-        fz, ok = self._motion(flow_left, left1)
+        fz, ok = self._motion(flow_left, left1, match)
         i2w, w2w = self._warp_with_weight(left2, self._weight(left2), fz)
         up1, up2 = torch.clamp(r, min=1.0), torch.clamp(1.0 / r, min=1.0)  # one of them is 1
         return fuse(
@@ -372,7 +379,7 @@ class RAFTStereo(nn.Module):
             pad, (left1, right1, left2, right2, flow_left, flow_right)
         )
         dual = left2 is not None and fcfg.fusion != "none"
-        # From the flows as given (``_prewarp`` replaces them by 0 / NaN).
+        # From the flows as given (``_prewarp`` replaces them by match masks).
         confs = (
             (self._deformation_confidence(flow_left), self._deformation_confidence(flow_right))
             if dual
@@ -382,19 +389,20 @@ class RAFTStereo(nn.Module):
             fl, fr = self._features(self._prep(left1), self._prep(right1))
             preds = self._run(fl, fr, fl if self.cnet is None else self._prep(left1), iters, final_only)
         elif fcfg.fusion == "feature":
+            matches = (None, None)
             if fcfg.warp == "images" and fcfg.motion and flow_left is not None:
-                left2, right2, flow_left, flow_right = self._prewarp(left2, right2, flow_left, flow_right)
+                left2, right2, *matches = self._prewarp(left2, right2, flow_left, flow_right)
                 if features is not None:  # frame 2's features depend on the flow now: encoded here
                     features = (*tuple(features)[:2], *self._features(self._prep(left2), self._prep(right2)))
             if features is not None:
                 feats = tuple(features)
             else:
                 feats = self._features(self._prep(left1), self._prep(right1), self._prep(left2), self._prep(right2))
-            fl, fr = self._fuse_features(feats, (left1, right1, left2, right2), (flow_left, flow_right), confs)
+            fl, fr = self._fuse_features(feats, (left1, right1, left2, right2), (flow_left, flow_right), confs, matches)
             ctx = (
                 left1
                 if fcfg.context == "frame1" or self.cnet is None
-                else self._fused_context(left1, left2, flow_left, ratio, confs[0])
+                else self._fused_context(left1, left2, flow_left, ratio, confs[0], matches[0])
             )
             preds = self._run(fl, fr, fl if self.cnet is None else self._prep(ctx), iters, final_only)
         elif fcfg.fusion == "image":
