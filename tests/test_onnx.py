@@ -105,3 +105,17 @@ def test_a_missing_engine_is_named(monkeypatch):
     monkeypatch.setattr(builtins, "__import__", no_openvino)
     with pytest.raises(InvalidValueError, match=r"openvino is not installed \(pip install 'dualexpo\[openvino\]'"):
         DualExposureStereo.from_pretrained(runtime="openvino")
+
+
+def test_cached_graphs_are_keyed_by_the_code_they_are_traced_from(tmp_path, monkeypatch):
+    """A graph exported by another version of the model's code is not reused from the cache (it was:
+    the key held the weights and settings alone, so a fixed graph kept running the old one)."""
+    from dualexpo.stereo import export, model
+
+    net = DualExposureStereo.from_pretrained(precision="float32").net
+    before = export.OnnxEngine(net).key
+    assert export.OnnxEngine(net).key == before
+    edited = tmp_path / "model.py"
+    edited.write_bytes(open(model.__file__, "rb").read() + b"\n# another version\n")
+    monkeypatch.setattr(model, "__file__", str(edited))
+    assert export.OnnxEngine(net).key != before

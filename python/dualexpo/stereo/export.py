@@ -113,6 +113,16 @@ def export_onnx(
     return path
 
 
+def _graph_code() -> str:
+    """SHA-256 of the sources the exported graph is traced from."""
+    from . import config, corr, fusion, model
+
+    h = hashlib.sha256()
+    for mod in (model, fusion, corr, config, __import__(__name__, fromlist=["_"])):
+        h.update(Path(mod.__file__).read_bytes())
+    return h.hexdigest()[:16]
+
+
 def cache_dir() -> Path:
     return Path(os.environ.get("DUALEXPO_CACHE") or Path.home() / ".cache" / "dualexpo") / "onnx"
 
@@ -143,8 +153,11 @@ class OnnxEngine:
         self.net = net
         self.threads = threads
         self.runtime = runtime
-        # The cache's key: the weights bit for bit, the layers, the switches, the exporter.
-        what = repr((weights_checksum(net), net.cfg.as_dict(), net.fcfg.as_dict(), OPSET, torch.__version__))
+        # The cache's key: the weights bit for bit, the layers, the switches, the exporter, and the code
+        # that the graph is traced from (a graph exported by another version is not reused).
+        what = repr(
+            (weights_checksum(net), net.cfg.as_dict(), net.fcfg.as_dict(), OPSET, torch.__version__, _graph_code())
+        )
         self.key = hashlib.sha256(what.encode()).hexdigest()[:16]
         # (session, the names of its inputs) per (height, width, dual, iterations).
         self.sessions: Dict[Tuple[int, int, bool, int], Tuple[object, set]] = {}
