@@ -135,6 +135,26 @@ def test_depth_cli_writes_every_output_of_one_pair(tmp_path, capsys):
     assert main(base + ["--max-disp", "20"]) == 2 and "max_disp" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("runtime", ["onnxruntime", "openvino"])
+def test_depth_cli_runs_the_exported_graph(runtime, tmp_path, capsys, monkeypatch):
+    """--runtime: the exported graph gives torch's disparities (within 1e-3 px), one pair and two; a
+    precision the graph does not run is refused by name."""
+    monkeypatch.setenv("DUALEXPO_CACHE", str(tmp_path / "cache"))
+    _pair(tmp_path)
+    ims = [str(tmp_path / "l.png"), str(tmp_path / "r.png")]
+    for frames in (
+        ["--left1", ims[0], "--right1", ims[1]],
+        ["--left1", ims[0], "--right1", ims[1], "--left2", ims[0], "--right2", ims[1], "--ev1", "0", "--ev2", "1"],
+    ):
+        base = ["depth", *frames, "--precision", "float32"]
+        assert main(base + ["--out", str(tmp_path / "t.pfm")]) == 0
+        assert main(base + ["--runtime", runtime, "--out", str(tmp_path / "o.pfm")]) == 0
+        assert np.abs(read_pfm(tmp_path / "o.pfm") - read_pfm(tmp_path / "t.pfm")).max() < 1e-3
+    capsys.readouterr()
+    assert main(["depth", "--left1", ims[0], "--right1", ims[1], "--runtime", runtime, "--precision", "bfloat16"]) == 2
+    assert "runtime" in capsys.readouterr().err
+
+
 def test_depth_cli_runs_sequences_from_folders_globs_and_videos(tmp_path, capsys):
     left, right = _pair(tmp_path)
     frames = tmp_path / "frames"

@@ -299,6 +299,8 @@ def test_the_cli_survives_any_arguments(files, tmp_path_factory, capsys, monkeyp
     root, paths = files
     parser = cli.build_parser()
     out = tmp_path_factory.mktemp("cli_out")
+    # --runtime onnxruntime/openvino export graphs: into the fuzz's own cache, not the user's.
+    monkeypatch.setenv("DUALEXPO_CACHE", str(tmp_path_factory.mktemp("onnx_cache")))
 
     @FUZZ
     @given(argvs(parser, paths, out))

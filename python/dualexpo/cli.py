@@ -428,6 +428,7 @@ def _depth(args: argparse.Namespace) -> int:
         precision=args.precision,
         preset=args.preset,
         max_disp=args.max_disp,
+        runtime=args.runtime,
         **_fusion_switches(args),
     )
     log = logging.getLogger("dualexpo")
@@ -702,6 +703,13 @@ def build_parser() -> argparse.ArgumentParser:
         default="auto",
         choices=["float32", "bfloat16", "auto"],
         help="auto (default): bfloat16 where the hardware multiplies it (CPUs with AMX), else float32",
+    )
+    dp.add_argument(
+        "--runtime",
+        default="torch",
+        choices=["torch", "onnxruntime", "openvino"],
+        help="engine: torch (default), or the exported ONNX graph in onnxruntime or openvino (CPU, float32;"
+        " exported on first use per size and cached)",
     )
     _add_fusion_arguments(dp)
     dp.add_argument(
