@@ -3,7 +3,7 @@ CPU): graphs/s of each in the same run, and how far OpenVINO's disparities are f
 the same inputs (random images, a flow of 0.5 px everywhere for the dual graph); and the cause of
 the dual graph's disagreement, on a graph of four operators (``nan_sentinel``).
 
-    .venv/bin/pip install openvino   # not a project dependency: this probe alone uses it
+    pip install 'dualexpo[openvino]'   # in the dev extras already
     .venv/bin/python experiments/openvino_onnx.py --size 640x384
 """
 
@@ -33,9 +33,9 @@ def rate(f, n: int = 5) -> float:
 
 
 def nan_sentinel(ov, ort, work: Path) -> dict:
-    """The dual graph marks frame 2's pixels without a match by a NaN flow (``_prewarp``:
-    where(match, 0, NaN)) and reads the mark back with isfinite (``flow_validity``). This graph is
-    those operators alone: OpenVINO's count of finite values against ONNX Runtime's and torch's."""
+    """How the dual graph marked frame 2's pixels without a match until it carried match masks: a NaN
+    flow (where(match, 0, NaN)) read back with isfinite. This graph is those operators alone:
+    OpenVINO's count of finite values against ONNX Runtime's and torch's."""
     import torch
 
     class Sentinel(torch.nn.Module):

@@ -50,7 +50,7 @@ def test_exported_graph_matches_torch(switches, runtime):
     t1 = torch_model(l1, r1, l2, r2, ev1=0.0, ev2=-1.0, flows=(moved, moved))
     assert np.abs(d1 - t1).max() < 1e-3 and np.abs(d1 - d0).max() > 0.01
     # Flows that vary (the deformation confidence is not 1) with no-match pixels (NaN), and samples
-    # that leave the image: the graph's no-match and out-of-image paths, where OpenVINO went wrong.
+    # that leave the image: the graph's no-match and out-of-image paths.
     rng = np.random.default_rng(5)
     rough = (rng.standard_normal(zero.shape) * 2).astype(np.float32)
     rough[:8, :12] = np.nan
@@ -92,24 +92,16 @@ def test_runtime_is_checked():
 
 def test_a_missing_engine_is_named(monkeypatch):
     """Without the runtime's package: an InvalidValueError that says how to install it."""
-    import builtins
+    import sys
 
-    real = builtins.__import__
-
-    def no_openvino(name, *a, **kw):
-        if name == "openvino" or name.startswith("openvino."):
-            raise ImportError(name)
-        return real(name, *a, **kw)
-
-    monkeypatch.delitem(__import__("sys").modules, "openvino", raising=False)
-    monkeypatch.setattr(builtins, "__import__", no_openvino)
+    monkeypatch.setitem(sys.modules, "openvino", None)  # any import of it raises ImportError
     with pytest.raises(InvalidValueError, match=r"openvino is not installed \(pip install 'dualexpo\[openvino\]'"):
         DualExposureStereo.from_pretrained(runtime="openvino")
 
 
 def test_cached_graphs_are_keyed_by_the_code_they_are_traced_from(tmp_path, monkeypatch):
-    """A graph exported by another version of the model's code is not reused from the cache (it was:
-    the key held the weights and settings alone, so a fixed graph kept running the old one)."""
+    """A graph exported from other model code is not reused from the cache: the key holds the
+    sources' hash besides the weights and the settings."""
     from dualexpo.stereo import export, model
 
     net = DualExposureStereo.from_pretrained(precision="float32").net

@@ -397,8 +397,12 @@ fn sums_u8(c: &[u8]) -> (u64, u64, u64) {
         x2 += q;
         x3 += q * x;
     }
-    let n = c.len() as i64;
-    let (x1, x2, x3) = (x1 as i64, x2 as i64, x3 as i64);
+    level_sums(c.len() as i64, x1 as i64, x2 as i64, x3 as i64)
+}
+
+/// The sums of j, j^2, j^3 over `n` levels from those of the centred x = j - 128 (`sums_u8`).
+#[inline(always)]
+fn level_sums(n: i64, x1: i64, x2: i64, x3: i64) -> (u64, u64, u64) {
     let s1 = x1 + 128 * n;
     let s2 = x2 + 256 * x1 + 16_384 * n;
     let s3 = x3 + 384 * x2 + 49_152 * x1 + 2_097_152 * n;
@@ -532,12 +536,10 @@ mod avx2 {
             }
             let z = _mm256_setzero_si256();
             let n = n as i64;
-            let s1 = store::<u64, 4>(self.s1).iter().sum::<u64>() as i64;
-            let x1 = s1 - 128 * n;
+            let x1 = store::<u64, 4>(self.s1).iter().sum::<u64>() as i64 - 128 * n;
             let x2: i64 = store::<i32, 8>(self.x2).iter().map(|&v| v as i64).sum();
             let x3: i64 = store::<i32, 8>(self.x3).iter().map(|&v| v as i64).sum();
-            let s2 = x2 + 256 * x1 + 16_384 * n;
-            let s3 = x3 + 384 * x2 + 49_152 * x1 + 2_097_152 * n;
+            let (s1, s2, s3) = super::level_sums(n, x1, x2, x3);
             Moments {
                 n: n as u64,
                 s1: s1 as u128,
@@ -735,7 +737,7 @@ pub fn moments<T: Pixel>(
         } else {
             (rayon::current_num_threads() * 4).clamp(1, rows)
         };
-        let band_rows = rows.div_ceil(bands.max(1)).max(1);
+        let band_rows = rows.div_ceil(bands).max(1);
         let band = |b: usize| {
             let lo = grid.ys.start + b * band_rows;
             let hi = (lo + band_rows).min(grid.ys.end);
@@ -866,7 +868,9 @@ mod kernel_tests {
             for &n in &lens {
                 let even: Vec<u8> = v[..n].iter().step_by(2).copied().collect();
                 let want = by_definition(&even, tl, th);
-                if let Some(m) = avx2::moments_u8_even(&v[..n], tl, th) {
+                let got = avx2::moments_u8_even(&v[..n], tl, th);
+                assert_eq!(got.is_some(), std::arch::is_x86_feature_detected!("avx2"));
+                if let Some(m) = got {
                     assert_eq!(m, want, "n {n} ({tl}, {th})");
                 }
             }

@@ -77,7 +77,9 @@ def _float_copy(net):
 
 
 # The graphs' input names, single and dual.
-INPUTS = ("left", "right", "left1", "right1", "left2", "right2", "flow_left", "flow_right", "ratio")
+SINGLE_INPUTS = ("left", "right")
+DUAL_INPUTS = ("left1", "right1", "left2", "right2", "flow_left", "flow_right", "ratio")
+INPUTS = SINGLE_INPUTS + DUAL_INPUTS
 
 
 def export_onnx(
@@ -99,11 +101,11 @@ def export_onnx(
         # record that branch (the graph would then ignore every flow).
         flow = 0.5 + 0.25 * torch.rand(1, 2, h, w, generator=torch.Generator().manual_seed(1))
         args = (img, img, img, img, flow, flow, torch.ones(1))
-        names = ["left1", "right1", "left2", "right2", "flow_left", "flow_right", "ratio"]
+        names = list(DUAL_INPUTS)
     else:
         wrapper = _Single(model, iters)
         args = (img, img)
-        names = ["left", "right"]
+        names = list(SINGLE_INPUTS)
     path = Path(path)
     with atomic_path(path) as tmp, torch.no_grad(), warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the tracer's notes on Python ints in the graph
@@ -118,8 +120,8 @@ def _graph_code() -> str:
     from . import config, corr, fusion, model
 
     h = hashlib.sha256()
-    for mod in (model, fusion, corr, config, __import__(__name__, fromlist=["_"])):
-        h.update(Path(mod.__file__).read_bytes())
+    for source in (model.__file__, fusion.__file__, corr.__file__, config.__file__, __file__):
+        h.update(Path(source).read_bytes())
     return h.hexdigest()[:16]
 
 

@@ -228,8 +228,9 @@ class RAFTStereo(nn.Module):
         tau = self.fcfg.flow_confidence
         if not tau or not self.fcfg.motion or flow is None:
             return None
-        # where(isfinite) rather than nan_to_num, and padding rather than writing into slices: the same
-        # values (the API refuses infinite flows), and OpenVINO 2026.5 computes nan_to_num's export wrong.
+        # Non-finite flows read as 0 with where(isfinite) and the zero borders made by padding: plain
+        # operators that every engine of the exported graph evaluates alike (OpenVINO 2026.5 computes
+        # nan_to_num's export wrong, and the API refuses infinite flows, so the values are nan_to_num's).
         f = flow.float()
         f = torch.where(torch.isfinite(f), f, torch.zeros_like(f))
         h, w = f.shape[-2:]
@@ -278,7 +279,7 @@ class RAFTStereo(nn.Module):
 
     def _fused_context(self, left1, left2, flow_left, ratio, conf=None, match=None):
         """``context="fused"``: the context encoder's input, the left images fused by Eq. 11 with
-        frame 2 warped to frame 1 (after ``_prewarp`` its flow is 0 where it has a match), both in the
+        frame 2 warped to frame 1 (or, given ``_prewarp``'s ``match``, already on frame 1's grid), both in the
         brighter frame's units: the darker frame times r = e2 / e1 (or frame 2 times 1 / r), clipped
         to 1; the ablation switches apply (no weights: W = 1; no motion: flow 0)."""
         r = left1.new_ones(left1.shape[0], 1, 1, 1) if ratio is None else ratio.view(-1, 1, 1, 1).to(left1.dtype)
