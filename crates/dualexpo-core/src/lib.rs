@@ -3,6 +3,8 @@
 //! * [`metrics`]: histogram, skewness S and extreme-pixel ratios L, H (paper Eq. 2-3).
 //! * [`control`]: ADEC (Algorithm 1) and the baselines AverageAE, GradientAE and a fixed pair.
 //! * [`formation`]: the image-formation model (Eq. 1) with a physical camera and the paper's recipe.
+//! * [`sgm`]: dual-exposure semi-global matching: census costs of each exposure fused with the
+//!   paper's weights (Eq. 11 at the cost level), aggregated along paths, selected and checked.
 //! * [`paper`]: the paper's constants, the defaults of everything above.
 
 pub mod control;
@@ -15,5 +17,6 @@ pub mod paper;
 pub mod prims;
 pub mod raycast;
 pub mod rng;
+pub mod sgm;
 
 pub use error::{alloc, reserve, Error, Result};

@@ -1,0 +1,301 @@
+//! The per-image stages of dual-exposure SGM: luminance, the census transform (Zabih & Woodfill,
+//! ECCV 1994) and the paper's trapezoidal weight map (Eq. 10's W), each over a stride-aware view.
+
+use crate::error::{alloc, Error, Result};
+use crate::image::{Image, Pixel};
+use ndarray::{Array2, ArrayView2};
+use rayon::prelude::*;
+
+/// The largest census window, in pixels: its bits (all but the centre) fit a u64 and four times
+/// their count a u8 cost.
+pub const MAX_WINDOW_PX: usize = 64;
+
+/// A census window: `width` x `height` pixels, both odd.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Window {
+    pub width: usize,
+    pub height: usize,
+}
+
+impl Window {
+    pub fn new(width: usize, height: usize) -> Result<Window> {
+        let ok = width % 2 == 1
+            && height % 2 == 1
+            && width * height > 1
+            && width * height <= MAX_WINDOW_PX;
+        if !ok {
+            return Err(Error::value(
+                "window",
+                format!("odd width and height with 1 < width x height <= {MAX_WINDOW_PX} px"),
+                format!("{width}x{height}"),
+            ));
+        }
+        Ok(Window { width, height })
+    }
+
+    /// The bits of a code: every pixel of the window but its centre.
+    pub fn bits(&self) -> u32 {
+        (self.width * self.height - 1) as u32
+    }
+}
+
+/// The channel sum of each pixel (gray: the level itself), the luminance the census compares: any
+/// positive multiple of the channel mean orders pixels as the mean does.
+pub fn luminance<T: Pixel>(img: &Image<'_, T>) -> Result<Array2<u32>> {
+    let (h, w) = (img.height(), img.width());
+    let mut out = Array2::from_shape_vec((h, w), alloc("img", &[h, w], 0u32)?)
+        .map_err(|e| Error::shape("img", "an (H, W) image", e.to_string()))?;
+    match img {
+        Image::Gray(a) => out.zip_mut_with(a, |o, &v| *o = v.level()),
+        Image::Rgb(a) => {
+            for ((y, x), o) in out.indexed_iter_mut() {
+                *o = a[(y, x, 0)].level() + a[(y, x, 1)].level() + a[(y, x, 2)].level();
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// The (2r+1)x(2r+1) box sum of `lum` with replicated borders (r = 0: `lum` itself). Sums of u32
+/// levels up to 3 x 65535 stay below 2^32 for r <= 50.
+pub fn box_sum(lum: ArrayView2<'_, u32>, r: usize) -> Result<Array2<u32>> {
+    let (h, w) = lum.dim();
+    if r > 50 {
+        return Err(Error::value("blur", "a radius in [0, 50] px", r));
+    }
+    if r == 0 {
+        return Ok(lum.to_owned());
+    }
+    let clamp = |i: isize, n: usize| i.clamp(0, n as isize - 1) as usize;
+    // Rows, then columns: each a running window over replicated edges.
+    let mut tmp = alloc("img", &[h, w], 0u32)?;
+    tmp.par_chunks_mut(w.max(1))
+        .enumerate()
+        .for_each(|(y, row)| {
+            for (x, o) in row.iter_mut().enumerate() {
+                let mut s = 0u32;
+                for k in -(r as isize)..=(r as isize) {
+                    s += lum[(y, clamp(x as isize + k, w))];
+                }
+                *o = s;
+            }
+        });
+    let mut out = alloc("img", &[h, w], 0u32)?;
+    out.par_chunks_mut(w.max(1))
+        .enumerate()
+        .for_each(|(y, row)| {
+            for k in -(r as isize)..=(r as isize) {
+                let src = &tmp[clamp(y as isize + k, h) * w..][..w];
+                for (o, &v) in row.iter_mut().zip(src) {
+                    *o += v;
+                }
+            }
+        });
+    Array2::from_shape_vec((h, w), out)
+        .map_err(|e| Error::shape("img", "an (H, W) image", e.to_string()))
+}
+
+/// The census code of every pixel: bit k (window pixels in raster order, the centre skipped, the
+/// first in the highest bit used) is 1 where that neighbour is darker than the centre, I(q) < I(p).
+/// Borders replicate the edge pixels.
+pub fn census(lum: ArrayView2<'_, u32>, window: Window) -> Result<Array2<u64>> {
+    let (h, w) = lum.dim();
+    if h == 0 || w == 0 {
+        return Err(Error::shape("img", "a non-empty image", format!("{h}x{w}")));
+    }
+    let (rx, ry) = ((window.width / 2) as isize, (window.height / 2) as isize);
+    // The image with replicated borders, so that the inner loop has no branches.
+    let (pw, ph) = (w + 2 * rx as usize, h + 2 * ry as usize);
+    let mut pad = alloc("img", &[ph, pw], 0u32)?;
+    for (py, row) in pad.chunks_mut(pw).enumerate() {
+        let y = (py as isize - ry).clamp(0, h as isize - 1) as usize;
+        for (px, o) in row.iter_mut().enumerate() {
+            *o = lum[(y, (px as isize - rx).clamp(0, w as isize - 1) as usize)];
+        }
+    }
+    let mut out = alloc("img", &[h, w], 0u64)?;
+    out.par_chunks_mut(w).enumerate().for_each(|(y, codes)| {
+        let centre = &pad[(y + ry as usize) * pw + rx as usize..][..w];
+        for dy in 0..window.height {
+            let row = &pad[(y + dy) * pw..][..pw];
+            for dx in 0..window.width {
+                if dy as isize == ry && dx as isize == rx {
+                    continue;
+                }
+                let nb = &row[dx..dx + w];
+                for ((c, &q), &p) in codes.iter_mut().zip(nb).zip(centre) {
+                    *c = (*c << 1) | u64::from(q < p);
+                }
+            }
+        }
+    });
+    Array2::from_shape_vec((h, w), out)
+        .map_err(|e| Error::shape("img", "an (H, W) image", e.to_string()))
+}
+
+/// The paper's trapezoidal weight (Eq. 10's W_i) of an intensity `i` in [0, 1]: i / alpha below
+/// alpha, 1 up to beta, 1 - (i - beta) / (1 - beta) above, clamped to [0, 1].
+#[inline]
+pub fn trapezoid(i: f32, alpha: f32, beta: f32) -> f32 {
+    let v = if i < alpha {
+        i / alpha
+    } else if i > beta {
+        1.0 - (i - beta) / (1.0 - beta)
+    } else {
+        1.0
+    };
+    v.clamp(0.0, 1.0)
+}
+
+/// Checks the weight's thresholds: 0 < alpha < beta < 1.
+pub fn check_thresholds(alpha: f64, beta: f64) -> Result<()> {
+    if !(alpha.is_finite() && beta.is_finite() && 0.0 < alpha && alpha < beta && beta < 1.0) {
+        return Err(Error::value(
+            "alpha, beta",
+            "thresholds 0 < alpha < beta < 1",
+            format!("{alpha}, {beta}"),
+        ));
+    }
+    Ok(())
+}
+
+/// W(I) of every pixel of `img`, with I its channel mean over `max_level` (the container's top
+/// level, or 2^bits - 1 of the camera's bit depth).
+pub fn weight_map<T: Pixel>(
+    img: &Image<'_, T>,
+    max_level: u32,
+    alpha: f64,
+    beta: f64,
+) -> Result<Array2<f32>> {
+    check_thresholds(alpha, beta)?;
+    if max_level == 0 {
+        return Err(Error::value("max_level", "a level >= 1", max_level));
+    }
+    let lum = luminance(img)?;
+    let n = match img {
+        Image::Gray(_) => 1.0f32,
+        Image::Rgb(_) => 3.0f32,
+    };
+    let scale = 1.0 / (n * max_level as f32);
+    let (a, b) = (alpha as f32, beta as f32);
+    Ok(lum.mapv(|s| trapezoid(s as f32 * scale, a, b)))
+}
+
+/// The k x k box mean of `w` with replicated borders (k odd; 1: `w` itself).
+pub fn box_mean(w: ArrayView2<'_, f32>, k: usize) -> Result<Array2<f32>> {
+    if k % 2 == 0 || k > 101 {
+        return Err(Error::value(
+            "weight_smooth",
+            "an odd box size in [1, 101] px",
+            k,
+        ));
+    }
+    let (h, wd) = w.dim();
+    let r = (k / 2) as isize;
+    if r == 0 {
+        return Ok(w.to_owned());
+    }
+    let clamp = |i: isize, n: usize| i.clamp(0, n as isize - 1) as usize;
+    let mut tmp = Array2::<f32>::zeros((h, wd));
+    for y in 0..h {
+        for x in 0..wd {
+            let mut s = 0.0f32;
+            for d in -r..=r {
+                s += w[(y, clamp(x as isize + d, wd))];
+            }
+            tmp[(y, x)] = s;
+        }
+    }
+    let mut out = Array2::<f32>::zeros((h, wd));
+    let norm = 1.0 / (k * k) as f32;
+    for y in 0..h {
+        for x in 0..wd {
+            let mut s = 0.0f32;
+            for d in -r..=r {
+                s += tmp[(clamp(y as isize + d, h), x)];
+            }
+            out[(y, x)] = s * norm;
+        }
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ndarray::array;
+
+    #[test]
+    fn census_of_a_3x3_case_by_hand() {
+        // Centre 5; neighbours in raster order 1 9 3 / 7 _ 5 / 2 8 6: darker ones are 1, 3, 2
+        // (5 itself is not darker): bits 1 0 1 0 0 1 0 0 = 0b10100100.
+        let lum = array![[1u32, 9, 3], [7, 5, 5], [2, 8, 6]];
+        let c = census(lum.view(), Window::new(3, 3).unwrap()).unwrap();
+        assert_eq!(c[(1, 1)], 0b1010_0100);
+        // The corner (0, 0) = 1 sees replicated borders: 1 1 9 / 1 _ 9 / 7 7 5, none darker.
+        assert_eq!(c[(0, 0)], 0);
+        // (2, 2) = 6: 5 5 5 / 8 _ 6 / 8 6 6 (replicated): darker are the three 5s: 111 00 000.
+        assert_eq!(c[(2, 2)], 0b1110_0000);
+    }
+
+    #[test]
+    fn census_is_invariant_to_a_monotone_change_of_intensity() {
+        let lum = Array2::from_shape_fn((9, 11), |(y, x)| ((y * 37 + x * 11) % 23) as u32);
+        let bright = lum.mapv(|v| 3 * v * v + 7);
+        let win = Window::new(5, 3).unwrap();
+        assert_eq!(
+            census(lum.view(), win).unwrap(),
+            census(bright.view(), win).unwrap()
+        );
+    }
+
+    #[test]
+    fn windows_are_checked() {
+        assert!(Window::new(9, 7).is_ok());
+        assert_eq!(Window::new(9, 7).unwrap().bits(), 62);
+        for (w, h) in [(8, 7), (9, 9), (1, 1), (0, 3), (65, 1)] {
+            let e = Window::new(w, h).unwrap_err();
+            assert_eq!(e.arg(), "window");
+        }
+    }
+
+    #[test]
+    fn box_sum_by_hand() {
+        let lum = array![[1u32, 2], [3, 4]];
+        let s = box_sum(lum.view(), 1).unwrap();
+        // (0, 0): rows 0,0,1 and columns 0,0,1 of the replicated image: 4*1 + 2*2 + 2*3 + 4 = 18.
+        assert_eq!(s[(0, 0)], 18);
+        assert_eq!(s[(1, 1)], 4 * 4 + 2 * 3 + 2 * 2 + 1);
+    }
+
+    #[test]
+    fn trapezoid_is_the_papers_eq_10() {
+        let (a, b) = (0.02f32, 0.98f32);
+        assert_eq!(trapezoid(0.0, a, b), 0.0);
+        assert!((trapezoid(0.01, a, b) - 0.5).abs() < 1e-6);
+        assert_eq!(trapezoid(0.02, a, b), 1.0);
+        assert_eq!(trapezoid(0.5, a, b), 1.0);
+        assert_eq!(trapezoid(0.98, a, b), 1.0);
+        assert!((trapezoid(0.99, a, b) - 0.5).abs() < 1e-5);
+        assert_eq!(trapezoid(1.0, a, b), 0.0);
+    }
+
+    #[test]
+    fn weight_map_of_rgb_uses_the_channel_mean() {
+        let img =
+            ndarray::Array3::from_shape_vec((1, 2, 3), vec![255u8, 255, 255, 0, 0, 3]).unwrap();
+        let w = weight_map(&Image::hwc(img.view()).unwrap(), 255, 0.02, 0.98).unwrap();
+        assert_eq!(w[(0, 0)], 0.0);
+        // Mean 1 level = 1/255 = 0.00392: 0.196 of the way up the ramp.
+        assert!((w[(0, 1)] - (1.0 / 255.0) / 0.02).abs() < 1e-6);
+        assert!(weight_map(&Image::hwc(img.view()).unwrap(), 255, 0.5, 0.4).is_err());
+    }
+
+    #[test]
+    fn box_mean_keeps_a_constant() {
+        let w = Array2::from_elem((5, 7), 0.25f32);
+        let m = box_mean(w.view(), 9).unwrap();
+        assert!(m.iter().all(|&v| (v - 0.25).abs() < 1e-6));
+        assert!(box_mean(w.view(), 4).is_err());
+    }
+}
