@@ -1,4 +1,5 @@
 //! Dual-exposure SGM against a plain-loop reference: Eq. 13 of Hirschmueller (PAMI 2008) computed
+#![allow(clippy::unwrap_used)] // tests fail loudly by design
 //! path by path in i64 over the whole image, the selection by its definition. Also: the vectorised
 //! kernels against the portable ones, 1 thread against 3, the kept cost volume against costs
 //! computed twice.
@@ -40,12 +41,11 @@ fn codes(
     )
 }
 
+/// One exposure's left and right codes and its weight map.
+type Codes = (Array2<u64>, Array2<u64>, Option<Array2<f32>>);
+
 /// The fused cost by its definition (shares rounded to 2^-10 as the core documents).
-fn ref_costs(
-    ex: &[(Array2<u64>, Array2<u64>, Option<Array2<f32>>)],
-    bits: u32,
-    d: usize,
-) -> Vec<i64> {
+fn ref_costs(ex: &[Codes], bits: u32, d: usize) -> Vec<i64> {
     let (h, w) = ex[0].0.dim();
     let mut out = vec![0i64; h * w * d];
     for y in 0..h {

@@ -221,6 +221,7 @@ pub fn box_mean(w: ArrayView2<'_, f32>, k: usize) -> Result<Array2<f32>> {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)] // tests fail loudly by design
 mod tests {
     use super::*;
     use ndarray::array;

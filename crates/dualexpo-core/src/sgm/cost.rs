@@ -219,6 +219,7 @@ fn row_body(c: &FusedCosts, y: usize, x0: usize, x1: usize, out: &mut [u8]) {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)] // tests fail loudly by design
 mod tests {
     use super::*;
     use ndarray::array;

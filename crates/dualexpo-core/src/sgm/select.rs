@@ -189,10 +189,7 @@ pub fn fill_holes(
     if filled_row.iter().any(|&f| f) {
         // Empty rows: the nearest filled row (the one above on ties).
         let done: Vec<usize> = (0..h).filter(|&y| filled_row[y]).collect();
-        for y in 0..h {
-            if filled_row[y] {
-                continue;
-            }
+        for (y, _) in filled_row.iter().enumerate().filter(|(_, &f)| !f) {
             let src = *done
                 .iter()
                 .min_by_key(|&&r| (r.abs_diff(y), r))
@@ -205,6 +202,7 @@ pub fn fill_holes(
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)] // tests fail loudly by design
 mod tests {
     use super::*;
     use ndarray::array;
