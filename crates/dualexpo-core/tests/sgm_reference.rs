@@ -1,8 +1,7 @@
 //! Dual-exposure SGM against a plain-loop reference: Eq. 13 of Hirschmueller (PAMI 2008) computed
 #![allow(clippy::unwrap_used)] // tests fail loudly by design
 //! path by path in i64 over the whole image, the selection by its definition. Also: the vectorised
-//! kernels against the portable ones, 1 thread against 3, the kept cost volume against costs
-//! computed twice.
+//! kernels against the portable ones, 1 thread against 2 and 3.
 
 use dualexpo_core::sgm::{
     self, aggregate, census, Exposure, FusedCosts, Kernel, Params, Paths, Subpixel,
@@ -331,17 +330,10 @@ fn kernels_threads_and_memory_modes_give_the_same_bits() {
                 1,
             ),
             (base.clone(), 3),
-            (
-                Params {
-                    max_bytes: 0,
-                    ..base.clone()
-                },
-                2,
-            ),
+            (Params { ..base.clone() }, 2),
             (
                 Params {
                     kernel: Kernel::Portable,
-                    max_bytes: 0,
                     ..base.clone()
                 },
                 3,
@@ -353,6 +345,19 @@ fn kernels_threads_and_memory_modes_give_the_same_bits() {
             assert_eq!(a.valid, b.valid);
             assert_eq!(a.confidence, b.confidence);
         }
+        // The costs computed twice (no room to keep them) give the same bits.
+        let costs = FusedCosts::new(&ex, win.bits(), 48, Kernel::Auto).unwrap();
+        let mut recompute = aggregate::Buffers::with_budget(0);
+        let b = aggregate::aggregate_and_select(&mut recompute, &costs, Some(guide.view()), &base)
+            .unwrap();
+        assert_eq!(
+            (a.disparity.clone(), a.valid.clone()),
+            (b.disparity, b.valid)
+        );
+        // And a second call on the same buffers (a camera loop's) the same again.
+        let c = aggregate::aggregate_and_select(&mut recompute, &costs, Some(guide.view()), &base)
+            .unwrap();
+        assert_eq!(a.confidence, c.confidence);
         // The disparities are mostly the true shift: the test scene is not degenerate.
         let right = a
             .disparity

@@ -1,18 +1,20 @@
-//! Semi-global aggregation (Hirschmueller, PAMI 2008, Eq. 13 summed over paths, Eq. 14).
+//! Semi-global aggregation (Hirschmueller, PAMI 2008, Eq. 13 summed over paths) in two passes over
+//! the rows, each row's work done while its data is in cache:
 //!
-//! Three stages over the aggregated volume S (u16, H x W x D):
-//! 1. rows in parallel: each row's fused costs, the left-to-right and right-to-left paths;
-//! 2. top to bottom, one row after another, the paths with dy > 0 (vertical, diagonal, knight's);
-//! 3. bottom to top, the paths with dy < 0.
+//! 1. top to bottom: V(y), row y's fused costs and the paths coming from above (dy > 0), into S(y);
+//!    then H(y), the horizontal paths of row y on the same costs, added to S(y). H(y) runs as a
+//!    task of its own, beside V(y + 1), which needs only V(y).
+//! 2. bottom to top: row y's costs again and the paths coming from below (dy < 0), added to S(y),
+//!    which is then complete; its selection runs as a task of its own, beside the next row.
 //!
-//! Within a row of stages 2 and 3 the pixels are split into chunks, one task each: a pixel reads
-//! only rows already finished. The cost volume is kept between the stages where it fits in
-//! `Params::max_bytes` beside S; otherwise each stage computes its rows' costs again.
+//! S (H x W x D u16) is kept whole; the costs too where both fit in `KEEP_COSTS_BYTES`, else they
+//! are computed again in pass 2.
 
 use super::cost::FusedCosts;
-use super::{Kernel, Params, COST_SCALE};
+use super::select::{select_row, RowOut};
+use super::{Kernel, Matched, Params, COST_SCALE};
 use crate::error::{alloc, Error, Result};
-use ndarray::ArrayView2;
+use ndarray::{Array2, ArrayView2};
 use rayon::prelude::*;
 
 /// P2 in cost units for each guide difference 0..=255 (constant where `p2_gradient` is 0).
@@ -31,10 +33,16 @@ pub(crate) fn p2_table(params: &Params) -> [u16; 256] {
     lut
 }
 
-/// One step of Eq. 13 at one pixel: `out[d]` = C(d) + min(prev[d], prev[d +- 1] + P1,
-/// min(prev) + P2) - min(prev), and `acc[d]` += out[d]. Returns min(out).
+/// L of one pixel is kept with a guard either side: `[MAX, L(0), ..., L(D - 1), MAX]` (D + 2 u16),
+/// so that d - 1 and d + 1 exist for every d and one loop covers all disparities (a saturated
+/// guard plus P1 is never the minimum).
+const GUARD: usize = 2;
+
+/// One step of Eq. 13 at one pixel: `out[1 + d]` = C(d) + min(prev[d], prev[d +- 1] + P1,
+/// min(prev) + P2) - min(prev), `prev` and `out` with guards; `acc[d]` += out (`ADD`) or = out.
+/// Returns min(out).
 #[inline(always)]
-fn step(
+fn step<const ADD: bool>(
     c: &[u8],
     prev: &[u16],
     prev_min: u16,
@@ -44,49 +52,45 @@ fn step(
     acc: &mut [u16],
 ) -> u16 {
     let n = c.len();
-    let (out, acc, prev) = (&mut out[..n], &mut acc[..n], &prev[..n]);
+    let (out, acc, prev) = (&mut out[1..n + 1], &mut acc[..n], &prev[..n + GUARD]);
     let jump = prev_min.saturating_add(p2);
-    if n == 1 {
-        let v = prev[0].min(jump) - prev_min;
-        out[0] = v.saturating_add(c[0] as u16);
-    } else {
-        out[0] = (prev[0].min(prev[1].saturating_add(p1)).min(jump) - prev_min)
-            .saturating_add(c[0] as u16);
-        let last = n - 1;
-        out[last] = (prev[last].min(prev[last - 1].saturating_add(p1)).min(jump) - prev_min)
-            .saturating_add(c[last] as u16);
-        let inner = out[1..last]
-            .iter_mut()
-            .zip(&prev[..last - 1])
-            .zip(&prev[1..last])
-            .zip(&prev[2..])
-            .zip(&c[1..last]);
-        for ((((o, &lo), &mid), &hi), &cc) in inner {
-            let m = mid
-                .min(lo.saturating_add(p1))
-                .min(hi.saturating_add(p1))
-                .min(jump);
-            *o = (m - prev_min).saturating_add(cc as u16);
-        }
-    }
     let mut m = u16::MAX;
-    for (a, &o) in acc.iter_mut().zip(out.iter()) {
-        *a = a.saturating_add(o);
-        m = m.min(o);
+    let cells = out
+        .iter_mut()
+        .zip(acc.iter_mut())
+        .zip(&prev[..n])
+        .zip(&prev[1..n + 1])
+        .zip(&prev[2..n + 2])
+        .zip(c);
+    for (((((o, a), &lo), &mid), &hi), &cc) in cells {
+        let best = mid
+            .min(lo.saturating_add(p1))
+            .min(hi.saturating_add(p1))
+            .min(jump);
+        let v = (best - prev_min).saturating_add(cc as u16);
+        *o = v;
+        *a = if ADD { a.saturating_add(v) } else { v };
+        m = m.min(v);
     }
     m
 }
 
-/// The start of a path: L = C; `acc` += L. Returns min(L).
+/// The start of a path: L = C (`out` with guards); `acc` += L (`ADD`) or = L. Returns min(L).
 #[inline(always)]
-fn start(c: &[u8], out: &mut [u16], acc: &mut [u16]) -> u16 {
+fn start<const ADD: bool>(c: &[u8], out: &mut [u16], acc: &mut [u16]) -> u16 {
+    let n = c.len();
     let mut m = u16::MAX;
-    for ((o, a), &cc) in out.iter_mut().zip(acc.iter_mut()).zip(c) {
+    for ((o, a), &cc) in out[1..n + 1].iter_mut().zip(acc[..n].iter_mut()).zip(c) {
         *o = cc as u16;
-        *a = a.saturating_add(*o);
+        *a = if ADD { a.saturating_add(*o) } else { *o };
         m = m.min(*o);
     }
     m
+}
+
+/// A buffer of `pixels` guarded L vectors of `d` disparities, guards set.
+fn guarded(pixels: usize, d: usize) -> Result<Vec<u16>> {
+    alloc::<u16>("max_disp", &[pixels, d + GUARD], u16::MAX)
 }
 
 /// What every stage reads: the parameters in cost units and the guide.
@@ -108,12 +112,153 @@ impl Ctx<'_> {
     }
 }
 
+/// What a matcher keeps between calls at one size: S, the cost rows in flight and the paths' last
+/// rows, so that a camera loop allocates (and the system zeroes) nothing after its first frame.
+pub struct Buffers {
+    /// Bytes S and the costs may take together for the costs to be kept.
+    budget: usize,
+    s: Vec<u16>,
+    /// The cost volume, where it fits in `KEEP_COSTS_BYTES` beside S (else empty: pass 2 computes
+    /// the costs again).
+    c: Vec<u8>,
+    rows: RowPool,
+    rings: Vec<Ring>,
+}
+
+/// The most bytes S and the cost volume may take together for the costs to be kept (3 bytes per
+/// pixel and disparity): 640x384 with 128 disparities keeps them, 1280x384 with 192 does not.
+pub const KEEP_COSTS_BYTES: usize = 256 << 20;
+
+impl Default for Buffers {
+    fn default() -> Buffers {
+        Buffers::with_budget(KEEP_COSTS_BYTES)
+    }
+}
+
+impl Buffers {
+    /// Buffers that keep the cost volume only where S and it take at most `bytes` (0: never).
+    pub fn with_budget(bytes: usize) -> Buffers {
+        Buffers {
+            budget: bytes,
+            s: Vec::new(),
+            c: Vec::new(),
+            rows: RowPool::default(),
+            rings: Vec::new(),
+        }
+    }
+
+    /// S of the last call (H x W x D): after `aggregate`, the aggregated volume.
+    pub fn volume(&self) -> &[u16] {
+        &self.s
+    }
+
+    fn prepare(&mut self, h: usize, w: usize, d: usize, dirs: usize) -> Result<()> {
+        let n = h.checked_mul(w).and_then(|v| v.checked_mul(d));
+        if n != Some(self.s.len()) {
+            self.s = Vec::new(); // the old volume goes before the new one is had
+            self.s = alloc::<u16>("max_disp", &[h, w, d], 0)?;
+            self.rows.lock().unwrap_or_else(|e| e.into_inner()).clear();
+            self.rings.clear();
+            self.c = Vec::new();
+            if h * w * d * 3 <= self.budget {
+                self.c = alloc::<u8>("max_disp", &[h, w, d], 0)?;
+            }
+        }
+        let fits = self
+            .rings
+            .first()
+            .is_none_or(|r| r.m[0].len() == w && r.l[0].len() == w * (d + GUARD));
+        if !fits {
+            self.rings.clear();
+        }
+        while self.rings.len() < dirs {
+            let l = || guarded(w, d);
+            let m = || alloc::<u16>("max_disp", &[w], 0);
+            self.rings.push(Ring {
+                l: [l()?, l()?, l()?],
+                m: [m()?, m()?, m()?],
+            });
+        }
+        Ok(())
+    }
+}
+
+type RowPool = std::sync::Mutex<Vec<Vec<u8>>>;
+
+/// A cost row of `n` bytes, recycled where one is free.
+fn take_row(pool: &RowPool, n: usize) -> Result<Vec<u8>> {
+    let free = pool.lock().unwrap_or_else(|e| e.into_inner()).pop();
+    match free {
+        Some(v) if v.len() == n => Ok(v),
+        _ => alloc::<u8>("max_disp", &[n], 0),
+    }
+}
+
+fn give_row(pool: &RowPool, v: Vec<u8>) {
+    pool.lock().unwrap_or_else(|e| e.into_inner()).push(v);
+}
+
 /// The aggregated volume S of `costs` (H x W x D, row-major, D contiguous).
 pub fn aggregate(
     costs: &FusedCosts,
     guide: Option<ArrayView2<'_, u8>>,
     params: &Params,
 ) -> Result<Vec<u16>> {
+    let mut b = Buffers::default();
+    aggregate_into(&mut b, costs, guide, params)?;
+    Ok(b.s)
+}
+
+/// `aggregate` into `buffers` (S: `buffers.volume()`).
+pub fn aggregate_into(
+    buffers: &mut Buffers,
+    costs: &FusedCosts,
+    guide: Option<ArrayView2<'_, u8>>,
+    params: &Params,
+) -> Result<()> {
+    let guide = check(costs, guide, params)?;
+    rayon::scope(|_| passes(buffers, costs, guide.as_deref(), params, None))
+}
+
+/// Aggregation and selection (see `select`): the disparities of `costs`, with `buffers` reused.
+pub fn aggregate_and_select(
+    buffers: &mut Buffers,
+    costs: &FusedCosts,
+    guide: Option<ArrayView2<'_, u8>>,
+    params: &Params,
+) -> Result<Matched> {
+    let guide = check(costs, guide, params)?;
+    let (h, w) = costs.dim();
+    let mut disp = alloc("max_disp", &[h, w], 0f32)?;
+    let mut valid = alloc("max_disp", &[h, w], false)?;
+    let mut conf = alloc("max_disp", &[h, w], 0f32)?;
+    let outs: Vec<RowOut<'_>> = disp
+        .chunks_mut(w)
+        .zip(valid.chunks_mut(w))
+        .zip(conf.chunks_mut(w))
+        .map(|((d, v), c)| RowOut {
+            disparity: d,
+            valid: v,
+            confidence: c,
+        })
+        .collect();
+    rayon::scope(|_| passes(buffers, costs, guide.as_deref(), params, Some(outs)))?;
+    let arr = |v, what: &str| {
+        Array2::from_shape_vec((h, w), v).map_err(|e| Error::shape(what, "(H, W)", e.to_string()))
+    };
+    Ok(Matched {
+        disparity: arr(disp, "disparity")?,
+        valid: Array2::from_shape_vec((h, w), valid)
+            .map_err(|e| Error::shape("valid", "(H, W)", e.to_string()))?,
+        confidence: arr(conf, "confidence")?,
+    })
+}
+
+fn check(
+    costs: &FusedCosts,
+    guide: Option<ArrayView2<'_, u8>>,
+    params: &Params,
+) -> Result<Option<Vec<u8>>> {
     params.validate()?;
     let (h, w) = costs.dim();
     let d = costs.disparities();
@@ -124,80 +269,217 @@ pub fn aggregate(
             params.disparities,
         ));
     }
-    let guide: Option<Vec<u8>> = guide.map(|g| g.iter().copied().collect());
-    if let Some(g) = &guide {
-        if g.len() != h * w {
-            return Err(Error::shape(
-                "guide",
-                format!("the images' size ({h}, {w})"),
-                format!("{} pixels", g.len()),
-            ));
-        }
+    match guide {
+        Some(g) if g.dim() != (h, w) => Err(Error::shape(
+            "guide",
+            format!("the images' size ({h}, {w})"),
+            format!("{:?}", g.dim()),
+        )),
+        Some(g) => Ok(Some(g.iter().copied().collect())),
+        None if params.p2_gradient > 0.0 => Err(Error::value(
+            "guide",
+            "an image where p2_gradient > 0",
+            "None",
+        )),
+        None => Ok(None),
     }
+}
+
+/// A path's last rows: L (W x D) and min_k L (W) of rows y % 3.
+struct Ring {
+    l: [Vec<u16>; 3],
+    m: [Vec<u16>; 3],
+}
+
+/// Both passes (S out in `buffers`); with `outs`, each finished row is selected into its `RowOut`.
+/// The tasks it spawns are the rows' second halves.
+fn passes(
+    buffers: &mut Buffers,
+    costs: &FusedCosts,
+    guide: Option<&[u8]>,
+    params: &Params,
+    outs: Option<Vec<RowOut<'_>>>,
+) -> Result<()> {
+    let (h, w) = costs.dim();
+    let d = params.disparities;
     let ctx = Ctx {
         w,
         d,
         p1: params.p1 * COST_SCALE,
         p2: p2_table(params),
-        guide: guide.as_deref(),
+        guide,
     };
-    let mut s = alloc::<u16>("max_disp", &[h, w, d], 0)?;
-    let cells = h * w * d;
-    let keep = cells.checked_mul(3).is_some_and(|b| b <= params.max_bytes);
-    let mut cvol = if keep {
-        Some(alloc::<u8>("max_disp", &[h, w, d], 0)?)
-    } else {
-        None
-    };
-    let kernel = costs.kernel;
-    let row = w * d;
-    // Stage 1: rows in parallel.
-    match cvol.as_mut() {
-        Some(cv) => s
-            .par_chunks_mut(row)
-            .zip(cv.par_chunks_mut(row))
-            .enumerate()
-            .for_each(|(y, (sr, cr))| {
-                costs.row(y, 0, w, cr);
-                horizontal(kernel, &ctx, y, cr, sr);
-            }),
-        None => s.par_chunks_mut(row).enumerate().for_each_init(
-            || vec![0u8; row],
-            |cr, (y, sr)| {
-                costs.row(y, 0, w, cr);
-                horizontal(kernel, &ctx, y, cr, sr);
-            },
-        ),
-    }
-    // Stages 2 and 3.
+    let kernel = params.kernel;
     let dirs = params.paths.directions();
     let down: Vec<(isize, isize)> = dirs.iter().copied().filter(|r| r.1 > 0).collect();
     let up: Vec<(isize, isize)> = dirs.iter().copied().filter(|r| r.1 < 0).collect();
-    let cvol = cvol.as_deref();
-    sweep(
-        costs,
-        cvol,
-        &ctx,
-        kernel,
-        &down,
-        (0..h).collect(),
-        &mut s,
-        h,
-    )?;
-    sweep(
-        costs,
-        cvol,
-        &ctx,
-        kernel,
-        &up,
-        (0..h).rev().collect(),
-        &mut s,
-        h,
-    )?;
-    Ok(s)
+    buffers.prepare(h, w, d, down.len().max(up.len()))?;
+    let threads = rayon::current_num_threads().max(1);
+    // Chunks of a row for the vertical work: one per thread, at least 32 pixels.
+    let cw = w.div_ceil(threads).max(32).min(w);
+    let ctx = &ctx;
+    let Buffers {
+        s,
+        c: cvol,
+        rows,
+        rings,
+        ..
+    } = buffers;
+    let pool: &RowPool = rows;
+    let keep = !cvol.is_empty();
+    // Pass 1.
+    let res = rayon::scope(|sc| -> Result<()> {
+        let mut kept = cvol.chunks_mut(w * d);
+        for (y, srow) in s.chunks_mut(w * d).enumerate() {
+            let rings = &mut rings[..down.len()];
+            match kept.next() {
+                Some(c) => {
+                    vertical(
+                        kernel,
+                        ctx,
+                        costs,
+                        &down,
+                        rings,
+                        (y, h, cw),
+                        c,
+                        true,
+                        srow,
+                        true,
+                    );
+                    let c: &[u8] = c;
+                    sc.spawn(move |_| horizontal(kernel, ctx, y, c, srow));
+                }
+                None => {
+                    let mut c = take_row(pool, w * d)?;
+                    vertical(
+                        kernel,
+                        ctx,
+                        costs,
+                        &down,
+                        rings,
+                        (y, h, cw),
+                        &mut c,
+                        true,
+                        srow,
+                        true,
+                    );
+                    sc.spawn(move |_| {
+                        horizontal(kernel, ctx, y, &c, srow);
+                        give_row(pool, c);
+                    });
+                }
+            }
+        }
+        Ok(())
+    });
+    // Pass 2.
+    res.and_then(|()| {
+        let mut c = if keep {
+            Vec::new()
+        } else {
+            take_row(pool, w * d)?
+        };
+        let mut outs = outs.map(|o| o.into_iter().map(Some).collect::<Vec<_>>());
+        rayon::scope(|sc| {
+            for (y, srow) in s.chunks_mut(w * d).enumerate().rev() {
+                let rings = &mut rings[..up.len()];
+                let (row, compute) = if keep {
+                    (&mut cvol[y * w * d..][..w * d], false)
+                } else {
+                    (&mut c[..], true)
+                };
+                vertical(
+                    kernel,
+                    ctx,
+                    costs,
+                    &up,
+                    rings,
+                    (y, h, cw),
+                    row,
+                    compute,
+                    srow,
+                    false,
+                );
+                if let Some(out) = outs.as_mut().and_then(|o| o[y].take()) {
+                    let srow: &[u16] = srow;
+                    sc.spawn(move |_| {
+                        let mut right = vec![u32::MAX; w];
+                        select_row(kernel, srow, d, params, &mut right, out);
+                    });
+                }
+            }
+        });
+        if !keep {
+            give_row(pool, c);
+        }
+        Ok(())
+    })
 }
 
-/// Stage 1 on row `y`: S = L_(1,0) + L_(-1,0).
+/// Row y's costs (into `c` where `compute`, else read from it) and the paths `dirs` (all from
+/// above or all from below), added to `srow` (written, where `assign`); in chunks of `cw` pixels
+/// in parallel. `at`: (y, the image's height, cw).
+#[allow(clippy::too_many_arguments)]
+fn vertical(
+    kernel: Kernel,
+    ctx: &Ctx<'_>,
+    costs: &FusedCosts,
+    dirs: &[(isize, isize)],
+    ring: &mut [Ring],
+    (y, h, cw): (usize, usize, usize),
+    c: &mut [u8],
+    compute: bool,
+    srow: &mut [u16],
+    assign: bool,
+) {
+    let d = ctx.d;
+    let slot = y % 3;
+    let mut cur_l: Vec<Vec<u16>> = ring
+        .iter_mut()
+        .map(|r| std::mem::take(&mut r.l[slot]))
+        .collect();
+    let mut cur_m: Vec<Vec<u16>> = ring
+        .iter_mut()
+        .map(|r| std::mem::take(&mut r.m[slot]))
+        .collect();
+    {
+        let mut tasks: Vec<Task<'_>> = srow
+            .chunks_mut(cw * d)
+            .zip(c.chunks_mut(cw * d))
+            .enumerate()
+            .map(|(k, (sc, cc))| Task {
+                x0: k * cw,
+                assign,
+                s: sc,
+                c: cc,
+                l: Vec::with_capacity(dirs.len()),
+                m: Vec::with_capacity(dirs.len()),
+            })
+            .collect();
+        for (lv, mv) in cur_l.iter_mut().zip(cur_m.iter_mut()) {
+            let lchunks = lv.chunks_mut(cw * (d + GUARD));
+            for (t, (lc, mc)) in tasks.iter_mut().zip(lchunks.zip(mv.chunks_mut(cw))) {
+                t.l.push(lc);
+                t.m.push(mc);
+            }
+        }
+        let ring = &*ring;
+        let prev = |r: usize, yy: usize| (&ring[r].l[yy % 3][..], &ring[r].m[yy % 3][..]);
+        tasks.into_par_iter().for_each(|mut t| {
+            let n = t.s.len() / d;
+            if compute {
+                costs.row(y, t.x0, t.x0 + n, t.c);
+            }
+            chunk(kernel, ctx, dirs, h, y, &mut t, &prev);
+        });
+    }
+    for ((r, l), m) in ring.iter_mut().zip(cur_l).zip(cur_m) {
+        r.l[slot] = l;
+        r.m[slot] = m;
+    }
+}
+
+/// Row y's horizontal paths: S(y) += L_(1,0) + L_(-1,0).
 fn horizontal(kernel: Kernel, ctx: &Ctx<'_>, y: usize, c: &[u8], s: &mut [u16]) {
     match kernel {
         Kernel::Auto => horizontal_fast(ctx, y, c, s),
@@ -217,148 +499,45 @@ fn horizontal_fast<'g>(ctx: &Ctx<'g>, y: usize, c: &[u8], s: &mut [u16]) {
 fn horizontal_body(ctx: &Ctx<'_>, y: usize, c: &[u8], s: &mut [u16]) {
     let (w, d) = (ctx.w, ctx.d);
     let base = y * w;
-    let mut a = vec![0u16; d];
-    let mut b = vec![0u16; d];
-    // Left to right: L_(1,0) goes into S directly, via `a` (the previous pixel's L).
-    let mut m = start(&c[..d], &mut a, &mut s[..d]);
-    for x in 1..w {
-        let p2 = ctx.p2_at(base + x, base + x - 1);
-        m = step(
-            &c[x * d..][..d],
-            &a,
-            m,
-            ctx.p1,
-            p2,
-            &mut b,
-            &mut s[x * d..][..d],
-        );
-        std::mem::swap(&mut a, &mut b);
-    }
-    // Right to left, added.
-    let mut m = start(&c[(w - 1) * d..][..d], &mut a, &mut s[(w - 1) * d..][..d]);
-    for x in (0..w - 1).rev() {
-        let p2 = ctx.p2_at(base + x, base + x + 1);
-        m = step(
-            &c[x * d..][..d],
-            &a,
-            m,
-            ctx.p1,
-            p2,
-            &mut b,
-            &mut s[x * d..][..d],
-        );
-        std::mem::swap(&mut a, &mut b);
+    let mut a = vec![u16::MAX; d + GUARD];
+    let mut b = vec![u16::MAX; d + GUARD];
+    for forward in [true, false] {
+        let x_first = if forward { 0 } else { w - 1 };
+        let mut m = start::<true>(&c[x_first * d..][..d], &mut a, &mut s[x_first * d..][..d]);
+        for i in 1..w {
+            let (x, px) = if forward {
+                (i, i - 1)
+            } else {
+                (w - 1 - i, w - i)
+            };
+            let p2 = ctx.p2_at(base + x, base + px);
+            m = step::<true>(
+                &c[x * d..][..d],
+                &a,
+                m,
+                ctx.p1,
+                p2,
+                &mut b,
+                &mut s[x * d..][..d],
+            );
+            std::mem::swap(&mut a, &mut b);
+        }
     }
 }
 
-/// A path's last rows: L (W x D) and min_k L (W) of rows y % 3.
-struct Ring {
-    l: [Vec<u16>; 3],
-    m: [Vec<u16>; 3],
-}
-
-/// One row's chunk of work in stages 2 and 3.
+/// One row's chunk of the vertical work.
 struct Task<'a> {
     x0: usize,
+    /// The first path writes S instead of adding to it (pass 1: S is not cleared first).
+    assign: bool,
     s: &'a mut [u16],
+    c: &'a mut [u8],
     l: Vec<&'a mut [u16]>,
     m: Vec<&'a mut [u16]>,
 }
 
-/// Stage 2 or 3: the paths `dirs` (all with dy of one sign), rows in the order `rows`.
-#[allow(clippy::too_many_arguments)]
-fn sweep(
-    costs: &FusedCosts,
-    cvol: Option<&[u8]>,
-    ctx: &Ctx<'_>,
-    kernel: Kernel,
-    dirs: &[(isize, isize)],
-    rows: Vec<usize>,
-    s: &mut [u16],
-    h: usize,
-) -> Result<()> {
-    if dirs.is_empty() {
-        return Ok(());
-    }
-    let (w, d) = (ctx.w, ctx.d);
-    let mut rings = Vec::with_capacity(dirs.len());
-    for _ in dirs {
-        let l = || alloc::<u16>("max_disp", &[w, d], 0);
-        let m = || alloc::<u16>("max_disp", &[w], 0);
-        rings.push(Ring {
-            l: [l()?, l()?, l()?],
-            m: [m()?, m()?, m()?],
-        });
-    }
-    let threads = rayon::current_num_threads().max(1);
-    // Chunks of at least 16 pixels, one per thread.
-    let cw = w.div_ceil(threads).max(16).min(w);
-    for &y in &rows {
-        let slot = y % 3;
-        let mut cur_l: Vec<Vec<u16>> = rings
-            .iter_mut()
-            .map(|r| std::mem::take(&mut r.l[slot]))
-            .collect();
-        let mut cur_m: Vec<Vec<u16>> = rings
-            .iter_mut()
-            .map(|r| std::mem::take(&mut r.m[slot]))
-            .collect();
-        {
-            let srow = &mut s[y * w * d..(y + 1) * w * d];
-            let mut tasks: Vec<Task<'_>> = srow
-                .chunks_mut(cw * d)
-                .enumerate()
-                .map(|(k, sc)| Task {
-                    x0: k * cw,
-                    s: sc,
-                    l: Vec::with_capacity(dirs.len()),
-                    m: Vec::with_capacity(dirs.len()),
-                })
-                .collect();
-            for (lv, mv) in cur_l.iter_mut().zip(cur_m.iter_mut()) {
-                for (t, (lc, mc)) in tasks
-                    .iter_mut()
-                    .zip(lv.chunks_mut(cw * d).zip(mv.chunks_mut(cw)))
-                {
-                    t.l.push(lc);
-                    t.m.push(mc);
-                }
-            }
-            let rings = &rings;
-            tasks.into_par_iter().for_each_init(
-                || {
-                    if cvol.is_none() {
-                        vec![0u8; cw * d]
-                    } else {
-                        Vec::new()
-                    }
-                },
-                |buf, mut t| {
-                    let n = t.s.len() / d;
-                    let c: &[u8] = match cvol {
-                        Some(cv) => &cv[(y * w + t.x0) * d..][..n * d],
-                        None => {
-                            costs.row(y, t.x0, t.x0 + n, &mut buf[..n * d]);
-                            &buf[..n * d]
-                        }
-                    };
-                    let prev =
-                        |r: usize, yy: usize| (&rings[r].l[yy % 3][..], &rings[r].m[yy % 3][..]);
-                    chunk(kernel, ctx, dirs, h, y, &mut t, c, &prev);
-                },
-            );
-        }
-        for ((r, l), m) in rings.iter_mut().zip(cur_l).zip(cur_m) {
-            r.l[slot] = l;
-            r.m[slot] = m;
-        }
-    }
-    Ok(())
-}
-
 type Prev<'a> = dyn Fn(usize, usize) -> (&'a [u16], &'a [u16]) + Sync + 'a;
 
-#[allow(clippy::too_many_arguments)]
 fn chunk(
     kernel: Kernel,
     ctx: &Ctx<'_>,
@@ -366,12 +545,11 @@ fn chunk(
     h: usize,
     y: usize,
     t: &mut Task<'_>,
-    c: &[u8],
     prev: &Prev<'_>,
 ) {
     match kernel {
-        Kernel::Auto => chunk_fast(ctx, dirs, h, y, t, c, prev),
-        Kernel::Portable => chunk_body(ctx, dirs, h, y, t, c, prev),
+        Kernel::Auto => chunk_fast(ctx, dirs, h, y, t, prev),
+        Kernel::Portable => chunk_body(ctx, dirs, h, y, t, prev),
     }
 }
 
@@ -385,10 +563,9 @@ fn chunk_fast<'g, 't, 'p>(
     h: usize,
     y: usize,
     t: &mut Task<'t>,
-    c: &[u8],
     prev: &Prev<'p>,
 ) {
-    chunk_body(ctx, dirs, h, y, t, c, prev)
+    chunk_body(ctx, dirs, h, y, t, prev)
 }
 
 #[inline(always)]
@@ -398,7 +575,6 @@ fn chunk_body(
     h: usize,
     y: usize,
     t: &mut Task<'_>,
-    c: &[u8],
     prev: &Prev<'_>,
 ) {
     let (w, d) = (ctx.w, ctx.d);
@@ -415,15 +591,39 @@ fn chunk_body(
         for i in 0..n {
             let x = t.x0 + i;
             let px = x as isize - dx;
-            let cc = &c[i * d..][..d];
-            let out = &mut lr[i * d..][..d];
+            let cc = &t.c[i * d..][..d];
+            let out = &mut lr[i * (d + GUARD)..][..d + GUARD];
             let acc = &mut t.s[i * d..][..d];
-            mr[i] = if row_ok && px >= 0 && (px as usize) < w {
-                let px = px as usize;
-                let p2 = ctx.p2_at(y * w + x, py as usize * w + px);
-                step(cc, &pl[px * d..][..d], pm[px], ctx.p1, p2, out, acc)
-            } else {
-                start(cc, out, acc)
+            let add = r > 0 || !t.assign;
+            mr[i] = match (row_ok && px >= 0 && (px as usize) < w, add) {
+                (true, true) => {
+                    let px = px as usize;
+                    let p2 = ctx.p2_at(y * w + x, py as usize * w + px);
+                    step::<true>(
+                        cc,
+                        &pl[px * (d + GUARD)..][..d + GUARD],
+                        pm[px],
+                        ctx.p1,
+                        p2,
+                        out,
+                        acc,
+                    )
+                }
+                (true, false) => {
+                    let px = px as usize;
+                    let p2 = ctx.p2_at(y * w + x, py as usize * w + px);
+                    step::<false>(
+                        cc,
+                        &pl[px * (d + GUARD)..][..d + GUARD],
+                        pm[px],
+                        ctx.p1,
+                        p2,
+                        out,
+                        acc,
+                    )
+                }
+                (false, true) => start::<true>(cc, out, acc),
+                (false, false) => start::<false>(cc, out, acc),
             };
         }
     }
@@ -439,15 +639,18 @@ mod tests {
         // prev = [5, 2, 9, 4], min 2; C = [1, 0, 3, 2]; P1 = 3, P2 = 6:
         // d0: min(5, 2+3, 2+6) - 2 + 1 = 4; d1: min(2, 5+3, 9+3, 8) - 2 + 0 = 0;
         // d2: min(9, 2+3, 4+3, 8) - 2 + 3 = 6; d3: min(4, 9+3, 8) - 2 + 2 = 4.
-        let (c, prev) = ([1u8, 0, 3, 2], [5u16, 2, 9, 4]);
-        let (mut out, mut acc) = ([0u16; 4], [10u16; 4]);
-        let m = step(&c, &prev, 2, 3, 6, &mut out, &mut acc);
-        assert_eq!(out, [4, 0, 6, 4]);
+        let (c, prev) = ([1u8, 0, 3, 2], [u16::MAX, 5, 2, 9, 4, u16::MAX]);
+        let (mut out, mut acc) = ([u16::MAX; 6], [10u16; 4]);
+        let m = step::<true>(&c, &prev, 2, 3, 6, &mut out, &mut acc);
+        assert_eq!(out, [u16::MAX, 4, 0, 6, 4, u16::MAX]);
         assert_eq!(acc, [14, 10, 16, 14]);
         assert_eq!(m, 0);
         // One disparity: min(prev, min + P2) - min + C.
-        let (mut o1, mut a1) = ([0u16; 1], [0u16; 1]);
-        assert_eq!(step(&[7], &[3], 3, 3, 6, &mut o1, &mut a1), 7);
+        let (mut o1, mut a1) = ([u16::MAX; 3], [0u16; 1]);
+        assert_eq!(
+            step::<true>(&[7], &[u16::MAX, 3, u16::MAX], 3, 3, 6, &mut o1, &mut a1),
+            7
+        );
     }
 
     #[test]

@@ -14,6 +14,9 @@
 //! Stages, each testable alone: [`census`] (luminance, census, weights), [`cost`] (Hamming and
 //! fusion), [`aggregate`] (the paths), [`select`] (disparity, validity, confidence, holes).
 //!
+//! Memory: the aggregated volume S (2 bytes per pixel and disparity), the cost volume (1 byte) where
+//! both fit in 256 MiB (else the costs are computed twice), and a few rows.
+//!
 //! Fixed point: costs are u8 at 4 units per Hamming bit (a 64-pixel window's 63 bits give at most
 //! 252), path costs and their sums u16 with saturating arithmetic. With P2 <= 255 bits every path
 //! cost stays below C + P2 <= 1272 and 16 paths sum below 2^16, so no sum saturates and the result
@@ -135,9 +138,6 @@ pub struct Params {
     pub lr_max_diff: Option<u32>,
     pub subpixel: Subpixel,
     pub kernel: Kernel,
-    /// The most bytes the volumes may take: the cost volume is kept (and not computed twice) only
-    /// where it fits beside the aggregated one.
-    pub max_bytes: usize,
 }
 
 impl Default for Params {
@@ -152,7 +152,6 @@ impl Default for Params {
             lr_max_diff: Some(1),
             subpixel: Subpixel::Parabola,
             kernel: Kernel::Auto,
-            max_bytes: 256 << 20,
         }
     }
 }
@@ -220,22 +219,5 @@ pub fn match_exposures(
 ) -> Result<Matched> {
     params.validate()?;
     let costs = FusedCosts::new(exposures, bits, params.disparities, params.kernel)?;
-    let (h, w) = costs.dim();
-    if let Some(g) = &guide {
-        if g.dim() != (h, w) {
-            return Err(Error::shape(
-                "guide",
-                format!("the images' size ({h}, {w})"),
-                format!("{:?}", g.dim()),
-            ));
-        }
-    } else if params.p2_gradient > 0.0 {
-        return Err(Error::value(
-            "guide",
-            "an image where p2_gradient > 0",
-            "None",
-        ));
-    }
-    let s = aggregate::aggregate(&costs, guide, params)?;
-    select::select(&s, h, w, params)
+    aggregate::aggregate_and_select(&mut aggregate::Buffers::default(), &costs, guide, params)
 }

@@ -2,7 +2,7 @@
 //! 14), sub-pixel refinement, the uniqueness test, the left-right check against the right view's
 //! winners read from the same S (d_R(x_r) = argmin_d S(x_r + d, d)), and hole filling.
 
-use super::{Matched, Params, Subpixel};
+use super::{Kernel, Matched, Params, Subpixel};
 use crate::error::{alloc, Error, Result};
 use ndarray::{Array2, ArrayView2};
 use rayon::prelude::*;
@@ -40,24 +40,32 @@ pub fn subpixel_offset(mode: Subpixel, a: u16, b: u16, c: u16) -> f32 {
     }
 }
 
-/// The selection of one pixel from its costs `s` over the disparities it can have (0..=x).
-/// `right_winner(k)`: the right view's winner at x - k (for the left-right check).
-fn pixel(s: &[u16], params: &Params, right_winner: impl Fn(usize) -> u32) -> Selected {
-    let n = s.len();
-    let (mut best, mut s1) = (0usize, u16::MAX);
-    for (k, &v) in s.iter().enumerate() {
-        if v < s1 {
-            s1 = v;
-            best = k;
-        }
-    }
-    // The best cost of the disparities not next to the winner.
-    let s2 = s
+/// The winner (best cost S_1, its disparity: the smallest on ties) and S_2, the best cost of the
+/// disparities not next to the winner (None where there are none).
+#[inline(always)]
+fn winner(s: &[u16]) -> (u16, usize, Option<u16>) {
+    let key = s
         .iter()
         .enumerate()
-        .filter(|(k, _)| k.abs_diff(best) > 1)
-        .map(|(_, &v)| v)
-        .min();
+        .map(|(k, &v)| ((v as u32) << 16) | k as u32)
+        .min()
+        .unwrap_or(u32::MAX);
+    let (s1, best) = ((key >> 16) as u16, (key & 0xffff) as usize);
+    let below = s[..best.saturating_sub(1)].iter().copied().min();
+    let above = s[(best + 2).min(s.len())..].iter().copied().min();
+    let s2 = match (below, above) {
+        (Some(a), Some(b)) => Some(a.min(b)),
+        (a, b) => a.or(b),
+    };
+    (s1, best, s2)
+}
+
+/// The selection of one pixel from its costs `s` over the disparities it can have (0..=x).
+/// `right_winner(k)`: the right view's winner at x - k (for the left-right check).
+#[inline(always)]
+fn pixel(s: &[u16], params: &Params, right_winner: impl Fn(usize) -> u32) -> Selected {
+    let n = s.len();
+    let (s1, best, s2) = winner(s);
     let mut valid = true;
     if let Some(s2) = s2 {
         if params.uniqueness > 0
@@ -87,6 +95,62 @@ fn pixel(s: &[u16], params: &Params, right_winner: impl Fn(usize) -> u32) -> Sel
     }
 }
 
+/// One row's outputs.
+pub(crate) struct RowOut<'a> {
+    pub disparity: &'a mut [f32],
+    pub valid: &'a mut [bool],
+    pub confidence: &'a mut [f32],
+}
+
+/// Selects one row from its costs `row` (W x D); `right` is scratch of W entries.
+pub(crate) fn select_row(
+    kernel: Kernel,
+    row: &[u16],
+    d: usize,
+    params: &Params,
+    right: &mut [u32],
+    out: RowOut<'_>,
+) {
+    match kernel {
+        Kernel::Auto => select_row_fast(row, d, params, right, out),
+        Kernel::Portable => select_row_body(row, d, params, right, out),
+    }
+}
+
+#[multiversion::multiversion(targets(
+    "x86_64+avx2+avx+popcnt+bmi1+bmi2+lzcnt",
+    "x86_64+sse4.2+popcnt"
+))]
+fn select_row_fast<'o>(row: &[u16], d: usize, params: &Params, right: &mut [u32], out: RowOut<'o>) {
+    select_row_body(row, d, params, right, out)
+}
+
+#[inline(always)]
+fn select_row_body(row: &[u16], d: usize, params: &Params, right: &mut [u32], out: RowOut<'_>) {
+    let w = right.len();
+    // The right view's winners: the smallest S(x_r + k, k) packed with k (the smallest k on ties),
+    // at rev[w - 1 - x_r], so that one pixel's candidates x - k are contiguous.
+    right.fill(u32::MAX);
+    if params.lr_max_diff.is_some() {
+        for x in 0..w {
+            let reach = d.min(x + 1);
+            let r = &mut right[w - 1 - x..][..reach];
+            for (k, (slot, &v)) in r.iter_mut().zip(&row[x * d..][..reach]).enumerate() {
+                *slot = (*slot).min(((v as u32) << 16) | k as u32);
+            }
+        }
+    }
+    for x in 0..w {
+        let reach = d.min(x + 1);
+        let p = pixel(&row[x * d..][..reach], params, |k| {
+            right[w - 1 - (x - k)] & 0xffff
+        });
+        out.disparity[x] = p.disparity;
+        out.valid[x] = p.valid;
+        out.confidence[x] = p.confidence;
+    }
+}
+
 /// Selects every pixel of the volume `s` (H x W x D).
 pub fn select(s: &[u16], h: usize, w: usize, params: &Params) -> Result<Matched> {
     let d = params.disparities;
@@ -97,6 +161,9 @@ pub fn select(s: &[u16], h: usize, w: usize, params: &Params) -> Result<Matched>
             format!("{}", s.len()),
         ));
     }
+    if d > 1 << 16 {
+        return Err(Error::value("max_disp", "at most 65536 disparities", d));
+    }
     let mut disp = alloc("max_disp", &[h, w], 0f32)?;
     let mut valid = alloc("max_disp", &[h, w], false)?;
     let mut conf = alloc("max_disp", &[h, w], 0f32)?;
@@ -105,27 +172,21 @@ pub fn select(s: &[u16], h: usize, w: usize, params: &Params) -> Result<Matched>
         .zip(conf.par_chunks_mut(w))
         .enumerate()
         .for_each_init(
-            || vec![(u16::MAX, 0u32); w],
+            || vec![u32::MAX; w],
             |right, (y, ((dr, vr), cr))| {
-                let row = &s[y * w * d..][..w * d];
-                // The right view's winners: the smallest S(x_r + k, k), the smallest k on ties.
-                right.fill((u16::MAX, 0));
-                for x in 0..w {
-                    let reach = d.min(x + 1);
-                    for (k, &v) in row[x * d..][..reach].iter().enumerate() {
-                        let slot = &mut right[x - k];
-                        if v < slot.0 || (v == slot.0 && (k as u32) < slot.1) {
-                            *slot = (v, k as u32);
-                        }
-                    }
-                }
-                for x in 0..w {
-                    let reach = d.min(x + 1);
-                    let p = pixel(&row[x * d..][..reach], params, |k| right[x - k].1);
-                    dr[x] = p.disparity;
-                    vr[x] = p.valid;
-                    cr[x] = p.confidence;
-                }
+                let out = RowOut {
+                    disparity: dr,
+                    valid: vr,
+                    confidence: cr,
+                };
+                select_row(
+                    params.kernel,
+                    &s[y * w * d..][..w * d],
+                    d,
+                    params,
+                    right,
+                    out,
+                );
             },
         );
     let arr = |v, what: &str| {
