@@ -164,10 +164,9 @@ impl Buffers {
                 self.c = alloc::<u8>("max_disp", &[h, w, d], 0)?;
             }
         }
-        let fits = self
-            .rings
-            .first()
-            .is_none_or(|r| r.m[0].len() == w && r.l[0].len() == w * (d + GUARD));
+        let fits = self.rings.first().map_or(true, |r| {
+            r.m[0].len() == w && r.l[0].len() == w * (d + GUARD)
+        });
         if !fits {
             self.rings.clear();
         }
