@@ -56,7 +56,7 @@ fn ref_costs(ex: &[Codes], bits: u32, d: usize) -> Vec<i64> {
             let total: f32 = ws.iter().sum::<f32>() + sgm::cost::EPS;
             for k in 0..d {
                 out[(y * w + x) * d + k] = if k > x {
-                    4 * bits as i64
+                    2 * bits as i64
                 } else if ex.len() == 1 && ex[0].2.is_none() {
                     4 * (ex[0].0[(y, x)] ^ ex[0].1[(y, x - k)]).count_ones() as i64
                 } else {
@@ -162,7 +162,7 @@ fn ref_select(
             best.1
         };
         for x in 0..w {
-            let n = d.min(x + 1);
+            let n = d;
             let mut b = 0;
             for k in 0..n {
                 if at(x, k) < at(x, b) {
@@ -180,7 +180,9 @@ fn ref_select(
                     ok = false;
                 }
             }
-            if let Some(m) = p.lr_max_diff {
+            if b > x {
+                ok = false; // its match is outside the right image: nothing to check it against
+            } else if let Some(m) = p.lr_max_diff {
                 if b.abs_diff(right_winner(x - b)) > m as usize {
                     ok = false;
                 }

@@ -10,6 +10,7 @@ mod image;
 mod metrics;
 mod pool;
 mod raycast;
+mod sgm;
 
 use pyo3::prelude::*;
 
@@ -50,5 +51,10 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(correlation::corr_pool_backward, m)?)?;
     m.add_function(wrap_pyfunction!(correlation::corr_lookup, m)?)?;
     m.add_function(wrap_pyfunction!(correlation::corr_lookup_backward, m)?)?;
+    m.add_function(wrap_pyfunction!(sgm::sgm_census, m)?)?;
+    m.add_function(wrap_pyfunction!(sgm::sgm_weight_map, m)?)?;
+    m.add_function(wrap_pyfunction!(sgm::sgm_box_mean, m)?)?;
+    m.add_function(wrap_pyfunction!(sgm::sgm_fill_holes, m)?)?;
+    m.add_class::<sgm::PySgmMatcher>()?;
     Ok(())
 }

@@ -37,6 +37,7 @@ __all__ = [
     "fuse",
     "resize_flow",
     "check_flow_confidence",
+    "deformation_confidence",
 ]
 
 DIS_PRESETS = {0: "ultrafast", 1: "fast", 2: "medium"}
@@ -158,6 +159,22 @@ def flow_validity(flow: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
     """(flow with NaN -> 0, valid (B, 1, H, W) float: 1 where the flow is a match, 0 where NaN)."""
     ok = torch.isfinite(flow).all(dim=1, keepdim=True)
     return torch.where(ok, flow, torch.zeros_like(flow)), ok.to(flow.dtype)
+
+
+def deformation_confidence(flow: torch.Tensor, tau: float) -> torch.Tensor:
+    """exp(-(|dfx/dx| + |dfx/dy| + |dfy/dx| + |dfy/dy|) / tau) (B, 1, H, W) of a flow frame 1 ->
+    frame 2 (B, 2, H, W) px: central differences on frame 1's grid (the border rows and columns: 0),
+    no-match pixels (NaN) counted as flow 0. Frame 2's weight is multiplied by it where
+    ``flow_confidence`` (tau > 0) is on: a stretched or folded flow is a doubtful warp."""
+    # Non-finite flows read as 0 with where(isfinite) and the zero borders made by padding: plain
+    # operators that every engine of the exported graph evaluates alike (OpenVINO 2026.5 computes
+    # nan_to_num's export wrong, and the API refuses infinite flows, so the values are nan_to_num's).
+    f = flow.float()
+    f = torch.where(torch.isfinite(f), f, torch.zeros_like(f))
+    h, w = f.shape[-2:]
+    gx = F.pad(0.5 * (f[..., :, 2:] - f[..., :, :-2]), (1, 1, 0, 0))[..., :h, :w]
+    gy = F.pad(0.5 * (f[..., 2:, :] - f[..., :-2, :]), (0, 0, 1, 1))[..., :h, :w]
+    return torch.exp(-(gx.abs() + gy.abs()).sum(dim=1, keepdim=True) / tau)
 
 
 def resize_flow(flow: torch.Tensor, size: Tuple[int, int]) -> torch.Tensor:

@@ -17,7 +17,7 @@ import torch.nn.functional as F
 
 from .config import FusionConfig, StereoConfig
 from .corr import CorrPyramid
-from .fusion import flow_validity, fuse, resize_flow, warp, weight_map
+from .fusion import deformation_confidence, flow_validity, fuse, resize_flow, warp, weight_map
 
 __all__ = ["RAFTStereo"]
 
@@ -221,22 +221,12 @@ class RAFTStereo(nn.Module):
         return both[:, :-1], both[:, -1:] * valid
 
     def _deformation_confidence(self, flow):
-        """``flow_confidence`` tau > 0: exp(-(|dfx/dx| + |dfx/dy| + |dfy/dx| + |dfy/dy|) / tau) of the
-        flow frame 1 -> frame 2 (B, 2, H, W), central differences on frame 1's grid (the border rows and
-        columns: 0), no-match pixels (NaN) counted as flow 0; None where tau is 0, motion compensation
-        is off or there is no flow."""
+        """``deformation_confidence`` of the flow frame 1 -> frame 2 with this model's tau; None where
+        tau is 0, motion compensation is off or there is no flow."""
         tau = self.fcfg.flow_confidence
         if not tau or not self.fcfg.motion or flow is None:
             return None
-        # Non-finite flows read as 0 with where(isfinite) and the zero borders made by padding: plain
-        # operators that every engine of the exported graph evaluates alike (OpenVINO 2026.5 computes
-        # nan_to_num's export wrong, and the API refuses infinite flows, so the values are nan_to_num's).
-        f = flow.float()
-        f = torch.where(torch.isfinite(f), f, torch.zeros_like(f))
-        h, w = f.shape[-2:]
-        gx = F.pad(0.5 * (f[..., :, 2:] - f[..., :, :-2]), (1, 1, 0, 0))[..., :h, :w]
-        gy = F.pad(0.5 * (f[..., 2:, :] - f[..., :-2, :]), (0, 0, 1, 1))[..., :h, :w]
-        return torch.exp(-(gx.abs() + gy.abs()).sum(dim=1, keepdim=True) / tau)
+        return deformation_confidence(flow, tau)
 
     @staticmethod
     def _soft_match(ok, conf):

@@ -1,7 +1,9 @@
 //! Matching costs: the Hamming distance of census codes per exposure, fused with the paper's weights
 //! (Eq. 11 applied to costs): C(p, d) = sum_i W_i(p) H_i(p, d) / (sum_i W_i(p) + eps), in u8 at
-//! `COST_SCALE` units per bit. A disparity that leaves the right image (d > x) costs the most a code
-//! can, `COST_SCALE` x bits.
+//! `COST_SCALE` units per bit. A disparity whose match would lie outside the right image (d > x)
+//! costs half a code's bits, what two unrelated codes differ by: neither evidence for it nor
+//! against it, so that the paths carry the disparity of the pixels beside it into the left border
+//! (where the maximum cost made every such candidate impossible, and the border's winners small).
 
 use super::{Kernel, COST_SCALE};
 use crate::error::{alloc, Error, Result};
@@ -112,7 +114,7 @@ impl FusedCosts {
             left,
             right_rev,
             share,
-            no_match: (COST_SCALE as u32 * bits) as u8,
+            no_match: (COST_SCALE as u32 * bits / 2) as u8,
             kernel,
         })
     }
@@ -242,9 +244,11 @@ mod tests {
             weight: None,
         };
         let c = FusedCosts::new(&[e], 4, 2, Kernel::Auto).unwrap();
-        // x=0: d=0 popcount(1011^1000)=2 -> 8, d=1 leaves the image -> 4*4=16.
+        // x=0: d=0 popcount(1011^1000)=2 -> 8, d=1 leaves the image -> 4*4/2=8.
         // x=1: d=0 popcount(0001^0111)=2 -> 8, d=1 popcount(0001^1000)=2 -> 8.
-        assert_eq!(one_row(&c, 0), vec![8, 16, 8, 8]);
+        assert_eq!(one_row(&c, 0), vec![8, 8, 8, 8]);
+        let c = FusedCosts::new(&[e], 6, 2, Kernel::Auto).unwrap();
+        assert_eq!(one_row(&c, 0)[1], 12);
     }
 
     #[test]

@@ -60,13 +60,14 @@ fn winner(s: &[u16]) -> (u16, usize, Option<u16>) {
     (s1, best, s2)
 }
 
-/// The selection of one pixel from its costs `s` over the disparities it can have (0..=x).
-/// `right_winner(k)`: the right view's winner at x - k (for the left-right check).
+/// The selection of pixel x from its costs `s` over all disparities. `right_winner(k)`: the right
+/// view's winner at x - k, k <= x (for the left-right check). A winner beyond x has its match
+/// outside the right image: no check can pass it.
 #[inline(always)]
-fn pixel(s: &[u16], params: &Params, right_winner: impl Fn(usize) -> u32) -> Selected {
+fn pixel(s: &[u16], x: usize, params: &Params, right_winner: impl Fn(usize) -> u32) -> Selected {
     let n = s.len();
     let (s1, best, s2) = winner(s);
-    let mut valid = true;
+    let mut valid = best <= x;
     if let Some(s2) = s2 {
         if params.uniqueness > 0
             && (s2 as u64) * (100 - params.uniqueness as u64) < (s1 as u64) * 100
@@ -79,7 +80,7 @@ fn pixel(s: &[u16], params: &Params, right_winner: impl Fn(usize) -> u32) -> Sel
         _ => 0.0,
     };
     if let Some(m) = params.lr_max_diff {
-        if best.abs_diff(right_winner(best) as usize) > m as usize {
+        if valid && best.abs_diff(right_winner(best) as usize) > m as usize {
             valid = false;
         }
     }
@@ -141,8 +142,7 @@ fn select_row_body(row: &[u16], d: usize, params: &Params, right: &mut [u32], ou
         }
     }
     for x in 0..w {
-        let reach = d.min(x + 1);
-        let p = pixel(&row[x * d..][..reach], params, |k| {
+        let p = pixel(&row[x * d..][..d], x, params, |k| {
             right[w - 1 - (x - k)] & 0xffff
         });
         out.disparity[x] = p.disparity;
@@ -289,11 +289,13 @@ mod tests {
         };
         // Winner 1 (cost 50); best not next to it: 54 at d = 3. 54 * 90 = 4860 < 5000: not unique.
         let s = [60u16, 50, 52, 54];
-        let q = pixel(&s, &p, |_| 0);
+        let q = pixel(&s, 9, &p, |_| 0);
         assert_eq!((q.disparity, q.valid), (1.0, false));
         assert!((q.confidence - 4.0 / 54.0).abs() < 1e-7);
         // 60 at d = 3: 5400 >= 5000: unique.
-        assert!(pixel(&[70, 50, 52, 60], &p, |_| 0).valid);
+        assert!(pixel(&[70, 50, 52, 60], 9, &p, |_| 0).valid);
+        // A winner beyond x (here 1 > 0) is not valid.
+        assert!(!pixel(&[70, 50, 52, 60], 0, &p, |_| 0).valid);
     }
 
     #[test]
@@ -304,8 +306,8 @@ mod tests {
             subpixel: Subpixel::None,
             ..Params::default()
         };
-        assert!(pixel(&[9, 9, 1, 9], &p, |k| k as u32 + 1).valid);
-        assert!(!pixel(&[9, 9, 1, 9], &p, |k| k as u32 + 2).valid);
+        assert!(pixel(&[9, 9, 1, 9], 9, &p, |k| k as u32 + 1).valid);
+        assert!(!pixel(&[9, 9, 1, 9], 9, &p, |k| k as u32 + 2).valid);
     }
 
     #[test]
