@@ -39,12 +39,16 @@ fn pair(h: usize, w: usize, seed: u64) -> (Array2<u32>, Array2<u32>) {
 struct Case {
     codes: Vec<(Array2<u64>, Array2<u64>)>,
     weights: Vec<Array2<f32>>,
+    guide: Array2<u8>,
     bits: u32,
 }
 
 fn case(h: usize, w: usize, dual: bool) -> Case {
-    let win = census::Window::new(9, 7).unwrap();
+    let win = census::Window::new(sgm::DEFAULT_WINDOW.0, sgm::DEFAULT_WINDOW.1).unwrap();
     let n = if dual { 2 } else { 1 };
+    let guide = pair(h, w, 0x2545_f491_4f6c_dd1d)
+        .0
+        .mapv(|v| (v / 9).min(255) as u8);
     let codes = (0..n)
         .map(|i| {
             let (l, r) = pair(h, w, 0x2545_f491_4f6c_dd1d + i);
@@ -64,11 +68,12 @@ fn case(h: usize, w: usize, dual: bool) -> Case {
     Case {
         codes,
         weights,
+        guide,
         bits: win.bits(),
     }
 }
 
-fn run(c: &Case, params: &Params) -> f32 {
+fn run(c: &Case, m: &mut sgm::Matcher) -> f32 {
     let ex: Vec<Exposure<'_>> = c
         .codes
         .iter()
@@ -79,9 +84,7 @@ fn run(c: &Case, params: &Params) -> f32 {
             weight: c.weights.get(i).map(|a| a.view()),
         })
         .collect();
-    sgm::match_exposures(&ex, c.bits, None, params)
-        .unwrap()
-        .disparity[(0, 0)]
+    m.run(&ex, c.bits, Some(c.guide.view())).unwrap().disparity[(0, 0)]
 }
 
 fn bench(cr: &mut Criterion) {
@@ -95,9 +98,14 @@ fn bench(cr: &mut Criterion) {
                 disparities: DISPARITIES,
                 ..Params::default()
             };
-            let name = if dual { "dual_4paths" } else { "single_4paths" };
+            let name = if dual {
+                "dual_default"
+            } else {
+                "single_default"
+            };
             g.bench_with_input(BenchmarkId::new(name, format!("{w}x{h}")), &(), |b, _| {
-                b.iter(|| run(black_box(&c), &p))
+                let mut m = sgm::Matcher::new(p.clone()).unwrap();
+                b.iter(|| run(black_box(&c), &mut m))
             });
         }
     }
@@ -116,7 +124,7 @@ fn per_second(mut f: impl FnMut() -> f32) -> f64 {
 }
 
 fn summary() {
-    println!("\nSGM, pairs/s with {DISPARITIES} disparities and the left-right check (ratio: against the portable kernel, same run):");
+    println!("\nSGM (the default settings), pairs/s with {DISPARITIES} disparities and the left-right check (ratio: against the portable kernel, same run):");
     for (h, w) in SIZES {
         for dual in [false, true] {
             let c = case(h, w, dual);
@@ -131,12 +139,14 @@ fn summary() {
                         paths,
                         ..Params::default()
                     };
-                    let fast = pool.install(|| per_second(|| run(&c, &p)));
+                    let mut m = sgm::Matcher::new(p.clone()).unwrap();
+                    let fast = pool.install(|| per_second(|| run(&c, &mut m)));
                     let portable = Params {
                         kernel: Kernel::Portable,
                         ..p.clone()
                     };
-                    let base = pool.install(|| per_second(|| run(&c, &portable)));
+                    let mut m = sgm::Matcher::new(portable).unwrap();
+                    let base = pool.install(|| per_second(|| run(&c, &mut m)));
                     println!(
                         "  {w}x{h} {} {:2} paths, {threads} thread(s): {fast:6.1} pairs/s ({:6.1} ms), portable {base:6.1}/s, ratio {:4.2}x",
                         if dual { "dual  " } else { "single" },

@@ -6,13 +6,16 @@ EPE and bad-2 per scene, their means on the declared validation subset
 model minus SGBM (and minus the first model) with a 95% interval from resampling scenes.
 
     .venv/bin/python experiments/clean_middlebury.py [--model NAME=CONFIG[:CKPT] ...]
-        [--out experiments/results/clean_middlebury.json]
+        [--sgm NAME[=JSON] ...] [--out experiments/results/clean_middlebury.json]
 
 Default: the shipped compact weights. ``--model things4=compact4:train_out/things/single4/last.pt``
-adds a checkpoint (any number of --model).
+adds a checkpoint (any number of --model); ``--sgm sgm`` adds DualExposureSGM with its defaults,
+``--sgm p4='{"paths": 4}'`` with SGMConfig fields changed, each searching SGBM's range. With --sgm
+and no --model, no network runs.
 """
 
 import argparse
+import json
 import time
 
 import numpy as np
@@ -21,7 +24,7 @@ from dualexpo.data.middlebury import VALIDATION, load_scene, scene_names
 from dualexpo.evaluation.metrics import image_values
 from dualexpo.evaluation.paired import paired_difference
 from dualexpo.evaluation.sgbm import sgbm
-from dualexpo.stereo import DualExposureStereo
+from dualexpo.stereo import DualExposureSGM, DualExposureStereo, SGMConfig
 from stamp import write_result
 
 KEYS = ("epe_px", "bad2")
@@ -52,9 +55,14 @@ def summary(rows, names, methods, base):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--model", action="append", default=None, help="NAME=CONFIG[:CHECKPOINT] (repeatable)")
+    ap.add_argument("--sgm", action="append", default=[], help="NAME[=JSON of SGMConfig fields] (repeatable)")
     ap.add_argument("--out", default="experiments/results/clean_middlebury.json")
     a = ap.parse_args()
-    specs = [parse_model(s) for s in (a.model or ["shipped=compact"])]
+    specs = [parse_model(s) for s in (a.model or ([] if a.sgm else ["shipped=compact"]))]
+    sgms = {}
+    for spec in a.sgm:
+        name, _, js = spec.partition("=")
+        sgms[name] = SGMConfig().variant(**json.loads(js or "{}"))
     names = scene_names()
     if not names:
         raise SystemExit("clean_middlebury: no Middlebury scenes under ../shared/data")
@@ -69,15 +77,23 @@ def main():
             d = model(left, right)
             seconds[m] += time.perf_counter() - t
             rows[name][m] = {k: round(v, 4) for k, v in image_values(d, gt, valid).items() if k in KEYS}
-        d = sgbm(left, right, int(np.ceil(np.nanmax(gt))))
+        top = int(np.ceil(np.nanmax(gt)))
+        for m, cfg in sgms.items():
+            model = DualExposureSGM(cfg.variant(max_disp=int(np.ceil(top / 16) * 16)))  # SGBM's range
+            t = time.perf_counter()
+            d = model(left, right)
+            seconds[m] = seconds.get(m, 0.0) + time.perf_counter() - t
+            rows[name][m] = {k: round(v, 4) for k, v in image_values(d, gt, valid).items() if k in KEYS}
+        d = sgbm(left, right, top)
         rows[name]["sgbm"] = {k: round(v, 4) for k, v in image_values(d, gt, valid).items() if k in KEYS}
         print(name, "(validation)" if name in VALIDATION else "(test)", rows[name], flush=True)
-    methods = list(models) + ["sgbm"]
-    base = specs[0][0]
+    methods = list(models) + list(sgms) + ["sgbm"]
+    base = specs[0][0] if specs else list(sgms)[0]
     test = [n for n in names if n not in VALIDATION]
     val = [n for n in names if n in VALIDATION]
     res = {
         "models": {n: {"config": c, "weights": w or "shipped"} for n, c, w in specs},
+        "sgm": {n: c.as_dict() for n, c in sgms.items()},
         "validation": summary(rows, val, methods, base),
         "test": summary(rows, test, methods, base),
         "all": summary(rows, names, methods, base),

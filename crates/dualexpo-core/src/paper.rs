@@ -14,3 +14,6 @@ pub const HIGH_THRESHOLD: f64 = 0.95;
 /// Default exposure bounds (EV): wide enough not to bind within +-8 EV of the reference exposure.
 pub const EV_MIN: f64 = -10.0;
 pub const EV_MAX: f64 = 10.0;
+/// Thresholds alpha and beta of the fusion's trapezoidal weight W (Eq. 10).
+pub const WEIGHT_ALPHA: f64 = 0.02;
+pub const WEIGHT_BETA: f64 = 0.98;

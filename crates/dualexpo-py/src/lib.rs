@@ -25,7 +25,10 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     paper.set_item("high_threshold", dualexpo_core::paper::HIGH_THRESHOLD)?;
     paper.set_item("ev_min", dualexpo_core::paper::EV_MIN)?;
     paper.set_item("ev_max", dualexpo_core::paper::EV_MAX)?;
+    paper.set_item("weight_alpha", dualexpo_core::paper::WEIGHT_ALPHA)?;
+    paper.set_item("weight_beta", dualexpo_core::paper::WEIGHT_BETA)?;
     m.add("PAPER", paper)?;
+    m.add("SGM_DEFAULTS", sgm::defaults(m.py())?)?;
     m.add_function(wrap_pyfunction!(pool::_after_fork_in_child, m)?)?;
     m.add_function(wrap_pyfunction!(pool::_panic_selftest, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::histogram, m)?)?;

@@ -4,13 +4,30 @@
 use crate::errors::{core_err, OrRaise};
 use crate::image::extract_image;
 use crate::pool::pooled;
-use dualexpo_core::sgm::{
-    self, aggregate, census, Exposure, FusedCosts, Kernel, Params, Paths, Subpixel,
-};
+use dualexpo_core::sgm::{self, census, Exposure, Kernel, Params, Paths, Subpixel};
 use dualexpo_core::Error as CoreError;
 use numpy::{IntoPyArray, PyArray2, PyReadonlyArray2};
 use pyo3::prelude::*;
 use std::sync::Mutex;
+
+/// The core's defaults of the matcher's settings, the census window and its prefilter.
+pub fn defaults(py: Python<'_>) -> PyResult<Bound<'_, pyo3::types::PyDict>> {
+    let p = Params::default();
+    let d = pyo3::types::PyDict::new(py);
+    d.set_item("max_disp", p.disparities)?;
+    d.set_item("paths", p.paths.count())?;
+    d.set_item("p1", p.p1)?;
+    d.set_item("p2", p.p2)?;
+    d.set_item("p2_gradient", p.p2_gradient as f64)?;
+    d.set_item("uniqueness", p.uniqueness)?;
+    d.set_item("lr_max_diff", p.lr_max_diff)?;
+    d.set_item("subpixel", p.subpixel.name())?;
+    d.set_item("census", sgm::DEFAULT_WINDOW)?;
+    d.set_item("blur", sgm::DEFAULT_BLUR)?;
+    d.set_item("max_p2", sgm::MAX_P2)?;
+    d.set_item("max_disparities", sgm::MAX_DISPARITIES)?;
+    Ok(d)
+}
 
 fn window(w: (usize, usize)) -> PyResult<census::Window> {
     census::Window::new(w.0, w.1).map_err(core_err)
@@ -19,7 +36,7 @@ fn window(w: (usize, usize)) -> PyResult<census::Window> {
 /// Census codes (H, W) uint64 of a uint8/uint16 image (H, W) or (H, W, 3): its channel sum, box
 /// summed over (2 blur + 1)^2, then the census of `window` = (width, height).
 #[pyfunction]
-#[pyo3(signature = (img, window = (9, 7), blur = 1))]
+#[pyo3(signature = (img, window, blur))]
 pub fn sgm_census<'py>(
     py: Python<'py>,
     img: &Bound<'py, PyAny>,
@@ -39,7 +56,7 @@ pub fn sgm_census<'py>(
 /// The paper's weight map W(I) (Eq. 10) of a uint8/uint16 image, float32 (H, W): I its channel mean
 /// over `max_level` (default: the container's top level).
 #[pyfunction]
-#[pyo3(signature = (img, max_level = None, alpha = 0.02, beta = 0.98))]
+#[pyo3(signature = (img, max_level, alpha, beta))]
 pub fn sgm_weight_map<'py>(
     py: Python<'py>,
     img: &Bound<'py, PyAny>,
@@ -100,14 +117,14 @@ pub fn sgm_fill_holes<'py>(
 #[pyclass(name = "SgmMatcher", module = "dualexpo._native", frozen)]
 pub struct PySgmMatcher {
     params: Params,
-    buffers: Mutex<aggregate::Buffers>,
+    matcher: Mutex<sgm::Matcher>,
 }
 
 #[pymethods]
 impl PySgmMatcher {
+    /// Every argument is required: the defaults are `SGM_DEFAULTS`, read by `SGMConfig`.
     #[new]
-    #[pyo3(signature = (max_disp, paths = 4, p1 = 10, p2 = 120, p2_gradient = 0.0, uniqueness = 5,
-        lr_max_diff = Some(1), subpixel = "parabola", kernel = "auto"))]
+    #[pyo3(signature = (max_disp, paths, p1, p2, p2_gradient, uniqueness, lr_max_diff, subpixel, kernel = "auto"))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         max_disp: &Bound<'_, PyAny>,
@@ -143,10 +160,10 @@ impl PySgmMatcher {
             subpixel: Subpixel::from_name(subpixel).map_err(core_err)?,
             kernel,
         };
-        params.validate().map_err(core_err)?;
+        let matcher = sgm::Matcher::new(params.clone()).map_err(core_err)?;
         Ok(PySgmMatcher {
             params,
-            buffers: Mutex::new(aggregate::Buffers::default()),
+            matcher: Mutex::new(matcher),
         })
     }
 
@@ -182,8 +199,7 @@ impl PySgmMatcher {
             .map(|w| w.as_ref().map(|a| a.as_array()))
             .collect();
         let gv = guide.as_ref().map(|g| g.as_array());
-        let params = &self.params;
-        let buffers = &self.buffers;
+        let matcher = &self.matcher;
         let m = py
             .detach(|| {
                 pooled(|| {
@@ -194,9 +210,8 @@ impl PySgmMatcher {
                             weight: wv[i],
                         })
                         .collect();
-                    let costs = FusedCosts::new(&ex, bits, params.disparities, params.kernel)?;
-                    let mut b = buffers.lock().unwrap_or_else(|e| e.into_inner());
-                    aggregate::aggregate_and_select(&mut b, &costs, gv, params)
+                    let mut m = matcher.lock().unwrap_or_else(|e| e.into_inner());
+                    m.run(&ex, bits, gv)
                 })
             })
             .or_raise("lefts")?;

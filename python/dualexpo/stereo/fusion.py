@@ -18,7 +18,7 @@
 from __future__ import annotations
 
 from functools import lru_cache
-from typing import Tuple
+from typing import Optional, Tuple
 
 import numpy as np
 import torch
@@ -80,9 +80,14 @@ def flow_upsampling(width: int, min_width: int) -> int:
     return min(MAX_UPSAMPLE, max(1, -(-min_width // int(width)))) if min_width else 1
 
 
-def weight_map(img: torch.Tensor, a: float = 0.02, b: float = 0.98) -> torch.Tensor:
+def weight_map(img: torch.Tensor, a: Optional[float] = None, b: Optional[float] = None) -> torch.Tensor:
     """W(I) for intensities in [0, 1]: (B, 1, H, W) from (B, 3, H, W) (the mean over channels) or
-    (B, 1, H, W)."""
+    (B, 1, H, W); ``a``, ``b``: the thresholds (default: the paper's, ``_native.PAPER``). The torch form
+    (gradients, any device) of the core's ``sgm_weight_map``; tests/test_sgm.py keeps them equal."""
+    from .. import _native
+
+    a = _native.PAPER["weight_alpha"] if a is None else a
+    b = _native.PAPER["weight_beta"] if b is None else b
     i = img.mean(dim=1, keepdim=True) if img.shape[1] > 1 else img
     return torch.where(i < a, i / a, torch.where(i > b, 1.0 - (i - b) / (1.0 - b), torch.ones_like(i))).clamp(0.0, 1.0)
 

@@ -37,9 +37,10 @@ __all__ = ["SGMConfig", "SGMResult", "DualExposureSGM", "WEIGHTS", "SUBPIXEL"]
 # ``SGMConfig.weights``: the paper's trapezoid, or W = 1 (the paper's "no weighted fusion" ablation).
 WEIGHTS = ("paper", "none")
 SUBPIXEL = ("parabola", "equiangular", "none")
-# The core's bounds (crates/dualexpo-core/src/sgm/mod.rs).
-MAX_DISPARITIES = 4096
-MAX_P2 = 255
+# The core's defaults and bounds (crates/dualexpo-core/src/sgm/mod.rs), the one place they are stated.
+_CORE = _native.SGM_DEFAULTS
+MAX_DISPARITIES = _CORE["max_disparities"]
+MAX_P2 = _CORE["max_p2"]
 # The smallest image side the flows between the frames take (OpenCV DIS).
 MIN_FLOW_SIDE = 16
 _FLOW = PRESETS["shipped"]
@@ -51,28 +52,33 @@ def _opt(default, help: str, **meta):
 
 @dataclass(frozen=True)
 class SGMConfig:
-    """Every setting of dual-exposure SGM, with its default (the measurements behind the defaults
-    are in docs/models/sgm.md)."""
+    """Every setting of dual-exposure SGM. The matcher's defaults come from the Rust core
+    (``_native.SGM_DEFAULTS``), the weight's thresholds are the paper's (``_native.PAPER``); the
+    settings chosen by measurement (on the declared validation scenes, experiments/sgm_settings.py)
+    and their figures are in docs/models/sgm.md."""
 
-    max_disp: int = _opt(128, "disparities searched: 0 .. max_disp - 1 px")
-    census: Tuple[int, int] = _opt((9, 7), "census window (width, height), odd sides, at most 64 px")
-    blur: int = _opt(1, "radius of the box filter on the luminance before the census (0: none)")
-    paths: int = _opt(4, "aggregation paths: 4, 8 or 16", choices=(4, 8, 16))
-    p1: int = _opt(10, "SGM penalty of a 1 px disparity change, in census bits")
-    p2: int = _opt(120, f"SGM penalty of a larger change, in census bits (<= {MAX_P2})")
+    max_disp: int = _opt(_CORE["max_disp"], "disparities searched: 0 .. max_disp - 1 px")
+    census: Tuple[int, int] = _opt(tuple(_CORE["census"]), "census window (width, height), odd sides, at most 64 px")
+    blur: int = _opt(_CORE["blur"], "radius of the box filter on the luminance before the census (0: none)")
+    paths: int = _opt(_CORE["paths"], "aggregation paths: 4, 8 or 16", choices=(4, 8, 16))
+    p1: int = _opt(_CORE["p1"], "SGM penalty of a 1 px disparity change, in census bits")
+    p2: int = _opt(_CORE["p2"], f"SGM penalty of a larger change, in census bits (<= {MAX_P2})")
     p2_gradient: float = _opt(
-        0.0, "lower P2 across edges: P2 / (1 + |dG| / T) with this T in 8-bit guide levels (0: constant P2)"
+        _CORE["p2_gradient"],
+        "lower P2 across edges: P2 / (1 + |dG| / T) with this T in 8-bit guide levels (0: constant P2)",
     )
-    uniqueness: int = _opt(5, "reject where a disparity not next to the winner costs < (100 + this)% (0: off)")
-    lr_max_diff: Optional[int] = _opt(1, "left-right check tolerance, px (None: no check)")
-    subpixel: str = _opt("parabola", "sub-pixel interpolation of the winner", choices=SUBPIXEL)
-    speckle_size: int = _opt(100, "remove disparity regions smaller than this many px (0: off)")
-    speckle_range: float = _opt(2.0, "disparities within this many px belong to one region")
+    uniqueness: int = _opt(
+        _CORE["uniqueness"], "reject where a disparity not next to the winner costs < (100 + this)% (0: off)"
+    )
+    lr_max_diff: Optional[int] = _opt(_CORE["lr_max_diff"], "left-right check tolerance, px (None: no check)")
+    subpixel: str = _opt(_CORE["subpixel"], "sub-pixel interpolation of the winner", choices=SUBPIXEL)
+    speckle_size: int = _opt(200, "remove disparity regions smaller than this many px (0: off)")
+    speckle_range: float = _opt(4.0, "disparities within this many px belong to one region")
     fill: bool = _opt(True, "fill rejected pixels from their row, favouring the background")
-    median: int = _opt(0, "median filter of the output: 0 (off), 3 or 5", choices=(0, 3, 5))
+    median: int = _opt(5, "median filter of the output: 0 (off), 3 or 5", choices=(0, 3, 5))
     weights: str = _opt("paper", "fusion weights: the paper's trapezoid, or none (W = 1)", choices=WEIGHTS)
-    alpha: float = _opt(0.02, "the trapezoid's lower threshold (Eq. 10)")
-    beta: float = _opt(0.98, "the trapezoid's upper threshold (Eq. 10)")
+    alpha: float = _opt(_native.PAPER["weight_alpha"], "the trapezoid's lower threshold (Eq. 10)")
+    beta: float = _opt(_native.PAPER["weight_beta"], "the trapezoid's upper threshold (Eq. 10)")
     weight_smooth: int = _opt(9, "box size the weight maps are averaged over, px (1: none)")
     motion: bool = _opt(True, "warp frame 2 to frame 1 by the optical flow (off: flow 0, the ablation)")
     flow_preset: int = _opt(_FLOW.flow_preset, "OpenCV DIS preset: 0 ultrafast, 1 fast, 2 medium", choices=(0, 1, 2))

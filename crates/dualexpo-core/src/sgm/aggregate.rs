@@ -1,9 +1,10 @@
 //! Semi-global aggregation (Hirschmueller, PAMI 2008, Eq. 13 summed over paths) in two passes over
 //! the rows, each row's work done while its data is in cache:
 //!
-//! 1. top to bottom: V(y), row y's fused costs and the paths coming from above (dy > 0), into S(y);
-//!    then H(y), the horizontal paths of row y on the same costs, added to S(y). H(y) runs as a
-//!    task of its own, beside V(y + 1), which needs only V(y).
+//! 1. top to bottom: V(y), row y's fused costs (computed beforehand, rows in parallel, where they
+//!    are kept) and the paths coming from above (dy > 0), into S(y); then H(y), the horizontal paths
+//!    of row y on the same costs, added to S(y). H(y) runs as a task of its own, beside V(y + 1),
+//!    which needs only V(y).
 //! 2. bottom to top: row y's costs again and the paths coming from below (dy < 0), added to S(y),
 //!    which is then complete; its selection runs as a task of its own, beside the next row.
 //!
@@ -54,22 +55,38 @@ fn step<const ADD: bool>(
     let n = c.len();
     let (out, acc, prev) = (&mut out[1..n + 1], &mut acc[..n], &prev[..n + GUARD]);
     let jump = prev_min.saturating_add(p2);
-    let mut m = u16::MAX;
-    let cells = out
-        .iter_mut()
-        .zip(acc.iter_mut())
-        .zip(&prev[..n])
-        .zip(&prev[1..n + 1])
-        .zip(&prev[2..n + 2])
-        .zip(c);
-    for (((((o, a), &lo), &mid), &hi), &cc) in cells {
+    let cell = |lo: u16, mid: u16, hi: u16, cc: u8, a: &mut u16| {
         let best = mid
             .min(lo.saturating_add(p1))
             .min(hi.saturating_add(p1))
             .min(jump);
         let v = (best - prev_min).saturating_add(cc as u16);
-        *o = v;
         *a = if ADD { a.saturating_add(v) } else { v };
+        v
+    };
+    // Blocks of 16 disparities (one AVX2 vector of u16) with fixed bounds, which the compiler
+    // vectorises whatever the call site; the rest one by one.
+    const B: usize = 16;
+    let full = n / B * B;
+    let mut mins = [u16::MAX; B];
+    for k0 in (0..full).step_by(B) {
+        let (o, a) = (&mut out[k0..k0 + B], &mut acc[k0..k0 + B]);
+        let (lo, mid, hi) = (
+            &prev[k0..k0 + B],
+            &prev[k0 + 1..k0 + 1 + B],
+            &prev[k0 + 2..k0 + 2 + B],
+        );
+        let cc = &c[k0..k0 + B];
+        for i in 0..B {
+            let v = cell(lo[i], mid[i], hi[i], cc[i], &mut a[i]);
+            o[i] = v;
+            mins[i] = mins[i].min(v);
+        }
+    }
+    let mut m = mins.iter().copied().min().unwrap_or(u16::MAX);
+    for k in full..n {
+        let v = cell(prev[k], prev[k + 1], prev[k + 2], c[k], &mut acc[k]);
+        out[k] = v;
         m = m.min(v);
     }
     m
@@ -326,6 +343,12 @@ fn passes(
     } = buffers;
     let pool: &RowPool = rows;
     let keep = !cvol.is_empty();
+    // The kept costs first, rows in parallel (they depend on nothing): the passes then only read them.
+    if keep {
+        cvol.par_chunks_mut(w * d)
+            .enumerate()
+            .for_each(|(y, c)| costs.row(y, 0, w, c));
+    }
     // Pass 1.
     let res = rayon::scope(|sc| -> Result<()> {
         let mut kept = cvol.chunks_mut(w * d);
@@ -341,7 +364,7 @@ fn passes(
                         rings,
                         (y, h, cw),
                         c,
-                        true,
+                        false,
                         srow,
                         true,
                     );

@@ -99,6 +99,14 @@ pub enum Subpixel {
 }
 
 impl Subpixel {
+    pub fn name(self) -> &'static str {
+        match self {
+            Subpixel::None => "none",
+            Subpixel::Parabola => "parabola",
+            Subpixel::Equiangular => "equiangular",
+        }
+    }
+
     pub fn from_name(s: &str) -> Result<Subpixel> {
         match s {
             "none" => Ok(Subpixel::None),
@@ -140,17 +148,25 @@ pub struct Params {
     pub kernel: Kernel,
 }
 
+/// The census window and the radius of the box filter before it that `DualExposureSGM` uses by
+/// default (chosen on the declared validation scenes: experiments/results/sgm_settings.json).
+pub const DEFAULT_WINDOW: (usize, usize) = (7, 7);
+pub const DEFAULT_BLUR: usize = 0;
+
+/// The defaults of every setting, the one place they are stated (the bindings hand them to
+/// Python's `SGMConfig`). The penalties, paths, P2's adaptation, the uniqueness test and the
+/// sub-pixel rule were chosen on the declared validation scenes (experiments/sgm_settings.py).
 impl Default for Params {
     fn default() -> Params {
         Params {
             disparities: 128,
-            paths: Paths::Four,
-            p1: 10,
-            p2: 120,
-            p2_gradient: 0.0,
-            uniqueness: 5,
+            paths: Paths::Eight,
+            p1: 15,
+            p2: 60,
+            p2_gradient: 8.0,
+            uniqueness: 0,
             lr_max_diff: Some(1),
-            subpixel: Subpixel::Parabola,
+            subpixel: Subpixel::Equiangular,
             kernel: Kernel::Auto,
         }
     }
@@ -206,6 +222,38 @@ pub struct Matched {
     pub valid: Array2<bool>,
     /// (S_2 - S_1) / S_2 of the best cost S_1 and the best one S_2 not next to it, in [0, 1].
     pub confidence: Array2<f32>,
+}
+
+/// A matcher for a camera loop: its parameters checked once, its buffers (the aggregated volume,
+/// the costs, the paths' rows) kept between calls at one size.
+pub struct Matcher {
+    params: Params,
+    buffers: aggregate::Buffers,
+}
+
+impl Matcher {
+    pub fn new(params: Params) -> Result<Matcher> {
+        params.validate()?;
+        Ok(Matcher {
+            params,
+            buffers: aggregate::Buffers::default(),
+        })
+    }
+
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    /// `match_exposures` with this matcher's parameters and buffers.
+    pub fn run(
+        &mut self,
+        exposures: &[Exposure<'_>],
+        bits: u32,
+        guide: Option<ArrayView2<'_, u8>>,
+    ) -> Result<Matched> {
+        let costs = FusedCosts::new(exposures, bits, self.params.disparities, self.params.kernel)?;
+        aggregate::aggregate_and_select(&mut self.buffers, &costs, guide, &self.params)
+    }
 }
 
 /// Disparities of the left view from one or more exposures (see the module's documentation), their
