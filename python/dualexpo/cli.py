@@ -112,6 +112,7 @@ def _demo(args: argparse.Namespace) -> int:
         camera=camera,
         progress=not args.no_progress,
         depth=not args.no_depth,
+        method=args.method,
     )
     from .demo import _text
 
@@ -385,6 +386,47 @@ def _vis_range(text):
     return lo, hi
 
 
+# The options only the network reads, with their parser defaults: given with --method sgm they are an
+# error, not silently ignored.
+_NETWORK_ONLY = {
+    "iters": None,
+    "weights": None,
+    "runtime": "torch",
+    "precision": "auto",
+    "device": None,
+    "config": "compact",
+}
+
+
+def _method_model(args: argparse.Namespace):
+    """(the depth method of ``args.method``, its name): DualExposureSGM, or the network with its
+    options; a network-only option given with --method sgm is a named error."""
+    from .errors import InvalidValueError
+
+    if args.method == "sgm":
+        given = [f"--{k.replace('_', '-')}" for k, d in _NETWORK_ONLY.items() if getattr(args, k, d) != d]
+        given += [f"--{k.replace('_', '-')}" for k in _fusion_switches(args)] if hasattr(args, "fusion") else []
+        if getattr(args, "preset", None):
+            given.append("--preset")
+        if given:
+            raise InvalidValueError(
+                f"method: {', '.join(given)} configure the network; with --method sgm leave them out "
+                "(or pass --method network)"
+            )
+        from .stereo import DualExposureSGM
+
+        return (
+            DualExposureSGM(max_disp=args.max_disp) if getattr(args, "max_disp", None) else DualExposureSGM()
+        ), "sgm"
+    from .stereo import DualExposureStereo
+
+    kw = dict(weights=args.weights, device=args.device, precision=args.precision)
+    if hasattr(args, "runtime"):
+        kw.update(preset=args.preset, max_disp=args.max_disp, runtime=args.runtime, **_fusion_switches(args))
+    model = DualExposureStereo.from_pretrained(args.config, **kw)
+    return model, model.cfg.name
+
+
 def _depth(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -421,28 +463,20 @@ def _depth(args: argparse.Namespace) -> int:
     def read(p):
         return None if p is None else read_image(p, args.bits)
 
-    model = DualExposureStereo.from_pretrained(
-        args.config,
-        weights=args.weights,
-        device=args.device,
-        precision=args.precision,
-        preset=args.preset,
-        max_disp=args.max_disp,
-        runtime=args.runtime,
-        **_fusion_switches(args),
-    )
+    model, name = _method_model(args)
+    kw = {} if args.method == "sgm" else {"iters": args.iters}
     log = logging.getLogger("dualexpo")
     if not args.sequence:
         imgs = [read(p) for p in (args.left1, args.right1, args.left2, args.right2)]
-        log.info("running %s on a %dx%d pair", model.cfg.name, imgs[0].shape[1], imgs[0].shape[0])
-        disp = model(*imgs, ev1=args.ev1, ev2=args.ev2, iters=args.iters)
+        log.info("running %s on a %dx%d pair", name, imgs[0].shape[1], imgs[0].shape[0])
+        disp = model(*imgs, ev1=args.ev1, ev2=args.ev2, **kw)
         if imgs[2] is not None and args.ev1 is None:  # after the call, which checked the images
-            ratio = model._ratio(imgs[0], imgs[2], None, None)
+            ratio = DualExposureStereo._ratio(imgs[0], imgs[2], None, None)
             print(f"exposures: frame 2 / frame 1 = {ratio:.3f} (2^{math.log2(ratio):+.2f}), estimated from the images")
         for path in args.out_files:
             write_disparity(path, disp, imgs[0], calib)
         if args.vis:
-            save_picture(args.vis, disp, calib, vis_range, title=f"dualexpo {model.cfg.name}")
+            save_picture(args.vis, disp, calib, vis_range, title=f"dualexpo {name}")
         if calib is not None:
             from .depthio import depth_m
 
@@ -464,7 +498,7 @@ def _depth(args: argparse.Namespace) -> int:
             recent.append((name, left))
             yield left, right, None
 
-    it = model.video(stream(), iters=args.iters)
+    it = model.video(stream(), **kw)
     bar = None
     if not args.no_progress:
         from tqdm import tqdm
@@ -501,13 +535,9 @@ def _score(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if not out.resolve().parent.is_dir():
         raise InvalidValueError(f"out: the folder of {args.out!r} does not exist")
-    model, save = None, None
+    model, save, name = None, None, None
     if args.pred is None:
-        from .stereo import DualExposureStereo
-
-        model = DualExposureStereo.from_pretrained(
-            args.config, weights=args.weights, device=args.device, precision=args.precision
-        )
+        model, name = _method_model(args)
         save = out / "pred"
         save.mkdir(parents=True, exist_ok=True)
     res = score(
@@ -527,7 +557,7 @@ def _score(args: argparse.Namespace) -> int:
     for name, row in list(res["per_image"].items()) + [("mean", res["mean"])]:
         lines.append("  ".join([f"{name[:14]:>14}"] + [f"{row[m][k]:>14.3f}" for m in res["methods"] for k in METRICS]))
     print("\n".join(lines))
-    what = "the predictions in " + str(args.pred) if args.pred else f"{model.cfg.name} (saved in {save})"
+    what = "the predictions in " + str(args.pred) if args.pred else f"{name} (saved in {save})"
     print(f"{res['images']} {res['layout']} images, {what}; EPE px, bad-n and D1 % -> {out / 'score.json'}")
     return 0
 
@@ -571,6 +601,8 @@ def _eval(args: argparse.Namespace) -> int:
         changes["furniture"] = False
     fusion = tuple(sorted(_fusion_switches(args).items()))
     name = "quick" if args.quick else args.protocol
+    if args.method is not None:
+        changes["method"] = args.method
     cfg = protocol(name, split=args.split, preset=args.preset, fusion=fusion, **changes)
     res = run(
         args.out,
@@ -588,6 +620,9 @@ def _eval(args: argparse.Namespace) -> int:
             + (f", depth MAE {v['depth_mae_m']} m" if v.get("depth_mae_m") is not None else "")
         )
     print("ablation: " + ", ".join(f"{k} {v['mae_px']}" for k, v in res["ablation"].items()))
+    if res.get("middlebury_unrelit"):
+        u = res["middlebury_unrelit"]
+        print(f"middlebury unrelit (one exposure, no added light): MAE {u['mae_px']} px; recovery {u['recovery']}")
     for kind, p in (res.get("paired_vs_adec") or {}).items():
         print(
             f"{kind}, minus ADEC + fusion [95%]: "
@@ -603,10 +638,21 @@ def main(argv: Optional[List[str]] = None) -> int:
     return _run(args)
 
 
+def _add_method_argument(p: argparse.ArgumentParser) -> None:
+    from .evaluation.runner import METHODS, EvalConfig
+
+    p.add_argument(
+        "--method",
+        choices=list(METHODS),
+        default=EvalConfig.method,
+        help=f"what makes the depth: sgm (dual-exposure SGM, no weights) or network (default: {EvalConfig.method})",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The parser of every command (``main`` runs it; the fuzz tests read its options)."""
     from .data.dataset import SPLITS, WORLDS
-    from .evaluation.runner import PROTOCOLS
+    from .evaluation.runner import METHODS, PROTOCOLS, EvalConfig
     from .stereo.train import TrainConfig
     from .stereo.config import CONFIGS
 
@@ -618,6 +664,7 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("demo", help="ADEC in closed loop on a built-in HDR scene; writes a plot and a summary")
     d.add_argument("--out", default="demo_out", help="output folder (default: demo_out)")
     d.add_argument("--frames", type=int, default=200, help="frames to run (default: 200)")
+    _add_method_argument(d)
     d.add_argument(
         "--scene",
         default=None,
@@ -691,9 +738,13 @@ def build_parser() -> argparse.ArgumentParser:
     dp.add_argument("--video", help="sequence: a side-by-side stereo video file (left half | right half)")
     dp.add_argument("--calib", help="Middlebury calib.txt, KITTI calib_cam_to_cam.txt or OpenCV YAML/JSON: depth in m")
     dp.add_argument("--bits", type=int, default=None, help="bit depth of 16-bit input (default 16; e.g. 12)")
-    dp.add_argument("--iters", type=int, default=None, help="refinement iterations (default: the config's)")
+    _add_method_argument(dp)
+    dp.add_argument("--iters", type=int, default=None, help="network: refinement iterations (default: the config's)")
     dp.add_argument(
-        "--max-disp", type=int, default=None, help="widest disparity searched, px (default: the config's, 192)"
+        "--max-disp",
+        type=int,
+        default=None,
+        help="disparities searched, px (default: the method's, SGM 128, the network's band 192)",
     )
     dp.add_argument("--config", default="compact", help="network configuration of the weights (default compact)")
     dp.add_argument("--weights", default=None, help="a checkpoint instead of the shipped weights")
@@ -749,6 +800,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="middlebury2006: disparity = disp1.png value / this (3 for third size, 1 for full size; default 3)",
     )
     sc.add_argument("--sgbm", action="store_true", help="also score OpenCV's StereoSGBM on the same pixels")
+    _add_method_argument(sc)
     sc.add_argument("--config", default="compact", help="network configuration (without --pred)")
     sc.add_argument("--weights", default=None, help="a checkpoint instead of the shipped weights")
     sc.add_argument("--device", default=None, help="torch device (default cpu)")
@@ -823,6 +875,12 @@ def build_parser() -> argparse.ArgumentParser:
         "Middlebury), middlebury, or full (the paper's test split; default)",
     )
     ev.add_argument("--quick", action="store_true", help="the same as --protocol quick")
+    ev.add_argument(
+        "--method",
+        choices=list(METHODS),
+        default=None,
+        help=f"what makes the depth: sgm (dual-exposure SGM) or network (default: {EvalConfig.method})",
+    )
     ev.add_argument("--videos", type=int, default=None, help="synthetic test videos (default: the protocol's)")
     ev.add_argument("--frames", type=int, default=None, help="frames per video (default: the protocol's)")
     ev.add_argument("--size", default=None, help="WIDTHxHEIGHT of the synthetic videos")

@@ -59,12 +59,18 @@ def run_demo(
     progress: bool = True,
     plot: bool = True,
     depth: bool = True,
+    method: str = "sgm",
 ) -> Dict:
-    """Runs the closed loop and writes its figures and summary under ``out``; returns the summary."""
+    """Runs the closed loop and writes its figures and summary under ``out``; returns the summary.
+    ``method``: what makes the depth of the last part (``evaluation.runner.METHODS``)."""
     from .errors import InvalidValueError
 
     if frames < 12:
         raise InvalidValueError(f"frames: expected at least 12 frames (three acts), got {frames}")
+    from .evaluation.runner import METHODS
+
+    if method not in METHODS:
+        raise InvalidValueError(f"method: expected one of {METHODS}, got {method!r}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     camera = camera or CameraModel()
@@ -129,28 +135,35 @@ def run_demo(
         _plot(log, acts, summary, out / "exposures.png")
         _frames(keep, log, acts, out / "frames.png")
     if depth:
-        summary["depth"] = _depth_part(out, seed, camera, plot)
+        summary["depth"] = _depth_part(out, seed, camera, plot, method)
         (out / "summary.json").write_text(json.dumps(summary, indent=2))
         (out / "summary.txt").write_text(_text(summary))
     summary["files"] = sorted(p.name for p in out.iterdir())
     return summary
 
 
-def _depth_part(out: Path, seed: int, camera: CameraModel, plot: bool) -> Dict:
+def _depth_part(out: Path, seed: int, camera: CameraModel, plot: bool, method: str = "sgm") -> Dict:
     """The full pipeline on a synthetic night drive (oncoming headlights): ADEC in closed loop, the
-    dual-exposure network on the last exposure pair, the same backbone on AverageAE's single
-    exposure, against the ground truth."""
+    dual-exposure depth (``method``) on the last exposure pair, the same method on AverageAE's single
+    exposure, against the ground truth, with the error maps and where the single exposure loses what
+    the dual recovers."""
     from . import capture, control
     from .data import synthetic_video
     from .data.synthetic import sample_spec
-    from .stereo import DualExposureStereo
     from .evaluation.metrics import image_values as metrics
     from .scenes import base_ev
 
-    try:
-        model = DualExposureStereo.from_pretrained("compact")
-    except Exception as e:  # weights absent in a source checkout that has not trained them
-        return {"skipped": f"no stereo weights: {e}"}
+    if method == "sgm":
+        from .stereo import DualExposureSGM
+
+        model = DualExposureSGM()
+    else:
+        from .stereo import DualExposureStereo
+
+        try:
+            model = DualExposureStereo.from_pretrained("compact")
+        except Exception as e:  # weights absent in a source checkout that has not trained them
+            return {"skipped": f"no stereo weights: {e}"}
     vseed = next(s for s in range(seed, seed + 500) if sample_spec(s, 12).time_of_day == "night")
     video = synthetic_video(vseed, 12, (320, 96))
     b = base_ev(video[0].radiance_left, camera)
@@ -171,9 +184,14 @@ def _depth_part(out: Path, seed: int, camera: CameraModel, plot: bool) -> Dict:
     )
     t_dual = time.perf_counter() - t0
     d_single = model(single.left[t], single.right[t])
+    e_dual, e_single = np.abs(d_dual - gt), np.abs(d_single - gt)
+    # Where the single exposure loses (error > 3 px) and the dual does not: what the second exposure bought.
+    recovered = valid & (e_single > 3.0) & (e_dual <= 3.0)
     res = {
+        "method": method,
         "video_seed": vseed,
         "frame": t,
+        "recovered_pct": round(100.0 * float(recovered.sum()) / max(int(valid.sum()), 1), 2),
         "exposures_ev": [round(dual.exposure_ev[t], 2), round(dual.exposure_ev[t + 1], 2)],
         "single_exposure_ev": round(single.exposure_ev[t], 2),
         "adec_dual": metrics(d_dual, gt, valid),
@@ -185,10 +203,16 @@ def _depth_part(out: Path, seed: int, camera: CameraModel, plot: bool) -> Dict:
 
         vmax = float(np.percentile(gt[valid], 99)) if valid.any() else 1.0
         m1, m2 = res["adec_dual"], res["average_single"]
+
+        def err_map(e):
+            return colour_disparity(np.where(valid, np.minimum(e, 8.0), 0.0), 8.0)
+
+        won = np.where(recovered, 255, np.where(valid, 60, 0)).astype(np.uint8)
         contact_sheet(
             [
                 [dual.left[t], dual.left[t + 1], single.left[t]],
                 [colour_disparity(d_dual, vmax), colour_disparity(d_single, vmax), colour_disparity(gt, vmax)],
+                [err_map(e_dual), err_map(e_single), np.repeat(won[..., None], 3, axis=2)],
             ],
             [
                 [
@@ -201,9 +225,14 @@ def _depth_part(out: Path, seed: int, camera: CameraModel, plot: bool) -> Dict:
                     f"single-exposure disparity (MAE {m2.get('mae_px', float('nan')):.2f} px)",
                     "ground truth",
                 ],
+                [
+                    "dual-exposure |error| (0 .. 8 px)",
+                    "single-exposure |error| (0 .. 8 px)",
+                    f"white: lost to one exposure, recovered by two ({res['recovered_pct']:.1f}%)",
+                ],
             ],
             out / "depth.png",
-            "dualexpo demo: depth from dual exposures (synthetic night drive)",
+            f"dualexpo demo: depth from dual exposures ({'SGM' if method == 'sgm' else 'network'}, night drive)",
         )
     return res
 
@@ -256,7 +285,8 @@ def _text(s: Dict) -> str:
             f"depth (synthetic night drive, frame {d['frame']}): dual exposure {d['exposures_ev']} EV -> MAE "
             f"{d['adec_dual'].get('mae_px', float('nan')):.2f} px, "
             f"bad-3 {d['adec_dual'].get('bad3', float('nan')):.1f}%; single exposure {d['single_exposure_ev']} EV -> "
-            f"MAE {d['average_single'].get('mae_px', float('nan')):.2f} px"
+            f"MAE {d['average_single'].get('mae_px', float('nan')):.2f} px ({d.get('method', 'network')}); "
+            f"{d.get('recovered_pct', float('nan')):.1f}% of the pixels lost to one exposure recovered by two"
         )
     elif d:
         lines.append(f"depth: {d['skipped']}")

@@ -29,8 +29,8 @@ def synthetic_video(seed, frames, size=(1280, 384), name="", furniture=True):
     return _sv(seed, frames, size, name, furniture=furniture)
 
 
-def middlebury_videos(root=None, frames=20, seed=0, scenes=None):
+def middlebury_videos(root=None, frames=20, seed=0, scenes=None, lighting="hdr"):
     """Videos from the Middlebury 2006 pairs in ``shared/data`` (see ``dualexpo.data.middlebury``)."""
     from .middlebury import middlebury_videos as _mv
 
-    return _mv(root=root, frames=frames, seed=seed, scenes=scenes)
+    return _mv(root=root, frames=frames, seed=seed, scenes=scenes, lighting=lighting)

@@ -122,14 +122,21 @@ def load_scene(name: str, root=None):
     return left, right, d1, d5
 
 
+# ``middlebury_videos(lighting=...)``: the HDR illumination below, or one uniform light (the same
+# scenes, camera motion and seeds: what the camera would see without the added light).
+LIGHTINGS = ("hdr", "uniform")
+
+
 def middlebury_videos(
-    root=None, frames: int = 20, seed: int = 0, scenes: Optional[Sequence[str]] = None
+    root=None, frames: int = 20, seed: int = 0, scenes: Optional[Sequence[str]] = None, lighting: str = "hdr"
 ) -> List[Video]:
     """One video per scene (all scenes by default); [] where the data is absent."""
+    if lighting not in LIGHTINGS:
+        raise InvalidValueError(f"lighting: expected one of {LIGHTINGS}, got {lighting!r}")
     names = scene_names(root) if scenes is None else list(scenes)
     out = []
     for k, name in enumerate(names):
-        out.append(_video(name, root, frames, _scene_seed(seed, k)))
+        out.append(_video(name, root, frames, _scene_seed(seed, k), lighting))
     return out
 
 
@@ -204,7 +211,7 @@ def generate_middlebury(
     return {"rendered": len(todo), "skipped": len(names) - len(todo), "out": str(dest)}
 
 
-def _video(name: str, root, frames: int, seed: int) -> Video:
+def _video(name: str, root, frames: int, seed: int, lighting: str = "hdr") -> Video:
     if frames < 1:
         raise InvalidValueError(f"frames: expected >= 1, got {frames}")
     rng = np.random.default_rng([seed, 3])
@@ -230,8 +237,11 @@ def _video(name: str, root, frames: int, seed: int) -> Video:
     out = []
     for t in range(frames):
         on = t >= frames // 2
-        il = _illumination(h, w, rng, on, xs, ys, params)
-        ir = _illumination(h, w, rng, on, xr_to_l, ys, params)
+        if lighting == "uniform":
+            il = ir = np.full((h, w), params["ambient"], np.float32)
+        else:
+            il = _illumination(h, w, rng, on, xs, ys, params)
+            ir = _illumination(h, w, rng, on, xr_to_l, ys, params)
         rl, rr = left * il[..., None], right * ir[..., None]
         dy, dx = MARGIN + off[t, 0], MARGIN + off[t, 1]
         crop = (slice(dy, dy + ch), slice(dx, dx + cw))
@@ -271,7 +281,8 @@ def _video(name: str, root, frames: int, seed: int) -> Video:
         "source": "middlebury2006",
         "scene": name,
         "time_of_day": "indoor",
-        "events": [{"type": "window_on", "frame": frames // 2}],
+        "events": [{"type": "window_on", "frame": frames // 2}] if lighting == "hdr" else [],
+        "lighting": lighting,
         "illumination": {k: (np.asarray(v).tolist()) for k, v in params.items()},
         "dr_db": [round(dynamic_range_db(f.radiance_left), 2) for f in out],
     }

@@ -118,6 +118,17 @@ def merge(results: Sequence[Dict], cfg) -> Dict[str, Any]:
         out["sgbm_mertens"] = extra
     if any(k in mb for k in ("no_weights", "no_motion")):
         out["middlebury_ablation"] = {v: _entry(mb.get(src, [])) for v, src in ABLATION.items() if src in mb}
+    for m in ("sgm_mertens",):
+        for kind, rows in (("synthetic", syn.get(m)), ("middlebury", mb.get(m))):
+            if rows:
+                out.setdefault(m, {})[kind] = _entry(rows)
+    if mb.get("unrelit") and mb.get("average") and mb.get("adec"):
+        # How much of what the relighting cost one exposure the second wins back.
+        single, dual, plain = (aggregate(mb[k])["per_image"]["mae_px"] for k in ("average", "adec", "unrelit"))
+        out["middlebury_unrelit"] = {
+            **_entry(mb["unrelit"]),
+            "recovery": round((single - dual) / (single - plain), 4) if single != plain else None,
+        }
     # DR expansion: per contrast factor, averaged over the DR videos.
     k_max = CameraModel().max_level
     native = 20.0 * math.log10(k_max)

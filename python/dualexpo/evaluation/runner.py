@@ -55,6 +55,9 @@ TABLE1 = ("average", "gradient", "neural", "fixed_dual", "adec")
 EXPOSURE_ABLATION = ("adec", "adec_gap_1.5", "adec_reduced_rate", "adec_unequal_start")
 DR_METHODS = ("average", "gradient", "neural", "adec")
 ENGINES = ("process", "serial", "ray")
+# ``EvalConfig.method``: what makes the depth: the learned network, or dual-exposure SGM (the
+# classical engine, ``stereo.DualExposureSGM``).
+METHODS = ("sgm", "network")
 
 
 @dataclass(frozen=True)
@@ -89,6 +92,12 @@ class EvalConfig:
     # single ``FusionConfig`` fields over it, as (name, value) pairs.
     preset: Optional[str] = None
     fusion: Tuple[Tuple[str, Any], ...] = ()
+    # What makes the depth (``METHODS``), and SGM's settings over SGMConfig's, as (name, value) pairs.
+    method: str = "sgm"
+    sgm: Tuple[Tuple[str, Any], ...] = ()
+    # Each Middlebury scene also under one uniform light (the same camera, motion and seeds), scored
+    # with AverageAE: the error the relighting adds, which the second exposure should win back.
+    middlebury_unrelit: bool = False
     protocol: str = "full"
 
     @classmethod
@@ -126,6 +135,17 @@ class EvalConfig:
             raise InvalidValueError(
                 "fusion: the ablation switches (fusion, weighted, motion) are the evaluation's own rows, not settings"
             )
+        if self.method not in METHODS:
+            raise InvalidValueError(f"method: expected one of {METHODS}, got {self.method!r}")
+        if self.sgm:
+            from ..stereo.sgm import SGMConfig
+
+            bad = [k for k, _ in self.sgm if k in ("weights", "motion")]
+            if bad:
+                raise InvalidValueError(
+                    "sgm: the ablation settings (weights, motion) are the evaluation's own rows, not settings"
+                )
+            SGMConfig().variant(**dict(self.sgm))  # a bad setting is a named error now
         if any(not (math.isfinite(k) and 0 < k <= 5) for k in self.dr_contrasts):
             raise InvalidValueError(f"dr_contrasts: expected factors in (0, 5], got {self.dr_contrasts}")
 
@@ -138,7 +158,7 @@ class EvalConfig:
     def as_dict(self) -> Dict[str, Any]:
         d = asdict(self)
         d["size"], d["fps_size"], d["dr_contrasts"] = list(self.size), list(self.fps_size), list(self.dr_contrasts)
-        d["controllers"], d["fusion"] = list(self.controllers), dict(self.fusion)
+        d["controllers"], d["fusion"], d["sgm"] = list(self.controllers), dict(self.fusion), dict(self.sgm)
         d["split_seed"] = self.split_seed
         return d
 
@@ -147,6 +167,7 @@ class EvalConfig:
         names = {f.name for f in fields(cls)}
         kw = {k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items() if k in names}
         kw["fusion"] = tuple(sorted(dict(d.get("fusion") or {}).items()))
+        kw["sgm"] = tuple(sorted((k, tuple(v) if isinstance(v, list) else v) for k, v in (d.get("sgm") or {}).items()))
         return cls(**kw)
 
 
@@ -158,6 +179,7 @@ _MIDDLEBURY_PAIRED = dict(
     middlebury_frames=16,
     middlebury_warmup=8,
     middlebury_ablations=True,
+    middlebury_unrelit=True,
     controllers=("average", "adec"),
     sgbm=True,
     fps=False,
@@ -203,7 +225,8 @@ def settings_key(cfg: EvalConfig) -> str:
         "neural": _file_hash(neural_weights()),
         "native": _file_hash(Path(_native.__file__)),
         "presets": {k: v.as_dict() for k, v in PRESETS.items()},
-        "version": 4,
+        "sgm_defaults": _sgm_config(cfg).as_dict() if cfg.method == "sgm" else None,
+        "version": 5,
     }
     return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:20]
 
@@ -242,9 +265,27 @@ def jobs_for(cfg: EvalConfig, data_dir: "str | Path") -> List[Dict[str, Any]]:
 _MODELS: Dict[Any, Any] = {}
 
 
+def _sgm_config(cfg: EvalConfig):
+    from ..stereo.sgm import SGMConfig
+
+    return SGMConfig().variant(**dict(cfg.sgm))
+
+
 def _models(cfg: EvalConfig):
-    """The stereo model of ``cfg`` (its config name and fusion switches) and its ablations, built once
-    per process."""
+    """The depth method of ``cfg`` (SGM with its settings, or the network with its config name and
+    fusion switches) and its ablations, built once per process."""
+    if cfg.method == "sgm":
+        key = ("sgm", cfg.sgm)
+        if key not in _MODELS:
+            from ..stereo import DualExposureSGM
+
+            m = DualExposureSGM(_sgm_config(cfg))
+            _MODELS[key] = {
+                "full": m,
+                "no_weights": m.with_variant(weights="none"),
+                "no_motion": m.with_variant(motion=False),
+            }
+        return _MODELS[key]
     key = (cfg.stereo, cfg.preset, cfg.fusion)
     if key not in _MODELS:
         from ..stereo import DualExposureStereo
@@ -265,10 +306,11 @@ def _models(cfg: EvalConfig):
 
 def _disparity_range(gt: np.ndarray, valid: np.ndarray, model) -> int:
     """The disparity range SGBM searches on a frame: up to the ground truth's largest disparity there
-    (the range a user would set for the rig; at least 16 px), at most the stereo model's band."""
+    (the range a user would set for the rig; at least 16 px), at most the depth method's own range."""
+    band = int(model.config.max_disp) if hasattr(model, "config") else int(model.cfg.max_disp_px)
     g = gt[valid & np.isfinite(gt)]
-    top = float(g.max()) if g.size else float(model.cfg.max_disp_px)
-    return int(min(max(np.ceil(top), 16), model.cfg.max_disp_px))
+    top = float(g.max()) if g.size else float(band)
+    return int(min(max(np.ceil(top), 16), band))
 
 
 # Videos that keep a panel, per panel the report shows (it shows those where ADEC's gap is widest).
@@ -334,9 +376,12 @@ def _closed_loop(
                         add("no_weights", models["no_weights"](*args, **kw))
                         add("no_motion", models["no_motion"](*args, **kw))
                     if cfg.sgbm:
-                        from .sgbm import sgbm_mertens
+                        from .sgbm import mertens_pair, sgbm
 
-                        add("sgbm_mertens", sgbm_mertens(*args, _disparity_range(gt, valid, models["full"])))
+                        fused = mertens_pair(*args)
+                        add("sgbm_mertens", sgbm(*fused, _disparity_range(gt, valid, models["full"])))
+                        if cfg.method == "sgm":  # the same matcher on the image-level fusion
+                            add("sgm_mertens", models["full"](*fused))
             else:
                 add(n, models["full"](c.left[t], c.right[t]))
     out: Dict[str, Any] = {
@@ -479,9 +524,16 @@ def _compute(job: Dict[str, Any], cfg: EvalConfig) -> Dict[str, Any]:
             raise InvalidValueError(f"middlebury: scene {job['scene']!r} is not in shared/data")
         v = vids[0]
         names = tuple(c for c in TABLE1 if c in cfg.controllers)
-        return _closed_loop(
+        res = _closed_loop(
             v, names, cfg, seed, models, cfg.middlebury_warmup, calib=v.calib, ablations=cfg.middlebury_ablations
         )
+        if cfg.middlebury_unrelit:
+            u = middlebury_videos(
+                frames=cfg.middlebury_frames, seed=job["index"], scenes=[job["scene"]], lighting="uniform"
+            )[0]
+            plain = _closed_loop(u, ("average",), cfg, seed, models, cfg.middlebury_warmup, calib=u.calib)
+            res["rows"]["unrelit"] = plain["rows"]["average"]
+        return res
     if job["kind"] == "dr":
         from ..data import Video
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["sgbm", "sgbm_mertens"]
+__all__ = ["sgbm", "sgbm_mertens", "mertens_pair"]
 
 
 def sgbm(left: np.ndarray, right: np.ndarray, max_disp: int) -> np.ndarray:
@@ -40,14 +40,20 @@ def sgbm(left: np.ndarray, right: np.ndarray, max_disp: int) -> np.ndarray:
     return d
 
 
-def sgbm_mertens(l1, r1, l2, r2, max_disp: int) -> np.ndarray:
-    """``sgbm`` on the two exposures of each view fused by Mertens' exposure fusion."""
+def mertens_pair(l1, r1, l2, r2):
+    """(left, right) uint8 RGB: the two exposures of each view fused by Mertens' exposure fusion
+    (OpenCV's MergeMertens), the image-level fusion a user without dualexpo would try."""
     import cv2
 
     merge = cv2.createMergeMertens()
 
     def fused(a, b):
         m = merge.process([a[..., ::-1].copy(), b[..., ::-1].copy()])
-        return np.clip(m * 255, 0, 255).astype(np.uint8)
+        return np.ascontiguousarray(np.clip(m * 255, 0, 255).astype(np.uint8)[..., ::-1])
 
-    return sgbm(fused(l1, l2), fused(r1, r2), max_disp)
+    return fused(l1, l2), fused(r1, r2)
+
+
+def sgbm_mertens(l1, r1, l2, r2, max_disp: int) -> np.ndarray:
+    """``sgbm`` on the two exposures of each view fused by Mertens' exposure fusion."""
+    return sgbm(*mertens_pair(l1, r1, l2, r2), max_disp)

@@ -460,6 +460,18 @@ class DualExposureSGM:
             out = cv2.medianBlur(np.ascontiguousarray(out, np.float32), c.median)
         return SGMResult(np.ascontiguousarray(out, np.float32), valid, confidence)
 
+    def video(self, frames, bits: Optional[int] = None):
+        """Disparities of a dual-exposure video: ``frames`` yields (left, right, exposure_ev) (the
+        exposure may be None: then the ratio is estimated); for each t >= 1 this yields the disparity
+        of frame t-1 from frames (t-1, t)."""
+        prev = None
+        for left, right, ev in frames:
+            if prev is not None:
+                pl, pr, pev = prev
+                known = pev is not None and ev is not None
+                yield self(pl, pr, left, right, ev1=pev if known else None, ev2=ev if known else None, bits=bits)
+            prev = (left, right, ev)
+
     def __call__(
         self,
         left1,
