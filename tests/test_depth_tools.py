@@ -106,7 +106,17 @@ def test_depth_cli_writes_every_output_of_one_pair(tmp_path, capsys):
     _pair(tmp_path)
     (tmp_path / "calib.json").write_text(json.dumps({"focal_px": 100.0, "baseline_m": 0.2, "cx": 48.0, "cy": 24.0}))
     outs = [str(tmp_path / f) for f in ("d.pfm", "d.png", "d.npy", "d.ply")]
-    args = ["depth", "--left1", str(tmp_path / "l.png"), "--right1", str(tmp_path / "r.png"), "--precision", "float32"]
+    args = [
+        "depth",
+        "--method",
+        "network",
+        "--left1",
+        str(tmp_path / "l.png"),
+        "--right1",
+        str(tmp_path / "r.png"),
+        "--precision",
+        "float32",
+    ]
     args += ["--calib", str(tmp_path / "calib.json"), "--out", *outs, "--vis", str(tmp_path / "v.png")]
     assert main(args + ["--vis-range", "1,30"]) == 0
     assert "m median depth" in capsys.readouterr().out
@@ -146,12 +156,29 @@ def test_depth_cli_runs_the_exported_graph(runtime, tmp_path, capsys, monkeypatc
         ["--left1", ims[0], "--right1", ims[1]],
         ["--left1", ims[0], "--right1", ims[1], "--left2", ims[0], "--right2", ims[1], "--ev1", "0", "--ev2", "1"],
     ):
-        base = ["depth", *frames, "--precision", "float32"]
+        base = ["depth", "--method", "network", *frames, "--precision", "float32"]
         assert main(base + ["--out", str(tmp_path / "t.pfm")]) == 0
         assert main(base + ["--runtime", runtime, "--out", str(tmp_path / "o.pfm")]) == 0
         assert np.abs(read_pfm(tmp_path / "o.pfm") - read_pfm(tmp_path / "t.pfm")).max() < 1e-3
     capsys.readouterr()
-    assert main(["depth", "--left1", ims[0], "--right1", ims[1], "--runtime", runtime, "--precision", "bfloat16"]) == 2
+    assert (
+        main(
+            [
+                "depth",
+                "--method",
+                "network",
+                "--left1",
+                ims[0],
+                "--right1",
+                ims[1],
+                "--runtime",
+                runtime,
+                "--precision",
+                "bfloat16",
+            ]
+        )
+        == 2
+    )
     assert "runtime" in capsys.readouterr().err
 
 
@@ -166,7 +193,7 @@ def test_depth_cli_runs_sequences_from_folders_globs_and_videos(tmp_path, capsys
             cv2.imwrite(str(frames / side / f"f{t:03d}.png"), (img * gain).astype(np.uint8))
     out = tmp_path / "out"
     out.mkdir()
-    base = ["depth", "--precision", "float32", "--no-progress", "--out", str(out)]
+    base = ["depth", "--method", "network", "--precision", "float32", "--no-progress", "--out", str(out)]
     assert main([*base, "--left", str(frames / "L"), "--right", str(frames / "R"), "--formats", "pfm,png,vis"]) == 0
     assert "2 disparities" in capsys.readouterr().out
     names = sorted(p.name for p in out.iterdir())

@@ -150,13 +150,17 @@ TINY = [
 ]
 
 
-def _cli(out, data, *extra):
+def _cli(out, data, *extra, method="network"):
+    """The tiny evaluation's command line; these tests check the runner and the network's path
+    (``method``), test_eval_runs_sgm_with_its_ablations the SGM's."""
     return [
         sys.executable,
         "-m",
         "dualexpo.cli",
         "eval",
         "--quick",
+        "--method",
+        method,
         *TINY,
         "--out",
         str(out),
@@ -284,6 +288,26 @@ def test_eval_passes_the_stereo_switches_to_the_model(reference):
     assert ref["config"]["preset"] is None and ref["config"]["fusion"] == {}
     assert "preset paper, flow_confidence = 0.5" in (out / "report.md").read_text()
     assert "the weights' own fusion switches" in (reference / "ref" / "report.md").read_text()
+
+
+def test_eval_runs_sgm_with_its_ablations(tmp_path):
+    """--method sgm: the same tables from dual-exposure SGM, its ablation rows, the method in the
+    config; the network's fusion switches are refused with it."""
+    out = tmp_path / "sgm"
+    r = subprocess.run(
+        _cli(out, tmp_path / "data", "--engine", "serial", method="sgm"), capture_output=True, text=True, timeout=600
+    )
+    assert r.returncode == 0, r.stderr[-2000:]
+    res = json.loads((out / "results.json").read_text())
+    assert res["config"]["method"] == "sgm"
+    assert set(res["table1"]) == {"average", "gradient", "neural", "fixed_dual", "adec"}
+    assert all(v["mae_px"] is not None and v["mae_px"] >= 0 for v in res["table1"].values())
+    assert {"no_weights", "no_motion", "full"} <= set(res["ablation"])
+    assert res["ablation"]["no_weights"]["mae_px"] != res["ablation"]["full"]["mae_px"]
+    bad = subprocess.run(
+        _cli(tmp_path / "x", tmp_path / "data", "--preset", "paper", method="sgm"), capture_output=True, text=True
+    )
+    assert bad.returncode == 2 and "with method sgm" in bad.stderr
 
 
 def test_killed_eval_resumes_to_the_same_result(reference):

@@ -551,7 +551,7 @@ def test_depth_cli_writes_the_apis_disparity_for_both_fusions(tmp_path):
         paths.append(str(tmp_path / f"{name}.png"))
         cv2.imwrite(paths[-1], img[..., ::-1])
     pair = ["--left1", paths[0], "--right1", paths[1], "--left2", paths[2], "--right2", paths[3]]
-    base = ["depth", *pair, "--ev1", "0", "--ev2", "1", "--precision", "float32"]
+    base = ["depth", "--method", "network", *pair, "--ev1", "0", "--ev2", "1", "--precision", "float32"]
     out = {}
     for fusion in ("feature", "image"):
         pfm, png = tmp_path / f"{fusion}.pfm", tmp_path / f"{fusion}.png"
@@ -752,7 +752,17 @@ def test_depth_cli_refuses_outputs_it_cannot_write(tmp_path, capsys):
 
     img = np.random.default_rng(0).integers(20, 200, (32, 48, 3), dtype=np.uint8)
     cv2.imwrite(str(tmp_path / "l.png"), img)
-    base = ["depth", "--left1", str(tmp_path / "l.png"), "--right1", str(tmp_path / "l.png"), "--precision", "float32"]
+    base = [
+        "depth",
+        "--method",
+        "network",
+        "--left1",
+        str(tmp_path / "l.png"),
+        "--right1",
+        str(tmp_path / "l.png"),
+        "--precision",
+        "float32",
+    ]
     for extra, word in (
         (["--out", str(tmp_path / "d.pfm"), "--vis", str(tmp_path / "missing" / "v.png")], "vis"),
         (["--out", str(tmp_path / "missing" / "d.pfm")], "out"),

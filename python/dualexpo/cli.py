@@ -404,7 +404,8 @@ def _method_model(args: argparse.Namespace):
     from .errors import InvalidValueError
 
     if args.method == "sgm":
-        given = [f"--{k.replace('_', '-')}" for k, d in _NETWORK_ONLY.items() if getattr(args, k, d) != d]
+        defaults = {**_NETWORK_ONLY, **getattr(args, "network_defaults", {})}
+        given = [f"--{k.replace('_', '-')}" for k, d in defaults.items() if getattr(args, k, d) != d]
         given += [f"--{k.replace('_', '-')}" for k in _fusion_switches(args)] if hasattr(args, "fusion") else []
         if getattr(args, "preset", None):
             given.append("--preset")
@@ -801,6 +802,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sc.add_argument("--sgbm", action="store_true", help="also score OpenCV's StereoSGBM on the same pixels")
     _add_method_argument(sc)
+    sc.set_defaults(network_defaults={"precision": "float32"})
     sc.add_argument("--config", default="compact", help="network configuration (without --pred)")
     sc.add_argument("--weights", default=None, help="a checkpoint instead of the shipped weights")
     sc.add_argument("--device", default=None, help="torch device (default cpu)")

@@ -137,6 +137,10 @@ class EvalConfig:
             )
         if self.method not in METHODS:
             raise InvalidValueError(f"method: expected one of {METHODS}, got {self.method!r}")
+        if self.method == "sgm" and (self.preset is not None or self.fusion):
+            raise InvalidValueError(
+                "preset, fusion: the network's fusion switches; with method sgm leave them out (or use method network)"
+            )
         if self.sgm:
             from ..stereo.sgm import SGMConfig
 

@@ -79,7 +79,7 @@ class SGMConfig:
     weights: str = _opt("paper", "fusion weights: the paper's trapezoid, or none (W = 1)", choices=WEIGHTS)
     alpha: float = _opt(_native.PAPER["weight_alpha"], "the trapezoid's lower threshold (Eq. 10)")
     beta: float = _opt(_native.PAPER["weight_beta"], "the trapezoid's upper threshold (Eq. 10)")
-    weight_smooth: int = _opt(9, "box size the weight maps are averaged over, px (1: none)")
+    weight_smooth: int = _opt(15, "box size the weight maps are averaged over, px (1: none)")
     motion: bool = _opt(True, "warp frame 2 to frame 1 by the optical flow (off: flow 0, the ablation)")
     flow_preset: int = _opt(_FLOW.flow_preset, "OpenCV DIS preset: 0 ultrafast, 1 fast, 2 medium", choices=(0, 1, 2))
     flow_check: bool = _opt(_FLOW.flow_check, "forward-backward check: frame 2 gets no weight where it fails")

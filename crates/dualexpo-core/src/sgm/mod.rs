@@ -148,22 +148,24 @@ pub struct Params {
     pub kernel: Kernel,
 }
 
-/// The census window and the radius of the box filter before it that `DualExposureSGM` uses by
-/// default (chosen on the declared validation scenes: experiments/results/sgm_settings.json).
-pub const DEFAULT_WINDOW: (usize, usize) = (7, 7);
+/// The census window (width, height) and the radius of the box filter before it that
+/// `DualExposureSGM` uses by default (chosen on the declared validation scenes, original images and
+/// the camera's captures: experiments/results/sgm_settings.json).
+pub const DEFAULT_WINDOW: (usize, usize) = (7, 9);
 pub const DEFAULT_BLUR: usize = 0;
 
 /// The defaults of every setting, the one place they are stated (the bindings hand them to
-/// Python's `SGMConfig`). The penalties, paths, P2's adaptation, the uniqueness test and the
-/// sub-pixel rule were chosen on the declared validation scenes (experiments/sgm_settings.py).
+/// Python's `SGMConfig`). The penalties, paths, P2's adaptation (off: on the camera's noisy captures
+/// it reads the grain as edges), the uniqueness test and the sub-pixel rule were chosen on the
+/// declared validation scenes (experiments/sgm_settings.py).
 impl Default for Params {
     fn default() -> Params {
         Params {
             disparities: 128,
-            paths: Paths::Eight,
-            p1: 15,
+            paths: Paths::Four,
+            p1: 10,
             p2: 60,
-            p2_gradient: 8.0,
+            p2_gradient: 0.0,
             uniqueness: 0,
             lr_max_diff: Some(1),
             subpixel: Subpixel::Equiangular,
