@@ -122,8 +122,8 @@ def load_scene(name: str, root=None):
     return left, right, d1, d5
 
 
-# ``middlebury_videos(lighting=...)``: the HDR illumination below, or one uniform light (the same
-# scenes, camera motion and seeds: what the camera would see without the added light).
+# ``middlebury_videos(lighting=...)``: the HDR illumination below, or one uniform light at its
+# spotlights' level (the same scenes, camera motion and seeds: the scene evenly and well lit).
 LIGHTINGS = ("hdr", "uniform")
 
 
@@ -235,10 +235,14 @@ def _video(name: str, root, frames: int, seed: int, lighting: str = "hdr") -> Vi
     ch, cw = h - 2 * MARGIN, w - 2 * MARGIN
     calib = Calib(cw, ch, FOCAL_PX, BASELINE_M, (cw - 1) / 2, (ch - 1) / 2, 10.0)
     out = []
+    # "uniform": the light of the scene's own spotlights (their mean peak) everywhere, so that the
+    # camera runs without gain as it does on the spotlit surfaces of the relit scene (the ambient level
+    # alone needs ~50x gain: its noise, not the lighting, would set the error).
+    uniform = params["ambient"] * (1.0 + float(np.mean([g for *_, g in params["spots"]])))
     for t in range(frames):
         on = t >= frames // 2
         if lighting == "uniform":
-            il = ir = np.full((h, w), params["ambient"], np.float32)
+            il = ir = np.full((h, w), uniform, np.float32)
         else:
             il = _illumination(h, w, rng, on, xs, ys, params)
             ir = _illumination(h, w, rng, on, xr_to_l, ys, params)
