@@ -56,6 +56,23 @@ def test_the_weight_map_is_the_same_in_the_core_and_in_torch():
     np.testing.assert_allclose(w, [0.0, 5 / 255 / 0.02, 1.0, 0.0], atol=1e-6)
 
 
+def test_the_contrast_weights_follow_the_local_texture():
+    """weights="contrast": the trapezoid times min(1, local std / contrast_levels): 0 on a flat patch,
+    1 on a strongly textured one, between on a faint texture; matching works with them."""
+    rng = np.random.default_rng(1)
+    img = np.full((40, 90), 120, np.uint8)
+    img[:, 30:60] = rng.integers(60, 180, (40, 30))  # strong texture
+    img[:, 60:] = 120 + rng.integers(-2, 3, (40, 30))  # faint: std about 1.4 levels
+    sgm = DualExposureSGM(weights="contrast", contrast_levels=8.0)
+    c = sgm._contrast(img, 255)
+    assert c[:, :20].max() == 0.0
+    assert c[5:-5, 35:55].min() == pytest.approx(1.0)
+    assert 0.05 < np.median(c[5:-5, 65:85]) < 0.4
+    left, right, _, _ = two_planes(64, 200)
+    d = sgm(to8(left), to8(right), to8(left / 2), to8(right / 2), ev1=0.0, ev2=-1.0)
+    assert np.abs(d[:, 24:80] - 5).mean() < 0.5
+
+
 def test_the_config_reads_its_defaults_from_the_core():
     c = SGMConfig()
     d = _native.SGM_DEFAULTS

@@ -289,6 +289,8 @@ def _models(cfg: EvalConfig):
                 "no_weights": m.with_variant(weights="none"),
                 "no_motion": m.with_variant(motion=False),
             }
+            if m.config.weights != "paper":  # the paper's own weights stay a row of their own
+                _MODELS[key]["paper_weights"] = m.with_variant(weights="paper")
         return _MODELS[key]
     key = (cfg.stereo, cfg.preset, cfg.fusion)
     if key not in _MODELS:
@@ -379,6 +381,8 @@ def _closed_loop(
                     if ablations:
                         add("no_weights", models["no_weights"](*args, **kw))
                         add("no_motion", models["no_motion"](*args, **kw))
+                        if "paper_weights" in models:
+                            add("paper_weights", models["paper_weights"](*args, **kw))
                     if cfg.sgbm:
                         from .sgbm import mertens_pair, sgbm
 

@@ -34,8 +34,11 @@ from .config import PRESETS
 
 __all__ = ["SGMConfig", "SGMResult", "DualExposureSGM", "WEIGHTS", "SUBPIXEL"]
 
-# ``SGMConfig.weights``: the paper's trapezoid, or W = 1 (the paper's "no weighted fusion" ablation).
-WEIGHTS = ("paper", "none")
+# ``SGMConfig.weights``: the paper's trapezoid; W = 1 (the paper's "no weighted fusion" ablation); or
+# the trapezoid times the local contrast over the census window, min(1, std / contrast_levels): an
+# exposure whose window holds a few noisy levels (its dark parts) counts less than one where the
+# texture spans many (not in the paper).
+WEIGHTS = ("paper", "none", "contrast")
 SUBPIXEL = ("parabola", "equiangular", "none")
 # The core's defaults and bounds (crates/dualexpo-core/src/sgm/mod.rs), the one place they are stated.
 _CORE = _native.SGM_DEFAULTS
@@ -72,14 +75,17 @@ class SGMConfig:
     )
     lr_max_diff: Optional[int] = _opt(_CORE["lr_max_diff"], "left-right check tolerance, px (None: no check)")
     subpixel: str = _opt(_CORE["subpixel"], "sub-pixel interpolation of the winner", choices=SUBPIXEL)
-    speckle_size: int = _opt(200, "remove disparity regions smaller than this many px (0: off)")
+    speckle_size: int = _opt(400, "remove disparity regions smaller than this many px (0: off)")
     speckle_range: float = _opt(4.0, "disparities within this many px belong to one region")
     fill: bool = _opt(True, "fill rejected pixels from their row, favouring the background")
     median: int = _opt(5, "median filter of the output: 0 (off), 3 or 5", choices=(0, 3, 5))
     weights: str = _opt("paper", "fusion weights: the paper's trapezoid, or none (W = 1)", choices=WEIGHTS)
+    contrast_levels: float = _opt(
+        8.0, "weights=contrast: the local std (8-bit levels) at which an exposure's window counts fully"
+    )
     alpha: float = _opt(_native.PAPER["weight_alpha"], "the trapezoid's lower threshold (Eq. 10)")
     beta: float = _opt(_native.PAPER["weight_beta"], "the trapezoid's upper threshold (Eq. 10)")
-    weight_smooth: int = _opt(15, "box size the weight maps are averaged over, px (1: none)")
+    weight_smooth: int = _opt(9, "box size the weight maps are averaged over, px (1: none)")
     motion: bool = _opt(True, "warp frame 2 to frame 1 by the optical flow (off: flow 0, the ablation)")
     flow_preset: int = _opt(_FLOW.flow_preset, "OpenCV DIS preset: 0 ultrafast, 1 fast, 2 medium", choices=(0, 1, 2))
     flow_check: bool = _opt(_FLOW.flow_check, "forward-backward check: frame 2 gets no weight where it fails")
@@ -135,6 +141,7 @@ class SGMConfig:
             raise InvalidValueError(f"median: expected 0 (off), 3 or 5, got {self.median!r}")
         if self.weights not in WEIGHTS:
             raise InvalidValueError(f"weights: expected one of {WEIGHTS}, got {self.weights!r}")
+        number("contrast_levels", 0.0, open_lo=True)
         for name in ("alpha", "beta"):
             number(name, 0.0, open_lo=True)
         if not float(self.alpha) < float(self.beta) < 1.0:
@@ -366,7 +373,23 @@ class DualExposureSGM:
     def _weight(self, img: np.ndarray, top: int) -> np.ndarray:
         c = self.config
         w = _native.sgm_weight_map(img, top, float(c.alpha), float(c.beta))
-        return _native.sgm_box_mean(w, c.weight_smooth) if c.weight_smooth > 1 else w
+        w = _native.sgm_box_mean(w, c.weight_smooth) if c.weight_smooth > 1 else w
+        if c.weights == "contrast":
+            w = w * self._contrast(img, top)
+        return w
+
+    def _contrast(self, img: np.ndarray, top: int) -> np.ndarray:
+        """min(1, local std / contrast_levels) of the luminance (channel mean, in 8-bit levels) over
+        the census window (OpenCV's box filter)."""
+        import cv2
+
+        c = self.config
+        lum = (img.mean(axis=2) if img.ndim == 3 else img).astype(np.float32) * (255.0 / top)
+        k = tuple(c.census)
+        m = cv2.blur(lum, k, borderType=cv2.BORDER_REPLICATE)
+        m2 = cv2.blur(lum * lum, k, borderType=cv2.BORDER_REPLICATE)
+        std = np.sqrt(np.maximum(m2 - m * m, 0.0))
+        return np.minimum(1.0, std / float(c.contrast_levels)).astype(np.float32)
 
     @staticmethod
     def _guide(imgs, weights, ratio: float, top: int) -> np.ndarray:
@@ -428,7 +451,7 @@ class DualExposureSGM:
                 self._given_flows(flows, imgs[0].shape)  # checked, then not used (no motion compensation)
             lefts.append(census(l2))
             rights.append(census(r2))
-            if c.weights == "paper":
+            if c.weights != "none":
                 w1, w2 = self._weight(imgs[0], top), self._weight(l2, top)
             else:
                 w1 = np.ones(imgs[0].shape[:2], np.float32)

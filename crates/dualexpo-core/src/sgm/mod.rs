@@ -162,12 +162,12 @@ impl Default for Params {
     fn default() -> Params {
         Params {
             disparities: 128,
-            paths: Paths::Four,
+            paths: Paths::Eight,
             p1: 10,
             p2: 60,
             p2_gradient: 0.0,
             uniqueness: 0,
-            lr_max_diff: Some(1),
+            lr_max_diff: Some(2),
             subpixel: Subpixel::Equiangular,
             kernel: Kernel::Auto,
         }
