@@ -1,6 +1,10 @@
-"""Which paths and which weights, once the other settings are chosen (experiments/sgm_settings.py)? Per validation scene, the objective of sgm_settings.py (mean EPE of the original image, the unrelit capture and the relit ADEC pair) of 8 and 4 paths, and of the paper's weights and the contrast weights, with paired 95% intervals over the five scenes. Rule: the cheaper setting unless the interval excludes 0.
+"""Which paths and which weights, once the other settings are chosen (experiments/sgm_settings.py)?
+Per validation scene, the objective of sgm_settings.py (mean EPE of the original image, the unrelit
+capture and the relit ADEC pair) of 8 and 4 paths, and of the paper's weights and the contrast
+weights, with paired 95% intervals over the five scenes. The rule: the cheaper setting unless the
+interval excludes 0.
 
-.venv/bin/python experiments/sgm_paths_and_weights.py
+    .venv/bin/python experiments/sgm_paths_and_weights.py
 """
 
 import sys
