@@ -31,6 +31,9 @@ LABEL = {
     "adec_reduced_rate": "ADEC reduced rate",
     "adec_unequal_start": "ADEC unequal start",
     "sgbm_mertens": "OpenCV SGBM on Mertens-fused exposures",
+    "sgm_mertens": "SGM on Mertens-fused exposures",
+    "paper_weights": "the paper's weights",
+    "unrelit": "AverageAE, the scene evenly lit (unrelit)",
 }
 BRANCH_COLOR = {"diverge": "tab:red", "hold": "tab:orange", "skewness": "tab:blue", None: "tab:gray"}
 
@@ -294,6 +297,18 @@ def _switches(c: Dict[str, Any]) -> str:
     return base + "".join(f", {k} = {v}" for k, v in sorted(given.items()))
 
 
+def _method(c: Dict[str, Any]) -> str:
+    """What made the depth, as the report names it."""
+    if c.get("method", "network") == "sgm":
+        given = c.get("sgm") or {}
+        return (
+            "depth by dual-exposure SGM ("
+            + (", ".join(f"{k} = {v}" for k, v in sorted(given.items())) or "SGMConfig's defaults")
+            + ")"
+        )
+    return f"stereo model `{c['stereo']}` ({_switches(c)})"
+
+
 def write_report(out: "str | Path", res: Dict[str, Any], run_info: Dict[str, Any]) -> Path:
     out = Path(out)
     tr_path = out / "traces.json"
@@ -306,7 +321,7 @@ def write_report(out: "str | Path", res: Dict[str, Any], run_info: Dict[str, Any
         f"# dualexpo evaluation: protocol `{c.get('protocol', 'full')}`\n",
         f"Split `{c['split']}` (seed {c['split_seed']}): {c['videos']} synthetic videos of {c['frames']} frames at "
         f"{c['size'][0]}x{c['size'][1]}; {c['middlebury']} Middlebury-based videos of {c['middlebury_frames']} frames; "
-        f"stereo model `{c['stereo']}` ({_switches(c)}); every controller starts from the scene's 18% exposure; "
+        f"{_method(c)}; every controller starts from the scene's 18% exposure; "
         f"scored: frame pairs (t, t + 1) from the first even t >= {c['warmup']} (synthetic) and "
         f">= {c.get('middlebury_warmup', c['warmup'])} (Middlebury), {_every(c['pair_stride'])}; ADEC's mean "
         f"exposure gap on the scored synthetic pairs: {_f(res.get('adec_gap_ev'), 2)} EV. Metrics on valid pixels "
