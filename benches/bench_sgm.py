@@ -94,7 +94,9 @@ def main() -> None:
             for k, v in row.items():
                 print(f"  {k:>18}: {1 / v:7.1f} pairs/s ({1e3 * v:7.1f} ms)")
             for k in ("sgm_single", "sgm_dual_no_flows", "sgm_dual_flows"):
-                ratios = ", ".join(f"{row[m] / row[k]:.2f}x {m[7:]}" for m in ("opencv_3way", "opencv_sgbm", "opencv_hh"))
+                ratios = ", ".join(
+                    f"{row[m] / row[k]:.2f}x {m[7:]}" for m in ("opencv_3way", "opencv_sgbm", "opencv_hh")
+                )
                 print(f"  {k} speed against OpenCV: {ratios}")
 
 

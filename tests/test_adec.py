@@ -202,6 +202,8 @@ def test_the_paper_constants_come_from_one_place():
         "high_threshold": 0.95,
         "ev_min": -10.0,
         "ev_max": 10.0,
+        "weight_alpha": 0.02,
+        "weight_beta": 0.98,
     }
     sig = inspect.signature(metrics.metrics).parameters
     assert sig["low_threshold"].default == 0.05 and sig["high_threshold"].default == 0.95
