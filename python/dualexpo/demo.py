@@ -142,11 +142,17 @@ def run_demo(
     return summary
 
 
+def _scene_names():
+    from .data.middlebury import scene_names
+
+    return scene_names()
+
+
 def _depth_part(out: Path, seed: int, camera: CameraModel, plot: bool, method: str = "sgm") -> Dict:
-    """The full pipeline on a synthetic night drive (oncoming headlights): ADEC in closed loop, the
-    dual-exposure depth (``method``) on the last exposure pair, the same method on AverageAE's single
-    exposure, against the ground truth, with the error maps and where the single exposure loses what
-    the dual recovers."""
+    """The full pipeline on a relit real scene (Middlebury, where ../shared has it) or a synthetic
+    night drive: ADEC in closed loop, the dual-exposure depth (``method``) on an exposure pair once
+    its gap has opened, the same method on AverageAE's single exposure, against the ground truth,
+    with the error maps and where the single exposure loses what the dual recovers."""
     from . import capture, control
     from .data import synthetic_video
     from .data.synthetic import sample_spec
@@ -164,12 +170,21 @@ def _depth_part(out: Path, seed: int, camera: CameraModel, plot: bool, method: s
             model = DualExposureStereo.from_pretrained("compact")
         except Exception as e:  # weights absent in a source checkout that has not trained them
             return {"skipped": f"no stereo weights: {e}"}
-    vseed = next(s for s in range(seed, seed + 500) if sample_spec(s, 12).time_of_day == "night")
-    video = synthetic_video(vseed, 12, (320, 96))
+    from .data import middlebury_videos
+
+    # A real scene where ../shared has it (Baby2, relit: the evaluation's Middlebury video of seed 0,
+    # a pair once ADEC's gap has opened); else the rendered night drive (oncoming headlights).
+    real = middlebury_videos(frames=16, seed=seed, scenes=["Baby2"]) if "Baby2" in _scene_names() else []
+    if real:
+        video, t, where = real[0], 10, "Middlebury Baby2, relit"
+        vseed = None
+    else:
+        vseed = next(s for s in range(seed, seed + 500) if sample_spec(s, 12).time_of_day == "night")
+        video, where = synthetic_video(vseed, 12, (320, 96)), "synthetic night drive"
+        t = len(video) - 2 - (len(video) % 2)
     b = base_ev(video[0].radiance_left, camera)
     dual = capture.run(video, control.ADEC(e1=b, e2=b), camera, seed=seed)
     single = capture.run(video, control.AverageAE(exposure_ev=b), camera, seed=seed)
-    t = len(video) - 2 - (len(video) % 2)
     f = video[t]
     valid = f.valid_left()
     gt = np.where(valid, f.disparity_left, 0.0)
@@ -189,6 +204,7 @@ def _depth_part(out: Path, seed: int, camera: CameraModel, plot: bool, method: s
     recovered = valid & (e_single > 3.0) & (e_dual <= 3.0)
     res = {
         "method": method,
+        "scene": where,
         "video_seed": vseed,
         "frame": t,
         "recovered_pct": round(100.0 * float(recovered.sum()) / max(int(valid.sum()), 1), 2),
@@ -232,7 +248,7 @@ def _depth_part(out: Path, seed: int, camera: CameraModel, plot: bool, method: s
                 ],
             ],
             out / "depth.png",
-            f"dualexpo demo: depth from dual exposures ({'SGM' if method == 'sgm' else 'network'}, night drive)",
+            f"dualexpo demo: depth from dual exposures ({'SGM' if method == 'sgm' else 'network'}, {where})",
         )
     return res
 
@@ -282,7 +298,8 @@ def _text(s: Dict) -> str:
     d = s.get("depth")
     if d and "skipped" not in d:
         lines.append(
-            f"depth (synthetic night drive, frame {d['frame']}): dual exposure {d['exposures_ev']} EV -> MAE "
+            f"depth ({d.get('scene', 'synthetic night drive')}, frame {d['frame']}): "
+            f"dual exposure {d['exposures_ev']} EV -> MAE "
             f"{d['adec_dual'].get('mae_px', float('nan')):.2f} px, "
             f"bad-3 {d['adec_dual'].get('bad3', float('nan')):.1f}%; single exposure {d['single_exposure_ev']} EV -> "
             f"MAE {d['average_single'].get('mae_px', float('nan')):.2f} px ({d.get('method', 'network')}); "
