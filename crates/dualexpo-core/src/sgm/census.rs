@@ -47,11 +47,19 @@ pub fn luminance<T: Pixel>(img: &Image<'_, T>) -> Result<Array2<u32>> {
         .map_err(|e| Error::shape("img", "an (H, W) image", e.to_string()))?;
     match img {
         Image::Gray(a) => out.zip_mut_with(a, |o, &v| *o = v.level()),
-        Image::Rgb(a) => {
-            for ((y, x), o) in out.indexed_iter_mut() {
-                *o = a[(y, x, 0)].level() + a[(y, x, 1)].level() + a[(y, x, 2)].level();
+        Image::Rgb(a) => match (a.as_slice(), out.as_slice_mut()) {
+            // Contiguous RGB: three levels per pixel in order.
+            (Some(src), Some(dst)) => {
+                for (o, p) in dst.iter_mut().zip(src.chunks_exact(3)) {
+                    *o = p[0].level() + p[1].level() + p[2].level();
+                }
             }
-        }
+            _ => {
+                for ((y, x), o) in out.indexed_iter_mut() {
+                    *o = a[(y, x, 0)].level() + a[(y, x, 1)].level() + a[(y, x, 2)].level();
+                }
+            }
+        },
     }
     Ok(out)
 }
