@@ -3,6 +3,7 @@ equal), known disparities of synthetic pairs, the second exposure's gain where t
 inputs it takes and the named errors it gives, the ablations, thread safety, and a fuzz of sizes,
 ranges and values (every outcome a disparity of the input's size or a DualExpoError)."""
 
+import json
 import os
 import threading
 
@@ -371,3 +372,50 @@ def test_sgm_survives_anything(h, w, max_disp, kind, rgb, dual, paths, seed):
         return
     assert kind != "float_bad" or not any(np.isnan(i).any() or (i > 1).any() or (i < 0).any() for i in imgs)
     assert out.shape == (h, w) and out.dtype == np.float32 and np.isfinite(out).all()
+
+
+def test_review_cases_are_named_errors_or_work():
+    """The hostile review's cases (each failed before its fix): float or numpy settings, a huge speckle
+    size, flows without frame 2, an empty tensor batch, a video item that is not a triple (named
+    errors); big-endian images and numpy settings (work, and the config stays JSON)."""
+    import json
+
+    for change in ({"paths": 4.0}, {"median": 5.0}, {"speckle_size": 2**31}):
+        with pytest.raises(InvalidValueError, match=list(change)[0]):
+            DualExposureSGM(**change)
+    a = to8(shifted_pair(d=4)[0])
+    s = DualExposureSGM(max_disp=16)
+    with pytest.raises(InvalidValueError, match="left2, right2"):
+        s.flows(a, a, None, None)
+    with pytest.raises(ShapeError, match="at least one"):
+        s(torch.zeros(0, 3, 24, 40), torch.zeros(0, 3, 24, 40))
+    with pytest.raises(InvalidValueError, match="frames"):
+        list(s.video([(a, a)]))
+    wide = a.astype(np.uint16) * 257
+    np.testing.assert_array_equal(s(wide.astype(">u2"), wide.astype(">u2")), s(wide, wide))
+    cfg = SGMConfig(max_disp=np.int64(16), paths=np.int64(4), speckle_range=np.float32(2.0))
+    assert json.loads(json.dumps(cfg.as_dict()))["max_disp"] == 16 and type(cfg.paths) is int
+
+
+def test_score_searches_sgm_over_the_ground_truths_range(tmp_path, capsys):
+    """``dualexpo score --method sgm`` on a scene wider than SGM's default range (140 px > 128):
+    searched over the ground truth's range as SGBM is, and the method named in the summary line."""
+    import cv2
+
+    from dualexpo.cli import main
+    from dualexpo.data.io import write_pfm
+
+    rng = np.random.default_rng(1)
+    scene = tmp_path / "gt" / "wide"
+    scene.mkdir(parents=True)
+    left = cv2.blur(rng.integers(0, 256, (32, 300, 3), dtype=np.uint8), (3, 3))
+    cv2.imwrite(str(scene / "im0.png"), left)
+    cv2.imwrite(str(scene / "im1.png"), np.roll(left, -140, axis=1))
+    gt = np.full((32, 300), 140.0, np.float32)
+    gt[:, :160] = np.inf
+    write_pfm(scene / "disp0GT.pfm", gt)
+    out = tmp_path / "score"
+    assert main(["score", "--gt", str(tmp_path / "gt"), "--method", "sgm", "--no-progress", "--out", str(out)]) == 0
+    res = json.loads((out / "score.json").read_text())
+    assert res["mean"]["model"]["epe_px"] < 1.0, res["mean"]
+    assert "sgm (saved in" in capsys.readouterr().out

@@ -555,8 +555,10 @@ def _score(args: argparse.Namespace) -> int:
     write_json(out / "score.json", res)
     head = ["image"] + [f"{m} {k}" for m in res["methods"] for k in METRICS]
     lines = ["  ".join(f"{h:>14}" for h in head)]
-    for name, row in list(res["per_image"].items()) + [("mean", res["mean"])]:
-        lines.append("  ".join([f"{name[:14]:>14}"] + [f"{row[m][k]:>14.3f}" for m in res["methods"] for k in METRICS]))
+    for image, row in list(res["per_image"].items()) + [("mean", res["mean"])]:
+        lines.append(
+            "  ".join([f"{image[:14]:>14}"] + [f"{row[m][k]:>14.3f}" for m in res["methods"] for k in METRICS])
+        )
     print("\n".join(lines))
     what = "the predictions in " + str(args.pred) if args.pred else f"{name} (saved in {save})"
     print(f"{res['images']} {res['layout']} images, {what}; EPE px, bad-n and D1 % -> {out / 'score.json'}")

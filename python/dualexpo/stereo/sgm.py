@@ -95,11 +95,20 @@ class SGMConfig:
     def __post_init__(self) -> None:
         from .fusion import check_flow_confidence, check_min_width, check_preset
 
-        def integer(name, lo, hi=None):
+        def integer(name, lo, hi=None, choices=None):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo or (hi is not None and v > hi):
-                want = f"an integer >= {lo}" if hi is None else f"an integer in [{lo}, {hi}]"
+            bad = isinstance(v, bool) or not isinstance(v, (int, np.integer))
+            bad = bad or v < lo or (hi is not None and v > hi) or (choices is not None and int(v) not in choices)
+            if bad:
+                want = (
+                    f"one of {choices}"
+                    if choices is not None
+                    else f"an integer >= {lo}"
+                    if hi is None
+                    else f"an integer in [{lo}, {hi}]"
+                )
                 raise InvalidValueError(f"{name}: expected {want}, got {v!r}")
+            object.__setattr__(self, name, int(v))  # numpy integers stored as plain ints (JSON, arithmetic)
 
         def number(name, lo, open_lo=False):
             v = getattr(self, name)
@@ -123,9 +132,11 @@ class SGMConfig:
         ):
             raise InvalidValueError(f"census: expected (width, height), odd, with 1 < width x height <= 64, got {c!r}")
         object.__setattr__(self, "census", (int(c[0]), int(c[1])))
+        if self.lr_max_diff is not None and not isinstance(self.lr_max_diff, bool):
+            if isinstance(self.lr_max_diff, (int, np.integer)):
+                object.__setattr__(self, "lr_max_diff", int(self.lr_max_diff))
         integer("blur", 0, 50)
-        if self.paths not in (4, 8, 16) or isinstance(self.paths, bool):
-            raise InvalidValueError(f"paths: expected 4, 8 or 16, got {self.paths!r}")
+        integer("paths", 4, 16, choices=(4, 8, 16))
         integer("p2", 0, MAX_P2)
         integer("p1", 0, int(self.p2))
         number("p2_gradient", 0.0)
@@ -134,16 +145,17 @@ class SGMConfig:
             integer("lr_max_diff", 0, MAX_DISPARITIES)
         if self.subpixel not in SUBPIXEL:
             raise InvalidValueError(f"subpixel: expected one of {SUBPIXEL}, got {self.subpixel!r}")
-        integer("speckle_size", 0)
+        integer("speckle_size", 0, 2**31 - 1)
         number("speckle_range", 0.0, open_lo=True)
         flag("fill")
-        if self.median not in (0, 3, 5) or isinstance(self.median, bool):
-            raise InvalidValueError(f"median: expected 0 (off), 3 or 5, got {self.median!r}")
+        integer("median", 0, 5, choices=(0, 3, 5))
         if self.weights not in WEIGHTS:
             raise InvalidValueError(f"weights: expected one of {WEIGHTS}, got {self.weights!r}")
         number("contrast_levels", 0.0, open_lo=True)
         for name in ("alpha", "beta"):
             number(name, 0.0, open_lo=True)
+        for name in ("p2_gradient", "speckle_range", "contrast_levels", "alpha", "beta"):
+            object.__setattr__(self, name, float(getattr(self, name)))
         if not float(self.alpha) < float(self.beta) < 1.0:
             raise InvalidValueError(f"alpha, beta: expected 0 < alpha < beta < 1, got {self.alpha}, {self.beta}")
         integer("weight_smooth", 1, 101)
@@ -247,6 +259,8 @@ class DualExposureSGM:
             raise ShapeError(f"{arg}: expected (H, W) or (H, W, 3), got {img.shape}")
         if img.shape[0] < 1 or img.shape[1] < 1:
             raise ShapeError(f"{arg}: expected a non-empty image, got {img.shape}")
+        if not img.dtype.isnative:  # big-endian data: the same values in this machine's order
+            img = img.astype(img.dtype.newbyteorder("="))
         if img.dtype == np.uint8 or img.dtype == np.uint16:
             top = 255 if img.dtype == np.uint8 else 65535
             if bits is not None:
@@ -323,7 +337,7 @@ class DualExposureSGM:
         if min(l1.shape[:2]) < MIN_FLOW_SIDE:
             raise ShapeError(
                 f"left1: motion compensation needs images at least {MIN_FLOW_SIDE} px high and wide, got "
-                f"{l1.shape[0]}x{l1.shape[1]} (motion=False matches smaller ones)"
+                f"{l1.shape[0]}x{l1.shape[1]} (DualExposureSGM(motion=False) matches smaller ones)"
             )
         ratio = DualExposureStereo._ratio(l1, l2, ev1, ev2)
         de = math.log2(max(ratio, 1e-6))
@@ -334,6 +348,8 @@ class DualExposureSGM:
 
     def flows(self, left1, right1, left2, right2, ev1: Optional[float] = None, ev2: Optional[float] = None, bits=None):
         """The flows this matcher warps frame 2 with when none are given (see ``_flows``)."""
+        if left2 is None or right2 is None:
+            raise InvalidValueError("left2, right2: the flows need frame 2's images")
         imgs, top = self._check_call(left1, right1, left2, right2, ev1, ev2, bits)
         return self._flows(imgs, top, ev1, ev2)
 
@@ -488,7 +504,12 @@ class DualExposureSGM:
         exposure may be None: then the ratio is estimated); for each t >= 1 this yields the disparity
         of frame t-1 from frames (t-1, t)."""
         prev = None
-        for left, right, ev in frames:
+        for item in frames:
+            if not isinstance(item, (tuple, list)) or len(item) != 3:
+                raise InvalidValueError(
+                    "frames: expected (left, right, exposure_ev) per frame (exposure_ev may be None)"
+                )
+            left, right, ev = item
             if prev is not None:
                 pl, pr, pev = prev
                 known = pev is not None and ev is not None
@@ -522,6 +543,8 @@ class DualExposureSGM:
                 for p, n in zip(parts, ("left1", "right1", "left2", "right2"))
             ]
             n = len(batches[0])
+            if n == 0:
+                raise ShapeError("left1: expected a batch of at least one image, got 0")
             for name, b in zip(("right1", "left2", "right2"), batches[1:]):
                 if b is not None and len(b) != n:
                     raise ShapeError(f"{name}: expected left1's batch of {n}, got {len(b)}")
