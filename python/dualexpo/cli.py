@@ -386,16 +386,13 @@ def _vis_range(text):
     return lo, hi
 
 
-# The options only the network reads, with their parser defaults: given with --method sgm they are an
-# error, not silently ignored.
-_NETWORK_ONLY = {
-    "iters": None,
-    "weights": None,
-    "runtime": "torch",
-    "precision": "auto",
-    "device": None,
-    "config": "compact",
-}
+# The options only the network reads: given with --method sgm (away from their parser defaults, which
+# each command records as ``network_defaults``) they are an error, not silently ignored.
+_NETWORK_ONLY = ("iters", "weights", "runtime", "precision", "device", "config")
+
+
+def _record_network_defaults(p: argparse.ArgumentParser) -> None:
+    p.set_defaults(network_defaults={k: p.get_default(k) for k in _NETWORK_ONLY if p.get_default(k) is not None})
 
 
 def _method_model(args: argparse.Namespace):
@@ -404,8 +401,8 @@ def _method_model(args: argparse.Namespace):
     from .errors import InvalidValueError
 
     if args.method == "sgm":
-        defaults = {**_NETWORK_ONLY, **getattr(args, "network_defaults", {})}
-        given = [f"--{k.replace('_', '-')}" for k, d in defaults.items() if getattr(args, k, d) != d]
+        defaults = getattr(args, "network_defaults", {})
+        given = [f"--{k.replace('_', '-')}" for k in _NETWORK_ONLY if getattr(args, k, None) != defaults.get(k)]
         given += [f"--{k.replace('_', '-')}" for k in _fusion_switches(args)] if hasattr(args, "fusion") else []
         if getattr(args, "preset", None):
             given.append("--preset")
@@ -782,6 +779,7 @@ def build_parser() -> argparse.ArgumentParser:
     dp.add_argument("--vis-range", default=None, help="MIN,MAX of the picture's colour bar (px, or m with --calib)")
     dp.add_argument("--no-progress", action="store_true", help="no progress bar (sequences)")
     dp.set_defaults(func=_depth)
+    _record_network_defaults(dp)
     sc = sub.add_parser(
         "score",
         help="EPE, bad-1/2/3 and D1 on your own data with ground truth (Middlebury 2005/2006/2014, KITTI 2015)",
@@ -804,7 +802,6 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sc.add_argument("--sgbm", action="store_true", help="also score OpenCV's StereoSGBM on the same pixels")
     _add_method_argument(sc)
-    sc.set_defaults(network_defaults={"precision": "float32"})
     sc.add_argument("--config", default="compact", help="network configuration (without --pred)")
     sc.add_argument("--weights", default=None, help="a checkpoint instead of the shipped weights")
     sc.add_argument("--device", default=None, help="torch device (default cpu)")
@@ -817,6 +814,7 @@ def build_parser() -> argparse.ArgumentParser:
     sc.add_argument("--out", default="score_out", help="output folder: score.json, and pred/ when the model runs")
     sc.add_argument("--no-progress", action="store_true", help="no progress bar")
     sc.set_defaults(func=_score)
+    _record_network_defaults(sc)
     ex = sub.add_parser("export", help="the stereo network as an ONNX graph (for ONNX Runtime, OpenVINO, TensorRT)")
     ex.add_argument("--config", default="compact", help="network configuration (default compact)")
     ex.add_argument("--weights", default=None, help="a checkpoint instead of the shipped weights")

@@ -45,11 +45,7 @@ pub fn sgm_census<'py>(
 ) -> PyResult<Bound<'py, PyArray2<u64>>> {
     let win = self::window(window)?;
     let any = extract_image("img", img)?;
-    let codes = crate::with_image!(py, any, "img", |im| {
-        let lum = census::luminance(&im)?;
-        let lum = census::box_sum(lum.view(), blur)?;
-        census::census(lum.view(), win)
-    })?;
+    let codes = crate::with_image!(py, any, "img", |im| census::codes(&im, win, blur))?;
     Ok(codes.into_pyarray(py))
 }
 

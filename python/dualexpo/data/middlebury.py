@@ -236,8 +236,8 @@ def _video(name: str, root, frames: int, seed: int, lighting: str = "hdr") -> Vi
     calib = Calib(cw, ch, FOCAL_PX, BASELINE_M, (cw - 1) / 2, (ch - 1) / 2, 10.0)
     out = []
     # "uniform": the light of the scene's own spotlights (their mean peak) everywhere, so that the
-    # camera runs without gain as it does on the spotlit surfaces of the relit scene (the ambient level
-    # alone needs ~50x gain: its noise, not the lighting, would set the error).
+    # camera runs without gain as it does on the spotlit surfaces of the relit scene (at the ambient
+    # level alone it needs ~50x gain, and its noise, not the lighting, sets the error).
     uniform = params["ambient"] * (1.0 + float(np.mean([g for *_, g in params["spots"]])))
     for t in range(frames):
         on = t >= frames // 2

@@ -165,9 +165,11 @@ def score(
         if pred is not None:
             d = _read_pred(Path(pred), s["name"])
         else:
-            if hasattr(model, "config") and hasattr(model, "with_variant"):
-                # dual-exposure SGM searches the ground truth's range rounded up to 16, as SGBM does
-                # below (its own default of 128 px would miss wider scenes).
+            from ..stereo.sgm import DualExposureSGM
+
+            if isinstance(model, DualExposureSGM):
+                # SGM searches the ground truth's range rounded up to 16, as SGBM does below (its
+                # default of 128 px would miss wider scenes).
                 top = int(np.ceil(max(float(np.nanmax(g)), 1.0) / 16) * 16)
                 d = model.with_variant(max_disp=min(top, 4096))(left, right)
             else:

@@ -11,7 +11,7 @@ import torch
 
 from ..errors import DTypeError, InvalidValueError, ShapeError
 from .config import FusionConfig, StereoConfig, get_config, resolve_fusion
-from .fusion import flow_between, flow_upsampling
+from .fusion import check_flows, flow_upsampling, view_flows
 from .model import RAFTStereo
 
 __all__ = ["DualExposureStereo", "weights_path"]
@@ -309,12 +309,8 @@ class DualExposureStereo:
     def _dis_flows(self, left1, right1, left2, right2, ratio: float, up: int):
         """Both views' DIS flows frame 1 -> frame 2 (8-bit images, exposure ratio e2 / e1, enlargement
         ``up``)."""
-        de = math.log2(max(ratio, 1e-6))
         fu = self.fusion
-        return tuple(
-            flow_between(x, y, 0.0, de, fu.flow_preset, fu.flow_check, upsample=up)
-            for x, y in ((left1, left2), (right1, right2))
-        )
+        return view_flows(left1, right1, left2, right2, ratio, fu.flow_preset, fu.flow_check, up)
 
     def flows(self, left1, right1, left2, right2, ev1: Optional[float] = None, ev2: Optional[float] = None):
         """The flows this model warps frame 2 with when none are given: (flow_left, flow_right), each
@@ -332,21 +328,10 @@ class DualExposureStereo:
     @staticmethod
     def _given_flows(flows, left1: Optional[np.ndarray]):
         """``flows`` checked against the numpy image ``left1`` (None: tensors, which take no flows):
-        (flow_left, flow_right) float32 (H, W, 2), NaN allowed (no match), no infinities."""
+        ``fusion.check_flows``."""
         if left1 is None:
             raise InvalidValueError("flows: given flows need numpy images (one pair, not a batch)")
-        if not isinstance(flows, (tuple, list)) or len(flows) != 2:
-            raise InvalidValueError("flows: expected (flow_left, flow_right)")
-        want = (*left1.shape[:2], 2)
-        out = []
-        for name, f in zip(("flows[0]", "flows[1]"), flows):
-            f = np.asarray(f)
-            if f.shape != want:
-                raise ShapeError(f"{name}: expected (H, W, 2) = {want}, got {f.shape}")
-            if not np.issubdtype(f.dtype, np.floating) or np.isinf(f).any():
-                raise InvalidValueError(f"{name}: expected finite float flows (NaN = no match)")
-            out.append(f.astype(np.float32, copy=False))
-        return tuple(out)
+        return check_flows(flows, left1.shape)
 
     @torch.no_grad()
     def __call__(

@@ -17,6 +17,7 @@
 
 from __future__ import annotations
 
+import math
 from functools import lru_cache
 from typing import Optional, Tuple
 
@@ -38,6 +39,8 @@ __all__ = [
     "resize_flow",
     "check_flow_confidence",
     "deformation_confidence",
+    "view_flows",
+    "check_flows",
 ]
 
 DIS_PRESETS = {0: "ultrafast", 1: "fast", 2: "medium"}
@@ -136,6 +139,34 @@ def flow_between(
     bad = (err > tol_px + tol_rel * cv2.magnitude(fx, fy)) | (px < 0) | (px > w - 1) | (py < 0) | (py > h - 1)
     fw[bad] = np.nan
     return fw
+
+
+def view_flows(left1, right1, left2, right2, ratio: float, preset: int, check: bool, upsample: int):
+    """(flow_left, flow_right): ``flow_between`` of each view frame 1 -> frame 2 (8-bit linear
+    captures, frame 2 at ``ratio`` = e2 / e1 times frame 1's exposure)."""
+    de = math.log2(max(ratio, 1e-6))
+    return tuple(
+        flow_between(x, y, 0.0, de, preset, check, upsample=upsample) for x, y in ((left1, left2), (right1, right2))
+    )
+
+
+def check_flows(flows, shape) -> Tuple[np.ndarray, np.ndarray]:
+    """Given ``flows`` checked against an image of ``shape`` (H, W[, C]): (flow_left, flow_right)
+    float32 (H, W, 2), NaN allowed (no match), no infinities; anything else a named error."""
+    from ..errors import ShapeError
+
+    if not isinstance(flows, (tuple, list)) or len(flows) != 2:
+        raise InvalidValueError("flows: expected (flow_left, flow_right)")
+    want = (*shape[:2], 2)
+    out = []
+    for name, f in zip(("flows[0]", "flows[1]"), flows):
+        f = np.asarray(f)
+        if f.shape != want:
+            raise ShapeError(f"{name}: expected (H, W, 2) = {want}, got {f.shape}")
+        if not np.issubdtype(f.dtype, np.floating) or np.isinf(f).any():
+            raise InvalidValueError(f"{name}: expected finite float flows (NaN = no match)")
+        out.append(f.astype(np.float32, copy=False))
+    return tuple(out)
 
 
 @lru_cache(maxsize=8)

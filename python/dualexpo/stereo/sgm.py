@@ -56,9 +56,8 @@ def _opt(default, help: str, **meta):
 @dataclass(frozen=True)
 class SGMConfig:
     """Every setting of dual-exposure SGM. The matcher's defaults come from the Rust core
-    (``_native.SGM_DEFAULTS``), the weight's thresholds are the paper's (``_native.PAPER``); the
-    settings chosen by measurement (on the declared validation scenes, experiments/sgm_settings.py)
-    and their figures are in docs/models/sgm.md."""
+    (``_native.SGM_DEFAULTS``), the weight's thresholds are the paper's (``_native.PAPER``);
+    docs/models/sgm.md says how the defaults were measured."""
 
     max_disp: int = _opt(_CORE["max_disp"], "disparities searched: 0 .. max_disp - 1 px")
     census: Tuple[int, int] = _opt(tuple(_CORE["census"]), "census window (width, height), odd sides, at most 64 px")
@@ -205,12 +204,6 @@ class SGMResult:
     confidence: np.ndarray
 
 
-def _grid(h: int, w: int) -> Tuple[np.ndarray, np.ndarray]:
-    from .fusion import _grid as grid
-
-    return grid(h, w)
-
-
 class DualExposureSGM:
     """Disparity from two successive stereo pairs at different exposures (or from one pair) by
     cost-level fusion and semi-global matching. No weights; the settings are ``SGMConfig``'s
@@ -330,7 +323,7 @@ class DualExposureSGM:
         """(flow_left, flow_right) frame 1 -> frame 2, float32 (H, W, 2), NaN where the check finds no
         match: DIS as the network computes them (its preset, check and enlargement)."""
         from .api import DualExposureStereo
-        from .fusion import flow_between, flow_upsampling
+        from .fusion import flow_upsampling, view_flows
 
         c = self.config
         l1, r1, l2, r2 = (self._eight_bit(x, top) for x in imgs)
@@ -340,11 +333,8 @@ class DualExposureSGM:
                 f"{l1.shape[0]}x{l1.shape[1]} (DualExposureSGM(motion=False) matches smaller ones)"
             )
         ratio = DualExposureStereo._ratio(l1, l2, ev1, ev2)
-        de = math.log2(max(ratio, 1e-6))
         up = flow_upsampling(l1.shape[1], c.flow_min_width)
-        return tuple(
-            flow_between(a, b, 0.0, de, c.flow_preset, c.flow_check, upsample=up) for a, b in ((l1, l2), (r1, r2))
-        )
+        return view_flows(l1, r1, l2, r2, ratio, c.flow_preset, c.flow_check, up)
 
     def flows(self, left1, right1, left2, right2, ev1: Optional[float] = None, ev2: Optional[float] = None, bits=None):
         """The flows this matcher warps frame 2 with when none are given (see ``_flows``)."""
@@ -354,31 +344,18 @@ class DualExposureSGM:
         return self._flows(imgs, top, ev1, ev2)
 
     @staticmethod
-    def _given_flows(flows, shape):
-        if not isinstance(flows, (tuple, list)) or len(flows) != 2:
-            raise InvalidValueError("flows: expected (flow_left, flow_right)")
-        want = (*shape[:2], 2)
-        out = []
-        for name, f in zip(("flows[0]", "flows[1]"), flows):
-            f = np.asarray(f)
-            if f.shape != want:
-                raise ShapeError(f"{name}: expected (H, W, 2) = {want}, got {f.shape}")
-            if not np.issubdtype(f.dtype, np.floating) or np.isinf(f).any():
-                raise InvalidValueError(f"{name}: expected finite float flows (NaN = no match)")
-            out.append(f.astype(np.float32, copy=False))
-        return tuple(out)
-
-    @staticmethod
     def _warp(img: np.ndarray, flow: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
         """``img`` sampled at x + flow(x) (bilinear) and where that is a match inside the image."""
         import cv2
+
+        from .fusion import _grid as grid
 
         ok = np.isfinite(flow).all(axis=2)
         f = np.where(ok[..., None], flow, 0.0).astype(np.float32)
         if not f.any():
             return img, ok
         h, w = img.shape[:2]
-        xs, ys = _grid(h, w)
+        xs, ys = grid(h, w)
         mx, my = xs + f[..., 0], ys + f[..., 1]
         inside = (mx >= 0) & (mx <= w - 1) & (my >= 0) & (my <= h - 1)
         out = cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
@@ -439,7 +416,7 @@ class DualExposureSGM:
         instead of DIS."""
         import torch
 
-        from .fusion import deformation_confidence
+        from .fusion import check_flows, deformation_confidence
 
         c = self.config
         imgs, top = self._check_call(left1, right1, left2, right2, ev1, ev2, bits)
@@ -455,16 +432,14 @@ class DualExposureSGM:
             match = np.ones(imgs[0].shape[:2], bool)
             conf = None
             if c.motion:
-                fl, fr = (
-                    self._given_flows(flows, imgs[0].shape) if flows is not None else self._flows(imgs, top, ev1, ev2)
-                )
+                fl, fr = check_flows(flows, imgs[0].shape) if flows is not None else self._flows(imgs, top, ev1, ev2)
                 l2, match = self._warp(l2, fl)
                 r2, _ = self._warp(r2, fr)
                 if c.flow_confidence > 0:
                     t = torch.from_numpy(np.ascontiguousarray(fl)).permute(2, 0, 1)[None]
                     conf = deformation_confidence(t, c.flow_confidence)[0, 0].numpy()
             elif flows is not None:
-                self._given_flows(flows, imgs[0].shape)  # checked, then not used (no motion compensation)
+                check_flows(flows, imgs[0].shape)  # checked, then not used (no motion compensation)
             lefts.append(census(l2))
             rights.append(census(r2))
             if c.weights != "none":

@@ -164,11 +164,6 @@ impl Buffers {
         }
     }
 
-    /// S of the last call (H x W x D): after `aggregate`, the aggregated volume.
-    pub fn volume(&self) -> &[u16] {
-        &self.s
-    }
-
     fn prepare(&mut self, h: usize, w: usize, d: usize, dirs: usize) -> Result<()> {
         let n = h.checked_mul(w).and_then(|v| v.checked_mul(d));
         if n != Some(self.s.len()) {
@@ -220,23 +215,14 @@ pub fn aggregate(
     guide: Option<ArrayView2<'_, u8>>,
     params: &Params,
 ) -> Result<Vec<u16>> {
+    let guide = check(costs, guide, params)?;
     let mut b = Buffers::default();
-    aggregate_into(&mut b, costs, guide, params)?;
+    rayon::scope(|_| passes(&mut b, costs, guide.as_deref(), params, None))?;
     Ok(b.s)
 }
 
-/// `aggregate` into `buffers` (S: `buffers.volume()`).
-pub fn aggregate_into(
-    buffers: &mut Buffers,
-    costs: &FusedCosts,
-    guide: Option<ArrayView2<'_, u8>>,
-    params: &Params,
-) -> Result<()> {
-    let guide = check(costs, guide, params)?;
-    rayon::scope(|_| passes(buffers, costs, guide.as_deref(), params, None))
-}
-
-/// Aggregation and selection (see `select`): the disparities of `costs`, with `buffers` reused.
+/// Aggregation and selection (`select::select_row` on each finished row): the disparities of
+/// `costs`, with `buffers` reused.
 pub fn aggregate_and_select(
     buffers: &mut Buffers,
     costs: &FusedCosts,
@@ -599,55 +585,48 @@ fn chunk_body(
     t: &mut Task<'_>,
     prev: &Prev<'_>,
 ) {
+    for (r, &dir) in dirs.iter().enumerate() {
+        // The first path of pass 1 writes S (it is not cleared first); every other one adds.
+        if r > 0 || !t.assign {
+            path_row::<true>(ctx, dir, r, h, y, t, prev)
+        } else {
+            path_row::<false>(ctx, dir, r, h, y, t, prev)
+        }
+    }
+}
+
+/// Path `r` (direction `dir`) over the task's pixels of row y: each pixel's L from the row it
+/// follows (a step of Eq. 13), or the path's start where that pixel is outside the image.
+#[inline(always)]
+fn path_row<const ADD: bool>(
+    ctx: &Ctx<'_>,
+    (dx, dy): (isize, isize),
+    r: usize,
+    h: usize,
+    y: usize,
+    t: &mut Task<'_>,
+    prev: &Prev<'_>,
+) {
     let (w, d) = (ctx.w, ctx.d);
     let n = t.s.len() / d;
-    for (r, &(dx, dy)) in dirs.iter().enumerate() {
-        let py = y as isize - dy;
-        let row_ok = py >= 0 && (py as usize) < h;
-        let (pl, pm) = if row_ok {
-            prev(r, py as usize)
-        } else {
-            (&[][..], &[][..])
+    let py = y as isize - dy;
+    let from_row = (py >= 0 && (py as usize) < h).then(|| (py as usize, prev(r, py as usize)));
+    let (lr, mr) = (&mut *t.l[r], &mut *t.m[r]);
+    for i in 0..n {
+        let x = t.x0 + i;
+        let px = x as isize - dx;
+        let cc = &t.c[i * d..][..d];
+        let out = &mut lr[i * (d + GUARD)..][..d + GUARD];
+        let acc = &mut t.s[i * d..][..d];
+        mr[i] = match from_row {
+            Some((py, (pl, pm))) if px >= 0 && (px as usize) < w => {
+                let px = px as usize;
+                let p2 = ctx.p2_at(y * w + x, py * w + px);
+                let pl = &pl[px * (d + GUARD)..][..d + GUARD];
+                step::<ADD>(cc, pl, pm[px], ctx.p1, p2, out, acc)
+            }
+            _ => start::<ADD>(cc, out, acc),
         };
-        let (lr, mr) = (&mut *t.l[r], &mut *t.m[r]);
-        for i in 0..n {
-            let x = t.x0 + i;
-            let px = x as isize - dx;
-            let cc = &t.c[i * d..][..d];
-            let out = &mut lr[i * (d + GUARD)..][..d + GUARD];
-            let acc = &mut t.s[i * d..][..d];
-            let add = r > 0 || !t.assign;
-            mr[i] = match (row_ok && px >= 0 && (px as usize) < w, add) {
-                (true, true) => {
-                    let px = px as usize;
-                    let p2 = ctx.p2_at(y * w + x, py as usize * w + px);
-                    step::<true>(
-                        cc,
-                        &pl[px * (d + GUARD)..][..d + GUARD],
-                        pm[px],
-                        ctx.p1,
-                        p2,
-                        out,
-                        acc,
-                    )
-                }
-                (true, false) => {
-                    let px = px as usize;
-                    let p2 = ctx.p2_at(y * w + x, py as usize * w + px);
-                    step::<false>(
-                        cc,
-                        &pl[px * (d + GUARD)..][..d + GUARD],
-                        pm[px],
-                        ctx.p1,
-                        p2,
-                        out,
-                        acc,
-                    )
-                }
-                (false, true) => start::<true>(cc, out, acc),
-                (false, false) => start::<false>(cc, out, acc),
-            };
-        }
     }
 }
 

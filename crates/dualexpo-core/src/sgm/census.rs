@@ -103,6 +103,17 @@ pub fn box_sum(lum: ArrayView2<'_, u32>, r: usize) -> Result<Array2<u32>> {
         .map_err(|e| Error::shape("img", "an (H, W) image", e.to_string()))
 }
 
+/// The census codes of a camera image: its luminance, box summed over (2 blur + 1)^2 where blur > 0,
+/// then `census` of `window`.
+pub fn codes<T: Pixel>(img: &Image<'_, T>, window: Window, blur: usize) -> Result<Array2<u64>> {
+    let lum = luminance(img)?;
+    if blur == 0 {
+        census(lum.view(), window)
+    } else {
+        census(box_sum(lum.view(), blur)?.view(), window)
+    }
+}
+
 /// The census code of every pixel: bit k (window pixels in raster order, the centre skipped, the
 /// first in the highest bit used) is 1 where that neighbour is darker than the centre, I(q) < I(p).
 /// Borders replicate the edge pixels.

@@ -3,7 +3,7 @@
 //! `COST_SCALE` units per bit. A disparity whose match would lie outside the right image (d > x)
 //! costs half a code's bits, what two unrelated codes differ by: neither evidence for it nor
 //! against it, so that the paths carry the disparity of the pixels beside it into the left border
-//! (where the maximum cost made every such candidate impossible, and the border's winners small).
+//! (the maximum cost would rule out the border's true, large disparities).
 
 use super::{Kernel, COST_SCALE};
 use crate::error::{alloc, Error, Result};

@@ -30,9 +30,9 @@ pub mod select;
 use crate::error::{Error, Result};
 use ndarray::{Array2, ArrayView2};
 
-pub use census::{box_mean, box_sum, census, luminance, trapezoid, weight_map, Window};
+pub use census::{box_mean, box_sum, census, codes, luminance, trapezoid, weight_map, Window};
 pub use cost::{Exposure, FusedCosts};
-pub use select::{fill_holes, Selected};
+pub use select::fill_holes;
 
 /// Units of the fixed-point cost per Hamming bit.
 pub const COST_SCALE: u16 = 4;
@@ -149,15 +149,13 @@ pub struct Params {
 }
 
 /// The census window (width, height) and the radius of the box filter before it that
-/// `DualExposureSGM` uses by default (chosen on the declared validation scenes, original images and
-/// the camera's captures: experiments/results/sgm_settings.json).
+/// `DualExposureSGM` uses by default (docs/models/sgm.md: how they were measured).
 pub const DEFAULT_WINDOW: (usize, usize) = (7, 9);
 pub const DEFAULT_BLUR: usize = 0;
 
 /// The defaults of every setting, the one place they are stated (the bindings hand them to
-/// Python's `SGMConfig`). The penalties, paths, P2's adaptation (off: on the camera's noisy captures
-/// it reads the grain as edges), the uniqueness test and the sub-pixel rule were chosen on the
-/// declared validation scenes (experiments/sgm_settings.py).
+/// Python's `SGMConfig`; docs/models/sgm.md says how they were measured). P2 is constant: on a
+/// camera's noisy captures its adaptation reads the sensor's grain as edges.
 impl Default for Params {
     fn default() -> Params {
         Params {

@@ -2,14 +2,13 @@
 //! 14), sub-pixel refinement, the uniqueness test, the left-right check against the right view's
 //! winners read from the same S (d_R(x_r) = argmin_d S(x_r + d, d)), and hole filling.
 
-use super::{Kernel, Matched, Params, Subpixel};
-use crate::error::{alloc, Error, Result};
+use super::{Kernel, Params, Subpixel};
+use crate::error::{Error, Result};
 use ndarray::{Array2, ArrayView2};
-use rayon::prelude::*;
 
 /// One pixel's selection.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Selected {
+pub(crate) struct Selected {
     pub disparity: f32,
     pub valid: bool,
     pub confidence: f32,
@@ -149,55 +148,6 @@ fn select_row_body(row: &[u16], d: usize, params: &Params, right: &mut [u32], ou
         out.valid[x] = p.valid;
         out.confidence[x] = p.confidence;
     }
-}
-
-/// Selects every pixel of the volume `s` (H x W x D).
-pub fn select(s: &[u16], h: usize, w: usize, params: &Params) -> Result<Matched> {
-    let d = params.disparities;
-    if s.len() != h * w * d {
-        return Err(Error::shape(
-            "s",
-            format!("{h} x {w} x {d} costs"),
-            format!("{}", s.len()),
-        ));
-    }
-    if d > 1 << 16 {
-        return Err(Error::value("max_disp", "at most 65536 disparities", d));
-    }
-    let mut disp = alloc("max_disp", &[h, w], 0f32)?;
-    let mut valid = alloc("max_disp", &[h, w], false)?;
-    let mut conf = alloc("max_disp", &[h, w], 0f32)?;
-    disp.par_chunks_mut(w)
-        .zip(valid.par_chunks_mut(w))
-        .zip(conf.par_chunks_mut(w))
-        .enumerate()
-        .for_each_init(
-            || vec![u32::MAX; w],
-            |right, (y, ((dr, vr), cr))| {
-                let out = RowOut {
-                    disparity: dr,
-                    valid: vr,
-                    confidence: cr,
-                };
-                select_row(
-                    params.kernel,
-                    &s[y * w * d..][..w * d],
-                    d,
-                    params,
-                    right,
-                    out,
-                );
-            },
-        );
-    let arr = |v, what: &str| {
-        Array2::from_shape_vec((h, w), v).map_err(|e| Error::shape(what, "(H, W)", e.to_string()))
-    };
-    Ok(Matched {
-        disparity: arr(disp, "disparity")?,
-        valid: Array2::from_shape_vec((h, w), valid)
-            .map_err(|e| Error::shape("valid", "(H, W)", e.to_string()))?,
-        confidence: arr(conf, "confidence")?,
-    })
 }
 
 /// Rejected pixels filled from their row, favouring the background: each run of invalid pixels
