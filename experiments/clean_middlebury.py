@@ -10,8 +10,9 @@ model minus SGBM (and minus the first model) with a 95% interval from resampling
 
 Default: the shipped compact weights. ``--model things4=compact4:train_out/things/single4/last.pt``
 adds a checkpoint (any number of --model); ``--sgm sgm`` adds DualExposureSGM with its defaults,
-``--sgm p4='{"paths": 4}'`` with SGMConfig fields changed, each searching SGBM's range. With --sgm
-and no --model, no network runs.
+``--sgm p4='{"paths": 4}'`` with SGMConfig fields changed, each searching SGBM's range;
+``--refine NAME=CHECKPOINT`` adds SGM (defaults, SGBM's range) with that refinement on top
+(``stereo.refine``). With --sgm or --refine and no --model, no network runs.
 """
 
 import argparse
@@ -25,6 +26,7 @@ from dualexpo.evaluation.metrics import image_values
 from dualexpo.evaluation.paired import paired_difference
 from dualexpo.evaluation.sgbm import sgbm
 from dualexpo.stereo import DualExposureSGM, DualExposureStereo, SGMConfig
+from dualexpo.stereo.refine import RefinedSGM
 from stamp import write_result
 
 KEYS = ("epe_px", "bad2")
@@ -56,9 +58,16 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--model", action="append", default=None, help="NAME=CONFIG[:CHECKPOINT] (repeatable)")
     ap.add_argument("--sgm", action="append", default=[], help="NAME[=JSON of SGMConfig fields] (repeatable)")
+    ap.add_argument("--refine", action="append", default=[], help="NAME=CHECKPOINT of a refinement (repeatable)")
     ap.add_argument("--out", default="experiments/results/clean_middlebury.json")
     a = ap.parse_args()
-    specs = [parse_model(s) for s in (a.model or ([] if a.sgm else ["shipped=compact"]))]
+    specs = [parse_model(s) for s in (a.model or ([] if a.sgm or a.refine else ["shipped=compact"]))]
+    refines = {}
+    for spec in a.refine:
+        name, _, ckpt = spec.partition("=")
+        if not name or not ckpt:
+            raise SystemExit(f"--refine: expected NAME=CHECKPOINT, got {spec!r}")
+        refines[name] = RefinedSGM.from_pretrained(ckpt).net
     sgms = {}
     for spec in a.sgm:
         name, _, js = spec.partition("=")
@@ -84,16 +93,23 @@ def main():
             d = model(left, right)
             seconds[m] = seconds.get(m, 0.0) + time.perf_counter() - t
             rows[name][m] = {k: round(v, 4) for k, v in image_values(d, gt, valid).items() if k in KEYS}
+        for m, net in refines.items():
+            model = RefinedSGM(net, DualExposureSGM(SGMConfig(max_disp=int(np.ceil(top / 16) * 16))))
+            t = time.perf_counter()
+            d = model(left, right)
+            seconds[m] = seconds.get(m, 0.0) + time.perf_counter() - t
+            rows[name][m] = {k: round(v, 4) for k, v in image_values(d, gt, valid).items() if k in KEYS}
         d = sgbm(left, right, top)
         rows[name]["sgbm"] = {k: round(v, 4) for k, v in image_values(d, gt, valid).items() if k in KEYS}
         print(name, "(validation)" if name in VALIDATION else "(test)", rows[name], flush=True)
-    methods = list(models) + list(sgms) + ["sgbm"]
+    methods = list(models) + list(sgms) + list(refines) + ["sgbm"]
     base = specs[0][0] if specs else list(sgms)[0]
     test = [n for n in names if n not in VALIDATION]
     val = [n for n in names if n in VALIDATION]
     res = {
         "models": {n: {"config": c, "weights": w or "shipped"} for n, c, w in specs},
         "sgm": {n: c.as_dict() for n, c in sgms.items()},
+        "refine": {n: s.partition("=")[2] for n, s in zip(refines, a.refine)},
         "validation": summary(rows, val, methods, base),
         "test": summary(rows, test, methods, base),
         "all": summary(rows, names, methods, base),

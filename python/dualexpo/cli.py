@@ -400,22 +400,27 @@ def _method_model(args: argparse.Namespace):
     options; a network-only option given with --method sgm is a named error."""
     from .errors import InvalidValueError
 
-    if args.method == "sgm":
+    if args.method in ("sgm", "refine"):
+        # method refine reads --weights as the refinement's checkpoint (default: the shipped one).
+        net_only = [k for k in _NETWORK_ONLY if not (args.method == "refine" and k == "weights")]
         defaults = getattr(args, "network_defaults", {})
-        given = [f"--{k.replace('_', '-')}" for k in _NETWORK_ONLY if getattr(args, k, None) != defaults.get(k)]
+        given = [f"--{k.replace('_', '-')}" for k in net_only if getattr(args, k, None) != defaults.get(k)]
         given += [f"--{k.replace('_', '-')}" for k in _fusion_switches(args)] if hasattr(args, "fusion") else []
         if getattr(args, "preset", None):
             given.append("--preset")
         if given:
             raise InvalidValueError(
-                f"method: {', '.join(given)} configure the network; with --method sgm leave them out "
+                f"method: {', '.join(given)} configure the network; with --method {args.method} leave them out "
                 "(or pass --method network)"
             )
         from .stereo import DualExposureSGM
 
-        return (
-            DualExposureSGM(max_disp=args.max_disp) if getattr(args, "max_disp", None) else DualExposureSGM()
-        ), "sgm"
+        sgm = DualExposureSGM(max_disp=args.max_disp) if getattr(args, "max_disp", None) else DualExposureSGM()
+        if args.method == "sgm":
+            return sgm, "sgm"
+        from .stereo.refine import RefinedSGM
+
+        return RefinedSGM.from_pretrained(getattr(args, "weights", None), sgm=sgm), "refine"
     from .stereo import DualExposureStereo
 
     kw = dict(weights=args.weights, device=args.device, precision=args.precision)
@@ -462,7 +467,7 @@ def _depth(args: argparse.Namespace) -> int:
         return None if p is None else read_image(p, args.bits)
 
     model, name = _method_model(args)
-    kw = {} if args.method == "sgm" else {"iters": args.iters}
+    kw = {"iters": args.iters} if args.method == "network" else {}
     log = logging.getLogger("dualexpo")
     if not args.sequence:
         imgs = [read(p) for p in (args.left1, args.right1, args.left2, args.right2)]
@@ -603,6 +608,8 @@ def _eval(args: argparse.Namespace) -> int:
     name = "quick" if args.quick else args.protocol
     if args.method is not None:
         changes["method"] = args.method
+    if args.refine_weights is not None:
+        changes["refine_weights"] = args.refine_weights
     cfg = protocol(name, split=args.split, preset=args.preset, fusion=fusion, **changes)
     res = run(
         args.out,
@@ -645,7 +652,8 @@ def _add_method_argument(p: argparse.ArgumentParser) -> None:
         "--method",
         choices=list(METHODS),
         default=EvalConfig.method,
-        help=f"what makes the depth: sgm (dual-exposure SGM, no weights) or network (default: {EvalConfig.method})",
+        help="what makes the depth: sgm (dual-exposure SGM, no weights), refine (SGM and the learned refinement; "
+        f"--weights: its checkpoint) or network (default: {EvalConfig.method})",
     )
 
 
@@ -881,7 +889,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--method",
         choices=list(METHODS),
         default=None,
-        help=f"what makes the depth: sgm (dual-exposure SGM) or network (default: {EvalConfig.method})",
+        help="what makes the depth: sgm (dual-exposure SGM), refine (SGM and the learned refinement, "
+        f"--refine-weights) or network (default: {EvalConfig.method})",
+    )
+    ev.add_argument(
+        "--refine-weights", default=None, help="--method refine: the refinement's checkpoint (default: the shipped one)"
     )
     ev.add_argument("--videos", type=int, default=None, help="synthetic test videos (default: the protocol's)")
     ev.add_argument("--frames", type=int, default=None, help="frames per video (default: the protocol's)")

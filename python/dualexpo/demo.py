@@ -148,6 +148,9 @@ def _scene_names():
     return scene_names()
 
 
+_METHOD_TITLE = {"sgm": "SGM", "refine": "SGM refined"}
+
+
 def _depth_part(out: Path, seed: int, camera: CameraModel, plot: bool, method: str = "sgm") -> Dict:
     """The full pipeline on a relit real scene (Middlebury, where ../shared has it) or a synthetic
     night drive: ADEC in closed loop, the dual-exposure depth (``method``) on an exposure pair once
@@ -163,6 +166,13 @@ def _depth_part(out: Path, seed: int, camera: CameraModel, plot: bool, method: s
         from .stereo import DualExposureSGM
 
         model = DualExposureSGM()
+    elif method == "refine":
+        from .stereo.refine import RefinedSGM
+
+        try:
+            model = RefinedSGM.from_pretrained()
+        except NotImplementedError as e:  # no refinement ships
+            return {"skipped": str(e)}
     else:
         from .stereo import DualExposureStereo
 
@@ -248,7 +258,7 @@ def _depth_part(out: Path, seed: int, camera: CameraModel, plot: bool, method: s
                 ],
             ],
             out / "depth.png",
-            f"dualexpo demo: depth from dual exposures ({'SGM' if method == 'sgm' else 'network'}, {where})",
+            f"dualexpo demo: depth from dual exposures ({_METHOD_TITLE.get(method, 'network')}, {where})",
         )
     return res
 

@@ -1,6 +1,6 @@
 """The exceptions dualexpo raises. Each message names the argument, what was expected and what came."""
 
-__all__ = ["DualExpoError", "ShapeError", "InvalidValueError", "DTypeError"]
+__all__ = ["DualExpoError", "ShapeError", "InvalidValueError", "DTypeError", "WeightsError"]
 
 
 class DualExpoError(Exception):
@@ -17,3 +17,7 @@ class InvalidValueError(DualExpoError, ValueError):
 
 class DTypeError(DualExpoError, TypeError):
     """An argument had the wrong type or dtype."""
+
+
+class WeightsError(DualExpoError, ValueError):
+    """A weights or checkpoint file was missing, damaged or of another model."""

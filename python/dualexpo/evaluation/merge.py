@@ -118,7 +118,7 @@ def merge(results: Sequence[Dict], cfg) -> Dict[str, Any]:
         out["sgbm_mertens"] = extra
     if any(k in mb for k in ("no_weights", "no_motion")):
         out["middlebury_ablation"] = {v: _entry(mb.get(src, [])) for v, src in ABLATION.items() if src in mb}
-    for m in ("sgm_mertens", "paper_weights"):
+    for m in ("sgm_mertens", "paper_weights", "sgm_alone", "sgm_alone_average"):
         for kind, rows in (("synthetic", syn.get(m)), ("middlebury", mb.get(m))):
             if rows:
                 out.setdefault(m, {})[kind] = _entry(rows)

@@ -33,6 +33,8 @@ LABEL = {
     "sgbm_mertens": "OpenCV SGBM on Mertens-fused exposures",
     "sgm_mertens": "SGM on Mertens-fused exposures",
     "paper_weights": "the paper's weights",
+    "sgm_alone": "ADEC + SGM alone (unrefined)",
+    "sgm_alone_average": "AverageAE + SGM alone (unrefined)",
     "unrelit": "AverageAE, the scene evenly lit (unrelit)",
 }
 BRANCH_COLOR = {"diverge": "tab:red", "hold": "tab:orange", "skewness": "tab:blue", None: "tab:gray"}

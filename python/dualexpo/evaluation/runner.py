@@ -55,9 +55,12 @@ TABLE1 = ("average", "gradient", "neural", "fixed_dual", "adec")
 EXPOSURE_ABLATION = ("adec", "adec_gap_1.5", "adec_reduced_rate", "adec_unequal_start")
 DR_METHODS = ("average", "gradient", "neural", "adec")
 ENGINES = ("process", "serial", "ray")
-# ``EvalConfig.method``: what makes the depth: the learned network, or dual-exposure SGM (the
-# classical engine, ``stereo.DualExposureSGM``).
-METHODS = ("sgm", "network")
+# ``EvalConfig.method``: what makes the depth: dual-exposure SGM (the classical engine,
+# ``stereo.DualExposureSGM``), SGM with the learned refinement on top (``stereo.refine.RefinedSGM``,
+# ``refine_weights``), or the learned network.
+METHODS = ("sgm", "refine", "network")
+# The methods built on SGM (its settings ``sgm`` apply; the network's switches do not).
+SGM_METHODS = ("sgm", "refine")
 
 
 @dataclass(frozen=True)
@@ -95,6 +98,8 @@ class EvalConfig:
     # What makes the depth (``METHODS``), and SGM's settings over SGMConfig's, as (name, value) pairs.
     method: str = "sgm"
     sgm: Tuple[Tuple[str, Any], ...] = ()
+    # method "refine": the refinement's checkpoint (None: the shipped weights).
+    refine_weights: Optional[str] = None
     # Each Middlebury scene also under one uniform light (the same camera, motion and seeds), scored
     # with AverageAE: the error the relighting adds, which the second exposure should win back.
     middlebury_unrelit: bool = False
@@ -137,10 +142,13 @@ class EvalConfig:
             )
         if self.method not in METHODS:
             raise InvalidValueError(f"method: expected one of {METHODS}, got {self.method!r}")
-        if self.method == "sgm" and (self.preset is not None or self.fusion):
+        if self.method in SGM_METHODS and (self.preset is not None or self.fusion):
             raise InvalidValueError(
-                "preset, fusion: the network's fusion switches; with method sgm leave them out (or use method network)"
+                f"preset, fusion: the network's fusion switches; with method {self.method} leave them out "
+                "(or use method network)"
             )
+        if self.refine_weights is not None and self.method != "refine":
+            raise InvalidValueError(f"refine_weights: only method refine reads them, got method {self.method!r}")
         if self.sgm:
             from ..stereo.sgm import SGMConfig
 
@@ -213,6 +221,13 @@ def _file_hash(p: Path) -> str:
     return h.hexdigest()[:16]
 
 
+def _refine_hash(cfg: EvalConfig) -> Optional[str]:
+    from ..stereo.refine import WEIGHTS_FILE
+
+    p = Path(cfg.refine_weights) if cfg.refine_weights is not None else WEIGHTS_FILE
+    return _file_hash(p) if p.is_file() else None
+
+
 def settings_key(cfg: EvalConfig) -> str:
     """Changes when the settings, the shipped weights or the Rust core (controllers, image formation)
     change, so that a stale cache is not reused."""
@@ -229,7 +244,8 @@ def settings_key(cfg: EvalConfig) -> str:
         "neural": _file_hash(neural_weights()),
         "native": _file_hash(Path(_native.__file__)),
         "presets": {k: v.as_dict() for k, v in PRESETS.items()},
-        "sgm_defaults": _sgm_config(cfg).as_dict() if cfg.method == "sgm" else None,
+        "sgm_defaults": _sgm_config(cfg).as_dict() if cfg.method in SGM_METHODS else None,
+        "refine": _refine_hash(cfg) if cfg.method == "refine" else None,
         "version": 5,
     }
     return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:20]
@@ -278,19 +294,26 @@ def _sgm_config(cfg: EvalConfig):
 def _models(cfg: EvalConfig):
     """The depth method of ``cfg`` (SGM with its settings, or the network with its config name and
     fusion switches) and its ablations, built once per process."""
-    if cfg.method == "sgm":
-        key = ("sgm", cfg.sgm)
+    if cfg.method in SGM_METHODS:
+        key = (cfg.method, cfg.sgm, cfg.refine_weights)
         if key not in _MODELS:
             from ..stereo import DualExposureSGM
 
             m = DualExposureSGM(_sgm_config(cfg))
-            _MODELS[key] = {
+            models = {
                 "full": m,
                 "no_weights": m.with_variant(weights="none"),
                 "no_motion": m.with_variant(motion=False),
             }
             if m.config.weights != "paper":  # the paper's own weights stay a row of their own
-                _MODELS[key]["paper_weights"] = m.with_variant(weights="paper")
+                models["paper_weights"] = m.with_variant(weights="paper")
+            if cfg.method == "refine":
+                from ..stereo.refine import RefinedSGM
+
+                net = RefinedSGM.from_pretrained(cfg.refine_weights, sgm=m)
+                models = {k: RefinedSGM(net.net, v, net.record) for k, v in models.items()}
+                models["sgm_alone"] = m  # the matcher it refines: the row it must beat
+            _MODELS[key] = models
         return _MODELS[key]
     key = (cfg.stereo, cfg.preset, cfg.fusion)
     if key not in _MODELS:
@@ -378,6 +401,8 @@ def _closed_loop(
                 add(n, models["full"](*args, **kw))
                 if n == "adec":
                     gaps.append(abs(c.exposure_ev[t + 1] - c.exposure_ev[t]))
+                    if "sgm_alone" in models:  # the refinement's own reference, on the same pair
+                        add("sgm_alone", models["sgm_alone"](*args, **kw))
                     if ablations:
                         add("no_weights", models["no_weights"](*args, **kw))
                         add("no_motion", models["no_motion"](*args, **kw))
@@ -388,10 +413,12 @@ def _closed_loop(
 
                         fused = mertens_pair(*args)
                         add("sgbm_mertens", sgbm(*fused, _disparity_range(gt, valid, models["full"])))
-                        if cfg.method == "sgm":  # the same matcher on the image-level fusion
+                        if cfg.method in SGM_METHODS:  # the same matcher on the image-level fusion
                             add("sgm_mertens", models["full"](*fused))
             else:
                 add(n, models["full"](c.left[t], c.right[t]))
+                if n == "average" and "sgm_alone" in models:
+                    add("sgm_alone_average", models["sgm_alone"](c.left[t], c.right[t]))
     out: Dict[str, Any] = {
         "rows": rows,
         "base_ev": b,

@@ -32,7 +32,7 @@ from .. import _native
 from ..errors import DTypeError, InvalidValueError, ShapeError
 from .config import PRESETS
 
-__all__ = ["SGMConfig", "SGMResult", "DualExposureSGM", "WEIGHTS", "SUBPIXEL"]
+__all__ = ["SGMConfig", "SGMResult", "DualExposureSGM", "WEIGHTS", "SUBPIXEL", "fused_image"]
 
 # ``SGMConfig.weights``: the paper's trapezoid; W = 1 (the paper's "no weighted fusion" ablation); or
 # the trapezoid times the local contrast over the census window, min(1, std / contrast_levels): an
@@ -202,6 +202,12 @@ class SGMResult:
     disparity: np.ndarray
     valid: np.ndarray
     confidence: np.ndarray
+    # With ``match(..., parts=True)``: what the matching was made of, for a refinement on top of it
+    # (``stereo.refine``): ``lefts`` / ``rights`` the census codes (uint64 (H, W), frame 2's warped
+    # to frame 1), ``weights`` each exposure's W_i (float32 (H, W); None for one exposure), ``bits``
+    # a code's bits, ``image`` the exposures' weighted mean in frame 1's exposure (float32 (H, W, C)
+    # in [0, 1], linear; frame 1's image for one exposure).
+    parts: Optional[Dict[str, Any]] = None
 
 
 class DualExposureSGM:
@@ -386,19 +392,10 @@ class DualExposureSGM:
 
     @staticmethod
     def _guide(imgs, weights, ratio: float, top: int) -> np.ndarray:
-        """The 8-bit image whose edges lower P2: the exposures' weighted mean in frame 1's exposure
-        (frame 2 divided by the ratio e2 / e1), scaled so that neither frame clips, gamma-encoded."""
-
-        def lum(a):
-            return (a.mean(axis=2) if a.ndim == 3 else a).astype(np.float32) / float(top)
-
-        if len(imgs) == 1:
-            g = lum(imgs[0])
-        else:
-            (w1, w2), r = weights, float(ratio)
-            i1, i2 = lum(imgs[0]), lum(imgs[1]) / r
-            g = (w1 * i1 + w2 * i2) / (w1 + w2 + 1e-6) * min(1.0, r)
-        return (255.0 * np.clip(g, 0.0, 1.0) ** (1 / 2.2) + 0.5).astype(np.uint8)
+        """The 8-bit image whose edges lower P2: the exposures' weighted mean luminance (``fused_image``),
+        gamma-encoded."""
+        g = fused_image([(a.mean(axis=2) if a.ndim == 3 else a) for a in imgs], weights, ratio, top)
+        return (255.0 * g ** (1 / 2.2) + 0.5).astype(np.uint8)
 
     def match(
         self,
@@ -410,10 +407,11 @@ class DualExposureSGM:
         ev2: Optional[float] = None,
         flows=None,
         bits: Optional[int] = None,
+        parts: bool = False,
     ) -> SGMResult:
         """Disparity, validity and confidence of frame 1's left view (numpy input; see the class).
         ``flows``: (flow_left, flow_right) float32 (H, W, 2) frame 1 -> frame 2 (NaN: no match)
-        instead of DIS."""
+        instead of DIS. ``parts``: keep the codes, weights and fused image in ``SGMResult.parts``."""
         import torch
 
         from .fusion import check_flows, deformation_confidence
@@ -457,7 +455,18 @@ class DualExposureSGM:
             guide = self._guide(gi, weights if len(imgs) == 4 else None, ratio, top)
         bits_ = c.census[0] * c.census[1] - 1
         disp, valid, confidence = self._matcher.match_codes(lefts, rights, weights, bits_, guide)
-        return self._post(disp, valid, confidence)
+        out = self._post(disp, valid, confidence)
+        if not parts:
+            return out
+        gi = [imgs[0]] if len(imgs) == 2 else [imgs[0], l2]
+        kept = {
+            "lefts": lefts,
+            "rights": rights,
+            "weights": weights if len(imgs) == 4 else None,
+            "bits": bits_,
+            "image": fused_image(gi, weights if len(imgs) == 4 else None, ratio, top),
+        }
+        return replace(out, parts=kept)
 
     def _post(self, disp: np.ndarray, valid: np.ndarray, confidence: np.ndarray) -> SGMResult:
         """Speckles removed (OpenCV's filter on the valid disparities), holes filled, the median."""
@@ -529,6 +538,21 @@ class DualExposureSGM:
             ]
             return torch.from_numpy(np.stack(outs))[:, None]
         return self.match(left1, right1, left2, right2, ev1=ev1, ev2=ev2, flows=flows, bits=bits).disparity
+
+
+def fused_image(imgs, weights, ratio: float, top: int) -> np.ndarray:
+    """The exposures' weighted mean in frame 1's exposure, float32 in [0, 1], linear: frame 2
+    (already warped to frame 1) divided by the ratio e2 / e1, sum_i W_i I_i / (sum_i W_i + 1e-6),
+    scaled by min(1, ratio) so that neither frame clips; frame 1's image alone for one exposure."""
+    i1 = imgs[0].astype(np.float32) / float(top)
+    if len(imgs) == 1:
+        return np.clip(i1, 0.0, 1.0)
+    (w1, w2), r = weights, float(ratio)
+    i2 = imgs[1].astype(np.float32) / float(top) / r
+    if i1.ndim == 3:
+        w1, w2 = w1[..., None], w2[..., None]
+    g = (w1 * i1 + w2 * i2) / (w1 + w2 + 1e-6) * min(1.0, r)
+    return np.clip(g, 0.0, 1.0).astype(np.float32)
 
 
 def _is_tensor(x) -> bool:
