@@ -126,30 +126,61 @@ pub fn census(lum: ArrayView2<'_, u32>, window: Window) -> Result<Array2<u64>> {
     // The image with replicated borders, so that the inner loop has no branches.
     let (pw, ph) = (w + 2 * rx as usize, h + 2 * ry as usize);
     let mut pad = alloc("img", &[ph, pw], 0u32)?;
-    for (py, row) in pad.chunks_mut(pw).enumerate() {
+    pad.par_chunks_mut(pw).enumerate().for_each(|(py, row)| {
         let y = (py as isize - ry).clamp(0, h as isize - 1) as usize;
+        let src = lum.row(y);
         for (px, o) in row.iter_mut().enumerate() {
-            *o = lum[(y, (px as isize - rx).clamp(0, w as isize - 1) as usize)];
-        }
-    }
-    let mut out = alloc("img", &[h, w], 0u64)?;
-    out.par_chunks_mut(w).enumerate().for_each(|(y, codes)| {
-        let centre = &pad[(y + ry as usize) * pw + rx as usize..][..w];
-        for dy in 0..window.height {
-            let row = &pad[(y + dy) * pw..][..pw];
-            for dx in 0..window.width {
-                if dy as isize == ry && dx as isize == rx {
-                    continue;
-                }
-                let nb = &row[dx..dx + w];
-                for ((c, &q), &p) in codes.iter_mut().zip(nb).zip(centre) {
-                    *c = (*c << 1) | u64::from(q < p);
-                }
-            }
+            *o = src[(px as isize - rx).clamp(0, w as isize - 1) as usize];
         }
     });
+    let mut out = alloc("img", &[h, w], 0u64)?;
+    let rows = Rows { pad: &pad, pw, w, window };
+    out.par_chunks_mut(w).enumerate().for_each_init(
+        || (vec![0u32; w], vec![0u32; w]),
+        |(hi, lo), (y, codes)| census_row(&rows, y, codes, hi, lo),
+    );
     Array2::from_shape_vec((h, w), out)
         .map_err(|e| Error::shape("img", "an (H, W) image", e.to_string()))
+}
+
+/// What one row of codes is made from: the padded luminance and the window.
+struct Rows<'a> {
+    pad: &'a [u32],
+    pw: usize,
+    w: usize,
+    window: Window,
+}
+
+/// The codes of row `y`, built as two 32-bit halves (the window's last 32 neighbours in `lo`, the
+/// ones before in `hi`) so that each comparison fills 32-bit lanes, then joined: the same bits as
+/// shifting every neighbour into one u64.
+#[multiversion::multiversion(targets("x86_64+avx2+avx", "x86_64+sse4.2"))]
+fn census_row<'g>(r: &Rows<'g>, y: usize, codes: &mut [u64], hi: &mut [u32], lo: &mut [u32]) {
+    let (pw, w, win) = (r.pw, r.w, r.window);
+    let (rx, ry) = (win.width / 2, win.height / 2);
+    let bits = win.bits() as usize;
+    let n_hi = bits.saturating_sub(32);
+    let centre = &r.pad[(y + ry) * pw + rx..][..w];
+    hi.fill(0);
+    lo.fill(0);
+    let mut k = 0usize;
+    for dy in 0..win.height {
+        let row = &r.pad[(y + dy) * pw..][..pw];
+        for dx in 0..win.width {
+            if dy == ry && dx == rx {
+                continue;
+            }
+            let nb = &row[dx..dx + w];
+            let acc: &mut [u32] = if k < n_hi { &mut *hi } else { &mut *lo };
+            for ((c, &q), &p) in acc.iter_mut().zip(nb).zip(centre) {
+                *c = (*c << 1) | u32::from(q < p);
+            }
+            k += 1;
+        }
+    }
+    for ((c, &a), &b) in codes.iter_mut().zip(hi.iter()).zip(lo.iter()) {
+        *c = (u64::from(a) << 32) | u64::from(b);
+    }
 }
 
 /// The paper's trapezoidal weight (Eq. 10's W_i) of an intensity `i` in [0, 1]: i / alpha below
@@ -256,6 +287,48 @@ mod tests {
         assert_eq!(c[(0, 0)], 0);
         // (2, 2) = 6: 5 5 5 / 8 _ 6 / 8 6 6 (replicated): darker are the three 5s: 111 00 000.
         assert_eq!(c[(2, 2)], 0b1110_0000);
+    }
+
+    /// The definition as a plain loop: clamped coordinates, one u64 shifted per neighbour.
+    fn census_by_definition(lum: &Array2<u32>, win: Window) -> Array2<u64> {
+        let (h, w) = lum.dim();
+        let (rx, ry) = ((win.width / 2) as isize, (win.height / 2) as isize);
+        Array2::from_shape_fn((h, w), |(y, x)| {
+            let p = lum[(y, x)];
+            let mut c = 0u64;
+            for dy in -ry..=ry {
+                for dx in -rx..=rx {
+                    if dx == 0 && dy == 0 {
+                        continue;
+                    }
+                    let qy = (y as isize + dy).clamp(0, h as isize - 1) as usize;
+                    let qx = (x as isize + dx).clamp(0, w as isize - 1) as usize;
+                    c = (c << 1) | u64::from(lum[(qy, qx)] < p);
+                }
+            }
+            c
+        })
+    }
+
+    #[test]
+    fn census_in_two_halves_equals_the_definition() {
+        // Windows of 62, 48, 32, 24 and 2 bits, images from 1x1 to wider than the window.
+        let windows = [(7, 9), (9, 7), (7, 7), (3, 11), (5, 5), (3, 1), (63, 1), (1, 63)];
+        let mut state = 12345u64;
+        for &(ww, wh) in &windows {
+            let win = Window::new(ww, wh).unwrap();
+            for &(h, w) in &[(1, 1), (2, 3), (5, 17), (13, 40), (31, 7)] {
+                let lum = Array2::from_shape_fn((h, w), |_| {
+                    state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                    ((state >> 33) % 7) as u32 * 30_000 // few levels: ties are common
+                });
+                assert_eq!(
+                    census(lum.view(), win).unwrap(),
+                    census_by_definition(&lum, win),
+                    "window {ww}x{wh}, image {h}x{w}"
+                );
+            }
+        }
     }
 
     #[test]
