@@ -1,3 +1,4 @@
+import json
 import math
 
 import numpy as np
@@ -247,6 +248,45 @@ def _interrupt_and_resume(tr, videos, cfg, small, tmp_path, monkeypatch):
     assert again["loss"] == whole["loss"] and again["step"] == 4
     # The log holds each step once per run: 4 lines, then 2 + 2.
     assert len((tmp_path / "resumed" / "log.jsonl").read_text().splitlines()) == 4
+
+
+def test_training_refuses_fewer_steps_trims_its_log_and_checks_its_config(tmp_path, monkeypatch):
+    """Issue 36 rows 5, 9 and 15: ``--steps 50`` into a folder whose last.pt holds more steps gave a
+    final.pt labelled 50 holding the later weights (now an error naming steps); a run killed after
+    logging past its checkpoint logged those steps twice on resume (now once); ``--steps 0`` was a
+    ZeroDivisionError (now a named error)."""
+    from dualexpo import data
+    from dualexpo.errors import InvalidValueError
+    from dualexpo.stereo import train as tr
+
+    for bad in (dict(steps=0), dict(batch=0), dict(iters=0), dict(checkpoint_every=0), dict(lr=0.0)):
+        with pytest.raises(InvalidValueError, match=next(iter(bad))):
+            tr.TrainConfig(**bad)
+    data.generate(tmp_path / "d", "train", videos=1, frames=2, size=(64, 32), workers=1, progress=False)
+    videos = list(data.open_dataset(tmp_path / "d", "train"))
+    small = get_config("compact")
+    cfg = tr.TrainConfig(steps=3, batch=1, crop=(32, 64), iters=1, checkpoint_every=1, lr=1e-3)
+    real, calls = tr.sample_batch, []
+
+    def killed(*a, **k):
+        calls.append(1)
+        if len(calls) == 3:  # step 3 was logged by the killed process before it died
+            with open(tmp_path / "o" / "log.jsonl", "a") as f:
+                f.write('{"step": 3, "loss": 1.0}\n{"step": 4, "lo')  # and a torn line
+            raise KeyboardInterrupt
+        return real(*a, **k)
+
+    monkeypatch.setattr(tr, "sample_batch", killed)
+    with pytest.raises(KeyboardInterrupt):
+        tr.train(videos, tmp_path / "o", small, cfg, progress=False)
+    monkeypatch.setattr(tr, "sample_batch", real)
+    tr.train(videos, tmp_path / "o", small, cfg, progress=False)
+    steps = [json.loads(ln)["step"] for ln in (tmp_path / "o" / "log.jsonl").read_text().splitlines()]
+    assert steps == [1, 2, 3]
+    before = (tmp_path / "o" / "final.pt").read_bytes()
+    with pytest.raises(InvalidValueError, match="steps: .* already holds 3 steps"):
+        tr.train(videos, tmp_path / "o", small, tr.TrainConfig(**{**cfg.__dict__, "steps": 2}), progress=False)
+    assert (tmp_path / "o" / "final.pt").read_bytes() == before
 
 
 def test_video_streaming_encodes_each_frame_once_and_matches_pairs():

@@ -89,6 +89,18 @@ class TrainConfig:
     )
 
     def __post_init__(self) -> None:
+        for k in ("steps", "batch", "iters", "checkpoint_every"):
+            v = getattr(self, k)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise InvalidValueError(f"{k}: expected an integer >= 1, got {v!r}")
+        for k in ("lr", "weight_decay"):
+            v = getattr(self, k)
+            if not (math.isfinite(v) and (v > 0 if k == "lr" else v >= 0)):
+                raise InvalidValueError(f"{k}: expected a finite number {'> 0' if k == 'lr' else '>= 0'}, got {v!r}")
+        if not (0.0 < self.gamma <= 1.0):
+            raise InvalidValueError(f"gamma: expected a decay in (0, 1], got {self.gamma!r}")
+        if len(self.crop) != 2 or any(isinstance(c, bool) or not isinstance(c, int) or c < 8 for c in self.crop):
+            raise InvalidValueError(f"crop: expected (height, width) of at least 8 px each, got {self.crop!r}")
         if not isinstance(self.fusion, FusionConfig):
             raise InvalidValueError(f"fusion: expected a FusionConfig, got {type(self.fusion).__name__}")
         if self.gap_ev is not None and (
@@ -374,6 +386,11 @@ def train(
     last = out / "last.pt"
     if last.exists():
         m, state = load_checkpoint(last)
+        if int(state["step"]) > cfg.steps:
+            raise InvalidValueError(
+                f"steps: {str(last)!r} already holds {int(state['step'])} steps, more than the {cfg.steps} asked; "
+                "give --steps of at least that, or another --out"
+            )
         model.load_state_dict(m.state_dict())
         opt.load_state_dict(state["optimizer"])
         sched.load_state_dict(state["scheduler"])
@@ -388,7 +405,19 @@ def train(
     hmin = min(v.calib.height for v in videos)
     wmin = min(v.calib.width for v in videos)
     crop = (min(cfg.crop[0], hmin), min(cfg.crop[1], wmin))
-    log = open(out / "log.jsonl", "a")
+    logp = out / "log.jsonl"
+    if rank == 0 and logp.is_file():
+        # A run killed after its last checkpoint logged steps that the resumed run trains again: the
+        # log keeps the lines up to the checkpoint's step, so that each step is logged once.
+        kept = []
+        for ln in logp.read_text().splitlines():
+            try:
+                if ln.strip() and int(json.loads(ln)["step"]) <= start:
+                    kept.append(ln)
+            except (ValueError, KeyError, TypeError):  # a line torn by the kill
+                continue
+        logp.write_text("".join(ln + "\n" for ln in kept))
+    log = open(logp, "a")
     bar = None
     if progress and rank == 0:
         try:
