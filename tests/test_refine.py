@@ -18,8 +18,8 @@ from dualexpo.stereo.refine import (
     cost_cue,
     load_refine,
     refine_inputs,
-    tensors_checksum,
 )
+from dualexpo.stereo.checkpoint import tensors_checksum
 from dualexpo.stereo.sgm import fused_image
 
 

@@ -289,6 +289,31 @@ def test_training_refuses_fewer_steps_trims_its_log_and_checks_its_config(tmp_pa
     assert (tmp_path / "o" / "final.pt").read_bytes() == before
 
 
+def test_a_damaged_user_checkpoint_is_refused_and_a_missing_one_named(tmp_path):
+    """Issue 36: a user's weights file with bytes flipped in the middle loaded without error (only
+    the shipped file was checked); row 22: ``--weights nope.pt`` said "no weights for 'compact'"."""
+    from dualexpo.stereo.train import read_checkpoint
+
+    model = RAFTStereo(get_config("compact"))
+    path = tmp_path / "user.pt"
+    save_checkpoint(path, model, 1, TrainConfig())
+    read_checkpoint(path)  # whole: loads
+    state = torch.load(path, weights_only=True)
+    name = next(k for k, v in state["model"].items() if v.is_floating_point() and v.numel() > 1000)
+    state["model"][name].view(-1)[500:1000] += 0.25  # the bytes of 500 weights changed, the checksum kept
+    torch.save(state, tmp_path / "flipped.pt")
+    with pytest.raises(InvalidValueError, match="damaged"):
+        read_checkpoint(tmp_path / "flipped.pt")
+    raw = bytearray(path.read_bytes())
+    mid = len(raw) // 2
+    raw[mid : mid + 2000] = bytes(b ^ 0xFF for b in raw[mid : mid + 2000])
+    (tmp_path / "raw.pt").write_bytes(bytes(raw))
+    with pytest.raises(InvalidValueError, match="checkpoint: .*(damaged|not a loadable)"):
+        read_checkpoint(tmp_path / "raw.pt")
+    with pytest.raises(InvalidValueError, match="weights: 'nope.pt' does not exist"):
+        DualExposureStereo.from_pretrained(weights="nope.pt")
+
+
 def test_video_streaming_encodes_each_frame_once_and_matches_pairs():
     # The paper's feature warp: cached features serve both pairs (warp="images" re-encodes frame 2).
     model = DualExposureStereo.from_pretrained(warp="features")

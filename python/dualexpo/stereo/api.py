@@ -218,6 +218,9 @@ class DualExposureStereo:
 
         cfg = get_config(config)
         path = Path(weights) if weights else weights_path(config)
+        if weights and not path.is_file():
+            what = "is a folder, not a checkpoint" if path.is_dir() else "does not exist"
+            raise InvalidValueError(f"weights: {str(weights)!r} {what}")
         if not path.exists():
             raise InvalidValueError(
                 f"config: no weights for {config!r} at {path} (only 'compact' ships trained weights;"

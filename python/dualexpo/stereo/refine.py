@@ -26,6 +26,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from ..errors import InvalidValueError, WeightsError
+from .checkpoint import tensors_checksum
 from .sgm import DualExposureSGM, SGMConfig, SGMResult
 
 __all__ = ["RefineConfig", "RefineNet", "RefinedSGM", "cost_cue", "refine_inputs", "WEIGHTS_FILE"]
@@ -196,17 +197,6 @@ def load_refine(path: "str | Path") -> Tuple[RefineNet, Dict[str, Any]]:
         raise WeightsError(f"weights: {str(path)!r} does not fit RefineNet({net.cfg}): {e}") from e
     net.eval()
     return net, {k: v for k, v in state.items() if k not in ("model", "optimizer")}
-
-
-def tensors_checksum(state: Dict[str, torch.Tensor]) -> str:
-    """SHA-256 over the state's names, shapes, dtypes and bytes, in name order."""
-    h = hashlib.sha256()
-    for k in sorted(state):
-        t = state[k].detach().cpu().contiguous()
-        h.update(k.encode())
-        h.update(str((tuple(t.shape), str(t.dtype))).encode())
-        h.update(t.numpy().tobytes() if t.dtype != torch.bfloat16 else t.view(torch.int16).numpy().tobytes())
-    return h.hexdigest()
 
 
 class RefinedSGM:

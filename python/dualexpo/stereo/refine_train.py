@@ -30,7 +30,8 @@ import numpy as np
 import torch
 
 from ..errors import InvalidValueError
-from .refine import RefineConfig, RefineNet, refine_inputs, tensors_checksum
+from .checkpoint import tensors_checksum
+from .refine import RefineConfig, RefineNet, refine_inputs
 from .sgm import DualExposureSGM, SGMConfig
 
 __all__ = ["CACHE_VERSION", "CacheConfig", "RefineTrainConfig", "build_cache", "train", "load_cache"]

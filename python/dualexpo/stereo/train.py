@@ -28,6 +28,7 @@ import torch
 from ..errors import InvalidValueError
 from ..formation import CameraModel, capture_stereo
 from ..scenes import WIDEN, base_ev
+from .checkpoint import tensors_checksum
 from .config import FusionConfig, StereoConfig, resolve_fusion
 from .fusion import flow_between, flow_upsampling
 from .model import RAFTStereo
@@ -241,8 +242,10 @@ def save_checkpoint(
     training (recorded in the final weights; all equal)."""
     from ..data.io import atomic_path
 
+    weights = model.state_dict()
     state = {
-        "model": model.state_dict(),
+        "model": weights,
+        "checksum": tensors_checksum(weights),
         "config": model.cfg.as_dict(),
         "fusion": model.fcfg.as_dict(),
         "train": train_cfg.as_dict(),
@@ -269,6 +272,13 @@ def read_checkpoint(path: "str | Path", map_location="cpu") -> Dict:
         raise InvalidValueError(f"checkpoint: {str(path)!r} is not a loadable weights-only checkpoint ({e})") from None
     if not isinstance(state, dict) or "model" not in state or "config" not in state:
         raise InvalidValueError(f"checkpoint: {str(path)!r} has no model and config")
+    # Checkpoints written since 2026-12-22 carry their tensors' checksum: a file with flipped bytes
+    # can still load, and then gives wrong disparities.
+    want = state.get("checksum")
+    if want is not None and tensors_checksum(state["model"]) != want:
+        raise InvalidValueError(
+            f"checkpoint: {str(path)!r} is damaged (its tensors' SHA-256 differs from the one it carries)"
+        )
     bad = [
         k
         for k, v in state["model"].items()
