@@ -111,3 +111,45 @@ def test_cached_graphs_are_keyed_by_the_code_they_are_traced_from(tmp_path, monk
     edited.write_bytes(open(model.__file__, "rb").read() + b"\n# another version\n")
     monkeypatch.setattr(model, "__file__", str(edited))
     assert export.OnnxEngine(net).key != before
+
+
+@pytest.mark.parametrize("runtime", ["onnxruntime", "openvino"])
+def test_a_damaged_cached_graph_is_exported_again_once(tmp_path, runtime):
+    """Issue 36 row 13: a truncated .onnx in the cache raised InvalidProtobuf / RuntimeError on every
+    later run; now each cached graph is checked against the SHA-256 stored beside it, exported again
+    once (with a warning), and the graph then runs."""
+    from dualexpo.stereo import export
+
+    l1, r1, _, _ = _frames()
+    model = DualExposureStereo.from_pretrained(precision="float32", runtime=runtime)
+    want = model(l1, r1)
+    graphs = list((tmp_path / "cache" / "onnx").glob("*.onnx"))
+    assert len(graphs) == 1 and graphs[0].with_name(graphs[0].name + ".sha256").is_file()
+    graphs[0].write_bytes(graphs[0].read_bytes()[:5000])  # torn
+    again = DualExposureStereo.from_pretrained(precision="float32", runtime=runtime)
+    with pytest.warns(UserWarning, match="damaged or unverified"):
+        got = again(l1, r1)
+    np.testing.assert_allclose(got, want, atol=1e-4)
+    assert isinstance(again._onnx, export.OnnxEngine) and again._onnx.sessions  # the graph ran, not torch
+    # Whole again: the next process reuses it without a word.
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        np.testing.assert_allclose(
+            DualExposureStereo.from_pretrained(precision="float32", runtime=runtime)(l1, r1), want, atol=1e-4
+        )
+
+
+def test_openvino_runs_from_several_threads():
+    """Issue 36 row 16: ``from_pretrained(runtime="openvino")`` called from 4 threads raised "Infer
+    Request is busy" in 3 of them; each thread now runs on an infer request of its own."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    frames = [_frames(seed=s) for s in range(4)]
+    model = DualExposureStereo.from_pretrained(precision="float32", runtime="openvino")
+    alone = [model(l1, r1) for l1, r1, _, _ in frames]
+    with ThreadPoolExecutor(4) as pool:
+        together = list(pool.map(lambda f: model(f[0], f[1]), frames * 2))
+    for i, d in enumerate(together):
+        np.testing.assert_allclose(d, alone[i % 4], atol=1e-4)

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import threading
 import warnings
 from pathlib import Path
 from typing import Dict, Optional, Tuple
@@ -125,13 +126,22 @@ def _graph_code() -> str:
     return h.hexdigest()[:16]
 
 
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
 def cache_dir() -> Path:
     return Path(os.environ.get("DUALEXPO_CACHE") or Path.home() / ".cache" / "dualexpo") / "onnx"
 
 
 class OnnxEngine:
     """Sessions of one network's exported graphs in ``runtime`` ("onnxruntime" or "openvino"), one per
-    (height, width, dual, iterations)."""
+    (height, width, dual, iterations). Thread-safe: sessions are made under a lock; ONNX Runtime's
+    sessions take concurrent runs, and OpenVINO runs each thread on an infer request of its own."""
 
     def __init__(self, net, threads: Optional[int] = None, runtime: str = "onnxruntime") -> None:
         import importlib
@@ -163,17 +173,39 @@ class OnnxEngine:
         self.key = hashlib.sha256(what.encode()).hexdigest()[:16]
         # (session, the names of its inputs) per (height, width, dual, iterations).
         self.sessions: Dict[Tuple[int, int, bool, int], Tuple[object, set]] = {}
+        self._lock = threading.Lock()
 
     def _session(self, h: int, w: int, dual: bool, iters: int):
         """(run: feeds -> disparity, the names of the graph's inputs)."""
         k = (h, w, dual, iters)
-        if k not in self.sessions:
-            path = cache_dir() / f"{self.net.cfg.name}_{self.key}_{w}x{h}_{'dual' if dual else 'single'}_{iters}.onnx"
-            if not path.exists():
-                export_onnx(self.net, path, (w, h), dual=dual, iters=iters)
-            # An input the graph does not use (the ratio, without fused context) is not in it.
-            self.sessions[k] = self._open_openvino(path) if self.runtime == "openvino" else self._open_ort(path)
+        with self._lock:  # one export and one session per key, whichever thread asks first
+            if k not in self.sessions:
+                name = f"{self.net.cfg.name}_{self.key}_{w}x{h}_{'dual' if dual else 'single'}_{iters}.onnx"
+                path = self._cached_graph(cache_dir() / name, (w, h), dual, iters)
+                # An input the graph does not use (the ratio, without fused context) is not in it.
+                self.sessions[k] = self._open_openvino(path) if self.runtime == "openvino" else self._open_ort(path)
         return self.sessions[k]
+
+    def _cached_graph(self, path: Path, size, dual: bool, iters: int) -> Path:
+        """``path``, exported there unless a whole copy is cached: each graph has its SHA-256 beside it
+        (``.sha256``), and a cached graph that differs from it (torn by a killed export, damaged on
+        disk) is exported again, once, with a warning saying so."""
+        from ..data.io import atomic_path
+
+        stamp = path.with_name(path.name + ".sha256")
+        if path.exists():
+            want = stamp.read_text().strip() if stamp.is_file() else None
+            if want is not None and _sha256(path) == want:
+                return path
+            warnings.warn(
+                f"runtime: the cached graph {path.name} is damaged or unverified "
+                f"({'no ' + stamp.name if want is None else 'its SHA-256 differs'}); exporting it again",
+                stacklevel=3,
+            )
+        export_onnx(self.net, path, size, dual=dual, iters=iters)
+        with atomic_path(stamp) as tmp:
+            tmp.write_text(_sha256(path) + "\n")
+        return path
 
     def _open_ort(self, path: Path):
         import onnxruntime as ort
@@ -192,7 +224,9 @@ class OnnxEngine:
         if self.threads:
             props["INFERENCE_NUM_THREADS"] = int(self.threads)
         compiled = ov.Core().compile_model(str(path), "CPU", props)
-        request = compiled.create_infer_request()
+        # An infer request serves one call at a time ("Infer Request is busy" from a second thread):
+        # each thread has its own, on the one compiled model.
+        local = threading.local()
         # OpenVINO lists a tensor under several names (an input's and those of the operators it merged
         # with, e.g. "/net/Cast_4_output_0"): the graph's own is the one among ours.
         ports = {}
@@ -207,6 +241,9 @@ class OnnxEngine:
             # OpenVINO runs a request with inputs left unset (on stale memory): every one must be given.
             if set(feeds) != set(ports):
                 raise InvalidValueError(f"runtime: the graph takes {sorted(ports)}, given {sorted(feeds)}")
+            request = getattr(local, "request", None)
+            if request is None:
+                request = local.request = compiled.create_infer_request()
             return np.array(request.infer({ports[k]: v for k, v in feeds.items()})[out])
 
         return run, set(ports)
