@@ -1,7 +1,8 @@
 """What a stereo user reads and writes around a disparity map: images of 8 to 16 bits, stereo
-calibrations (Middlebury ``calib.txt``, KITTI ``calib_cam_to_cam.txt``, OpenCV YAML/JSON), depth in
-metres, and outputs chosen by extension: PFM, KITTI 16-bit PNG, ``.npy``, PLY point clouds, and a
-picture with a colour bar.
+calibrations (Middlebury ``calib.txt``, KITTI ``calib_cam_to_cam.txt``, OpenCV YAML/JSON; parsed in
+``dualexpo.calib``, whose ``StereoCalib`` and ``read_calib`` this module re-exports), depth in metres,
+and outputs chosen by extension: PFM, KITTI 16-bit PNG, ``.npy``, PLY point clouds, and a picture with
+a colour bar.
 
 Depth: Z = f B / (d + doffs) (``doffs``: Middlebury's difference of the two principal points, 0
 elsewhere); a point X = (u - cx) Z / f, Y = (v - cy) Z / f, with metres as the unit of B.
@@ -10,13 +11,13 @@ elsewhere); a point X = (u - cx) Z / f, Y = (v - cy) Z / f, with metres as the u
 from __future__ import annotations
 
 import os
-import re
-from dataclasses import dataclass
+import warnings
 from pathlib import Path
 from typing import Optional, Tuple
 
 import numpy as np
 
+from .calib import StereoCalib, read_calib
 from .data.io import DataFormatError, atomic_path, write_npy, write_pfm
 from .errors import InvalidValueError
 
@@ -42,132 +43,19 @@ OUTPUTS = {
 }
 
 
-@dataclass(frozen=True)
-class StereoCalib:
-    """A rectified pair: focal length and principal point (px), baseline (m), ``doffs`` (px)."""
-
-    focal_px: float
-    baseline_m: float
-    cx: float
-    cy: float
-    doffs: float = 0.0
-    source: str = ""
-
-    def __post_init__(self) -> None:
-        for name in ("focal_px", "baseline_m"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
-                raise InvalidValueError(f"calib: {name} must be a finite number > 0, got {v!r} ({self.source})")
-        for name in ("cx", "cy", "doffs"):
-            if not np.isfinite(getattr(self, name)):
-                raise InvalidValueError(f"calib: {name} must be finite, got {getattr(self, name)!r} ({self.source})")
-
-
-def _numbers(text: str):
-    return [float(x) for x in re.findall(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?", text)]
-
-
-def _middlebury(text: str, path: str) -> StereoCalib:
-    """Middlebury 2014 ``calib.txt``: cam0=[f 0 cx; 0 f cy; 0 0 1], doffs, baseline (mm)."""
-    kv = dict(line.split("=", 1) for line in text.splitlines() if "=" in line)
-    cam0 = _numbers(kv.get("cam0", ""))
-    if len(cam0) != 9 or "baseline" not in kv:
-        raise DataFormatError(f"calib: {path} has no cam0=[3x3] and baseline= lines (Middlebury calib.txt)")
-    doffs = _numbers(kv.get("doffs", "0"))
-    return StereoCalib(
-        cam0[0], _numbers(kv["baseline"])[0] / 1000.0, cam0[2], cam0[5], doffs[0] if doffs else 0.0, path
-    )
-
-
-def _kitti(text: str, path: str) -> StereoCalib:
-    """KITTI ``calib_cam_to_cam.txt`` (P_rect_02 / P_rect_03) or an object-benchmark calib (P2 / P3):
-    B = (P2[0, 3] - P3[0, 3]) / f (m)."""
-    rows = {}
-    for line in text.splitlines():
-        if ":" in line:
-            k, v = line.split(":", 1)
-            rows[k.strip()] = _numbers(v)
-    for a, b in (("P_rect_02", "P_rect_03"), ("P2", "P3")):
-        if len(rows.get(a, [])) == 12 and len(rows.get(b, [])) == 12:
-            p2, p3 = rows[a], rows[b]
-            f = p2[0]
-            return StereoCalib(f, (p2[3] - p3[3]) / f if f else float("nan"), p2[2], p2[6], 0.0, path)
-    raise DataFormatError(f"calib: {path} has no P_rect_02/P_rect_03 (or P2/P3) rows of 12 numbers (KITTI)")
-
-
-def _opencv(path: str) -> StereoCalib:
-    """OpenCV FileStorage (YAML or JSON): ``focal_px`` (or ``fx``, or a 3x3 ``K`` / ``camera_matrix``
-    / ``M1``), ``baseline_m`` (or ``baseline``, m; or ``T``, the stereo translation, whose norm is
-    taken in the unit ``T_unit_m`` says, default 1 m), optional ``cx``, ``cy``, ``doffs``."""
-    import cv2
-
-    try:
-        fs = cv2.FileStorage(path, cv2.FILE_STORAGE_READ | cv2.FILE_STORAGE_FORMAT_AUTO)
-    except cv2.error as e:
-        raise DataFormatError(f"calib: OpenCV cannot read {path} as YAML or JSON ({str(e).strip()[:120]})") from None
-    try:
-
-        def num(*names):
-            for n in names:
-                node = fs.getNode(n)
-                if not node.empty() and (node.isReal() or node.isInt()):
-                    return float(node.real())
-            return None
-
-        def mat(*names):
-            for n in names:
-                node = fs.getNode(n)
-                if not node.empty():
-                    m = node.mat()
-                    if m is not None:
-                        return np.asarray(m, np.float64)
-            return None
-
-        k = mat("K", "camera_matrix", "M1")
-        f, cx, cy = num("focal_px", "fx"), num("cx"), num("cy")
-        if k is not None and k.shape == (3, 3):
-            f, cx, cy = f or k[0, 0], cx if cx is not None else k[0, 2], cy if cy is not None else k[1, 2]
-        b = num("baseline_m", "baseline")
-        if b is None:
-            t = mat("T")
-            if t is not None and t.size == 3:
-                b = float(np.linalg.norm(t)) * (num("T_unit_m") or 1.0)
-        if f is None or b is None or cx is None or cy is None:
-            raise DataFormatError(
-                f"calib: {path} needs focal_px (or fx or K), cx, cy (or K) and baseline_m (or T) (OpenCV YAML/JSON)"
-            )
-        return StereoCalib(f, b, cx, cy, num("doffs") or 0.0, path)
-    finally:
-        fs.release()
-
-
-def read_calib(path: "str | os.PathLike") -> StereoCalib:
-    """A stereo calibration from a Middlebury ``calib.txt``, a KITTI calibration file or an OpenCV
-    YAML/JSON file (by content: ``cam0=``, ``P_rect_02:`` / ``P2:``, else OpenCV FileStorage)."""
-    path = str(path)
-    try:
-        text = Path(path).read_text(errors="replace")
-    except FileNotFoundError:
-        raise InvalidValueError(f"calib: {path!r} does not exist") from None
-    except IsADirectoryError:
-        raise InvalidValueError(f"calib: {path!r} is a folder, not a calibration file") from None
-    if re.search(r"^\s*cam0\s*=", text, flags=re.M):
-        return _middlebury(text, path)
-    if re.search(r"^\s*(P_rect_02|P2)\s*:", text, flags=re.M):
-        return _kitti(text, path)
-    if path.lower().endswith((".yml", ".yaml", ".json", ".xml")) or text.lstrip().startswith(("%YAML", "{")):
-        return _opencv(path)
-    raise DataFormatError(
-        f"calib: {path} is not a Middlebury calib.txt, a KITTI calibration or an OpenCV YAML/JSON file"
-    )
-
-
 def read_image(path: "str | os.PathLike", bits: Optional[int] = None) -> np.ndarray:
     """An image as the stereo model takes it: uint8, RGB (H, W, 3) or gray (H, W). 16-bit files are
-    brought to 8 bits by dropping the low bits: ``bits`` is the camera's depth (default 16; a 12-bit
-    camera's values 0..4095 need ``bits=12``)."""
+    brought to 8 bits by dropping the low bits: ``bits`` is the camera's depth, 8..16 (default 16; a
+    12-bit camera's values 0..4095 need ``bits=12``); a 16-bit file whose values all fit in 12 bits, read
+    with the default, warns (``UserWarning``) that it comes out dark. 8-bit files are returned as they
+    are, with ``bits`` None or 1..8. ``bits`` outside 1..16, or beyond the file's own depth, is an
+    ``InvalidValueError``."""
     import cv2
 
+    if bits is not None and (
+        isinstance(bits, (bool, np.bool_)) or not isinstance(bits, (int, np.integer)) or not 1 <= bits <= 16
+    ):
+        raise InvalidValueError(f"bits: expected None or an integer 1..16 (the camera's bit depth), got {bits!r}")
     img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if img is None:
         raise InvalidValueError(f"image: OpenCV could not read {str(path)!r} (missing, or not an image)")
@@ -175,12 +63,25 @@ def read_image(path: "str | os.PathLike", bits: Optional[int] = None) -> np.ndar
         img = img[..., :3]
     if img.dtype == np.uint16:
         b = 16 if bits is None else int(bits)
-        if not 9 <= b <= 16:
-            raise InvalidValueError(f"bits: expected 9..16 for a 16-bit image, got {bits!r}")
-        if int(img.max(initial=0)) >= 1 << b:
-            raise InvalidValueError(f"bits: {str(path)!r} has values up to {int(img.max())}, beyond {b} bits")
+        if not 8 <= b <= 16:
+            raise InvalidValueError(f"bits: expected 8..16 for a 16-bit image, got {bits!r} for {str(path)!r}")
+        top = int(img.max(initial=0))
+        if top >= 1 << b:
+            raise InvalidValueError(f"bits: {str(path)!r} has values up to {top}, beyond {b} bits")
+        if b == 16 and top < 1 << 12:
+            # Such files are 8- to 12-bit data in a 16-bit container; read as 16 bits they are near black.
+            warnings.warn(
+                f"image: {str(path)!r} is a 16-bit file whose maximum value is {top}, so read as 16 bits "
+                f"(bits={bits!r}) it comes out at most {top >> 8} of 255; if the camera has fewer bits, give "
+                f"them (--bits / bits={max(8, top.bit_length())})",
+                UserWarning,
+                stacklevel=2,
+            )
         img = (img >> (b - 8)).astype(np.uint8)
-    elif img.dtype != np.uint8:
+    elif img.dtype == np.uint8:
+        if bits is not None and bits > 8:
+            raise InvalidValueError(f"bits: {str(path)!r} is an 8-bit image: expected None or 1..8, got {bits!r}")
+    else:
         raise InvalidValueError(f"image: expected an 8- or 16-bit image, got {img.dtype} in {str(path)!r}")
     if img.ndim == 3 and img.shape[2] == 1:
         img = img[..., 0]
