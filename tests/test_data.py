@@ -519,3 +519,33 @@ def test_middlebury_split_resumes_and_never_replaces_finished_work(tmp_path, cap
     for bad in (["--videos", "0"], ["--videos", "99"], ["--frames", "0"], ["--seed", "-1"], ["--size", "64x64"]):
         assert cli.main(base + bad) == 2, bad
         assert "Traceback" not in capsys.readouterr().err
+
+
+def test_sigint_stops_a_rendering_pool_promptly_and_quietly(tmp_path):
+    """Issue 36 row 17: SIGINT to ``dataset generate --workers 2`` rendered every remaining video before
+    exiting, and a Ctrl-C to the process group printed each worker's traceback. Now the workers ignore
+    SIGINT, the parent terminates them: exit 130 within a second or two, one line, the finished
+    videos kept (a rerun resumes them)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    cmd = [sys.executable, "-m", "dualexpo.cli", "dataset", "generate", "--split", "train", "--videos", "60"]
+    cmd += ["--frames", "12", "--size", "192x64", "--workers", "2", "--out", str(tmp_path), "--no-progress"]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    root = tmp_path / "train"
+    t0 = time.monotonic()
+    while not list(root.glob("video_*/done.json")) and time.monotonic() - t0 < 120:
+        time.sleep(0.1)
+    assert list(root.glob("video_*/done.json")), "no video finished in 2 minutes"
+    os.killpg(p.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole group
+    t1 = time.monotonic()
+    out, err = p.communicate(timeout=60)
+    waited = time.monotonic() - t1
+    finished = len(list(root.glob("video_*/done.json")))
+    assert p.returncode == 130, (p.returncode, err)
+    assert waited < 5.0, f"took {waited:.1f} s to stop"
+    assert "Traceback" not in err and err.strip().count("\n") == 0, err
+    assert 1 <= finished < 60

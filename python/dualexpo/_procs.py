@@ -8,7 +8,7 @@ import os
 import signal
 import sys
 
-__all__ = ["die_with_parent"]
+__all__ = ["die_with_parent", "quiet_worker", "stop_executor"]
 
 _PR_SET_PDEATHSIG = 1
 
@@ -27,3 +27,23 @@ def die_with_parent() -> None:
         return
     if os.getppid() == 1:
         os._exit(1)
+
+
+def quiet_worker() -> None:
+    """A pool initializer: ``die_with_parent``, and SIGINT ignored, so that a Ctrl-C to the terminal's
+    process group stops the parent alone (which then stops its workers) instead of printing each
+    worker's traceback."""
+    die_with_parent()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def stop_executor(ex) -> None:
+    """Stops a ``concurrent.futures.ProcessPoolExecutor`` now: queued jobs cancelled, running workers
+    terminated (``shutdown`` alone waits for the running jobs to finish)."""
+    procs = list(getattr(ex, "_processes", {}).values())  # CPython's executor keeps its workers here
+    ex.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        if p.is_alive():
+            p.terminate()
+    for p in procs:
+        p.join(timeout=5)

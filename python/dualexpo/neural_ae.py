@@ -291,9 +291,9 @@ def tabulate(
         import multiprocessing as mp
 
         ctx = mp.get_context("spawn")
-        from ._procs import die_with_parent
+        from ._procs import quiet_worker
 
-        with ctx.Pool(max(1, workers), initializer=die_with_parent) as pool:
+        with ctx.Pool(max(1, workers), initializer=quiet_worker) as pool:  # leaving it terminates the workers
             it = pool.imap(_tab_one, [jobs[i] for i in todo], chunksize=4)
             for n_done, (i, r) in enumerate(
                 track(zip(todo, it), progress, desc="neural-ae table", unit="sample", total=len(todo))

@@ -418,10 +418,11 @@ def generate(
     else:
         import multiprocessing as mp
 
-        from .._procs import die_with_parent
+        from .._procs import quiet_worker
 
-        pool = mp.get_context("fork" if hasattr(os, "fork") else "spawn").Pool(workers, initializer=die_with_parent)
+        pool = mp.get_context("fork" if hasattr(os, "fork") else "spawn").Pool(workers, initializer=quiet_worker)
         it = pool.imap_unordered(_make_one, jobs)
+    ok = False
     try:
         if progress:
             try:
@@ -432,9 +433,12 @@ def generate(
                 pass
         for r in it:
             done.append(r)
+        ok = True
     finally:
         if workers != 1:
-            pool.close()
+            # Interrupted (Ctrl-C) or failed: the workers stop now, the finished videos stay (each is
+            # complete once its done.json is written; an unfinished one is rendered again on resume).
+            pool.close() if ok else pool.terminate()
             pool.join()
     made = [r for r in done if r[1] > 0]
     n_frames = len(made) * frames

@@ -606,13 +606,18 @@ def _execute(
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
-        from .._procs import die_with_parent
+        from .._procs import quiet_worker, stop_executor
 
-        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=die_with_parent) as ex:
+        ex = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=quiet_worker)
+        try:
             futs = {ex.submit(run_job, j, cd, str(cache_dir), key): j["id"] for j in jobs}
             for fu in as_completed(futs):
                 results[futs[fu]] = fu.result()
                 next(it, None)
+        except BaseException:  # Ctrl-C or a failed job: stop the others now (finished jobs are cached)
+            stop_executor(ex)
+            raise
+        ex.shutdown()
     elif engine == "ray":
         try:
             import ray
