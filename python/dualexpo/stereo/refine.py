@@ -51,6 +51,10 @@ class RefineConfig:
     dilations: Tuple[int, ...] = _opt((1, 2, 4, 8, 1, 1), "dilation of each residual block (half resolution)")
     cue_radius: int = _opt(2, "the cost cue's disparities either side of SGM's estimate")
     disp_scale: float = _opt(64.0, "disparities are fed as d / disp_scale")
+    # "relative": the network sees d minus its image mean, so that what it learns cannot depend on the
+    # range of the training worlds' disparities (the rendered worlds' are mostly far; real scenes' near);
+    # "absolute": d itself.
+    disparity: str = _opt("relative", "what the network sees of SGM's disparity: relative or absolute")
 
     def __post_init__(self) -> None:
         if not isinstance(self.width, int) or not 1 <= self.width <= 256:
@@ -59,6 +63,8 @@ class RefineConfig:
             raise InvalidValueError(f"dilations: expected positive integers, got {self.dilations!r}")
         if not isinstance(self.cue_radius, int) or not 0 <= self.cue_radius <= 8:
             raise InvalidValueError(f"cue_radius: expected 0..8, got {self.cue_radius!r}")
+        if self.disparity not in ("relative", "absolute"):
+            raise InvalidValueError(f"disparity: expected 'relative' or 'absolute', got {self.disparity!r}")
         if not (self.disp_scale > 0 and np.isfinite(self.disp_scale)):
             raise InvalidValueError(f"disp_scale: expected a positive number, got {self.disp_scale!r}")
 
@@ -75,6 +81,7 @@ class RefineConfig:
     @classmethod
     def from_dict(cls, d: Dict[str, Any]) -> "RefineConfig":
         known = {k: v for k, v in d.items() if k in cls.__dataclass_fields__}
+        known.setdefault("disparity", "absolute")  # checkpoints from before the setting saw d itself
         if "dilations" in known:
             known["dilations"] = tuple(known["dilations"])
         return cls(**known)
@@ -158,8 +165,9 @@ class RefineNet(nn.Module):
         img = x[:, :3]
         mu = img.mean(dim=(1, 2, 3), keepdim=True)
         sd = img.std(dim=(1, 2, 3), keepdim=True).clamp_min(1e-3)
-        x = torch.cat([(img - mu) / sd, x[:, 3:]], dim=1)
         d = x[:, 3:4] * self.cfg.disp_scale
+        rel = x[:, 3:4] - x[:, 3:4].mean(dim=(2, 3), keepdim=True) if self.cfg.disparity == "relative" else x[:, 3:4]
+        x = torch.cat([(img - mu) / sd, rel, x[:, 4:]], dim=1)
         f = F.leaky_relu(self.head(x), 0.2)
         y = self.blocks(F.leaky_relu(self.down(f), 0.2))
         y = F.interpolate(y, size=f.shape[-2:], mode="bilinear", align_corners=False)

@@ -269,7 +269,9 @@ def train(
     logged metrics. A ``last.pt`` from other settings, or one already past ``cfg.steps``, is an error."""
     cfg = cfg or RefineTrainConfig()
     samples, man = load_cache(cache)
-    rcfg = net_cfg or RefineConfig.from_dict(man["refine_inputs"])
+    rcfg = net_cfg or RefineConfig.from_dict(
+        {**RefineConfig().as_dict(), "cue_radius": man["refine_inputs"]["cue_radius"]}
+    )
     if rcfg.cue_radius != man["refine_inputs"]["cue_radius"]:
         raise InvalidValueError("net_cfg: its cue_radius differs from the cache's inputs")
     out = Path(out)
@@ -365,6 +367,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     t.add_argument("--lr", type=float, default=d.lr)
     t.add_argument("--seed", type=int, default=d.seed)
     t.add_argument("--width", type=int, default=RefineConfig.width)
+    t.add_argument("--disparity", choices=("relative", "absolute"), default=RefineConfig.disparity)
     t.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
     t.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
@@ -385,7 +388,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                 a.cache,
                 a.out,
                 RefineTrainConfig(steps=a.steps, batch=a.batch, lr=a.lr, seed=a.seed),
-                RefineConfig(width=a.width),
+                RefineConfig(width=a.width, disparity=a.disparity),
                 progress=not a.no_progress,
             )
             print(json.dumps(m))
