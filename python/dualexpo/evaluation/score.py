@@ -67,6 +67,8 @@ def samples(root: Path, layout: str, gt_scale: float = 3.0) -> List[Dict]:
     def pfm_disp(p):
         def load():
             d = read_pfm(p)
+            if d.ndim != 2:  # a colour PFM ('PF') is no disparity map
+                raise DataFormatError(f"gt: {p}: expected a one-channel PFM ('Pf'), got {d.shape[2]} channels ('PF')")
             return np.where(np.isfinite(d) & (d > 0), d, np.nan).astype(np.float32)
 
         return load

@@ -133,6 +133,11 @@ class _Lookup(torch.autograd.Function):
         return (None, None, *[torch.from_numpy(x) for x in grads])
 
 
+# The largest band volume a CorrPyramid builds (values; float32: 8 GiB): beyond it a bad max_disp is a
+# named error, not a MemoryError from deep inside the allocation.
+MAX_VOLUME_CELLS = 1 << 31
+
+
 class CorrPyramid:
     """The band volume of two feature maps (B, C, H, W) and its pyramid; call with the current
     disparity (B, 1, H, W) or (B, H, W) in level-0 px for the (B, levels (2r + 1), H, W) lookup.
@@ -158,6 +163,14 @@ class CorrPyramid:
             raise InvalidValueError(
                 f"max_disp, num_levels, radius: expected max_disp >= 2^(levels-1), levels >= 1, "
                 f"radius >= 0, got {max_disp}, {num_levels}, {radius}"
+            )
+        b, _, h, w = fmap1.shape
+        cells = int(b) * int(h) * int(w) * int(max_disp)
+        if cells > MAX_VOLUME_CELLS:
+            raise InvalidValueError(
+                f"max_disp: the band volume B x H x W x max_disp = {b} x {h} x {w} x {max_disp} holds {cells} values "
+                f"({cells * 4 / 2**30:.1f} GiB), above {MAX_VOLUME_CELLS}; a band wider than the feature map "
+                f"({w} columns) finds nothing more"
             )
         if impl == "auto":
             impl = "rust" if fmap1.device.type == "cpu" and fmap1.dtype in (torch.float32, torch.float64) else "torch"
