@@ -536,14 +536,19 @@ def test_sigint_stops_a_rendering_pool_promptly_and_quietly(tmp_path):
     cmd += ["--frames", "12", "--size", "192x64", "--workers", "2", "--out", str(tmp_path), "--no-progress"]
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     root = tmp_path / "train"
-    t0 = time.monotonic()
-    while not list(root.glob("video_*/done.json")) and time.monotonic() - t0 < 120:
-        time.sleep(0.1)
-    assert list(root.glob("video_*/done.json")), "no video finished in 2 minutes"
-    os.killpg(p.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole group
-    t1 = time.monotonic()
-    out, err = p.communicate(timeout=60)
-    waited = time.monotonic() - t1
+    try:
+        t0 = time.monotonic()
+        while not list(root.glob("video_*/done.json")) and time.monotonic() - t0 < 120:
+            time.sleep(0.1)
+        assert list(root.glob("video_*/done.json")), "no video finished in 2 minutes"
+        os.killpg(p.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole group
+        t1 = time.monotonic()
+        out, err = p.communicate(timeout=60)
+        waited = time.monotonic() - t1
+    finally:  # a run that did not stop must not outlive the test
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
     finished = len(list(root.glob("video_*/done.json")))
     assert p.returncode == 130, (p.returncode, err)
     assert waited < 5.0, f"took {waited:.1f} s to stop"
