@@ -838,3 +838,20 @@ def test_depth_cli_refuses_outputs_it_cannot_write(tmp_path, capsys):
         assert not (tmp_path / "missing").exists() and not (tmp_path / "d.pfm").exists()
     assert main(base + ["--out", str(tmp_path / "d.pfm"), "--vis", str(tmp_path / "v.png")]) == 0
     assert (tmp_path / "d.pfm").exists() and (tmp_path / "v.png").exists()
+
+
+def test_the_updates_start_from_a_given_disparity():
+    """Issue 35 item 1: ``disp_init`` (RAFT-Stereo's flow_init) starts the GRU from a disparity, e.g.
+    SGM's: 0 everywhere gives the default result bit for bit; another start gives another result,
+    closer to it after one iteration; a map of the wrong shape is a named error."""
+    rng = np.random.default_rng(3)
+    left = rng.integers(0, 255, (48, 80, 3), dtype=np.uint8)
+    right = np.roll(left, -4, axis=1)
+    m = DualExposureStereo.from_pretrained(precision="float32")
+    zero = np.zeros((48, 80), np.float32)
+    np.testing.assert_array_equal(m(left, right, iters=1, disp_init=zero), m(left, right, iters=1))
+    far = np.full((48, 80), 30.0, np.float32)
+    d_far = m(left, right, iters=1, disp_init=far)
+    assert np.abs(d_far - 30.0).mean() < np.abs(m(left, right, iters=1) - 30.0).mean()
+    with pytest.raises(InvalidValueError, match="disp_init"):
+        m(left, right, disp_init=zero[:-1])

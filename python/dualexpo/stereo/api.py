@@ -348,10 +348,13 @@ class DualExposureStereo:
         iters: Optional[int] = None,
         flows=None,
         _features=None,
+        disp_init=None,
     ):
         """``flows``: optional (flow_left, flow_right), each float32 (H, W, 2) px from frame 1 to frame 2
         (img1(x) ~ img2(x + flow(x)); NaN = no match, frame 2 gets no weight there), e.g. from a learned
-        flow network or the ground truth, instead of DIS (numpy input only)."""
+        flow network or the ground truth, instead of DIS (numpy input only). ``disp_init``: a disparity
+        float32 (H, W) px of frame 1's left view (numpy input only; e.g. ``DualExposureSGM``'s) that the
+        updates start from instead of 0 (RAFT-Stereo's ``flow_init``; torch runtime only)."""
         numpy_in = isinstance(left1, np.ndarray)
         for name, img in (("right1", right1), ("left2", left2), ("right2", right2)):
             if img is not None and isinstance(img, np.ndarray) != numpy_in:
@@ -403,6 +406,15 @@ class DualExposureStereo:
                 ratio=torch.tensor(ratios, device=self.device),
                 features=_features,
             )
+        if disp_init is not None:
+            d0 = np.asarray(disp_init, np.float32) if numpy_in else None
+            if d0 is None or d0.shape != tuple(l1.shape[-2:]) or not np.isfinite(d0).all():
+                raise InvalidValueError(
+                    f"disp_init: expected a finite float32 (H, W) = {tuple(l1.shape[-2:])} map with numpy images"
+                )
+            if self._onnx is not None:
+                raise InvalidValueError("disp_init: the exported graphs start from 0; use runtime='torch'")
+            kw["disp_init"] = torch.from_numpy(d0)[None, None].to(self.device)
         if self._onnx is not None:  # the exported graph (the flows and the ratio as computed above)
             kw.pop("features", None)
             out = self._onnx(l1, r1, iters=iters, **kw)

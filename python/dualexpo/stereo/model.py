@@ -9,6 +9,7 @@ disparity predictions (B, 1, H, W) in px of frame 1's left view, one per iterati
 
 from __future__ import annotations
 
+import functools
 from typing import List, Optional, Tuple
 
 import torch
@@ -300,7 +301,7 @@ class RAFTStereo(nn.Module):
             out.append(torch.clamp(r, max=1.0) * fuse(i1, i2w, self._weight(i1), w2w * self._soft_match(ok, conf)))
         return out[0], out[1]
 
-    def _run(self, fmap_l, fmap_r, ctx_src, iters, final_only=False):
+    def _run(self, fmap_l, fmap_r, ctx_src, iters, final_only=False, disp_init=None):
         cfg = self.cfg
         dt = self.dtype
         ctx = self.cproj(ctx_src.to(dt)) if self.cnet is None else self.cnet(ctx_src)
@@ -315,6 +316,8 @@ class RAFTStereo(nn.Module):
         b, _, h, w = fmap_l.shape
         # The disparity stays float32 whatever the network's dtype (bfloat16 would round it to 1/128).
         disp = torch.zeros(b, 1, h, w, dtype=torch.float32, device=fmap_l.device)
+        if disp_init is not None:  # RAFT-Stereo's flow_init: the full-resolution px, pooled to the grid
+            disp = _pool_to(disp_init.float(), (int(h), int(w))) / float(cfg.factor)
         preds = []
         nl = len(hs)
         for it in range(iters):
@@ -357,18 +360,22 @@ class RAFTStereo(nn.Module):
         iters: Optional[int] = None,
         features=None,
         final_only: bool = False,
+        disp_init=None,
     ) -> List[torch.Tensor]:
         """``features``: (l1, r1, l2, r2) from ``encode`` (feature fusion only), instead of encoding here.
         ``final_only``: upsample only the last iteration's disparity (inference; the list has one entry,
-        equal to the last of the full list), instead of every iteration's (the sequence loss)."""
+        equal to the last of the full list), instead of every iteration's (the sequence loss).
+        ``disp_init``: (B, 1, H, W) px of frame 1's left view to start the updates from (e.g.
+        ``DualExposureSGM``'s), instead of 0 (RAFT-Stereo's ``flow_init``)."""
         cfg, fcfg = self.cfg, self.fcfg
         iters = iters or cfg.iters
         h, w = left1.shape[-2:]
         pad = self._pad
 
-        left1, right1, left2, right2, flow_left, flow_right = map(
-            pad, (left1, right1, left2, right2, flow_left, flow_right)
+        left1, right1, left2, right2, flow_left, flow_right, disp_init = map(
+            pad, (left1, right1, left2, right2, flow_left, flow_right, disp_init)
         )
+        run = functools.partial(self._run, final_only=final_only, disp_init=disp_init)
         dual = left2 is not None and fcfg.fusion != "none"
         # From the flows as given (``_prewarp`` replaces them by match masks).
         confs = (
@@ -378,7 +385,7 @@ class RAFTStereo(nn.Module):
         )
         if not dual:
             fl, fr = self._features(self._prep(left1), self._prep(right1))
-            preds = self._run(fl, fr, fl if self.cnet is None else self._prep(left1), iters, final_only)
+            preds = run(fl, fr, fl if self.cnet is None else self._prep(left1), iters)
         elif fcfg.fusion == "feature":
             matches = (None, None)
             if fcfg.warp == "images" and fcfg.motion and flow_left is not None:
@@ -395,14 +402,15 @@ class RAFTStereo(nn.Module):
                 if fcfg.context == "frame1" or self.cnet is None
                 else self._fused_context(left1, left2, flow_left, ratio, confs[0], matches[0])
             )
-            preds = self._run(fl, fr, fl if self.cnet is None else self._prep(ctx), iters, final_only)
+            preds = run(fl, fr, fl if self.cnet is None else self._prep(ctx), iters)
         elif fcfg.fusion == "image":
             fused = self._fuse_images((left1, right1, left2, right2), (flow_left, flow_right), ratio, confs)
             fl, fr = self._features(self._prep(fused[0]), self._prep(fused[1]))
-            preds = self._run(fl, fr, fl if self.cnet is None else self._prep(fused[0]), iters, final_only)
+            preds = run(fl, fr, fl if self.cnet is None else self._prep(fused[0]), iters)
         else:  # "disparity": one pass per pair, fused per iteration with the weights of frame 1's left view
-            p1 = self.forward(left1, right1, iters=iters, final_only=final_only)
-            p2 = self.forward(left2, right2, iters=iters, final_only=final_only)
+            init = None if disp_init is None else disp_init[..., :h, :w]
+            p1 = self.forward(left1, right1, iters=iters, final_only=final_only, disp_init=init)
+            p2 = self.forward(left2, right2, iters=iters, final_only=final_only, disp_init=init)
             w1 = self._weight(left1)
             fz, ok = self._motion(flow_left, left1)
             w2w, valid = warp(self._weight(left2), fz)
