@@ -156,7 +156,8 @@ def test_depth_cli_runs_the_exported_graph(runtime, tmp_path, capsys, monkeypatc
         ["--left1", ims[0], "--right1", ims[1]],
         ["--left1", ims[0], "--right1", ims[1], "--left2", ims[0], "--right2", ims[1], "--ev1", "0", "--ev2", "1"],
     ):
-        base = ["depth", "--method", "network", *frames, "--precision", "float32"]
+        # --overwrite: the second pair writes the names the first wrote (issue 36: refused without it).
+        base = ["depth", "--method", "network", *frames, "--precision", "float32", "--overwrite"]
         assert main(base + ["--out", str(tmp_path / "t.pfm")]) == 0
         assert main(base + ["--runtime", runtime, "--out", str(tmp_path / "o.pfm")]) == 0
         assert np.abs(read_pfm(tmp_path / "o.pfm") - read_pfm(tmp_path / "t.pfm")).max() < 1e-3
@@ -278,7 +279,8 @@ def test_score_finds_each_layout_and_scores_predictions_by_hand(tmp_path, capsys
     assert (out / "pred" / "000000_10.pfm").exists() and "mean" in capsys.readouterr().out
     assert main(["score", "--gt", str(tmp_path / "pred"), "--out", str(out)]) == 2
     assert "none of the layouts" in capsys.readouterr().err
-    assert main(["score", "--gt", str(roots["kitti2015"]), "--pred", str(tmp_path), "--out", str(out)]) == 2
+    argv = ["score", "--gt", str(roots["kitti2015"]), "--pred", str(tmp_path), "--out", str(out), "--overwrite"]
+    assert main(argv) == 2  # --overwrite: out holds the first run's score.json (issue 36)
     assert "000000_10" in capsys.readouterr().err
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import logging
 import math
+import re
 import sys
 from typing import List, Optional
 
@@ -12,6 +13,39 @@ from . import __version__
 
 # --overwrite of every command that renders videos into a folder.
 _OVERWRITE = "render again the finished videos other settings made (deleting them); without it: an error"
+# --overwrite of the commands that write files of names they choose (``outputs``).
+_OVERWRITE_FILES = (
+    "replace the files of the names this run writes that exist already (an earlier run's); other files "
+    "there stay as they are; without it: an error"
+)
+
+
+def _int_at_least(lo: int, note: str = ""):
+    """An argparse ``type``: an integer >= ``lo``; anything else is argparse's usage error naming the
+    option (exit 2). ``note`` says what ``lo`` means where it is special ("0: none")."""
+
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            v = None
+        if v is None or v < lo:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {lo}{note}, got {text!r}")
+        return v
+
+    parse.__name__ = f"integer >= {lo}"
+    return parse
+
+
+def _positive_float(text: str) -> float:
+    """An argparse ``type``: a finite number > 0."""
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
+    return v
 
 
 def _add_dataclass_arguments(p: argparse.ArgumentParser, cls, skip=(), unset: bool = False, describe=None) -> None:
@@ -100,9 +134,11 @@ def _fusion_switches(args: argparse.Namespace) -> dict:
 
 
 def _demo(args: argparse.Namespace) -> int:
+    from . import outputs
     from .demo import run_demo
     from .formation import CameraModel
 
+    outputs.folder(args.out, "out")
     camera = CameraModel.paper() if args.camera == "paper" else CameraModel()
     s = run_demo(
         args.out,
@@ -197,6 +233,9 @@ def _camera_run(args: argparse.Namespace) -> int:
             raise InvalidValueError(f"--{flag.replace('_', '-')}: expected a finite number > 0, got {v}")
     if args.frames < 1:
         raise InvalidValueError(f"--frames: expected an integer >= 1, got {args.frames}")
+    from . import outputs
+
+    outputs.folder(args.out, "out")
     if args.backend == "aravis":
         if not (args.left and args.right):
             print(
@@ -300,9 +339,15 @@ def _frames_of(arg: str, flag: str) -> list:
     return files
 
 
-def _sequence(args, read):
-    """(name, left, right) of each frame of --left/--right (alternating exposures) or --video."""
-    from .errors import InvalidValueError
+def _shape_text(img) -> str:
+    h, w = img.shape[:2]
+    return f"{w}x{h} {'gray' if img.ndim == 2 else 'RGB'}"
+
+
+def _sequence(args, read, files):
+    """(name, left, right) of each frame of --left/--right (``files``: their lists; alternating
+    exposures) or --video, and the frame count (None where the video does not say)."""
+    from .errors import InvalidValueError, ShapeError
 
     if args.video is not None:
         import cv2
@@ -329,23 +374,55 @@ def _sequence(args, read):
                 cap.release()
 
         return frames(), n
+    lefts, rights = files
+
+    def frames():
+        first = None  # (path, image) of the first left frame: every frame must match it
+        for a, b in zip(lefts, rights):
+            left, right = read(a), read(b)
+            first = first or (a, left)
+            for flag, path, img in (("left", a, left), ("right", b, right)):
+                if img.shape != first[1].shape:
+                    raise ShapeError(
+                        f"{flag}: {str(path)!r} is {_shape_text(img)}, expected {_shape_text(first[1])} like "
+                        f"{str(first[0])!r} (every frame of a sequence has one size and colour)"
+                    )
+            yield a.stem, left, right
+
+    return frames(), len(lefts)
+
+
+def _sequence_files(args):
+    """The --left and --right frame lists (as many of each), or None for --video."""
+    from .errors import InvalidValueError
+
+    if args.video is not None:
+        return None
     lefts, rights = _frames_of(args.left, "left"), _frames_of(args.right, "right")
     if len(lefts) != len(rights):
         raise InvalidValueError(f"right: expected as many frames as --left ({len(lefts)}), got {len(rights)}")
-    return ((a.stem, read(a), read(b)) for a, b in zip(lefts, rights)), len(lefts)
+    return lefts, rights
 
 
-def _depth_outputs(args) -> None:
-    """Every output checked before the network runs: a folder that exists, a known extension, a
-    calibration for a point cloud, an image format OpenCV/matplotlib can write."""
+def _depth_outputs(args, files, total):
+    """Every output checked before the network runs, as ``outputs.plan`` (returned): a folder that
+    exists, a known extension, a calibration for a point cloud, an image format matplotlib can
+    write; no input and no earlier file replaced (without --overwrite), no two frames on one name.
+    ``files``: the sequence's (lefts, rights) frame lists, ``total`` its frame count (a video's may
+    be unknown: None)."""
     from pathlib import Path
 
+    from . import outputs
     from .depthio import OUTPUTS
     from .errors import InvalidValueError
 
+    inputs = [args.calib, args.weights, args.left1, args.right1, args.left2, args.right2, args.video]
     if args.sequence:
-        if not Path(args.out_dir).is_dir():
-            raise InvalidValueError(f"out: {args.out_dir!r} is not a folder (sequences write one file per frame)")
+        out = outputs.folder(args.out_dir, "out", must_exist=True)
+        if not args.formats:
+            raise InvalidValueError(
+                f"formats: expected at least one of {sorted(SEQUENCE_FORMATS)}, got {args.formats_given!r}"
+            )
         for f in args.formats:
             if f not in SEQUENCE_FORMATS:
                 raise InvalidValueError(f"formats: expected some of {sorted(SEQUENCE_FORMATS)}, got {f!r}")
@@ -353,19 +430,33 @@ def _depth_outputs(args) -> None:
             raise InvalidValueError("formats: ply needs a calibration (--calib)")
         if args.vis is not None:
             raise InvalidValueError("vis: one pair's picture; a sequence draws one per frame with --formats vis")
-        return
+        # Frame t's outputs are made from frames (t, t + 1): every frame but the last names some.
+        if files is None:
+            sources = [(f"frame_{t:06d}", f"video frame {t}") for t in range(max((total or 0) - 1, 0))]
+            folders = {}
+        else:
+            lefts, rights = files
+            sources = [(a.stem, repr(str(a))) for a in lefts[:-1]]
+            folders = {p.parent: "--left" for p in lefts}
+            folders.update({p.parent: "--right" for p in rights if p.parent not in folders})
+            inputs += lefts + rights
+        targets = [
+            outputs.Target(out / f"{stem}{SEQUENCE_FORMATS[f]}", src) for stem, src in sources for f in args.formats
+        ]
+        return outputs.plan(targets, inputs, folders, overwrite=args.overwrite)
     for path in args.out_files:
-        if not Path(path).resolve().parent.is_dir():
-            raise InvalidValueError(f"out: the folder of {path!r} does not exist")
         ext = Path(path).suffix.lower()
         if ext not in OUTPUTS:
             raise InvalidValueError(f"out: {path!r}: expected one of {sorted(OUTPUTS)}")
         if ext == ".ply" and args.calib is None:
             raise InvalidValueError(f"out: {path!r}: a point cloud needs a calibration (--calib)")
+    targets = [outputs.Target(Path(p), f"--out {p!r}") for p in args.out_files]
     if args.vis is not None:
         from .data.viz import check_figure_path
 
         check_figure_path("vis", args.vis)
+        targets.append(outputs.Target(Path(args.vis), f"--vis {args.vis!r}"))
+    return outputs.plan(targets, inputs, overwrite=args.overwrite)
 
 
 # A sequence's outputs: one file per frame in --out, named after its left image.
@@ -458,14 +549,18 @@ def _depth(args: argparse.Namespace) -> int:
     args.out_dir = (args.out or ["depth_out"])[0]
     if args.sequence and len(args.out or []) > 1:
         raise InvalidValueError("out: a sequence writes into one folder (--out DIR); --formats picks the files")
-    args.formats = [f.strip() for f in (args.formats or "pfm,vis").split(",") if f.strip()]
+    args.formats_given = "pfm,vis" if args.formats is None else args.formats
+    # A format named twice is written once.
+    args.formats = list(dict.fromkeys(f.strip() for f in args.formats_given.split(",") if f.strip()))
     vis_range = _vis_range(args.vis_range)
-    _depth_outputs(args)
-    calib = read_calib(args.calib) if args.calib else None
 
     def read(p):
         return None if p is None else read_image(p, args.bits)
 
+    files = _sequence_files(args) if args.sequence else None
+    frames, total = _sequence(args, read, files) if args.sequence else (None, None)
+    plan = _depth_outputs(args, files, total)
+    calib = read_calib(args.calib) if args.calib else None
     model, name = _method_model(args)
     kw = {"iters": args.iters} if args.method == "network" else {}
     log = logging.getLogger("dualexpo")
@@ -476,10 +571,11 @@ def _depth(args: argparse.Namespace) -> int:
         if imgs[2] is not None and args.ev1 is None:  # after the call, which checked the images
             ratio = DualExposureStereo._ratio(imgs[0], imgs[2], None, None)
             print(f"exposures: frame 2 / frame 1 = {ratio:.3f} (2^{math.log2(ratio):+.2f}), estimated from the images")
-        for path in args.out_files:
-            write_disparity(path, disp, imgs[0], calib)
-        if args.vis:
-            save_picture(args.vis, disp, calib, vis_range, title=f"dualexpo {name}")
+        with plan.writing():
+            for path in args.out_files:
+                plan.write(path, lambda p: write_disparity(p, disp, imgs[0], calib), disp.nbytes)
+            if args.vis:
+                plan.write(args.vis, lambda p: save_picture(p, disp, calib, vis_range, title=f"dualexpo {name}"))
         if calib is not None:
             from .depthio import depth_m
 
@@ -493,7 +589,19 @@ def _depth(args: argparse.Namespace) -> int:
 
     from collections import deque
 
-    frames, total = _sequence(args, read)
+    out = Path(args.out_dir)
+    if plan.replaced:
+        # --overwrite replaces only the names this run writes: say what else of an earlier run stays.
+        ours = {p.name for p in plan.paths}
+        ends = tuple(SEQUENCE_FORMATS[f] for f in args.formats)
+        others = sorted(p.name for p in out.iterdir() if p.name.endswith(ends) and p.name not in ours)
+        if others:
+            log.warning(
+                "out: %s and %d other files in %s are not written by this run: left as they were",
+                others[0],
+                len(others) - 1,
+                out,
+            )
     recent = deque(maxlen=2)  # (name, left image) of frames t-1 and t
 
     def stream():
@@ -507,19 +615,19 @@ def _depth(args: argparse.Namespace) -> int:
         from tqdm import tqdm
 
         bar = tqdm(total=None if total is None else max(total - 1, 0), desc="depth", unit="pair")
-    out = Path(args.out_dir)
     n = 0
-    for disp in it:
-        name, left = recent[0]  # the disparity of frame t-1, from frames (t-1, t); its left image colours a PLY
-        for f in args.formats:
-            target = out / f"{name}{SEQUENCE_FORMATS[f]}"
-            if f == "vis":
-                save_picture(target, disp, calib, vis_range, title=name)
-            else:
-                write_disparity(target, disp, left, calib)
-        n += 1
-        if bar is not None:
-            bar.update(1)
+    with plan.writing():
+        for disp in it:
+            name, left = recent[0]  # the disparity of frame t-1, from frames (t-1, t); its left image colours a PLY
+            for f in args.formats:
+                target = out / f"{name}{SEQUENCE_FORMATS[f]}"
+                if f == "vis":
+                    plan.write(target, lambda p: save_picture(p, disp, calib, vis_range, title=name))
+                else:
+                    plan.write(target, lambda p: write_disparity(p, disp, left, calib), disp.nbytes)
+            n += 1
+            if bar is not None:
+                bar.update(1)
     if bar is not None:
         bar.close()
     if n == 0:
@@ -531,30 +639,37 @@ def _depth(args: argparse.Namespace) -> int:
 def _score(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from . import outputs
     from .data.io import write_json
-    from .evaluation.score import METRICS, score
-    from .errors import InvalidValueError
+    from .evaluation.score import METRICS, find_layout, samples, score
 
-    out = Path(args.out)
-    if not out.resolve().parent.is_dir():
-        raise InvalidValueError(f"out: the folder of {args.out!r} does not exist")
+    out = outputs.folder(args.out, "out")
+    root, layout = Path(args.gt), args.layout
+    if root.is_dir() and layout == "auto":
+        layout = find_layout(root)  # its named error before anything else
+    items = samples(root, layout, args.gt_scale) if root.is_dir() else []
+    # score.json, and the model's disparities in pred/ (one per image, named after it).
+    targets = [outputs.Target(out / "score.json", "the scores")]
+    if args.pred is None:
+        targets += [outputs.Target(out / "pred" / f"{s['name']}.pfm", f"image {s['name']!r}") for s in items]
+    inputs = [args.weights] + [s[k] for s in items for k in ("left", "right")]
+    plan = outputs.plan(targets, inputs, overwrite=args.overwrite, make_folders=True)
     model, save, name = None, None, None
     if args.pred is None:
         model, name = _method_model(args)
         save = out / "pred"
-        save.mkdir(parents=True, exist_ok=True)
-    res = score(
-        args.gt,
-        args.pred,
-        args.layout,
-        args.gt_scale,
-        model=model,
-        sgbm=args.sgbm,
-        save_pred=save,
-        progress=not args.no_progress,
-    )
-    out.mkdir(exist_ok=True)
-    write_json(out / "score.json", res)
+    with plan.writing():
+        res = score(
+            args.gt,
+            args.pred,
+            layout,
+            args.gt_scale,
+            model=model,
+            sgbm=args.sgbm,
+            save_pred=save,
+            progress=not args.no_progress,
+        )
+        plan.write(out / "score.json", lambda p: write_json(p, res))
     head = ["image"] + [f"{m} {k}" for m in res["methods"] for k in METRICS]
     lines = ["  ".join(f"{h:>14}" for h in head)]
     for image, row in list(res["per_image"].items()) + [("mean", res["mean"])]:
@@ -570,6 +685,7 @@ def _score(args: argparse.Namespace) -> int:
 def _export(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from . import outputs
     from .data.dataset import parse_size
     from .errors import InvalidValueError
     from .stereo import DualExposureStereo
@@ -577,15 +693,15 @@ def _export(args: argparse.Namespace) -> int:
 
     if Path(args.out).suffix.lower() != ".onnx":
         raise InvalidValueError(f"out: expected a .onnx file name, got {args.out!r}")
-    if not Path(args.out).resolve().parent.is_dir():
-        raise InvalidValueError(f"out: the folder of {args.out!r} does not exist")
+    if args.iters is not None and not 1 <= args.iters <= 256:
+        raise InvalidValueError(f"--iters: expected 1..256, got {args.iters}")
+    plan = outputs.plan([outputs.Target(Path(args.out), "--out")], [args.weights], overwrite=args.overwrite)
     size = parse_size(args.size)
     model = DualExposureStereo.from_pretrained(
         args.config, weights=args.weights, precision="float32", preset=args.preset, **_fusion_switches(args)
     )
-    if args.iters is not None and not 1 <= args.iters <= 256:
-        raise InvalidValueError(f"--iters: expected 1..256, got {args.iters}")
-    export_onnx(model.net, args.out, size, dual=args.dual, iters=args.iters)
+    with plan.writing():
+        plan.write(args.out, lambda p: export_onnx(model.net, p, size, dual=args.dual, iters=args.iters))
     inputs = "left1 right1 left2 right2 flow_left flow_right ratio" if args.dual else "left right"
     print(f"wrote {args.out}: {model.cfg.name} at {size[0]}x{size[1]}, inputs {inputs} -> disparity")
     return 0
@@ -680,7 +796,9 @@ def build_parser() -> argparse.ArgumentParser:
         "(default: memorial where present, else generated)",
     )
     d.add_argument("--camera", choices=["physical", "paper"], default="physical", help="image-formation recipe")
-    d.add_argument("--seed", type=int, default=0, help="seed of the noise and the generated scene (default 0)")
+    d.add_argument(
+        "--seed", type=_int_at_least(0), default=0, help="seed of the noise and the generated scene (default 0)"
+    )
     d.add_argument("--no-progress", action="store_true", help="no progress bar")
     d.add_argument("--no-depth", action="store_true", help="the exposure control only, without the stereo network")
     d.set_defaults(func=_demo)
@@ -750,7 +868,7 @@ def build_parser() -> argparse.ArgumentParser:
     dp.add_argument("--iters", type=int, default=None, help="network: refinement iterations (default: the config's)")
     dp.add_argument(
         "--max-disp",
-        type=int,
+        type=_int_at_least(1),
         default=None,
         help="disparities searched, px (default: the method's, SGM 128, the network's band 192)",
     )
@@ -776,7 +894,7 @@ def build_parser() -> argparse.ArgumentParser:
         nargs="+",
         default=None,
         help="one pair: the files to write, by extension (.pfm .png .npy .ply; default disparity.pfm); "
-        "a sequence: the folder (default depth_out, which must exist)",
+        "a sequence: the folder (default depth_out, which must exist; not a folder --left or --right reads)",
     )
     dp.add_argument(
         "--formats",
@@ -784,6 +902,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="sequence: what to write per frame, of pfm,png,npy,ply,vis (default pfm,vis)",
     )
     dp.add_argument("--vis", default=None, help="one pair: a picture with a colour bar (.png, .jpg, .pdf, .svg)")
+    dp.add_argument("--overwrite", action="store_true", help=_OVERWRITE_FILES)
     dp.add_argument("--vis-range", default=None, help="MIN,MAX of the picture's colour bar (px, or m with --calib)")
     dp.add_argument("--no-progress", action="store_true", help="no progress bar (sequences)")
     dp.set_defaults(func=_depth)
@@ -820,6 +939,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="network precision (default float32)",
     )
     sc.add_argument("--out", default="score_out", help="output folder: score.json, and pred/ when the model runs")
+    sc.add_argument("--overwrite", action="store_true", help=_OVERWRITE_FILES)
     sc.add_argument("--no-progress", action="store_true", help="no progress bar")
     sc.set_defaults(func=_score)
     _record_network_defaults(sc)
@@ -833,6 +953,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_fusion_arguments(ex)
     ex.add_argument("--out", default="dualexpo.onnx", help="the .onnx file (default dualexpo.onnx)")
+    ex.add_argument("--overwrite", action="store_true", help="replace --out if it exists (without it: an error)")
     ex.set_defaults(func=_export)
     tr = sub.add_parser("train", help="train the stereo network (single-exposure, then dual-exposure fine-tuning)")
     tr.add_argument(
@@ -856,8 +977,12 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help=_OVERWRITE,
     )
-    tr.add_argument("--videos", type=int, default=60, help="training videos (scenes) to render and use (default 60)")
-    tr.add_argument("--frames", type=int, default=8, help="frames per driving video (default 8; things: 2)")
+    tr.add_argument(
+        "--videos", type=_int_at_least(1), default=60, help="training videos (scenes) to render and use (default 60)"
+    )
+    tr.add_argument(
+        "--frames", type=_int_at_least(1), default=8, help="frames per driving video (default 8; things: 2)"
+    )
     tr.add_argument(
         "--size", default=None, help="WIDTHxHEIGHT of the training videos (default: 320x96; things: 448x320)"
     )
@@ -914,7 +1039,10 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--middlebury-warmup", type=int, default=None, help="first scored frame of the Middlebury videos")
     _add_fusion_arguments(ev, ablations=False)
     ev.add_argument(
-        "--fps-seconds", type=float, default=None, help="time per controller in the FPS measurement (default 1)"
+        "--fps-seconds",
+        type=_positive_float,
+        default=None,
+        help="time per controller in the FPS measurement (default 1)",
     )
     ev.add_argument(
         "--engine",
@@ -922,7 +1050,7 @@ def build_parser() -> argparse.ArgumentParser:
         default="process",
         help="process pool (default), serial, or a Ray cluster (optional extra)",
     )
-    ev.add_argument("--workers", type=int, default=None, help="parallel videos (default: 2)")
+    ev.add_argument("--workers", type=_int_at_least(1), default=None, help="parallel videos (default: 2)")
     ev.add_argument("--no-progress", action="store_true", help="no progress bar")
     ev.set_defaults(func=_eval)
     cam = sub.add_parser("camera", help="the live stereo camera loop (GenICam through Aravis, or simulated)")
@@ -946,11 +1074,13 @@ def build_parser() -> argparse.ArgumentParser:
     cr.add_argument(
         "--out", default="camera_out", help="output folder: frames.jsonl, run.json, pairs (default camera_out)"
     )
-    cr.add_argument("--save-every", type=int, default=10, help="save every k-th pair as PNG (0: none)")
+    cr.add_argument(
+        "--save-every", type=_int_at_least(0, " (0: none)"), default=10, help="save every k-th pair as PNG (0: none)"
+    )
     cr.add_argument("--exposure-ref-ms", type=float, default=5.0, help="the exposure EV 0 means (ms)")
     cr.add_argument("--shutter-max-ms", type=float, default=1000 / 30, help="longest shutter before gain (ms)")
     cr.add_argument("--timeout", type=float, default=2.0, help="seconds to wait for a frame")
-    cr.add_argument("--seed", type=int, default=0, help="sim: seed of the capture noise (default 0)")
+    cr.add_argument("--seed", type=_int_at_least(0), default=0, help="sim: seed of the capture noise (default 0)")
     cr.add_argument(
         "--overwrite", action="store_true", help="replace an earlier run's log and pairs in --out (default: refuse)"
     )
@@ -965,24 +1095,55 @@ def build_parser() -> argparse.ArgumentParser:
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
 
+# What a RuntimeError (torch's allocators) or cv2.error says when it could not allocate memory.
+_NO_MEMORY = re.compile(
+    r"out of memory|(cannot|can't|could not|couldn't|failed to|unable to|tried to) allocate|"
+    r"insufficient memory|not enough memory",
+    re.IGNORECASE,
+)
+
+
+def _memory_error(e: BaseException) -> bool:
+    """Whether ``e`` says memory ran out: MemoryError, torch's OutOfMemoryError (found by name, so
+    that torch is not imported for it), or a RuntimeError / cv2.error whose message says so."""
+    if isinstance(e, MemoryError) or any(c.__name__ == "OutOfMemoryError" for c in type(e).__mro__):
+        return True
+    return (isinstance(e, RuntimeError) or type(e).__module__ == "cv2") and bool(_NO_MEMORY.search(str(e)))
+
+
+def _one_line(text: str, limit: int = 400) -> str:
+    line = "; ".join(x.strip() for x in str(text).splitlines() if x.strip())
+    return line if len(line) <= limit else line[: limit - 3] + "..."
+
+
 def _run(args: argparse.Namespace) -> int:
-    """The one error boundary of the CLI: an error dualexpo names, an OSError or a MemoryError is one
-    line on stderr and an exit code, never a traceback (``-v -v`` shows the traceback too)."""
-    from .errors import DTypeError, DualExpoError, InvalidValueError, ShapeError
+    """The one error boundary of the CLI: an error dualexpo names (exit 2 for a wrong use, 1 for a
+    damaged file or a camera), an OSError (the disk: no space, read-only, no permission, a quota; exit
+    1, the file and the system's reason) or memory running out (exit 1) is one line on stderr, never a
+    traceback (``-v -v`` shows the traceback too). Anything else is a bug, and raised."""
     from .data.io import DataFormatError
+    from .errors import DTypeError, DualExpoError, InvalidValueError, ShapeError
+    from .outputs import os_error_text
 
     log = logging.getLogger("dualexpo")
     try:
         return args.func(args)
-    except (DataFormatError, DualExpoError, OSError, MemoryError) as e:
-        usage = isinstance(e, (InvalidValueError, ShapeError, DTypeError)) and not isinstance(e, DataFormatError)
-        what = "cannot allocate memory" if isinstance(e, MemoryError) and not str(e) else str(e)
-        log.debug("traceback", exc_info=True)
-        print(f"dualexpo {args.cmd}: error: {what}", file=sys.stderr)
-        return EXIT_USAGE if usage else EXIT_FAILED
     except KeyboardInterrupt:
         print(f"dualexpo {args.cmd}: interrupted", file=sys.stderr)
         return 130
+    except Exception as e:
+        if isinstance(e, (DataFormatError, DualExpoError)):
+            usage = isinstance(e, (InvalidValueError, ShapeError, DTypeError)) and not isinstance(e, DataFormatError)
+            what = str(e)
+        elif isinstance(e, OSError):
+            usage, what = False, os_error_text(e)
+        elif _memory_error(e):
+            usage, what = False, "cannot allocate memory" + (f": {e}" if str(e) else "")
+        else:
+            raise
+        log.debug("traceback", exc_info=True)
+        print(f"dualexpo {args.cmd}: error: {_one_line(what)}", file=sys.stderr)
+        return EXIT_USAGE if usage else EXIT_FAILED
 
 
 def _setup_logging(level: int) -> None:

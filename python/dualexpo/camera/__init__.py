@@ -39,10 +39,17 @@ def _save_pair(out: Path, frame: int, left: np.ndarray, right: np.ndarray) -> No
     import cv2
 
     from ..data.io import atomic_path
+    from ..outputs import WriteError, writing_file
 
     for name, img in (("left", left), ("right", right)):
-        with atomic_path(out / f"pair_{frame:06d}_{name}.png") as tmp:
-            cv2.imwrite(str(tmp), img[..., ::-1] if img.ndim == 3 else img)
+        path = out / f"pair_{frame:06d}_{name}.png"
+        # Encoded here and written by Python, so that a full disk is an OSError with its reason
+        # (cv2.imwrite only returns False, and leaves a truncated file on some builds).
+        ok, png = cv2.imencode(".png", img[..., ::-1] if img.ndim == 3 else img)
+        if not ok:
+            raise WriteError(None, "OpenCV could not encode the image as PNG", str(path))
+        with writing_file(path), atomic_path(path) as tmp:
+            tmp.write_bytes(png.tobytes())
 
 
 def run(
@@ -55,7 +62,8 @@ def run(
     overwrite: bool = False,
 ) -> Dict:
     """Runs the loop for ``frames`` frames; returns (and writes to ``run.json``) a summary. A
-    CameraError is re-raised after the summary is written. A folder that holds an earlier run's log
+    CameraError, or any other error that stops the loop (a full disk, memory), is recorded in the
+    summary (``stopped``, ``error``) and re-raised after it is written. A folder that holds an earlier run's log
     is refused unless ``overwrite`` (its frames.jsonl and saved pairs are then deleted first, so the
     new run's files never mix with the old)."""
     from ..errors import InvalidValueError
@@ -133,14 +141,40 @@ def run(
     except CameraError as e:
         summary["stopped"], summary["error"] = "camera error", str(e)
         error = e
+    except Exception as e:  # the disk, memory, a bug: the run did not complete, and run.json says why
+        summary["stopped"], summary["error"] = "error", _reason(e)
+        error = e
     finally:
         if bar is not None:
             bar.close()
-        log.close()
+        try:
+            log.close()  # flushes: on a full disk the log's last line fails here
+        except OSError as e:
+            if error is None:
+                summary["stopped"], summary["error"] = "error", _reason(e)
+                error = e
         stereo.close()
         from ..data.io import write_json
 
-        write_json(out / "run.json", summary)
+        try:
+            write_json(out / "run.json", summary)
+        except OSError as e:
+            if error is None:
+                raise
+            import logging
+
+            logging.getLogger("dualexpo").warning("camera: could not write run.json either: %s", _reason(e))
     if error is not None:
         raise error
     return summary
+
+
+def _reason(e: BaseException) -> str:
+    """One line for the summary's ``error``: the file and the system's reason for an OSError."""
+    from ..outputs import os_error_text
+
+    if isinstance(e, OSError):
+        return os_error_text(e)
+    if isinstance(e, MemoryError):
+        return "cannot allocate memory" + (f": {e}" if str(e) else "")
+    return f"{type(e).__name__}: {e}"
