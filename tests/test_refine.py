@@ -202,3 +202,28 @@ def test_training_resumes_to_the_same_weights_and_log(tiny_split, tmp_path):
         train(cache, part, RefineTrainConfig(steps=9, batch=2, crop=(32, 48), checkpoint_every=3), net_cfg)
     net, record = load_refine(part / "final.pt")
     assert record["step"] == 6 and record["cache"]["samples"] == 3
+
+
+def test_the_cli_runs_a_refinement_checkpoint_and_names_a_missing_one(tmp_path, capsys):
+    """``dualexpo depth --method refine``: with no refinement shipped, exit 2 naming --weights; with
+    a checkpoint, the refined disparity; the network's options stay errors."""
+    import cv2
+
+    from dualexpo.cli import main
+
+    left, right = _pair(48, 64)
+    cv2.imwrite(str(tmp_path / "l.png"), left)
+    cv2.imwrite(str(tmp_path / "r.png"), right)
+    net = RefineNet(RefineConfig(width=4))
+    state = net.state_dict()
+    ckpt = tmp_path / "r.pt"
+    torch.save({"model": state, "checksum": tensors_checksum(state), "config": net.cfg.as_dict()}, ckpt)
+    argv = ["depth", "--left1", str(tmp_path / "l.png"), "--right1", str(tmp_path / "r.png"), "--method", "refine"]
+    if not WEIGHTS_FILE.is_file():
+        assert main([*argv, "--out", str(tmp_path / "a.pfm")]) == 2
+        assert "--weights" in capsys.readouterr().err
+    assert main([*argv, "--weights", str(ckpt), "--out", str(tmp_path / "b.npy")]) == 0
+    sgm = DualExposureSGM()(left, right)
+    np.testing.assert_array_equal(np.load(tmp_path / "b.npy"), sgm)  # an untrained refinement: SGM's
+    assert main([*argv, "--weights", str(ckpt), "--iters", "3", "--out", str(tmp_path / "c.npy")]) == 2
+    assert "--iters" in capsys.readouterr().err

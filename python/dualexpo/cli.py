@@ -511,7 +511,10 @@ def _method_model(args: argparse.Namespace):
             return sgm, "sgm"
         from .stereo.refine import RefinedSGM
 
-        return RefinedSGM.from_pretrained(getattr(args, "weights", None), sgm=sgm), "refine"
+        try:
+            return RefinedSGM.from_pretrained(getattr(args, "weights", None), sgm=sgm), "refine"
+        except NotImplementedError as e:  # no refinement ships: say so as a usage error, with the way out
+            raise InvalidValueError(f"method: refine: {e} (--weights)") from None
     from .stereo import DualExposureStereo
 
     kw = dict(weights=args.weights, device=args.device, precision=args.precision)
