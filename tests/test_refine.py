@@ -227,3 +227,28 @@ def test_the_cli_runs_a_refinement_checkpoint_and_names_a_missing_one(tmp_path, 
     np.testing.assert_array_equal(np.load(tmp_path / "b.npy"), sgm)  # an untrained refinement: SGM's
     assert main([*argv, "--weights", str(ckpt), "--iters", "3", "--out", str(tmp_path / "c.npy")]) == 2
     assert "--iters" in capsys.readouterr().err
+
+
+def test_the_evaluation_builds_the_refined_rows_and_their_reference(tmp_path):
+    """``EvalConfig(method="refine")``: every row's matcher refined by the one network, plus SGM alone
+    (``sgm_alone``), the row the refinement must beat; the weights' bytes are in the cache key."""
+    from dualexpo.evaluation import runner
+
+    net = RefineNet(RefineConfig(width=4))
+    state = net.state_dict()
+    ckpt = tmp_path / "r.pt"
+    torch.save({"model": state, "checksum": tensors_checksum(state), "config": net.cfg.as_dict()}, ckpt)
+    cfg = runner.EvalConfig(method="refine", refine_weights=str(ckpt))
+    models = runner._models(cfg)
+    assert isinstance(models["full"], RefinedSGM) and isinstance(models["no_motion"], RefinedSGM)
+    assert models["no_motion"].sgm.config.motion is False and models["no_weights"].sgm.config.weights == "none"
+    assert isinstance(models["sgm_alone"], DualExposureSGM)
+    key = runner.settings_key(cfg)
+    torch.nn.init.normal_(net.out.weight)
+    state = net.state_dict()
+    torch.save({"model": state, "checksum": tensors_checksum(state), "config": net.cfg.as_dict()}, ckpt)
+    assert runner.settings_key(cfg) != key
+    with pytest.raises(InvalidValueError, match="refine_weights"):
+        runner.EvalConfig(method="sgm", refine_weights=str(ckpt))
+    with pytest.raises(InvalidValueError, match="method refine"):
+        runner.EvalConfig(method="refine", preset="paper")
