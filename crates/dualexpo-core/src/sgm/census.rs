@@ -134,7 +134,12 @@ pub fn census(lum: ArrayView2<'_, u32>, window: Window) -> Result<Array2<u64>> {
         }
     });
     let mut out = alloc("img", &[h, w], 0u64)?;
-    let rows = Rows { pad: &pad, pw, w, window };
+    let rows = Rows {
+        pad: &pad,
+        pw,
+        w,
+        window,
+    };
     out.par_chunks_mut(w).enumerate().for_each_init(
         || (vec![0u32; w], vec![0u32; w]),
         |(hi, lo), (y, codes)| census_row(&rows, y, codes, hi, lo),
@@ -221,17 +226,48 @@ pub fn weight_map<T: Pixel>(
     if max_level == 0 {
         return Err(Error::value("max_level", "a level >= 1", max_level));
     }
-    let lum = luminance(img)?;
+    let (h, w) = (img.height(), img.width());
     let n = match img {
         Image::Gray(_) => 1.0f32,
         Image::Rgb(_) => 3.0f32,
     };
     let scale = 1.0 / (n * max_level as f32);
     let (a, b) = (alpha as f32, beta as f32);
-    Ok(lum.mapv(|s| trapezoid(s as f32 * scale, a, b)))
+    // The channel sum of each pixel (``luminance``'s) and its weight in one pass, rows in parallel.
+    let mut out = alloc("img", &[h, w], 0f32)?;
+    out.par_chunks_mut(w.max(1))
+        .enumerate()
+        .for_each(|(y, o)| match img {
+            Image::Gray(g) => {
+                for (o, &v) in o.iter_mut().zip(g.row(y).iter()) {
+                    *o = trapezoid(v.level() as f32 * scale, a, b);
+                }
+            }
+            Image::Rgb(c) => {
+                let row = c.index_axis(ndarray::Axis(0), y);
+                match row.as_slice() {
+                    Some(px) => {
+                        for (o, p) in o.iter_mut().zip(px.chunks_exact(3)) {
+                            let s = p[0].level() + p[1].level() + p[2].level();
+                            *o = trapezoid(s as f32 * scale, a, b);
+                        }
+                    }
+                    None => {
+                        for (x, o) in o.iter_mut().enumerate() {
+                            let s = row[(x, 0)].level() + row[(x, 1)].level() + row[(x, 2)].level();
+                            *o = trapezoid(s as f32 * scale, a, b);
+                        }
+                    }
+                }
+            }
+        });
+    Array2::from_shape_vec((h, w), out)
+        .map_err(|e| Error::shape("img", "an (H, W) image", e.to_string()))
 }
 
-/// The k x k box mean of `w` with replicated borders (k odd; 1: `w` itself).
+/// The k x k box mean of `w` with replicated borders (k odd; 1: `w` itself). Each output is the sum
+/// of its row's k values left to right, then of those sums over the k rows top to bottom, times
+/// 1 / k^2 (one order of additions: the result does not depend on the threads).
 pub fn box_mean(w: ArrayView2<'_, f32>, k: usize) -> Result<Array2<f32>> {
     if k % 2 == 0 || k > 101 {
         return Err(Error::value(
@@ -241,33 +277,44 @@ pub fn box_mean(w: ArrayView2<'_, f32>, k: usize) -> Result<Array2<f32>> {
         ));
     }
     let (h, wd) = w.dim();
-    let r = (k / 2) as isize;
-    if r == 0 {
+    let r = k / 2;
+    if r == 0 || h == 0 || wd == 0 {
         return Ok(w.to_owned());
     }
-    let clamp = |i: isize, n: usize| i.clamp(0, n as isize - 1) as usize;
-    let mut tmp = Array2::<f32>::zeros((h, wd));
-    for y in 0..h {
-        for x in 0..wd {
-            let mut s = 0.0f32;
-            for d in -r..=r {
-                s += w[(y, clamp(x as isize + d, wd))];
+    // Rows: each padded with its edge values, then a window of k sums per pixel.
+    let mut tmp = alloc("w", &[h, wd], 0f32)?;
+    tmp.par_chunks_mut(wd).enumerate().for_each_init(
+        || vec![0f32; wd + 2 * r],
+        |pad, (y, out)| {
+            let row = w.row(y);
+            for (i, p) in pad.iter_mut().enumerate() {
+                *p = row[i.saturating_sub(r).min(wd - 1)];
             }
-            tmp[(y, x)] = s;
-        }
-    }
-    let mut out = Array2::<f32>::zeros((h, wd));
+            for (x, o) in out.iter_mut().enumerate() {
+                let mut s = 0.0f32;
+                for &v in &pad[x..x + k] {
+                    s += v;
+                }
+                *o = s;
+            }
+        },
+    );
+    // Columns: the k row sums above and below, added top to bottom.
     let norm = 1.0 / (k * k) as f32;
-    for y in 0..h {
-        for x in 0..wd {
-            let mut s = 0.0f32;
-            for d in -r..=r {
-                s += tmp[(clamp(y as isize + d, h), x)];
+    let mut out = alloc("w", &[h, wd], 0f32)?;
+    out.par_chunks_mut(wd).enumerate().for_each(|(y, o)| {
+        for d in 0..k {
+            let yy = (y + d).saturating_sub(r).min(h - 1);
+            for (a, &v) in o.iter_mut().zip(&tmp[yy * wd..][..wd]) {
+                *a += v;
             }
-            out[(y, x)] = s * norm;
         }
-    }
-    Ok(out)
+        for a in o.iter_mut() {
+            *a *= norm;
+        }
+    });
+    Array2::from_shape_vec((h, wd), out)
+        .map_err(|e| Error::shape("w", "an (H, W) map", e.to_string()))
 }
 
 #[cfg(test)]
@@ -313,13 +360,24 @@ mod tests {
     #[test]
     fn census_in_two_halves_equals_the_definition() {
         // Windows of 62, 48, 32, 24 and 2 bits, images from 1x1 to wider than the window.
-        let windows = [(7, 9), (9, 7), (7, 7), (3, 11), (5, 5), (3, 1), (63, 1), (1, 63)];
+        let windows = [
+            (7, 9),
+            (9, 7),
+            (7, 7),
+            (3, 11),
+            (5, 5),
+            (3, 1),
+            (63, 1),
+            (1, 63),
+        ];
         let mut state = 12345u64;
         for &(ww, wh) in &windows {
             let win = Window::new(ww, wh).unwrap();
             for &(h, w) in &[(1, 1), (2, 3), (5, 17), (13, 40), (31, 7)] {
                 let lum = Array2::from_shape_fn((h, w), |_| {
-                    state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                    state = state
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
                     ((state >> 33) % 7) as u32 * 30_000 // few levels: ties are common
                 });
                 assert_eq!(
@@ -382,6 +440,42 @@ mod tests {
         // Mean 1 level = 1/255 = 0.00392: 0.196 of the way up the ramp.
         assert!((w[(0, 1)] - (1.0 / 255.0) / 0.02).abs() < 1e-6);
         assert!(weight_map(&Image::hwc(img.view()).unwrap(), 255, 0.5, 0.4).is_err());
+    }
+
+    #[test]
+    fn box_mean_equals_the_clamped_sum_bit_for_bit() {
+        // The definition: sums over clamped coordinates, rows left to right, then columns top to
+        // bottom, times 1 / k^2.
+        let w = Array2::from_shape_fn((7, 12), |(y, x)| ((y * 31 + x * 17) % 13) as f32 / 7.0);
+        for k in [1usize, 3, 5, 9, 15] {
+            let r = (k / 2) as isize;
+            let clamp = |i: isize, n: usize| i.clamp(0, n as isize - 1) as usize;
+            let rows = Array2::from_shape_fn((7, 12), |(y, x)| {
+                let mut s = 0.0f32;
+                for d in -r..=r {
+                    s += w[(y, clamp(x as isize + d, 12))];
+                }
+                s
+            });
+            let want = Array2::from_shape_fn((7, 12), |(y, x)| {
+                let mut s = 0.0f32;
+                for d in -r..=r {
+                    s += rows[(clamp(y as isize + d, 7), x)];
+                }
+                if k == 1 {
+                    w[(y, x)]
+                } else {
+                    s * (1.0 / (k * k) as f32)
+                }
+            });
+            let got = box_mean(w.view(), k).unwrap();
+            assert!(
+                got.iter()
+                    .zip(want.iter())
+                    .all(|(a, b)| a.to_bits() == b.to_bits()),
+                "k = {k}"
+            );
+        }
     }
 
     #[test]
