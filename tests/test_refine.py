@@ -127,7 +127,7 @@ def test_no_shipped_refinement_says_so():
 
 @pytest.fixture(scope="module")
 def tiny_split(tmp_path_factory):
-    from dualexpo.data.dataset import generate
+    from dualexpo.data.generation import generate
 
     out = tmp_path_factory.mktemp("things")
     generate(out, "things", videos=3, size=(96, 64), workers=1, progress=False)

@@ -3,7 +3,8 @@ real Middlebury stereo pairs, and the on-disk format and loader (``open_dataset`
 
 ``dualexpo.data.io`` documents the file layout; ``dualexpo.data.torch`` has the training Dataset."""
 
-from .dataset import SPLITS, Calib, Dataset, Frame, Video, generate, open_dataset, write_video
+from .dataset import SPLITS, Calib, Dataset, Frame, Video, open_dataset, write_video
+from .generation import generate
 from .io import DataFormatError
 
 __all__ = [
