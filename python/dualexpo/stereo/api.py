@@ -11,6 +11,7 @@ import torch
 
 from ..errors import DTypeError, InvalidValueError, ShapeError
 from .config import FusionConfig, StereoConfig, get_config, resolve_fusion
+from .device import PRECISIONS, native_bf16, resolve_device, resolve_precision  # noqa: F401  (names of this API)
 from .fusion import check_flows, flow_upsampling, view_flows
 from .model import RAFTStereo
 
@@ -42,20 +43,6 @@ def _check_shipped(config: str, path: Path) -> None:
         )
 
 
-def resolve_device(device) -> torch.device:
-    """``device`` as a torch device this machine has (cpu, cuda, cuda:1 ...), else a named error."""
-    try:
-        dev = torch.device(device or "cpu")
-    except (RuntimeError, TypeError, ValueError):
-        raise InvalidValueError(f"device: expected a torch device such as 'cpu' or 'cuda', got {device!r}") from None
-    try:
-        torch.zeros(1, device=dev)
-    except (RuntimeError, AssertionError, ValueError) as e:  # no such device here (no CUDA, index past the count)
-        raise InvalidValueError(f"device: {device!r} is not available here ({str(e).splitlines()[0][:100]})") from None
-    return dev
-
-
-PRECISIONS = ("float32", "bfloat16", "auto")
 # The smallest image side the flows (OpenCV DIS) and the 1/8 encoder take.
 MIN_SIDE = 16
 # The most refinement iterations a call may ask for (RAFT-Stereo infers with up to 32; 10^9 would
@@ -86,24 +73,6 @@ def _check_exposures(ev1, ev2) -> None:
             raise InvalidValueError(f"{name}: expected a finite exposure in EV, got {v!r}")
     if abs(float(ev2) - float(ev1)) > MAX_GAP_EV:
         raise InvalidValueError(f"ev2: expected at most {MAX_GAP_EV:g} EV from ev1, got {float(ev2) - float(ev1):g}")
-
-
-def native_bf16(device: torch.device) -> bool:
-    """Whether ``device`` multiplies bfloat16 in hardware (AMX tiles on a CPU; bf16 support on CUDA)."""
-    if device.type == "cuda":
-        return bool(torch.cuda.is_available() and torch.cuda.is_bf16_supported())
-    if device.type == "cpu":
-        probe = getattr(torch.cpu, "_is_amx_tile_supported", None)
-        return bool(probe is not None and probe())
-    return False
-
-
-def resolve_precision(precision: str, device: torch.device) -> str:
-    if precision not in PRECISIONS:
-        raise InvalidValueError(f"precision: expected one of {PRECISIONS}, got {precision!r}")
-    if precision == "auto":
-        return "bfloat16" if native_bf16(device) else "float32"
-    return precision
 
 
 def _exposure_ratio(i1: np.ndarray, i2: np.ndarray) -> float:
@@ -214,7 +183,7 @@ class DualExposureStereo:
         the shipped preset. ``compile`` and ``runtime``: see ``DualExposureStereo``. ``max_disp``: the
         widest disparity the correlation band covers, px (default: the config's, 192 for compact; no
         learned layer depends on it, but disparities beyond those trained on are not learned)."""
-        from .train import model_from_state, read_checkpoint
+        from .checkpoint import model_from_state, read_checkpoint
 
         cfg = get_config(config)
         path = Path(weights) if weights else weights_path(config)

@@ -160,7 +160,7 @@ class OnnxEngine:
             importlib.import_module("onnx")
         except ImportError:
             raise InvalidValueError("runtime: onnx is not installed (pip install 'dualexpo[onnx]')") from None
-        from .train import weights_checksum
+        from .checkpoint import weights_checksum
 
         self.net = net
         self.threads = threads
