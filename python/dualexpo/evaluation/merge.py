@@ -87,7 +87,7 @@ def _paired(results: Sequence[Dict], kind: str, metric: str = "mae_px", referenc
 def merge(results: Sequence[Dict], cfg) -> Dict[str, Any]:
     """The merged results (``results`` sorted by job id)."""
     from ..formation import CameraModel
-    from .runner import DR_METHODS, TABLE1
+    from .registry import DR_METHODS, TABLE1
 
     syn = _collect(results, "synthetic")
     mb = _collect(results, "middlebury")
@@ -178,7 +178,7 @@ def traces(results: Sequence[Dict]) -> Dict[str, Any]:
     """Per synthetic video: its labels, the controllers' exposure traces, each Table 1 method's MAE
     on every scored pair ("errors": frame, px) and the panel's pair and ADEC gap there."""
     from .metrics import row_values
-    from .runner import TABLE1
+    from .registry import TABLE1
 
     out = {}
     for r in results:

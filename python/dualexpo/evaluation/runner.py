@@ -38,6 +38,7 @@ import numpy as np
 
 from ..errors import InvalidValueError
 from .closed_loop import CONTROLLERS, DUAL, ContrastVideo, run_controllers, scored_frames
+from .registry import DR_METHODS, ENGINES, EXPOSURE_ABLATION, METHODS, SGM_METHODS, TABLE1  # noqa: F401
 
 __all__ = [
     "EvalConfig",
@@ -50,17 +51,6 @@ __all__ = [
     "EXPOSURE_ABLATION",
     "ContrastVideo",
 ]
-
-TABLE1 = ("average", "gradient", "neural", "fixed_dual", "adec")
-EXPOSURE_ABLATION = ("adec", "adec_gap_1.5", "adec_reduced_rate", "adec_unequal_start")
-DR_METHODS = ("average", "gradient", "neural", "adec")
-ENGINES = ("process", "serial", "ray")
-# ``EvalConfig.method``: what makes the depth: dual-exposure SGM (the classical engine,
-# ``stereo.DualExposureSGM``), SGM with the learned refinement on top (``stereo.refine.RefinedSGM``,
-# ``refine_weights``), or the learned network.
-METHODS = ("sgm", "refine", "network")
-# The methods built on SGM (its settings ``sgm`` apply; the network's switches do not).
-SGM_METHODS = ("sgm", "refine")
 
 
 @dataclass(frozen=True)
