@@ -554,3 +554,33 @@ def test_sigint_stops_a_rendering_pool_promptly_and_quietly(tmp_path):
     assert waited < 5.0, f"took {waited:.1f} s to stop"
     assert "Traceback" not in err and err.strip().count("\n") == 0, err
     assert 1 <= finished < 60
+
+
+def test_the_worlds_default_size_is_one_setting_for_the_api_and_the_cli(tmp_path):
+    """Issue 37: ``data.generate(out, "things")`` rendered 1280x384 while the CLI rendered 448x320; both
+    now take ``dataset.WORLD_SIZE``."""
+    from dualexpo.cli import main
+    from dualexpo.data.dataset import WORLD_SIZE
+
+    st = data.generate(tmp_path / "api", "things", videos=1, workers=1, progress=False)
+    assert tuple(st["size"]) == WORLD_SIZE["things"] == (448, 320)
+    assert (
+        main(
+            [
+                "dataset",
+                "generate",
+                "--split",
+                "things",
+                "--videos",
+                "1",
+                "--workers",
+                "1",
+                "--no-progress",
+                "--out",
+                str(tmp_path / "cli"),
+            ]
+        )
+        == 0
+    )
+    done = json.loads((tmp_path / "cli" / "things" / "generation.json").read_text())
+    assert tuple(done["size"]) == WORLD_SIZE["things"]

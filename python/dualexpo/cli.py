@@ -159,7 +159,7 @@ def _demo(args: argparse.Namespace) -> int:
 
 def _dataset_generate(args: argparse.Namespace) -> int:
     from .data import generate
-    from .data.dataset import THINGS_LIGHTING, parse_size
+    from .data.dataset import parse_size
 
     if args.split == "middlebury":
         from .data.middlebury import generate_middlebury
@@ -186,7 +186,7 @@ def _dataset_generate(args: argparse.Namespace) -> int:
         args.split,
         videos=args.videos,
         frames=args.frames,
-        size=parse_size(args.size or ("448x320" if args.split in THINGS_LIGHTING else "1280x384")),
+        size=parse_size(args.size) if args.size else None,  # None: the world's (dataset.WORLD_SIZE)
         seed=args.seed,
         workers=args.workers,
         progress=not args.no_progress,
@@ -778,7 +778,7 @@ def _add_method_argument(p: argparse.ArgumentParser) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     """The parser of every command (``main`` runs it; the fuzz tests read its options)."""
-    from .data.dataset import SPLITS, WORLDS
+    from .data.dataset import SPLITS, WORLD_SIZE, WORLDS
     from .evaluation.runner import METHODS, PROTOCOLS, EvalConfig
     from .stereo.train import TrainConfig
     from .stereo.config import CONFIGS
@@ -823,7 +823,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="videos (default: the paper's 1000 train / 200 test; middlebury: every scene)",
     )
     g.add_argument("--frames", type=int, default=None, help="frames per video (default: 20 train / 100 test)")
-    g.add_argument("--size", default=None, help="WIDTHxHEIGHT (default: the paper's 1280x384; things: 448x320)")
+    g.add_argument(
+        "--size",
+        default=None,
+        help="WIDTHxHEIGHT (default: the world's: "
+        + "; ".join(f"{w} {s[0]}x{s[1]}" for w, s in WORLD_SIZE.items())
+        + "; driving is the paper's)",
+    )
     g.add_argument("--seed", type=int, default=None, help="split seed (default: 0 train, 1 test)")
     g.add_argument(
         "--workers",

@@ -25,6 +25,9 @@ SPLITS["things_moderate"] = {"videos": 2000, "frames": 2, "seed": 20}
 # The things worlds and their lighting (``things.LIGHTINGS``); every world a split can be rendered in.
 THINGS_LIGHTING = {"things": "hdr", "things_moderate": "moderate"}
 WORLDS = ("driving", *THINGS_LIGHTING)
+# Each world's default frame size (width, height): the paper's 1280x384 for the driving videos, the
+# things scenes' 448x320 (``generate``'s default and the command line's, stated here once).
+WORLD_SIZE = {"driving": (1280, 384), **{w: (448, 320) for w in THINGS_LIGHTING}}
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,7 @@ import numpy as np
 
 from ..errors import InvalidValueError
 from . import io
-from .dataset import GENERATOR_VERSION, SPLITS, THINGS_LIGHTING, WORLDS, _video_seed, write_video
+from .dataset import GENERATOR_VERSION, SPLITS, THINGS_LIGHTING, WORLD_SIZE, WORLDS, _video_seed, write_video
 
 __all__ = ["generate"]
 
@@ -122,7 +122,7 @@ def generate(
     split: str = "train",
     videos: Optional[int] = None,
     frames: Optional[int] = None,
-    size: Tuple[int, int] = (1280, 384),
+    size: Optional[Tuple[int, int]] = None,
     seed: Optional[int] = None,
     workers: Optional[int] = None,
     progress: bool = True,
@@ -154,6 +154,7 @@ def generate(
         raise InvalidValueError(f"workers: expected an integer >= 1 (None: every CPU), got {workers!r}")
     if world in THINGS_LIGHTING and frames != 2:
         raise InvalidValueError(f"frames: the things world renders scenes of 2 frames, got {frames}")
+    size = WORLD_SIZE[world] if size is None else size
     if len(size) != 2 or not all(16 <= int(s) <= 8192 for s in size):
         raise InvalidValueError(f"size: expected (width, height) of 16..8192 pixels each, got {tuple(size)}")
     if not isinstance(furniture, (bool, np.bool_)):
