@@ -6,7 +6,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 if [ ! -x .venv/bin/python ] || [ ! -x .venv/bin/ruff ] \
-  || ! .venv/bin/python -c "import dualexpo._native, torch, hypothesis, pytest, ray, OpenEXR" >/dev/null 2>&1; then
+  || ! .venv/bin/python -c "import dualexpo._native, torch, hypothesis, pytest, ray, OpenEXR, mypy" >/dev/null 2>&1; then
   bash scripts/setup.sh --no-demo
 else
   # Rebuild the extension if the Rust sources changed (cargo makes this quick when nothing did).
@@ -14,12 +14,13 @@ else
     || .venv/bin/python -m pip install -q --no-deps -e .
 fi
 
-echo "== lint: cargo fmt, clippy, ruff =="
+echo "== lint: cargo fmt, clippy, ruff, mypy =="
 cargo fmt --all --check
 (cd fuzz && cargo fmt --check)
 cargo clippy --workspace --all-targets --release -q -- -D warnings
 .venv/bin/ruff format --check -q python tests benches experiments
 .venv/bin/ruff check -q python tests benches experiments
+.venv/bin/mypy  # the modules listed in pyproject.toml's [tool.mypy]
 echo "lint: clean"
 echo "== cargo test (dualexpo-core) =="
 cargo test --release -q 2>&1

@@ -159,6 +159,7 @@ class RefineNet(nn.Module):
         self.join = nn.Conv2d(2 * c.width, c.width, 3, padding=1)
         self.out = nn.Conv2d(c.width, 1, 3, padding=1)
         nn.init.zeros_(self.out.weight)
+        assert self.out.bias is not None  # nn.Conv2d's default: a bias
         nn.init.zeros_(self.out.bias)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
