@@ -21,8 +21,9 @@ def test_a_panic_in_a_worker_thread_is_a_dualexpo_error():
 
 def test_correlation_sizes_that_overflow_or_cannot_be_allocated():
     f = torch.randn(1, 4, 2, 8)
-    # Sizes whose products overflow or whose taps run past the volume.
-    with pytest.raises(MemoryError, match="max_disp"):
+    # Sizes whose products overflow or whose taps run past the volume: the band volume's size is
+    # checked before anything is allocated (issue 36: a huge max_disp was a bare MemoryError).
+    with pytest.raises(InvalidValueError, match="max_disp: the band volume"):
         corr.corr_pyramid(f, f, 2**62, 1, 1)
     with pytest.raises(InvalidValueError, match="radius"):
         corr.corr_pyramid(f, f, 16, 1, 2**61)(torch.zeros(1, 2, 8))
