@@ -4,6 +4,13 @@
 # running the demo.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# --fast: the quick lane for working on the Python side (ruff, mypy, and pytest without the tests
+# marked slow: under 3 minutes on two cores); no Rust lint or tests. CI (.ci/run) runs everything.
+FAST=0
+if [ "${1:-}" = "--fast" ]; then
+  FAST=1
+  shift
+fi
 
 if [ ! -x .venv/bin/python ] || [ ! -x .venv/bin/ruff ] \
   || ! .venv/bin/python -c "import dualexpo._native, torch, hypothesis, pytest, ray, OpenEXR, mypy" >/dev/null 2>&1; then
@@ -14,6 +21,13 @@ else
     || .venv/bin/python -m pip install -q --no-deps -e .
 fi
 
+if [ "$FAST" = 1 ]; then
+  echo "== fast lane: ruff, mypy, pytest -m 'not slow' =="
+  .venv/bin/ruff format --check -q python tests benches experiments
+  .venv/bin/ruff check -q python tests benches experiments
+  .venv/bin/mypy
+  exec .venv/bin/python -m pytest -q -m "not slow" "$@"
+fi
 echo "== lint: cargo fmt, clippy, ruff, mypy =="
 cargo fmt --all --check
 (cd fuzz && cargo fmt --check)
