@@ -114,12 +114,12 @@ def test_api_takes_numpy_and_rejects_bad_images(tmp_path):
         DualExposureStereo.from_pretrained("realtime")
 
 
-def test_given_flows_replace_dis_and_are_checked():
+def test_given_flows_replace_dis_and_are_checked(shipped_model):
     from dualexpo.stereo.fusion import flow_between
 
     shipped = PRESETS["shipped"]
     FLOW_PRESET, FLOW_CHECK, FLOW_MIN_WIDTH = shipped.flow_preset, shipped.flow_check, shipped.flow_min_width
-    model = DualExposureStereo.from_pretrained(precision="float32")
+    model = shipped_model
     rng = np.random.default_rng(2)
     l1 = rng.integers(20, 200, (48, 96, 3), dtype=np.uint8)
     r1 = np.roll(l1, -3, axis=1)
@@ -769,11 +769,11 @@ def test_update_block_fine_tune_leaves_every_other_layer_as_loaded(tmp_path):
         TrainConfig(trainable="gru")
 
 
-def test_bad_images_exposures_and_iterations_are_named_errors():
+def test_bad_images_exposures_and_iterations_are_named_errors(shipped_model):
     """Issue 26 (items 8, 9, 21): a NaN, infinite or absurd exposure, one exposure without the other,
     tensors with NaN/inf, 0-255 floats, ints, the wrong layout, images too small for the flows, numpy
     mixed with tensors, and iters < 1 are each a named error, never a silent NaN or a torch/OpenCV crash."""
-    model = DualExposureStereo.from_pretrained(precision="float32")
+    model = shipped_model
     rng = np.random.default_rng(0)
     l1 = rng.integers(20, 200, (32, 48, 3), dtype=np.uint8)
     args = (l1, l1, l1, l1)
@@ -840,14 +840,14 @@ def test_depth_cli_refuses_outputs_it_cannot_write(tmp_path, capsys):
     assert (tmp_path / "d.pfm").exists() and (tmp_path / "v.png").exists()
 
 
-def test_the_updates_start_from_a_given_disparity():
+def test_the_updates_start_from_a_given_disparity(shipped_model):
     """Issue 35 item 1: ``disp_init`` (RAFT-Stereo's flow_init) starts the GRU from a disparity, e.g.
     SGM's: 0 everywhere gives the default result bit for bit; another start gives another result,
     closer to it after one iteration; a map of the wrong shape is a named error."""
     rng = np.random.default_rng(3)
     left = rng.integers(0, 255, (48, 80, 3), dtype=np.uint8)
     right = np.roll(left, -4, axis=1)
-    m = DualExposureStereo.from_pretrained(precision="float32")
+    m = shipped_model
     zero = np.zeros((48, 80), np.float32)
     np.testing.assert_array_equal(m(left, right, iters=1, disp_init=zero), m(left, right, iters=1))
     far = np.full((48, 80), 30.0, np.float32)
