@@ -240,8 +240,17 @@ def _interrupt_and_resume(tr, videos, cfg, small, tmp_path, monkeypatch):
         tr.train(videos, tmp_path / "resumed", small, cfg, progress=False)
     assert tr.read_checkpoint(tmp_path / "resumed" / "last.pt")["step"] == 2
     assert not (tmp_path / "resumed" / "final.pt").exists()
-    monkeypatch.setattr(tr, "sample_batch", real)
+    # The resumed run draws only the two batches left (a trainer that started again from step 0 would
+    # draw four and, being seeded, end with the same weights: the checksum alone cannot tell).
+    drawn = []
+
+    def counted(*a, **k):
+        drawn.append(1)
+        return real(*a, **k)
+
+    monkeypatch.setattr(tr, "sample_batch", counted)
     again = tr.train(videos, tmp_path / "resumed", small, cfg, progress=False)
+    assert len(drawn) == 2
     a, _ = tr.load_checkpoint(tmp_path / "whole" / "final.pt")
     b, _ = tr.load_checkpoint(tmp_path / "resumed" / "final.pt")
     assert tr.weights_checksum(a) == tr.weights_checksum(b)
