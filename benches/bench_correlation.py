@@ -9,11 +9,11 @@ from __future__ import annotations
 
 import argparse
 
-
-from _timing import bench
 import torch
 
 from dualexpo.stereo.corr import CorrBlock1D, CorrPyramid
+
+from _timing import bench
 
 
 def main():

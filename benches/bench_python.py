@@ -11,10 +11,10 @@ import os
 
 import numpy as np
 
-from _timing import bench
-
 import dualexpo
 from dualexpo import adec, formation
+
+from _timing import bench
 
 
 def numpy_metrics(img: np.ndarray, k: int = 255, stride: int = 1):

@@ -25,14 +25,13 @@ from __future__ import annotations
 import argparse
 import time
 
-import torch
-
-from _timing import bench
-
 import numpy as np
+import torch
 
 from dualexpo.stereo.api import native_bf16
 from dualexpo.stereo.config import PRESETS
+
+from _timing import bench
 
 
 def speed_inputs(width: int, height: int):

@@ -15,6 +15,7 @@ import numpy as np
 from dualexpo.data.middlebury import VALIDATION
 from dualexpo.evaluation.metrics import row_values
 from dualexpo.evaluation.paired import paired_difference
+
 from stamp import write_result
 
 

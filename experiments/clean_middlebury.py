@@ -27,6 +27,7 @@ from dualexpo.evaluation.paired import paired_difference
 from dualexpo.evaluation.sgbm import sgbm
 from dualexpo.stereo import DualExposureSGM, DualExposureStereo, SGMConfig
 from dualexpo.stereo.refine import RefinedSGM
+
 from stamp import write_result
 
 KEYS = ("epe_px", "bad2")

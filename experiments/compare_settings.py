@@ -15,12 +15,13 @@ from pathlib import Path
 
 import numpy as np
 
-from stamp import write_result
-from _split import add_split_arguments, middlebury_videos, split_videos
 from dualexpo._progress import track
 from dualexpo.formation import CameraModel
 from dualexpo.stereo import DualExposureStereo
+
+from _split import add_split_arguments, middlebury_videos, split_videos
 from probes import _closed_loop, metrics, paired_difference, resample_unit
+from stamp import write_result
 
 
 def settings(text: str) -> dict:

@@ -13,10 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
-from stamp import write_result
 from dualexpo import data
 from dualexpo.data import middlebury
 from dualexpo.stereo import DualExposureStereo
+
+from stamp import write_result
 
 BINS = (0, 20, 30, 40, 50, 60, 80)
 PCTS = (50, 90, 99, 99.9)

@@ -11,10 +11,11 @@ both are well exposed (``probes.by_exposure_region``).
 import argparse
 from pathlib import Path
 
-from stamp import write_result
-from _split import add_split_arguments, middlebury_videos, split_videos
 from dualexpo.stereo import DualExposureStereo
+
+from _split import add_split_arguments, middlebury_videos, split_videos
 from probes import REGIONS, by_exposure_region, decompose
+from stamp import write_result
 
 COLUMNS = (
     ("adec_dual", "ADEC + fusion"),

@@ -23,14 +23,14 @@ from pathlib import Path
 
 import numpy as np
 
-from stamp import write_result
-from _split import add_split_arguments, middlebury_videos, split_videos
 from dualexpo._progress import track
 from dualexpo.formation import CameraModel
-from dualexpo.stereo import DualExposureStereo
+from dualexpo.stereo import DualExposureStereo, fusion
 from dualexpo.stereo import model as model_module
+
+from _split import add_split_arguments, middlebury_videos, split_videos
 from probes import _closed_loop, _gt_flow, _recapture, metrics, paired_difference, resample_unit
-from dualexpo.stereo import fusion
+from stamp import write_result
 
 
 @contextlib.contextmanager

@@ -12,10 +12,11 @@ paper's gain needs data where a bracket beats the best single exposure.
 import argparse
 from pathlib import Path
 
-from stamp import write_result
-from _split import add_split_arguments, middlebury_videos, split_videos
 from dualexpo.stereo import DualExposureStereo
+
+from _split import add_split_arguments, middlebury_videos, split_videos
 from probes import exposure_sensitivity
+from stamp import write_result
 
 OFFSETS = (-3, -2, -1, 0, 1, 2, 3)
 BRACKETS = ((-1, 1), (-2, 2), (0, 2))

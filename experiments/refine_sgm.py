@@ -19,6 +19,7 @@ from dualexpo.evaluation.metrics import image_values
 from dualexpo.evaluation.paired import paired_difference
 from dualexpo.stereo import DualExposureSGM, SGMConfig
 from dualexpo.stereo.refine import RefinedSGM, refine_inputs
+
 from stamp import write_result
 
 KEYS = ("epe_px", "bad2")

@@ -12,12 +12,14 @@ import sys
 import numpy as np
 
 sys.path.insert(0, "experiments")
-from stamp import write_result
 import sgm_settings as S
+
 from dualexpo.data.middlebury import VALIDATION, load_scene
 from dualexpo.evaluation.metrics import image_values
 from dualexpo.evaluation.paired import paired_difference
 from dualexpo.stereo import DualExposureSGM, SGMConfig
+
+from stamp import write_result
 
 scenes = [load_scene(n)[:3] for n in VALIDATION]
 caps = S.make_captures(100)

@@ -25,6 +25,7 @@ import numpy as np
 from dualexpo.data.middlebury import VALIDATION, load_scene
 from dualexpo.evaluation.metrics import image_values
 from dualexpo.stereo import DualExposureSGM, SGMConfig
+
 from stamp import write_result
 
 # The candidates of each setting, in the order they are searched.

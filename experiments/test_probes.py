@@ -11,6 +11,7 @@ from dualexpo.stereo import DualExposureStereo
 
 def test_decompose_cross_checks_compare_and_partitions_by_gap(tmp_path):
     from dualexpo import data
+
     from probes import GAP_BINS, compare, decompose
 
     data.generate(tmp_path, "test", videos=1, frames=8, size=(128, 48), seed=5, progress=False)
@@ -64,6 +65,7 @@ def test_compare_resamples_a_real_scene_as_one_group(tmp_path):
     """Videos of one real scene (labels["scene"], as the Middlebury videos of several seeds) are one
     group of the paired intervals; videos without the label are one group each."""
     from dualexpo import data
+
     from probes import compare
 
     data.generate(tmp_path, "test", videos=1, frames=6, size=(96, 32), seed=5, progress=False)
@@ -79,6 +81,7 @@ def test_compare_resamples_a_real_scene_as_one_group(tmp_path):
 
 def test_by_exposure_region_partitions_pixels_and_matches_compare(tmp_path):
     from dualexpo import data
+
     from probes import REGIONS, by_exposure_region, compare
 
     data.generate(tmp_path, "test", videos=1, frames=8, size=(128, 48), seed=5, progress=False)
@@ -101,6 +104,7 @@ def test_by_exposure_region_partitions_pixels_and_matches_compare(tmp_path):
 
 def test_exposure_sensitivity_scores_offsets_and_brackets(tmp_path):
     from dualexpo import data
+
     from probes import exposure_sensitivity
 
     data.generate(tmp_path, "test", videos=1, frames=8, size=(128, 48), seed=5, progress=False)

@@ -282,15 +282,14 @@ def _camera_run(args: argparse.Namespace) -> int:
 
 
 def _train(args: argparse.Namespace) -> int:
-    from .data import generate, open_dataset
-    from .data.dataset import THINGS_LIGHTING, parse_size
-    from .stereo.config import get_config
-    from .stereo.train import TrainConfig, train
-
     from pathlib import Path
 
+    from .data import generate, open_dataset
+    from .data.dataset import THINGS_LIGHTING, parse_size
+
     # Checked before any rendering: a bad option is a named error at once.
-    from .stereo.config import FusionConfig
+    from .stereo.config import FusionConfig, get_config
+    from .stereo.train import TrainConfig, train
 
     base = FusionConfig.preset(args.preset) if args.preset else FusionConfig()  # training's default: the paper's form
     cfg = TrainConfig(**_dataclass_values(args, TrainConfig), fusion=base.variant(**_fusion_switches(args)))
@@ -588,9 +587,8 @@ def _depth(args: argparse.Namespace) -> int:
             unit = f"{float(np.median(disp)):.2f} px median"
         print(f"disparity {disp.shape[1]}x{disp.shape[0]}: {unit} -> {', '.join(args.out_files)}")
         return 0
-    from pathlib import Path
-
     from collections import deque
+    from pathlib import Path
 
     out = Path(args.out_dir)
     if plan.replaced:
@@ -780,8 +778,8 @@ def build_parser() -> argparse.ArgumentParser:
     """The parser of every command (``main`` runs it; the fuzz tests read its options)."""
     from .data.dataset import SPLITS, WORLD_SIZE, WORLDS
     from .evaluation.runner import METHODS, PROTOCOLS, EvalConfig
-    from .stereo.train import TrainConfig
     from .stereo.config import CONFIGS
+    from .stereo.train import TrainConfig
 
     ap = argparse.ArgumentParser(prog="dualexpo", description="Dual-exposure stereo: ADEC exposure control and more.")
     ap.add_argument("--version", action="version", version=f"dualexpo {__version__}")

@@ -26,8 +26,8 @@ from typing import Dict, List, Optional
 
 import numpy as np
 
-from ._progress import track
 from . import _native, scenes
+from ._progress import track
 from .adec import ADEC
 from .formation import CameraModel, capture
 

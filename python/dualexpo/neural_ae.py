@@ -197,7 +197,6 @@ class NeuralAE:
 
     def update(self, img: np.ndarray, exposure_ev: Optional[float] = None):
         from .adec import Update
-
         from .metrics import metrics_from_histogram
 
         ev = self._ev if exposure_ev is None else float(exposure_ev)

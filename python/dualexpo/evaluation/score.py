@@ -131,8 +131,8 @@ def score(
     given); ``sgbm`` adds OpenCV's SGBM (``evaluation.sgbm``, over the image's ground-truth range) on
     the same pixels. Unknown ground truth and predictions that are not finite count as they are: a
     missing prediction is an error, a NaN one is scored as 0 px."""
-    from ..depthio import read_image
     from ..data.io import write_pfm
+    from ..depthio import read_image
 
     root = Path(gt)
     if not root.is_dir():
