@@ -47,6 +47,11 @@ def test_fixed_renders_single_and_dual(model):
         dual.append(_scores(model(l1, r1, l2, r2, ev1=b - 1.0, ev2=b + 1.5), gt, valid)[0])
     assert np.mean(single) < 0.63 and np.mean(bad2) < 5.0, (single, bad2)
     assert np.mean(dual) < 0.61 and max(dual) < 1.0, dual
+    # Guards against a model that ignores frame 2 (issue 36): the bounds above admit dual = single, so
+    # the second exposure must lower the error on every render and by 0.01 px on the mean (measured
+    # 0.020; a fusion that drops frame 2 gives exactly the single-pair numbers).
+    assert all(d < s for d, s in zip(dual, single)), (single, dual)
+    assert np.mean(single) - np.mean(dual) > 0.01, (single, dual)
 
 
 def _baby2():

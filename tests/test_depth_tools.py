@@ -102,9 +102,31 @@ def _pair(tmp_path, shift=4):
     return left, right
 
 
+def _ply_points(path):
+    """The points of a PLY that ``write_ply`` wrote (x, y, z in m and the colour)."""
+    head, body = path.read_bytes().split(b"end_header\n")
+    n = int(head.split(b"element vertex ")[1].split(b"\n")[0])
+    rec = np.frombuffer(body, dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("r", "u1"), ("g", "u1"), ("b", "u1")])
+    assert len(rec) == n
+    return rec
+
+
+def _depth_by_hand(d, f=100.0, b=0.2, doffs=2.0):
+    """Z = f B / (d + doffs) in float32, NaN where d + doffs <= 0 (as the CLI reports it)."""
+    d = d.astype(np.float64) + doffs
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(np.isfinite(d) & (d > 0), f * b / d, np.nan).astype(np.float32)
+
+
 def test_depth_cli_writes_every_output_of_one_pair(tmp_path, capsys):
-    _pair(tmp_path)
-    (tmp_path / "calib.json").write_text(json.dumps({"focal_px": 100.0, "baseline_m": 0.2, "cx": 48.0, "cy": 24.0}))
+    """Every output of one pair, and what they hold (issue 36: the disparity's value and the depth in
+    metres went unchecked, so a CLI that swapped the views or a depth that dropped doffs passed): the
+    right view is the left moved 4 px, so the disparity is 4 px (the network to 0.3 px at the median,
+    SGM to 0.5 px at every pixel past the unmatched left border), and each point of the cloud lies at
+    Z = f B / (d + doffs) = 100 x 0.2 / (4 + 2) = 3.33 m, X = (u - cx) Z / f, as the printed median says."""
+    left, _ = _pair(tmp_path)
+    calib = {"focal_px": 100.0, "baseline_m": 0.2, "cx": 48.0, "cy": 24.0, "doffs": 2.0}
+    (tmp_path / "calib.json").write_text(json.dumps(calib))
     outs = [str(tmp_path / f) for f in ("d.pfm", "d.png", "d.npy", "d.ply")]
     args = [
         "depth",
@@ -119,11 +141,32 @@ def test_depth_cli_writes_every_output_of_one_pair(tmp_path, capsys):
     ]
     args += ["--calib", str(tmp_path / "calib.json"), "--out", *outs, "--vis", str(tmp_path / "v.png")]
     assert main(args + ["--vis-range", "1,30"]) == 0
-    assert "m median depth" in capsys.readouterr().out
+    printed = capsys.readouterr().out
     d = read_pfm(outs[0])
     assert d.shape == (48, 96) and np.array_equal(read_npy(outs[2]), d)
     assert np.allclose(depthio.read_kitti_png(outs[1]), d, atol=1 / 512 + 1e-6, equal_nan=True)
-    assert b"element vertex" in (tmp_path / "d.ply").read_bytes()[:200]
+    assert abs(float(np.median(d[:, 8:])) - 4.0) < 0.3, float(np.median(d[:, 8:]))
+    z = _depth_by_hand(d)
+    assert f"{float(np.nanmedian(z)):.3f} m median depth" in printed, printed
+    assert abs(float(np.nanmedian(z[:, 8:])) - 20.0 / 6.0) < 0.2
+    pts = _ply_points(tmp_path / "d.ply")
+    v, u = np.nonzero(np.isfinite(z))
+    assert len(pts) == len(v)
+    np.testing.assert_allclose(pts["z"], z[v, u], rtol=1e-6)
+    np.testing.assert_allclose(pts["x"], (u - 48.0) * z[v, u] / 100.0, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(pts["y"], (v - 24.0) * z[v, u] / 100.0, rtol=1e-5, atol=1e-6)
+    assert np.array_equal(pts["r"], left[v, u, 2])  # written by OpenCV as BGR: red is its third channel
+    # SGM matches the integer shift to 0.5 px everywhere past the left border, and its cloud too.
+    sgm = ["depth", "--method", "sgm", *args[3:7], "--calib", str(tmp_path / "calib.json")]
+    assert main(sgm + ["--out", str(tmp_path / "s.pfm"), str(tmp_path / "s.ply")]) == 0
+    capsys.readouterr()
+    ds = read_pfm(tmp_path / "s.pfm")
+    assert np.abs(ds[:, 8:] - 4.0).max() < 0.5, float(np.abs(ds[:, 8:] - 4.0).max())
+    zs = _depth_by_hand(ds)
+    pts = _ply_points(tmp_path / "s.ply")
+    assert len(pts) == np.isfinite(zs).sum()
+    np.testing.assert_allclose(pts["z"], zs[np.isfinite(zs)], rtol=1e-6)
+    assert np.abs(zs[:, 8:] - 20.0 / 6.0).max() < 0.3
     assert cv2.imread(str(tmp_path / "v.png")).shape[1] > 96  # the picture has its colour bar beside it
     # Named errors before the network runs, each exit 2.
     base = args[:7]
@@ -148,19 +191,30 @@ def test_depth_cli_writes_every_output_of_one_pair(tmp_path, capsys):
 @pytest.mark.parametrize("runtime", ["onnxruntime", "openvino"])
 def test_depth_cli_runs_the_exported_graph(runtime, tmp_path, capsys, monkeypatch):
     """--runtime: the exported graph gives torch's disparities (within 1e-3 px), one pair and two; a
-    precision the graph does not run is refused by name."""
+    precision the graph does not run is refused by name. That the graph ran, not torch (issue 36: a
+    --runtime that answered with torch passed the comparison): its file, named by the engine's key,
+    appears in the cache folder with each new graph (single, then dual)."""
+    from dualexpo.stereo import DualExposureStereo
+    from dualexpo.stereo.export import OnnxEngine
+
     monkeypatch.setenv("DUALEXPO_CACHE", str(tmp_path / "cache"))
     _pair(tmp_path)
     ims = [str(tmp_path / "l.png"), str(tmp_path / "r.png")]
-    for frames in (
-        ["--left1", ims[0], "--right1", ims[1]],
-        ["--left1", ims[0], "--right1", ims[1], "--left2", ims[0], "--right2", ims[1], "--ev1", "0", "--ev2", "1"],
+    key = OnnxEngine(DualExposureStereo.from_pretrained(precision="float32").net, runtime=runtime).key
+    for frames, graph in (
+        (["--left1", ims[0], "--right1", ims[1]], "single"),
+        (
+            ["--left1", ims[0], "--right1", ims[1], "--left2", ims[0], "--right2", ims[1], "--ev1", "0", "--ev2", "1"],
+            "dual",
+        ),
     ):
         # --overwrite: the second pair writes the names the first wrote (issue 36: refused without it).
         base = ["depth", "--method", "network", *frames, "--precision", "float32", "--overwrite"]
         assert main(base + ["--out", str(tmp_path / "t.pfm")]) == 0
         assert main(base + ["--runtime", runtime, "--out", str(tmp_path / "o.pfm")]) == 0
         assert np.abs(read_pfm(tmp_path / "o.pfm") - read_pfm(tmp_path / "t.pfm")).max() < 1e-3
+        graphs = [p.name for p in (tmp_path / "cache" / "onnx").glob("*.onnx")]
+        assert [g for g in graphs if f"_{key}_96x48_{graph}_" in g], (graph, key, graphs)
     capsys.readouterr()
     assert (
         main(

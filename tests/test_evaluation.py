@@ -357,17 +357,56 @@ def test_ray_engine_gives_the_same_result(reference):
     assert _strip_timing(a) == _strip_timing(b)
 
 
-def test_stale_cache_is_not_reused(reference, tmp_path):
-    from dualexpo.evaluation.runner import run_job
+def _other_weights(tmp_path, monkeypatch, flip=True):
+    """The shipped stereo weights copied to ``tmp_path`` (one byte flipped where ``flip``), and
+    ``weights_path`` pointing at the copy: what ``settings_key`` sees after a retraining."""
+    from dualexpo.stereo import api
+
+    raw = bytearray(api.weights_path("compact").read_bytes())
+    if flip:
+        raw[len(raw) // 2] ^= 0x01
+    copy = tmp_path / "other_compact.pt"
+    copy.write_bytes(bytes(raw))
+    monkeypatch.setattr(api, "weights_path", lambda config: copy)
+    return copy
+
+
+def test_stale_cache_is_not_reused(tmp_path, monkeypatch):
+    """An entry under another key, a truncated entry, and an entry computed with other stereo weights
+    (issue 36: with the weights' hash left out of ``settings_key`` the last one was reused) are
+    computed again; an entry of the same settings and weights is read back."""
+    from dualexpo.evaluation.runner import run_job, settings_key
 
     cache = tmp_path / "cache"
     cache.mkdir()
+    job = {"id": "fps", "kind": "fps"}
     (cache / "fps.json").write_text(json.dumps({"key": "old", "fps": {"adec": -1.0}}))
     cfg = EvalConfig.quick(fps_size=(64, 32), fps_seconds=0.01)
-    res = run_job({"id": "fps", "kind": "fps"}, cfg.as_dict(), str(cache), "new")
+    res = run_job(job, cfg.as_dict(), str(cache), "new")
     assert res["key"] == "new" and res["fps"]["adec"] > 0
     (cache / "fps.json").write_text("{truncated")
-    assert run_job({"id": "fps", "kind": "fps"}, cfg.as_dict(), str(cache), "new")["fps"]["adec"] > 0
+    assert run_job(job, cfg.as_dict(), str(cache), "new")["fps"]["adec"] > 0
+    # An entry of these settings and weights, marked (-1) so that a reuse shows.
+    shipped = settings_key(cfg)
+    (cache / "fps.json").write_text(json.dumps({"key": shipped, "fps": {"adec": -1.0}}))
+    assert run_job(job, cfg.as_dict(), str(cache), shipped)["fps"]["adec"] == -1.0
+    _other_weights(tmp_path, monkeypatch)
+    retrained = settings_key(cfg)
+    assert retrained != shipped
+    assert run_job(job, cfg.as_dict(), str(cache), retrained)["fps"]["adec"] > 0
+
+
+def test_the_cache_key_follows_the_weights_bytes(tmp_path, monkeypatch):
+    """The key holds the stereo weights' SHA-256 (issue 36: with it removed, test_the_cache_key_follows_
+    the_scenes still passed): one flipped byte gives a new key, the same bytes elsewhere the same key."""
+    from dualexpo.evaluation.runner import settings_key
+
+    cfg = EvalConfig.quick()
+    shipped = settings_key(cfg)
+    _other_weights(tmp_path, monkeypatch, flip=False)
+    assert settings_key(cfg) == shipped  # the bytes, not the path
+    _other_weights(tmp_path, monkeypatch)
+    assert settings_key(cfg) != shipped
 
 
 def test_contrast_video_widens_by_either_mode():
@@ -394,7 +433,8 @@ def test_contrast_video_widens_by_either_mode():
 
 
 def test_the_cache_key_follows_the_scenes():
-    """Results computed on the scenes without street furniture are never reused for those with it."""
+    """Results computed on the scenes without street furniture are never reused for those with it
+    (the weights' part of the key: test_the_cache_key_follows_the_weights_bytes)."""
     from dualexpo.evaluation.runner import settings_key
 
     assert settings_key(EvalConfig.quick()) != settings_key(EvalConfig.quick(furniture=False))
@@ -429,7 +469,9 @@ def test_sgbm_scores_every_pixel_and_searches_the_range_it_is_given(monkeypatch)
 
 def test_traces_carry_each_pairs_error_and_the_panel_is_where_adecs_gap_is_widest(reference):
     """Issue 23: per-frame errors in the traces (the figure's fourth row) and the panel's pair chosen
-    where ADEC's two exposures are furthest apart among the scored pairs."""
+    where ADEC's two exposures are furthest apart among the scored pairs. The tiny run scores one pair
+    per video, where any choice is the widest: test_the_panel_is_the_scored_pair_with_the_widest_adec_gap
+    checks the choice among several."""
     out = reference / "ref"
     traces = json.loads((out / "traces.json").read_text())
     res = json.loads((out / "results.json").read_text())
@@ -446,3 +488,40 @@ def test_traces_carry_each_pairs_error_and_the_panel_is_where_adecs_gap_is_wides
     means = {c: np.mean([r["mae_px"] for tr in traces.values() for r in tr["errors"][c]]) for c in res["table1"]}
     for c, v in res["table1"].items():
         assert means[c] == pytest.approx(v["mae_px"], abs=1e-3), c
+
+
+def test_the_panel_is_the_scored_pair_with_the_widest_adec_gap(monkeypatch):
+    """Guards the panel's choice (issue 36: with one scored pair per video the narrowest gap passed
+    too): a 14-frame video scored at every other pair from frame 0 (7 pairs) while ADEC's gap opens,
+    0 to 1.5 EV; ADEC's last pair of frames is swapped with its fourth, so that the widest gap lies in
+    the middle: the first, the last or the narrowest pair fails. The stereo method is a stand-in
+    (zeros): only the choice is tested."""
+    from dualexpo import data
+    from dualexpo.evaluation import runner
+
+    real = runner.run_controllers
+
+    def widest_in_the_middle(*args, **kw):
+        b, caps = real(*args, **kw)
+        c = caps["adec"]
+        for name in ("left", "right", "exposure_ev", "shutter_s", "gain", "branch", "updates"):
+            x = getattr(c, name)
+            x[6:8], x[12:14] = x[12:14], x[6:8]
+        return b, caps
+
+    monkeypatch.setattr(runner, "run_controllers", widest_in_the_middle)
+    video = data.synthetic_video(0, 14, (64, 32))
+    cfg = EvalConfig.quick(pair_stride=1, warmup=0, frames=14)
+
+    def zeros(left, *args, **kw):
+        return np.zeros(left.shape[:2], np.float32)
+
+    out = runner._closed_loop(video, ("average", "adec"), cfg, 7, {"full": zeros}, 0, panel=True)
+    ev = {r["frame"]: r["exposure_ev"] for r in out["traces"]["adec"]}
+    scored = out["frames_evaluated"]
+    gaps = {t: abs(ev[t + 1] - ev[t]) for t in scored}
+    assert len(scored) == 7 and len({round(g, 3) for g in gaps.values()}) == 7, gaps
+    widest = max(scored, key=gaps.get)
+    assert widest not in (scored[0], scored[-1]) and gaps[widest] > min(gaps.values()) + 0.5, gaps
+    assert out["panel_frame"] == widest, (out["panel_frame"], gaps)
+    assert out["panel_gap_ev"] == pytest.approx(gaps[widest], abs=1e-3)

@@ -3,9 +3,10 @@ comes in, the stereo model returns a finite disparity of the input's size or rai
 (or MemoryError); the CLI returns 0, 1 or 2 (argparse's usage errors exit 2) with no traceback, and
 an exit 0 leaves the output it promised.
 
-40 examples per target in the suite; DUALEXPO_FUZZ_EXAMPLES=N for a longer budget (docs/reliability.md
-records the long runs). Left out of the CLI fuzz, each for its own tests: `train`, `eval` and `demo`
-(any valid value starts minutes of work) and `camera run --backend aravis` (needs cameras)."""
+40 examples per target in the suite (the stereo model's: one valid call and one arbitrary call each);
+DUALEXPO_FUZZ_EXAMPLES=N for a longer budget (docs/reliability.md records the long runs). Left out of
+the CLI fuzz, each for its own tests: `train`, `eval` and `demo` (any valid value starts minutes of
+work) and `camera run --backend aravis` (needs cameras)."""
 
 import json
 import os
@@ -124,20 +125,83 @@ def calls(draw):
     return images, kw
 
 
-@FUZZ
-@given(calls())
-def test_the_stereo_model_survives_anything(call):
-    images, kw = call
-    try:
-        out = _model()(*images, **kw)
-    except ALLOWED:
-        return
-    left1 = images[0]
-    if isinstance(left1, np.ndarray):
-        assert isinstance(out, np.ndarray) and out.dtype == np.float32 and out.shape == left1.shape[:2]
-        assert np.isfinite(out).all()
+@st.composite
+def valid_calls(draw):
+    """A call the model must answer: uint8 RGB or gray images of 16-32 px (or float tensors in [0, 1]),
+    the right view shifted, one pair or a second one at half the level; maybe the exposures, the
+    iterations and zero flows."""
+    h, w = draw(st.integers(16, 32)), draw(st.integers(16, 32))
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    dual = draw(st.booleans())
+    kw = {}
+    if draw(st.integers(0, 4)) == 0:
+        t = torch.from_numpy(rng.random((draw(st.integers(1, 2)), 3, h, w), dtype=np.float32))
+        images = [t, t.roll(-2, dims=3)] + ([t * 0.5, t.roll(-2, dims=3) * 0.5] if dual else [None, None])
     else:
-        assert torch.is_tensor(out) and out.shape[-2:] == left1.shape[-2:] and bool(torch.isfinite(out).all())
+        a = rng.integers(0, 256, (h, w) if draw(st.booleans()) else (h, w, 3)).astype(np.uint8)
+        images = [a, np.roll(a, -2, axis=1)] + ([a // 2, np.roll(a // 2, -2, axis=1)] if dual else [None, None])
+        if dual and draw(st.integers(0, 3)) == 0:
+            f = np.zeros((h, w, 2), np.float32)
+            kw["flows"] = (f, f)
+    if dual and draw(st.booleans()):
+        kw["ev1"], kw["ev2"] = draw(st.floats(-4, 4)), draw(st.floats(-4, 4))
+    if draw(st.booleans()):
+        kw["iters"] = draw(st.integers(1, 3))
+    return images, kw
+
+
+def test_the_stereo_model_survives_anything():
+    """Any call: a finite disparity of the input's size or a named error. Each example runs one call
+    drawn anywhere and one drawn valid, which must return a disparity (issue 36: 1-2 of 40 calls did,
+    so a model that refused every image passed); at least 30 % of all calls return one."""
+    seen = {"calls": 0, "answered": 0}
+
+    def one(call, valid):
+        images, kw = call
+        seen["calls"] += 1
+        try:
+            out = _model()(*images, **kw)
+        except ALLOWED as e:
+            assert not valid, (f"a valid call was refused: {e}", [getattr(x, "shape", x) for x in images], kw)
+            return
+        seen["answered"] += 1
+        left1 = images[0]
+        if isinstance(left1, np.ndarray):
+            assert isinstance(out, np.ndarray) and out.dtype == np.float32 and out.shape == left1.shape[:2]
+            assert np.isfinite(out).all()
+        else:
+            assert torch.is_tensor(out) and out.shape[-2:] == left1.shape[-2:] and bool(torch.isfinite(out).all())
+
+    @FUZZ
+    @given(valid_calls(), calls())
+    def run(valid, anything):
+        one(valid, True)
+        one(anything, False)
+
+    run()
+    assert seen["answered"] >= 0.3 * seen["calls"], f"{seen['answered']} of {seen['calls']} calls returned a disparity"
+
+
+def test_the_16_px_minimum_is_exact():
+    """Images 16 px high and wide are the smallest taken, 15 px is refused by name, as numpy images and
+    as tensors (issue 36: an off-by-one either way passed)."""
+    from dualexpo.errors import ShapeError
+
+    m = _model()
+    rng = np.random.default_rng(1)
+    for h, w in ((15, 16), (16, 15), (15, 40)):
+        a = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
+        with pytest.raises(ShapeError, match=f"at least 16 px high and wide, got {h}x{w}"):
+            m(a, a)
+        t = torch.rand(1, 3, h, w)
+        with pytest.raises(ShapeError, match="at least 16 px"):
+            m(t, t)
+    for h, w in ((16, 16), (16, 40), (40, 16)):
+        a = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
+        d = m(a, np.roll(a, -2, axis=1), iters=1)
+        assert d.shape == (h, w) and np.isfinite(d).all()
+        t = torch.rand(1, 3, h, w)
+        assert m(t, t, iters=1).shape == (1, 1, h, w)
 
 
 # -- the CLI ----------------------------------------------------------------------------------------

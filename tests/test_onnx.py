@@ -28,6 +28,22 @@ def _frames(seed=0, h=64, w=96):
     return l1, r1, l2, r2
 
 
+def _assert_the_graph_ran(model, size):
+    """Guards against an engine that answers with torch (issue 36: matching torch within 1e-3 px passes
+    then too): each (size, single or dual) the model was called at has a session of the exported graph,
+    and its graph file, named by the engine's key and the size, is in the cache folder."""
+    from dualexpo.stereo import export
+
+    engine = model._onnx
+    assert isinstance(engine, export.OnnxEngine) and engine.sessions, "no exported graph ran"
+    w, h = size
+    dual = model.fusion.fusion != "none"
+    assert {k[:3] for k in engine.sessions} == {(h, w, False)} | ({(h, w, True)} if dual else set())
+    graphs = sorted(p.name for p in export.cache_dir().glob("*.onnx"))
+    assert len(graphs) == len(engine.sessions), graphs
+    assert all(f"_{engine.key}_{w}x{h}_" in g for g in graphs), (engine.key, graphs)
+
+
 @pytest.mark.parametrize("runtime", ["onnxruntime", "openvino"])
 @pytest.mark.parametrize(
     "switches",
@@ -60,6 +76,7 @@ def test_exported_graph_matches_torch(switches, runtime):
         torch_model(l1, r1, l2, r2, ev1=0.0, ev2=2.0, flows=flows),
     )
     assert np.abs(d2 - t2).max() < 1e-3, (switches, float(np.abs(d2 - t2).max()))
+    _assert_the_graph_ran(onnx_model, (l1.shape[1], l1.shape[0]))
 
 
 def test_export_cli_writes_a_graph_onnx_runtime_runs(tmp_path, capsys):
@@ -101,16 +118,31 @@ def test_a_missing_engine_is_named(monkeypatch):
 
 def test_cached_graphs_are_keyed_by_the_code_they_are_traced_from(tmp_path, monkeypatch):
     """A graph exported from other model code is not reused from the cache: the key holds the
-    sources' hash besides the weights and the settings."""
+    sources' hash besides the weights and the settings, and the cached file's name holds the key
+    (issue 36: a name without the key passed the key's checks and reused the old graph)."""
+    import torch
+
     from dualexpo.stereo import export, model
 
     net = DualExposureStereo.from_pretrained(precision="float32").net
-    before = export.OnnxEngine(net).key
+    first = export.OnnxEngine(net)
+    before = first.key
     assert export.OnnxEngine(net).key == before
+    x = torch.rand(1, 3, 32, 32, generator=torch.Generator().manual_seed(0))
+    first(x, x)
+    graphs = sorted(export.cache_dir().glob("*.onnx"))
+    assert len(graphs) == 1 and f"_{before}_" in graphs[0].name, graphs
     edited = tmp_path / "model.py"
     edited.write_bytes(open(model.__file__, "rb").read() + b"\n# another version\n")
     monkeypatch.setattr(model, "__file__", str(edited))
-    assert export.OnnxEngine(net).key != before
+    second = export.OnnxEngine(net)
+    assert second.key != before
+    second(x, x)
+    # Another key, another file: the first graph is not the one the new code runs.
+    now = sorted(export.cache_dir().glob("*.onnx"))
+    assert len(now) == 2 and graphs[0] in now, now
+    (new,) = set(now) - set(graphs)
+    assert f"_{second.key}_" in new.name and before not in new.name, new.name
 
 
 @pytest.mark.parametrize("runtime", ["onnxruntime", "openvino"])
