@@ -87,3 +87,46 @@ def test_one_controller_shared_by_threads_serialises_its_updates():
         t.join()
     assert errors == []
     assert sorted(frames) == list(range(100))  # every update whole, each frame number once
+
+
+def test_threads_sharing_adec_get_each_pairs_own_first_metrics(monkeypatch):
+    """Found by the fourth session's test review: the Python wrapper kept the pair's first metrics
+    outside the native lock, so with threads sharing one ADEC a step could report another thread's
+    frame as its m1. Each frame's image differs here; the step completing pair (2k, 2k + 1) must
+    carry frame 2k's metrics."""
+    import threading
+
+    ctl = control.make("adec")
+    rng = np.random.default_rng(1)
+    imgs = [rng.integers(lo, lo + 60, (120, 160), dtype=np.uint8) for lo in (10, 70, 130, 190)]
+    seen, errors = [], []
+
+    def work(i):
+        try:
+            for _ in range(40):
+                seen.append(ctl.update(imgs[i]))
+        except Exception as e:  # noqa: BLE001 - the test reports any
+            errors.append(e)
+
+    import time
+
+    from dualexpo import adec
+
+    real = adec._update
+
+    def slow_update(*a, **k):  # widens the window between the native update and the bookkeeping
+        time.sleep(0.0005)
+        return real(*a, **k)
+
+    monkeypatch.setattr(adec, "_update", slow_update)
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert errors == []
+    by_frame = {u.frame: u for u in seen}
+    assert sorted(by_frame) == list(range(160))
+    for f in range(1, 160, 2):
+        step = by_frame[f].step
+        assert step is not None and step.m1 == by_frame[f - 1].metrics, f

@@ -413,9 +413,8 @@ def test_calibration_parser():
     assert (c.width, c.height, c.focal_px, c.baseline_m, c.cx, c.cy, c.fps) == (64, 32, 100.0, 0.2, 32.0, 16.0, 10.0)
     for k in ("width", "height", "focal_px", "baseline_m"):
         for v in _EDGES:
-            # int(inf) for the integer sides raises OverflowError before the parser's own check.
-            overflow = k in ("width", "height") and v == float("inf")
-            with pytest.raises(OverflowError if overflow else DataFormatError, match=None if overflow else k):
+            # An infinite width or height (int(inf) raised a bare OverflowError) is a named error too.
+            with pytest.raises(DataFormatError, match=k):
                 Calib.from_dict({**good, k: v})
     seen = _Reached()
 

@@ -20,6 +20,8 @@ test, gap > tau_de: no change), ``"skewness"`` (otherwise: e_i <- e_i - alpha S_
 
 from __future__ import annotations
 
+import threading
+
 from dataclasses import dataclass
 from typing import Any, Optional
 
@@ -109,6 +111,9 @@ class ADEC:
         self.params = dict(params)
         self._native = _native.AdecController(e1, e2, **params)
         self._first: Optional[Metrics] = None
+        # The native controller serialises its own updates; this lock also keeps the pair's first
+        # metrics (``_first``) with the update that made them when threads share the controller.
+        self._lock = threading.Lock()
 
     def exposure_for_next_frame(self) -> float:
         """The exposure (EV) to capture the next frame with."""
@@ -122,9 +127,10 @@ class ADEC:
     def update(self, img: np.ndarray, exposure_ev: Optional[float] = None) -> Update:
         """Observes the left image of the frame just captured. ``exposure_ev``: what the camera
         really applied, if it differs from what this controller set."""
-        raw = self._native.update(img, exposure_ev)
-        u = _update(raw, None, self._first)
-        self._first = u.metrics if u.frame % 2 == 0 else None
+        with self._lock:
+            raw = self._native.update(img, exposure_ev)
+            u = _update(raw, None, self._first)
+            self._first = u.metrics if u.frame % 2 == 0 else None
         return u
 
     def __repr__(self) -> str:

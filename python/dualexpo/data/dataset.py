@@ -56,7 +56,7 @@ class Calib:
                 fps=float(d.get("fps", 10.0)),
                 hfov_deg=d.get("hfov_deg"),
             )
-        except (KeyError, TypeError, ValueError) as e:
+        except (KeyError, TypeError, ValueError, OverflowError) as e:  # OverflowError: int(inf)
             raise io.DataFormatError(f"{where}: expected width, height, focal_px, baseline_m, cx, cy ({e})") from None
         vals = (c.width, c.height, c.focal_px, c.baseline_m, c.cx, c.cy, c.fps)
         if not (all(np.isfinite(vals)) and c.width > 0 and c.height > 0 and c.focal_px > 0 and c.baseline_m > 0):
