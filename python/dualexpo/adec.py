@@ -21,7 +21,6 @@ test, gap > tau_de: no change), ``"skewness"`` (otherwise: e_i <- e_i - alpha S_
 from __future__ import annotations
 
 import threading
-
 from dataclasses import dataclass
 from typing import Any, Optional
 
