@@ -2,13 +2,12 @@ import math
 
 import numpy as np
 import pytest
+from test_adec import closed_loop, texture
 
 from dualexpo import control
 from dualexpo.adec import Update
 from dualexpo.errors import InvalidValueError
 from dualexpo.formation import capture
-
-from test_adec import closed_loop, texture
 
 
 @pytest.mark.parametrize("name", ["adec", "average", "gradient", "fixed_dual", "neural"])

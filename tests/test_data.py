@@ -2,6 +2,7 @@ import json
 import math
 import shutil
 
+import cv2
 import numpy as np
 import pytest
 
@@ -11,8 +12,6 @@ from dualexpo.data.render import Box, Pose, Rig, Scene, Sky, render_frame
 from dualexpo.data.synthetic import TIMES, build_scene, sample_spec
 from dualexpo.data.textures import bank
 from dualexpo.errors import InvalidValueError
-
-import cv2
 
 RIG = Rig(width=240, height=96)
 
@@ -284,6 +283,7 @@ def test_middlebury_videos_have_exact_motion_and_ground_truth():
 
 def test_torch_pairs_and_cli(tmp_path, capsys):
     import torch
+
     from dualexpo import cli
     from dualexpo.data.torch import StereoPairs
 
@@ -324,8 +324,8 @@ def test_torch_pairs_and_cli(tmp_path, capsys):
 def test_cars_in_the_ego_lane_stay_ahead():
     """Seed 1's test video 7 drove into a slower car in its lane (a box 1 m away filled the view)."""
     from dualexpo.data.dataset import _video_seed
-    from dualexpo.data.synthetic import build_scene, sample_spec
     from dualexpo.data.render import Rig
+    from dualexpo.data.synthetic import build_scene, sample_spec
 
     for seed in [_video_seed(1, i) for i in range(12)] + list(range(20)):
         rig = Rig(width=64, height=32)

@@ -2,13 +2,12 @@
 radiance maps through ``scenes.load_radiance``."""
 
 import numpy as np
+import OpenEXR  # noqa: F401  (a dev dependency: a missing package fails, not skips)
 import pytest
 
 from dualexpo import scenes
 from dualexpo.data import io
 from dualexpo.errors import DualExpoError, InvalidValueError
-
-import OpenEXR  # noqa: F401  (a dev dependency: a missing package fails, not skips)
 
 
 def _rgb(h=12, w=20):

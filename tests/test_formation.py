@@ -4,7 +4,8 @@ import sys
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from dualexpo import formation
 from dualexpo.errors import DTypeError, InvalidValueError, ShapeError

@@ -1,10 +1,9 @@
-from dualexpo.stereo.config import FusionConfig
 import numpy as np
 import pytest
-
 import torch
 
 from dualexpo.errors import InvalidValueError
+from dualexpo.stereo.config import FusionConfig
 from dualexpo.stereo.fusion import flow_between, flow_upsampling, fuse, resize_flow, warp, weight_map
 
 

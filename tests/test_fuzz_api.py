@@ -16,7 +16,8 @@ import cv2
 import numpy as np
 import pytest
 import torch
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from dualexpo.errors import DualExpoError
 
@@ -428,3 +429,101 @@ def test_cli_defects_the_fuzz_found_stay_fixed(files, tmp_path, capsys):
     assert "does not exist" in capsys.readouterr().err
     assert cli.main(["dataset", "show", str(paths["dataset"]), "--out", str(tmp_path / "o.png")]) == 0
     assert (tmp_path / "o.png").stat().st_size > 0
+
+
+def _tree_bytes(folder: Path) -> dict:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def test_the_cli_on_valid_argument_combinations(tmp_path_factory, capsys):
+    """Issue 36: the CLI fuzz above draws mostly usage errors; this one draws valid ``depth`` calls
+    (one pair or a dual pair or a sequence; any subset of outputs, with or without a calibration and
+    --overwrite; random earlier files at the output names): each call exits 0, or 2 exactly where it
+    would replace a file it did not create without --overwrite, and then that file is as it was; the
+    inputs never change; every promised output exists. At least 30 % of the cases get past validation
+    (their share is printed, and recorded with DUALEXPO_FUZZ_TALLY)."""
+    from dualexpo import cli
+
+    src = tmp_path_factory.mktemp("valid_in")
+    rng = np.random.default_rng(0)
+    tex = cv2.GaussianBlur(rng.integers(0, 255, (32, 60, 3), dtype=np.uint8), (3, 3), 0)
+    for k in range(3):  # a 3-frame sequence of alternating exposures, 4 px of disparity
+        for side, img in (("L", tex[:, 4:52]), ("R", tex[:, :48])):
+            (src / side).mkdir(exist_ok=True)
+            cv2.imwrite(str(src / side / f"{k:04d}.png"), img // (1 + k % 2))
+    (src / "calib.txt").write_text(
+        "cam0=[50 0 24; 0 50 16; 0 0 1]\ncam1=[50 0 24; 0 50 16; 0 0 1]\ndoffs=0\nbaseline=100\n"
+    )
+    before = _tree_bytes(src)
+    tally = {"cases": 0, "past_validation": 0, "refused_existing": 0}
+
+    @FUZZ
+    @given(
+        st.sampled_from(["pair", "dual", "sequence"]),
+        st.lists(st.sampled_from(["pfm", "png", "npy", "ply", "vis"]), min_size=1, max_size=5, unique=True),
+        st.booleans(),
+        st.booleans(),
+        st.sets(st.integers(0, 4), max_size=2),
+        st.sampled_from([16, 32, None]),
+    )
+    def case(kind, formats, calib, overwrite, earlier, max_disp):
+        out = Path(tmp_path_factory.mktemp("valid_out"))
+        if "ply" in formats and not calib:
+            formats = [f for f in formats if f != "ply"] or ["pfm"]
+        argv = ["depth", "--method", "sgm", "--no-progress"]
+        if kind == "sequence":
+            argv += [
+                "--left",
+                str(src / "L"),
+                "--right",
+                str(src / "R"),
+                "--out",
+                str(out),
+                "--formats",
+                ",".join(formats),
+            ]
+            ext = {"pfm": ".pfm", "png": ".png", "npy": ".npy", "ply": ".ply", "vis": "_vis.png"}
+            wants = [out / f"{k:04d}{ext[f]}" for k in range(2 if kind == "sequence" else 1) for f in formats]
+        else:
+            argv += ["--left1", str(src / "L" / "0000.png"), "--right1", str(src / "R" / "0000.png")]
+            if kind == "dual":
+                argv += ["--left2", str(src / "L" / "0001.png"), "--right2", str(src / "R" / "0001.png")]
+            files = {"pfm": "d.pfm", "png": "d.png", "npy": "d.npy", "ply": "cloud.ply"}
+            wants = [out / files[f] for f in formats if f != "vis"] or [out / "d.pfm"]
+            argv += ["--out", *map(str, wants)]
+            if "vis" in formats:
+                wants.append(out / "v.png")
+                argv += ["--vis", str(out / "v.png")]
+        if calib:
+            argv += ["--calib", str(src / "calib.txt")]
+        if max_disp:
+            argv += ["--max-disp", str(max_disp)]
+        if overwrite:
+            argv.append("--overwrite")
+        planted = {}
+        for i in earlier:  # an earlier run's file (or a stranger's) at one of the output names
+            if i < len(wants):
+                wants[i].write_bytes(b"earlier")
+                planted[wants[i]] = b"earlier"
+        code = cli.main(argv)
+        err = capsys.readouterr().err
+        tally["cases"] += 1
+        assert "Traceback" not in err, (argv, err[-2000:])
+        assert _tree_bytes(src) == before, argv  # the inputs never change
+        if planted and not overwrite:
+            assert code == 2, (argv, code, err[-500:])
+            tally["refused_existing"] += 1
+            for p, b in planted.items():
+                assert p.read_bytes() == b, (argv, p)
+        else:
+            assert code == 0, (argv, code, err[-500:])
+            tally["past_validation"] += 1
+            for p in wants:
+                assert p.is_file() and p.read_bytes() != b"earlier", (argv, p)
+
+    case()
+    share = tally["past_validation"] / max(tally["cases"], 1)
+    print(f"valid CLI fuzz: {tally}; past validation {share:.0%}")
+    if os.environ.get("DUALEXPO_FUZZ_TALLY"):
+        Path(os.environ["DUALEXPO_FUZZ_TALLY"] + ".valid.json").write_text(json.dumps(tally, indent=1))
+    assert tally["cases"] > 0 and share >= 0.30, tally

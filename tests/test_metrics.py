@@ -1,12 +1,12 @@
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from conftest import numpy_metrics
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from dualexpo import metrics
 from dualexpo.errors import DTypeError, DualExpoError, InvalidValueError, ShapeError
-
-from conftest import numpy_metrics
 
 
 def test_hand_computed_four_pixels():

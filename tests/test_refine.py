@@ -10,6 +10,7 @@ import torch
 
 from dualexpo.errors import InvalidValueError, WeightsError
 from dualexpo.stereo import DualExposureSGM
+from dualexpo.stereo.checkpoint import tensors_checksum
 from dualexpo.stereo.refine import (
     WEIGHTS_FILE,
     RefineConfig,
@@ -19,7 +20,6 @@ from dualexpo.stereo.refine import (
     load_refine,
     refine_inputs,
 )
-from dualexpo.stereo.checkpoint import tensors_checksum
 from dualexpo.stereo.sgm import fused_image
 
 

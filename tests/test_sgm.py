@@ -10,7 +10,8 @@ import threading
 import numpy as np
 import pytest
 import torch
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from dualexpo import _native
 from dualexpo.errors import DTypeError, DualExpoError, InvalidValueError, ShapeError

@@ -3,14 +3,13 @@ import math
 
 import numpy as np
 import pytest
-
 import torch
 
 from dualexpo.errors import DTypeError, InvalidValueError, ShapeError
 from dualexpo.stereo import CONFIGS, DualExposureStereo, get_config
 from dualexpo.stereo.config import PRESETS, FusionConfig
 from dualexpo.stereo.model import RAFTStereo
-from dualexpo.stereo.train import load_checkpoint, save_checkpoint, sequence_loss, TrainConfig
+from dualexpo.stereo.train import TrainConfig, load_checkpoint, save_checkpoint, sequence_loss
 
 
 @pytest.mark.parametrize("fusion", ["feature", "image", "disparity", "none"])
