@@ -321,10 +321,9 @@ def _text(s: Dict) -> str:
 
 
 def _plot(log, acts, summary, path: Path) -> None:
-    import matplotlib
+    from .figures import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     f = np.array([r["frame"] for r in log])
     ev = np.array([r["exposure_ev"] for r in log])
@@ -368,10 +367,9 @@ def _plot(log, acts, summary, path: Path) -> None:
 
 
 def _frames(keep, log, acts, path: Path) -> None:
-    import matplotlib
+    from .figures import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     ids = sorted(keep)
     cols = 4

@@ -184,10 +184,10 @@ def save_picture(
     """The disparity (or, with ``calib``, the depth in m) as a picture with a colour bar in its unit,
     over ``value_range`` (default: the 1st to 99th percentile). Returns the range used."""
     from .data.viz import check_figure_path
-    from .evaluation.report import _plt
+    from .figures import pyplot
 
     check_figure_path("path", path)
-    plt = _plt()
+    plt = pyplot()
     if calib is not None:
         v, unit, cmap = depth_m(disp, calib), "depth (m)", "viridis_r"
     else:

@@ -1,6 +1,14 @@
 """The exceptions dualexpo raises. Each message names the argument, what was expected and what came."""
 
-__all__ = ["DualExpoError", "ShapeError", "InvalidValueError", "DTypeError", "WeightsError"]
+__all__ = [
+    "DualExpoError",
+    "ShapeError",
+    "InvalidValueError",
+    "DTypeError",
+    "WeightsError",
+    "DataFormatError",
+    "CameraError",
+]
 
 
 class DualExpoError(Exception):
@@ -21,3 +29,11 @@ class DTypeError(DualExpoError, TypeError):
 
 class WeightsError(DualExpoError, ValueError):
     """A weights or checkpoint file was missing, damaged or of another model."""
+
+
+class DataFormatError(DualExpoError, ValueError):
+    """A data file is missing, truncated or not what its name says."""
+
+
+class CameraError(DualExpoError, RuntimeError):
+    """A camera could not be opened, configured or read (not found, disconnected, timed out)."""

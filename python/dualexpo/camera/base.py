@@ -8,14 +8,10 @@ from typing import Tuple
 
 import numpy as np
 
-from ..errors import DualExpoError
+from ..errors import CameraError  # defined with the other errors; named here as before
 from ..formation import CameraModel
 
 __all__ = ["CameraError", "Commanded", "StereoCamera"]
-
-
-class CameraError(DualExpoError, RuntimeError):
-    """A camera could not be opened, configured or read (not found, disconnected, timed out)."""
 
 
 @dataclass(frozen=True)

@@ -30,7 +30,7 @@ from typing import Any, Dict
 
 import numpy as np
 
-from ..errors import DualExpoError, InvalidValueError, ShapeError
+from ..errors import DataFormatError, InvalidValueError, ShapeError  # DataFormatError: also named here
 
 __all__ = [
     "DataFormatError",
@@ -47,10 +47,6 @@ __all__ = [
     "write_exr",
     "MAX_ELEMENTS",
 ]
-
-
-class DataFormatError(DualExpoError, ValueError):
-    """A data file is missing, truncated or not what its name says."""
 
 
 class atomic_path:

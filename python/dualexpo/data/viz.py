@@ -56,10 +56,9 @@ def contact_sheet(
 ) -> None:
     """A grid of images (RGB float [0, 1], uint8, or 2-D) saved as ``path`` (``check_figure_path``)."""
     check_figure_path("path", path)
-    import matplotlib
+    from ..figures import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     nr, nc = len(rows), max(len(r) for r in rows)
     h, w = rows[0][0].shape[:2]

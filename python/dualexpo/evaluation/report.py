@@ -9,6 +9,7 @@ from typing import Any, Dict, List, Optional
 import numpy as np
 
 from .. import _native
+from ..figures import pyplot
 from .merge import PAPER
 
 __all__ = ["write_report", "figures"]
@@ -49,13 +50,7 @@ def _f(v: Optional[float], d: int = 3) -> str:
     return "-" if v is None else f"{v:.{d}f}"
 
 
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+_plt = pyplot  # the figures' pyplot (dualexpo.figures), by its former name
 
 
 # One colour per controller in every figure.
