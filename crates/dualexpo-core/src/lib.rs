@@ -14,9 +14,10 @@ pub mod formation;
 pub mod image;
 pub mod metrics;
 pub mod paper;
-pub mod prims;
 pub mod raycast;
 pub mod rng;
 pub mod sgm;
 
 pub use error::{alloc, reserve, Error, Result};
+/// The primitives' ray casting, at its former path (`raycast::prims`).
+pub use raycast::prims;

@@ -5,8 +5,8 @@
 //! hit's t in the local frame is its t in the world. Rays are independent: the work is parallel over
 //! rays and its result does not depend on the thread count.
 
+use super::origin_of;
 use crate::error::{Error, Result};
-use crate::raycast::origin_of;
 use rayon::prelude::*;
 
 /// The unit shapes, in their local frame.

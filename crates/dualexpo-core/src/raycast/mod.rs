@@ -2,6 +2,9 @@
 //! stereo videos' ground truth (depth, occlusion, shadows). Rays are independent, so the work is
 //! parallel over rays and its result does not depend on the thread count.
 
+/// Rays against general primitives through a BVH; this module casts against axis-aligned boxes.
+pub mod prims;
+
 use crate::error::{Error, Result};
 use rayon::prelude::*;
 
@@ -26,7 +29,7 @@ pub const MISS: i32 = -1;
 /// Slab test: (t_near, t_far, axis of t_near).
 #[inline(always)]
 fn slab(o: &[f32; 3], inv: &[f32; 3], b: &Aabb) -> (f32, f32, usize) {
-    let (tn, tf, axis, _) = crate::prims::slab(o, inv, &b.lo, &b.hi);
+    let (tn, tf, axis, _) = prims::slab(o, inv, &b.lo, &b.hi);
     (tn, tf, axis)
 }
 
