@@ -158,7 +158,7 @@ fault training_never_resumes python/dualexpo/stereo/train.py py \
     '    if last.exists():' \
     '    if False:'
 fault rust_linear_unguarded crates/dualexpo-core/src/control.rs cargo \
-    '--lib control::tests' \
+    '--test control linear_domain' \
     "the linear domain without its guard below 0" \
     'Domain::Linear => y.max(p.bounds.min.exp2()).log2(),' \
     'Domain::Linear => y.log2(),'

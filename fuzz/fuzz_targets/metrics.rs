@@ -5,4 +5,6 @@ use libfuzzer_sys::fuzz_target;
 #[path = "../../crates/dualexpo-core/tests/fuzz_bodies/metrics.rs"]
 mod body;
 
-fuzz_target!(|data: &[u8]| body::run(data));
+fuzz_target!(|data: &[u8]| {
+    body::run(data); // whether it reached the assertions: counted by tests/fuzz_replay.rs
+});

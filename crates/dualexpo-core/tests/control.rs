@@ -449,3 +449,71 @@ fn range_errors_name_open_ends_in_words() {
     .to_string();
     assert_eq!(e, "target: expected a number in (0, 1], got 0");
 }
+
+/// AdecParams in the paper's linear domain, the other settings the defaults.
+fn linear() -> AdecParams {
+    AdecParams {
+        domain: Domain::Linear,
+        ..Default::default()
+    }
+}
+
+// Algorithm 1 in the linear domain by hand away from EV 0, and steps below 0 (issue 36): the case
+// above starts at 2^1 and 2^0 and steps to exactly 0, which log2 sends to -inf and the clamp to the
+// lowest bound, so without the guard below 0 it passed while a step below 0 gave a NaN exposure.
+#[test]
+fn linear_domain_off_ev_zero_by_hand() {
+    let p = linear();
+    // Diverge, frame 1 brighter: e1 = 2^1.5 = 2.828427, e2 = 2^-0.5 = 0.707107, 2.121320 apart
+    // (<= 2.5); e1' = 2.828427 + 0.5 x 0.2 = 2.928427, e2' = 0.707107 - 0.5 x 0.3 = 0.557107.
+    let s = adec_step(1.5, -0.5, &m(0.0, 0.2, 0.1), &m(0.0, 0.06, 0.3), &p).unwrap();
+    assert_eq!(s.branch, Branch::Diverge);
+    close(s.e1, 2.928_427_124_746_19_f64.log2());
+    close(s.e2, 0.557_106_781_186_547_5_f64.log2());
+    // Diverge, frame 2 brighter (the otherwise form): e1' = 0.707107 - 0.5 x 0.1 = 0.657107,
+    // e2' = 2.828427 + 0.5 x 0.06 = 2.858427.
+    let s = adec_step(-0.5, 1.5, &m(0.0, 0.2, 0.1), &m(0.0, 0.06, 0.3), &p).unwrap();
+    assert_eq!(s.branch, Branch::Diverge);
+    close(s.e1, 0.657_106_781_186_547_5_f64.log2());
+    close(s.e2, 2.858_427_124_746_19_f64.log2());
+    // Skewness: e1 = 2^-1.5 = 0.353553 - 0.5 x -0.4 = 0.553553; e2 = 2^2 = 4 - 0.5 x 0.6 = 3.7.
+    let s = adec_step(-1.5, 2.0, &m(-0.4, 0.0, 0.0), &m(0.6, 0.0, 0.0), &p).unwrap();
+    assert_eq!(s.branch, Branch::Skewness);
+    close(s.e1, 0.553_553_390_593_273_8_f64.log2());
+    close(s.e2, 3.7f64.log2());
+    // Hold: e = 2^2.5 = 5.656854 and 2^0.5 = 1.414214 are 4.24 apart (> 2.5): unchanged.
+    let wide = m(0.0, 0.2, 0.2);
+    let s = adec_step(2.5, 0.5, &wide, &wide, &p).unwrap();
+    assert_eq!(s.branch, Branch::Hold);
+    close(s.e1, 2.5);
+    close(s.e2, 0.5);
+}
+
+#[test]
+fn linear_domain_steps_below_zero_take_the_lowest_bound() {
+    // e1 = 2^-2 = 0.25 - 0.5 x 1.0 = -0.25 < 0: no log2 (NaN without the guard), so the lowest
+    // exposure the bounds allow; e2 = 2^3 = 8 - 0.5 x -1.0 = 8.5 in the same step.
+    let p = linear();
+    let s = adec_step(-2.0, 3.0, &m(1.0, 0.0, 0.0), &m(-1.0, 0.0, 0.0), &p).unwrap();
+    assert_eq!(s.branch, Branch::Skewness);
+    close(s.e1, p.bounds.min);
+    close(s.e2, 8.5f64.log2());
+    // Other bounds: [-3, 3]; 2^-2.5 = 0.176777 - 0.5 x 0.9 = -0.273223 -> -3; 2^2.95 = 7.727 + 0.5 x 1
+    // = 8.227 = 2^3.04, past the top: 3.
+    let p = AdecParams {
+        bounds: EvBounds {
+            min: -3.0,
+            max: 3.0,
+        },
+        ..linear()
+    };
+    let s = adec_step(-2.5, 2.95, &m(0.9, 0.0, 0.0), &m(-1.0, 0.0, 0.0), &p).unwrap();
+    assert!(s.e1.is_finite() && s.e2.is_finite(), "{s:?}");
+    close(s.e1, -3.0);
+    close(s.e2, 3.0);
+    // Diverge below 0: e2 = 2^-3 = 0.125 - 0.5 x 0.9 = -0.325 -> the lowest bound, -3.
+    let s = adec_step(-1.0, -3.0, &m(0.0, 0.3, 0.1), &m(0.0, 0.0, 0.9), &p).unwrap();
+    assert_eq!(s.branch, Branch::Diverge);
+    close(s.e1, (0.5f64 + 0.5 * 0.3).log2());
+    close(s.e2, -3.0);
+}

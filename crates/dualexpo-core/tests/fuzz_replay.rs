@@ -3,12 +3,10 @@
 //! bytes whose 8-byte words are, half of the time, a float a boundary likes (NaN, +-inf, 0, -0,
 //! subnormal, f64::MAX, the camera defaults...) and otherwise random; the inputs between are drawn so
 //! that they decode to valid arguments (one word in eight of them replaced by such a float), because
-//! the bodies assert their invariants only on what the core accepts. Issue 36: of the boundary-word
-//! inputs alone, 8 of 25 000 reached the ADEC body's assertions, about 2 % the metrics body's, and
-//! the formation body's fuzzed camera was never valid (it fell back to the default camera). So each
-//! test counts the inputs that reach its body's assertions (`reaches_*`: the body's decoding and
-//! core call, repeated here) and asserts a minimum share, and that one hand-made valid input reaches
-//! them. Each body must not panic. `FUZZ_CASES` sets the inputs per target (default 25 000).
+//! the bodies assert their invariants only on what the core accepts. Each body returns whether an
+//! input reached its assertions (the formation body: with the input's own camera, not its default
+//! fallback); each test counts those and asserts a minimum share, and that one hand-made valid input
+//! reaches them. Each body must not panic. `FUZZ_CASES` sets the inputs per target (default 25 000).
 #![allow(clippy::unwrap_used)]
 
 #[path = "fuzz_bodies/adec.rs"]
@@ -19,11 +17,6 @@ mod correlation;
 mod formation;
 #[path = "fuzz_bodies/metrics.rs"]
 mod metrics;
-
-use dualexpo_core::control::{adec_step, AdecParams, Domain, EvBounds, Metrics};
-use dualexpo_core::formation::{capture, capture_many, CameraModel, Noise, Recipe};
-use dualexpo_core::image::{Image, Roi, Sampling};
-use dualexpo_core::metrics::{metrics as image_metrics, MetricsConfig, Thresholds};
 
 const SPECIAL: [f64; 18] = [
     0.0,
@@ -111,19 +104,12 @@ fn inputs(seed: u64, valid: fn(&mut SplitMix) -> Vec<u8>) -> impl Iterator<Item 
 }
 
 /// Runs `body` on every input of `seed` and asserts that at least `LEAST_REACHED` of them reached its
-/// assertions (as `reaches` tells).
-fn replay(
-    what: &str,
-    seed: u64,
-    valid: fn(&mut SplitMix) -> Vec<u8>,
-    body: fn(&[u8]),
-    reaches: fn(&[u8]) -> bool,
-) {
+/// assertions (as the body returns).
+fn replay(what: &str, seed: u64, valid: fn(&mut SplitMix) -> Vec<u8>, body: fn(&[u8]) -> bool) {
     let (mut n, mut reached) = (0usize, 0usize);
     for d in inputs(seed, valid) {
-        body(&d);
+        reached += body(&d) as usize;
         n += 1;
-        reached += reaches(&d) as usize;
     }
     eprintln!("{what}: {reached} of {n} inputs reached the body's assertions");
     assert!(
@@ -158,48 +144,13 @@ fn adec_valid(r: &mut SplitMix) -> Vec<u8> {
     words(&f)
 }
 
-/// Whether the ADEC body reaches its assertions on `data` (its decoding, repeated).
-fn reaches_adec(data: &[u8]) -> bool {
-    if data.len() < 8 * 13 {
-        return false;
-    }
-    let f: Vec<f64> = data
-        .chunks_exact(8)
-        .take(13)
-        .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
-        .collect();
-    let m = |i: usize| Metrics {
-        skewness: f[i],
-        low_ratio: f[i + 1],
-        high_ratio: f[i + 2],
-        mean: 0.5,
-        n: 1,
-    };
-    let p = AdecParams {
-        alpha: f[8],
-        tau_h: f[9],
-        gap: f[10],
-        bounds: EvBounds {
-            min: f[11],
-            max: f[12],
-        },
-        domain: if f[0].to_bits() & 1 == 1 {
-            Domain::Linear
-        } else {
-            Domain::Ev
-        },
-    };
-    adec_step(f[0], f[1], &m(2), &m(5), &p).is_ok()
-}
-
 #[test]
 fn adec_body_on_seeded_inputs() {
     let known = words(&[
         1.0, 0.0, 0.0, 0.2, 0.1, 0.0, 0.06, 0.3, 0.5, 0.05, 2.5, -10.0, 10.0,
     ]);
-    assert!(reaches_adec(&known));
-    adec::run(&known);
-    replay("adec", 1, adec_valid, adec::run, reaches_adec);
+    assert!(adec::run(&known));
+    replay("adec", 1, adec_valid, adec::run);
 }
 
 // --- correlation --------------------------------------------------------------------------------
@@ -248,81 +199,18 @@ fn formation_valid(r: &mut SplitMix) -> Vec<u8> {
     d
 }
 
-/// Whether the formation body reaches its assertions with the camera it decoded (not the default
-/// camera it falls back to when that one is invalid).
-fn reaches_formation(data: &[u8]) -> bool {
-    if data.len() < 8 * 9 + 4 {
-        return false;
-    }
-    let f: Vec<f64> = data
-        .chunks_exact(8)
-        .take(9)
-        .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
-        .collect();
-    let rest = &data[72..];
-    let cam = CameraModel {
-        recipe: if rest[0] & 1 == 0 {
-            Recipe::Physical
-        } else {
-            Recipe::Paper
-        },
-        bits: (rest[1] % 18) as u32,
-        exposure_ref_s: f[0],
-        shutter_min_s: f[1],
-        shutter_max_s: f[2],
-        gain_max: f[3],
-        sigma_pre: f[4],
-        sigma_post: f[5],
-        shot_noise: rest[2] & 1 == 1,
-        full_well_e: f[6],
-        electrons_per_unit: 2000.0,
-        black_level: 0.0,
-        dr_range: f[7],
-    };
-    if cam.validate().is_err() {
-        return false;
-    }
-    let px = &rest[4..];
-    let (h, w) = ((rest[3] % 9) as usize, (rest[3] / 9 % 9) as usize);
-    let r = ndarray::ArrayD::from_shape_fn(ndarray::IxDyn(&[h, w, 3]), |i| {
-        let k = 4 * ((i[0] * w + i[1]) * 3 + i[2]);
-        if px.len() < 4 {
-            0.5
-        } else {
-            f32::from_le_bytes([
-                px[k % px.len()],
-                px[(k + 1) % px.len()],
-                px[(k + 2) % px.len()],
-                px[(k + 3) % px.len()],
-            ])
-        }
-    });
-    if cam.bits <= 8 {
-        let noise = Noise::Seeded {
-            seed: f[8].to_bits(),
-            view: 0,
-        };
-        capture::<u8>(&r.view(), f[8], &cam, noise).is_ok()
-    } else {
-        let noise = [Noise::Off, Noise::Seeded { seed: 1, view: 1 }];
-        capture_many::<u16>(&[&r.view(), &r.view()], f[8], &cam, &noise).is_ok()
-    }
-}
-
 #[test]
 fn formation_body_on_seeded_inputs() {
     // A 4-bit physical camera, 1x1 px, EV 0, radiance 0.5.
     let mut known = words(&[5e-3, 1e-5, 1.0 / 30.0, 64.0, 3.0, 2.0, 1e4, 8.0, 0.0]);
     known.extend([0, 4, 1, 1 + 9]);
     known.extend(0.5f32.to_le_bytes());
-    assert!(reaches_formation(&known));
-    formation::run(&known);
+    assert!(formation::run(&known));
     replay(
         "formation with the fuzzed camera",
         3,
         formation_valid,
         formation::run,
-        reaches_formation,
     );
 }
 
@@ -362,48 +250,11 @@ fn metrics_valid(r: &mut SplitMix) -> Vec<u8> {
     d
 }
 
-/// Whether the metrics body reaches its assertions on `data` (u8 or u16 image accepted).
-fn reaches_metrics(data: &[u8]) -> bool {
-    if data.len() < 12 {
-        return false;
-    }
-    let d = data;
-    let roi = (d[5] & 1 == 1).then(|| Roi {
-        y: (d[6] % 9) as usize,
-        x: (d[7] % 9) as usize,
-        height: (d[8] % 40) as usize,
-        width: (d[9] % 40) as usize,
-    });
-    let cfg = MetricsConfig {
-        bits: (d[3] & 0x80 == 0).then_some((d[3] % 20) as u32),
-        sampling: Sampling {
-            roi,
-            stride: (d[4] % 6) as usize,
-        },
-        thresholds: Thresholds {
-            low: d[10] as f64 / 200.0,
-            high: d[11] as f64 / 200.0,
-        },
-    };
-    let (h, w) = ((data[0] % 41) as usize, (data[1] % 41) as usize);
-    let c = [1usize, 3, 2][(data[2] % 3) as usize];
-    let px = &data[12..];
-    let get = |i: usize| if px.is_empty() { 0 } else { px[i % px.len()] };
-    let a8 = ndarray::Array3::from_shape_fn((h, w, c), |(y, x, k)| get((y * w + x) * c + k));
-    let a16 = ndarray::Array3::from_shape_fn((h, w, c), |(y, x, k)| {
-        let i = (y * w + x) * c + k;
-        (get(2 * i) as u16) << 8 | get(2 * i + 1) as u16
-    });
-    let ok8 = Image::hwc(a8.view()).is_ok_and(|img| image_metrics(&img, &cfg).is_ok());
-    ok8 || Image::hwc(a16.view()).is_ok_and(|img| image_metrics(&img, &cfg).is_ok())
-}
-
 #[test]
 fn metrics_body_on_seeded_inputs() {
     // A 2x2 gray image of levels 0, 0, 255, 255, default bits, stride 1, no region, thresholds 0.05, 0.95.
     let mut known = vec![2, 2, 0, 0x80, 1, 0, 0, 0, 0, 0, 10, 190];
     known.extend([0, 0, 255, 255]);
-    assert!(reaches_metrics(&known));
-    metrics::run(&known);
-    replay("metrics", 4, metrics_valid, metrics::run, reaches_metrics);
+    assert!(metrics::run(&known));
+    replay("metrics", 4, metrics_valid, metrics::run);
 }

@@ -3,9 +3,10 @@
 //! seeded inputs by tests/fuzz_replay.rs, so that CI runs it on stable Rust.
 use dualexpo_core::control::{adec_step, AdecParams, Domain, EvBounds, Metrics};
 
-pub fn run(data: &[u8]) {
+/// Returns whether `data` reached the assertions (the step was accepted).
+pub fn run(data: &[u8]) -> bool {
     if data.len() < 8 * 13 {
-        return;
+        return false;
     }
     let f: Vec<f64> = data
         .chunks_exact(8)
@@ -42,5 +43,7 @@ pub fn run(data: &[u8]) {
                 && s.e2 >= p.bounds.min
                 && s.e2 <= p.bounds.max
         );
+        return true;
     }
+    false
 }

@@ -3,9 +3,11 @@
 //! seeded inputs by tests/fuzz_replay.rs, so that CI runs it on stable Rust.
 use dualexpo_core::formation::{capture, capture_many, CameraModel, Noise, Recipe};
 
-pub fn run(data: &[u8]) {
+/// Returns whether `data` reached the assertions with its own camera (not the default one it falls
+/// back to when the decoded camera is invalid).
+pub fn run(data: &[u8]) -> bool {
     if data.len() < 8 * 9 + 4 {
-        return;
+        return false;
     }
     let f: Vec<f64> = data
         .chunks_exact(8)
@@ -32,11 +34,8 @@ pub fn run(data: &[u8]) {
         black_level: 0.0,
         dr_range: f[7],
     };
-    let cam = if cam.validate().is_ok() {
-        cam
-    } else {
-        CameraModel::physical()
-    };
+    let own = cam.validate().is_ok();
+    let cam = if own { cam } else { CameraModel::physical() };
     let px = &rest[4..];
     let (h, w) = ((rest[3] % 9) as usize, (rest[3] / 9 % 9) as usize);
     let r = ndarray::ArrayD::from_shape_fn(ndarray::IxDyn(&[h, w, 3]), |i| {
@@ -66,6 +65,7 @@ pub fn run(data: &[u8]) {
             assert!(
                 img.iter().all(|&v| (v as u32) <= k) && split.gain >= 1.0 && split.shutter_s > 0.0
             );
+            return own;
         }
     } else if let Ok((imgs, _)) = capture_many::<u16>(
         &[&r.view(), &r.view()],
@@ -74,5 +74,7 @@ pub fn run(data: &[u8]) {
         &[Noise::Off, Noise::Seeded { seed: 1, view: 1 }],
     ) {
         assert!(imgs.iter().all(|a| a.iter().all(|&v| (v as u32) <= k)));
+        return own;
     }
+    false
 }

@@ -24,10 +24,12 @@ fn cfg(d: &[u8]) -> MetricsConfig {
     }
 }
 
-pub fn run(data: &[u8]) {
+/// Returns whether `data` reached the assertions (the u8 or the u16 image was measured).
+pub fn run(data: &[u8]) -> bool {
     if data.len() < 12 {
-        return;
+        return false;
     }
+    let mut reached = false;
     let (h, w) = ((data[0] % 41) as usize, (data[1] % 41) as usize);
     let c = [1usize, 3, 2][(data[2] % 3) as usize];
     let cfg = cfg(data);
@@ -39,6 +41,7 @@ pub fn run(data: &[u8]) {
             assert!(
                 (-1.0..=1.0).contains(&m.skewness) && (0.0..=1.0).contains(&m.low_ratio) && m.n > 0
             );
+            reached = true;
         }
     }
     let a16 = ndarray::Array3::from_shape_fn((h, w, c), |(y, x, k)| {
@@ -48,6 +51,8 @@ pub fn run(data: &[u8]) {
     if let Ok(img) = Image::hwc(a16.view()) {
         if let Ok(m) = metrics(&img, &cfg) {
             assert!((0.0..=1.0).contains(&m.high_ratio) && m.mean.is_finite());
+            reached = true;
         }
     }
+    reached
 }
