@@ -31,7 +31,7 @@ MODULE_MARKS = {
     "test_fusion.py": ("network",),
     "test_stereo.py": ("network",),
 }
-# Tests of 1.5 s or more on this project's 2-core machine (pytest --durations, 2026-12-22), by name.
+# The tests that take 1.5 s or more on two cores (as pytest --durations measures them), by name.
 SLOW = {
     "test_ray_engine_gives_the_same_result",
     "test_depth_cli_runs_the_exported_graph",

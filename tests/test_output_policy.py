@@ -196,26 +196,27 @@ def test_row20_a_full_disk_or_no_memory_is_exit_1_with_the_reason(tmp_path, caps
     assert not (tmp_path / "d.png").exists() and _temporaries(tmp_path) == []
 
 
-def test_row20_a_writer_that_gives_no_reason_is_probed_for_one(tmp_path, capsys, monkeypatch):
-    """Row 20: OpenCV's imwrite says only False ("could not write"): the folder is probed with a
-    write of about the file's size, and its reason reported (exit 1); a probe that finds none says so."""
-    from dualexpo import depthio
+def test_row20_a_png_writer_reports_the_systems_reason(tmp_path, capsys, monkeypatch):
+    """Row 20: OpenCV's imwrite says only False, so a full disk was "could not write" with no reason;
+    PNGs are now encoded by OpenCV and written by Python (``data.io.write_png``), whose OSError
+    carries the reason: exit 1, the file named, no temporary left."""
+    from pathlib import Path
 
-    def imwrite_failed(path, *a, **k):
-        raise InvalidValueError(f"out: could not write {str(path)!r}")
+    real = Path.write_bytes
 
-    monkeypatch.setattr(depthio, "write_disparity", imwrite_failed)
-    full = OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-    monkeypatch.setattr(outputs, "probe", lambda where, nbytes: full)
+    def full(self, data):
+        if self.name.endswith(".png"):  # the PNG's temporary (.d.png.XXXX.tmp.png)
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(self))
+        return real(self, data)
+
     L, R = _frames(tmp_path, ["0.png"])
+    monkeypatch.setattr(Path, "write_bytes", full)
     pair = ["--left1", L / "0.png", "--right1", R / "0.png", "--out", tmp_path / "d.png"]
-    assert _depth(*pair) == 1 and "d.png': No space left on device" in capsys.readouterr().err
-    monkeypatch.setattr(outputs, "probe", lambda where, nbytes: None)
-    assert _depth(*pair) == 1 and "gave no reason" in capsys.readouterr().err
-    # The probe itself: a folder that takes the bytes gives None and leaves nothing behind.
+    assert _depth(*pair) == 1
+    assert f"could not write {str(tmp_path / 'd.png')!r}: No space left on device" in capsys.readouterr().err
+    assert not (tmp_path / "d.png").exists() and _temporaries(tmp_path) == []
     monkeypatch.undo()
-    assert outputs.probe(tmp_path, 3 << 20) is None and _temporaries(tmp_path) == []
-    assert isinstance(outputs.probe(tmp_path / "missing", 10), FileNotFoundError)
+    assert _depth(*pair) == 0 and (tmp_path / "d.png").is_file()
 
 
 def test_row20_a_failed_rename_leaves_no_temporary(tmp_path, capsys, monkeypatch):

@@ -575,7 +575,7 @@ def _depth(args: argparse.Namespace) -> int:
             print(f"exposures: frame 2 / frame 1 = {ratio:.3f} (2^{math.log2(ratio):+.2f}), estimated from the images")
         with plan.writing():
             for path in args.out_files:
-                plan.write(path, lambda p: write_disparity(p, disp, imgs[0], calib), disp.nbytes)
+                plan.write(path, lambda p: write_disparity(p, disp, imgs[0], calib))
             if args.vis:
                 plan.write(args.vis, lambda p: save_picture(p, disp, calib, vis_range, title=f"dualexpo {name}"))
         if calib is not None:
@@ -625,7 +625,7 @@ def _depth(args: argparse.Namespace) -> int:
                 if f == "vis":
                     plan.write(target, lambda p: save_picture(p, disp, calib, vis_range, title=name))
                 else:
-                    plan.write(target, lambda p: write_disparity(p, disp, left, calib), disp.nbytes)
+                    plan.write(target, lambda p: write_disparity(p, disp, left, calib))
             n += 1
             if bar is not None:
                 bar.update(1)

@@ -18,7 +18,7 @@ from typing import Optional, Tuple
 import numpy as np
 
 from .calib import StereoCalib, read_calib
-from .data.io import DataFormatError, atomic_path, write_npy, write_pfm
+from .data.io import DataFormatError, atomic_path, write_npy, write_pfm, write_png
 from .errors import InvalidValueError
 
 __all__ = [
@@ -99,13 +99,9 @@ def depth_m(disp: np.ndarray, calib: StereoCalib) -> np.ndarray:
 def write_kitti_png(path: "str | os.PathLike", disp: np.ndarray) -> None:
     """KITTI's 16-bit disparity PNG: round(d x 256); 0 where d <= 0 or not finite (no disparity);
     values beyond 255.996 px are clipped to 65535."""
-    import cv2
-
     d = np.asarray(disp, np.float64)
     v = np.where(np.isfinite(d) & (d > 0), np.clip(np.round(d * 256.0), 1, 65535), 0).astype(np.uint16)
-    with atomic_path(path) as tmp:  # the temporary keeps the .png that OpenCV picks the format by
-        if not cv2.imwrite(str(tmp), v):
-            raise InvalidValueError(f"out: could not write {str(path)!r}")
+    write_png(path, v)
 
 
 def read_kitti_png(path: "str | os.PathLike") -> np.ndarray:

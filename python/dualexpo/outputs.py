@@ -21,7 +21,6 @@ once the work has begun is a ``WriteError``, an ``OSError`` naming the file and 
 from __future__ import annotations
 
 import os
-import tempfile
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,7 +28,7 @@ from typing import Callable, Dict, Iterator, List, Mapping, Optional, Sequence, 
 
 from .errors import InvalidValueError
 
-__all__ = ["Target", "OutputPlan", "WriteError", "plan", "folder", "writing_file", "os_error_text", "probe"]
+__all__ = ["Target", "OutputPlan", "WriteError", "plan", "folder", "writing_file", "os_error_text"]
 
 
 @dataclass(frozen=True)
@@ -164,11 +163,11 @@ class OutputPlan:
         self._written.add(k)
         return Path(path)
 
-    def write(self, path: "str | os.PathLike", write: Callable[[Path], object], nbytes: Optional[int] = None):
+    def write(self, path: "str | os.PathLike", write: Callable[[Path], object]):
         """``write(path)`` for a planned ``path``; a failure is a WriteError naming it and the reason
         (``writing_file``). Returns what ``write`` returns."""
         p = self.claim(path)
-        with writing_file(p, nbytes):
+        with writing_file(p):
             return write(p)
 
     def remove_temporaries(self) -> None:
@@ -212,48 +211,13 @@ def plan(
     return OutputPlan([Target(Path(t.path), t.source) for t in targets], keys, folders, overwrite, flag, make_folders)
 
 
-def probe(where: "str | os.PathLike", nbytes: int) -> Optional[OSError]:
-    """The OSError that writing ``nbytes`` into the folder ``where`` meets (no space, a read-only
-    file system, no permission, a quota), or None: the reason for a writer that reports a failure
-    without one (OpenCV's ``imwrite`` returns False). The probe file is removed."""
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=".dualexpo-probe.", suffix=".tmp", dir=where)
-    except OSError as e:
-        return e
-    try:
-        with os.fdopen(fd, "wb") as f:
-            chunk = b"\0" * min(max(nbytes, 1), 1 << 20)
-            left = max(nbytes, 1)
-            while left > 0:
-                f.write(chunk[:left])
-                left -= len(chunk)
-            f.flush()
-            os.fsync(f.fileno())
-    except OSError as e:
-        return e
-    finally:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-    return None
-
-
 @contextmanager
-def writing_file(path: "str | os.PathLike", nbytes: Optional[int] = None) -> Iterator[None]:
+def writing_file(path: "str | os.PathLike") -> Iterator[None]:
     """Writes of ``path`` inside: an OSError becomes a WriteError naming ``path`` (not a temporary)
-    and the system's reason; a writer's "could not write" without a reason is probed (``probe`` with
-    ``nbytes``, about the file's size) for one."""
+    and the system's reason. (Every writer raises one: PNGs go through ``data.io.write_png``.)"""
     try:
         yield
     except WriteError:
         raise
     except OSError as e:
         raise WriteError(e.errno, e.strerror or str(e), str(path)) from e
-    except InvalidValueError as e:
-        if "could not write" not in str(e):
-            raise
-        why = probe(Path(path).resolve().parent, nbytes or 1 << 16)
-        if why is None:
-            raise WriteError(None, "the writer failed and gave no reason", str(path)) from e
-        raise WriteError(why.errno, why.strerror or str(why), str(path)) from e

@@ -36,20 +36,13 @@ def open_stereo(backend: str, **kw) -> StereoCamera:
 
 
 def _save_pair(out: Path, frame: int, left: np.ndarray, right: np.ndarray) -> None:
-    import cv2
-
-    from ..data.io import atomic_path
-    from ..outputs import WriteError, writing_file
+    from ..data.io import write_png
+    from ..outputs import writing_file
 
     for name, img in (("left", left), ("right", right)):
         path = out / f"pair_{frame:06d}_{name}.png"
-        # Encoded here and written by Python, so that a full disk is an OSError with its reason
-        # (cv2.imwrite only returns False, and leaves a truncated file on some builds).
-        ok, png = cv2.imencode(".png", img[..., ::-1] if img.ndim == 3 else img)
-        if not ok:
-            raise WriteError(None, "OpenCV could not encode the image as PNG", str(path))
-        with writing_file(path), atomic_path(path) as tmp:
-            tmp.write_bytes(png.tobytes())
+        with writing_file(path):  # a full disk: an OSError with its reason, named by the file
+            write_png(path, img[..., ::-1] if img.ndim == 3 else img)
 
 
 def run(

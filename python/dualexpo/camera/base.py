@@ -8,7 +8,7 @@ from typing import Tuple
 
 import numpy as np
 
-from ..errors import CameraError  # defined with the other errors; named here as before
+from ..errors import CameraError  # defined with the other errors, importable from here too
 from ..formation import CameraModel
 
 __all__ = ["CameraError", "Commanded", "StereoCamera"]

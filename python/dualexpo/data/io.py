@@ -20,6 +20,7 @@ Every file is written under a temporary name and renamed, so a killed run leaves
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -46,7 +47,18 @@ __all__ = [
     "read_exr",
     "write_exr",
     "MAX_ELEMENTS",
+    "file_sha256",
+    "write_png",
 ]
+
+
+def file_sha256(path: "str | os.PathLike") -> str:
+    """SHA-256 of a file's bytes (hex), read in 1 MiB chunks."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
 
 
 class atomic_path:
@@ -229,12 +241,21 @@ def read_exr(path: "str | os.PathLike") -> np.ndarray:
     return np.ascontiguousarray(out)
 
 
-def write_mask(path: "str | os.PathLike", mask: np.ndarray) -> None:
+def write_png(path: "str | os.PathLike", img: np.ndarray) -> None:
+    """``img`` (uint8 or uint16; gray, or 3 channels in OpenCV's BGR order) as a PNG, written
+    atomically. Encoded by OpenCV and written by Python, so that a full disk, a read-only file system
+    or a missing permission is an OSError with its reason (``cv2.imwrite`` only returns False)."""
     import cv2
 
+    ok, png = cv2.imencode(".png", img)
+    if not ok:
+        raise InvalidValueError(f"path: OpenCV could not encode a {img.dtype} {img.shape} image as PNG for {path}")
     with atomic_path(path) as tmp:
-        if not cv2.imwrite(str(tmp), np.where(mask, 255, 0).astype(np.uint8)):
-            raise InvalidValueError(f"path: OpenCV could not write {tmp}")
+        tmp.write_bytes(png.tobytes())
+
+
+def write_mask(path: "str | os.PathLike", mask: np.ndarray) -> None:
+    write_png(path, np.where(mask, 255, 0).astype(np.uint8))
 
 
 def read_mask(path: "str | os.PathLike") -> np.ndarray:

@@ -204,11 +204,9 @@ def protocol(name: str, **changes: Any) -> EvalConfig:
 
 
 def _file_hash(p: Path) -> str:
-    h = hashlib.sha256()
-    with open(p, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()[:16]
+    from ..data.io import file_sha256
+
+    return file_sha256(p)[:16]
 
 
 def _refine_hash(cfg: EvalConfig) -> Optional[str]:

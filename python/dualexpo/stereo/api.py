@@ -30,12 +30,12 @@ SHIPPED_SHA256 = {"compact": "ec541a051c47c8156557dac833c4a00f8ff83ad16381c5b019
 
 
 def _check_shipped(config: str, path: Path) -> None:
-    import hashlib
-
     want = SHIPPED_SHA256.get(config)
     if want is None:
         return
-    got = hashlib.sha256(path.read_bytes()).hexdigest()
+    from ..data.io import file_sha256
+
+    got = file_sha256(path)
     if got != want:
         raise InvalidValueError(
             f"weights: the packaged {path.name} is damaged or was replaced (SHA-256 {got[:12]}..., expected "

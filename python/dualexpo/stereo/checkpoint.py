@@ -79,8 +79,8 @@ def read_checkpoint(path: "str | Path", map_location="cpu") -> Dict:
         raise InvalidValueError(f"checkpoint: {str(path)!r} is not a loadable weights-only checkpoint ({e})") from None
     if not isinstance(state, dict) or "model" not in state or "config" not in state:
         raise InvalidValueError(f"checkpoint: {str(path)!r} has no model and config")
-    # Checkpoints written since 2026-12-22 carry their tensors' checksum: a file with flipped bytes
-    # can still load, and then gives wrong disparities.
+    # A checkpoint that carries its tensors' checksum is checked against it: a file with flipped bytes
+    # can still load, and then gives wrong disparities. One without a checksum loads unchecked.
     want = state.get("checksum")
     if want is not None and tensors_checksum(state["model"]) != want:
         raise InvalidValueError(

@@ -126,14 +126,6 @@ def _graph_code() -> str:
     return h.hexdigest()[:16]
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def cache_dir() -> Path:
     return Path(os.environ.get("DUALEXPO_CACHE") or Path.home() / ".cache" / "dualexpo") / "onnx"
 
@@ -190,12 +182,12 @@ class OnnxEngine:
         """``path``, exported there unless a whole copy is cached: each graph has its SHA-256 beside it
         (``.sha256``), and a cached graph that differs from it (torn by a killed export, damaged on
         disk) is exported again, once, with a warning saying so."""
-        from ..data.io import atomic_path
+        from ..data.io import atomic_path, file_sha256
 
         stamp = path.with_name(path.name + ".sha256")
         if path.exists():
             want = stamp.read_text().strip() if stamp.is_file() else None
-            if want is not None and _sha256(path) == want:
+            if want is not None and file_sha256(path) == want:
                 return path
             warnings.warn(
                 f"runtime: the cached graph {path.name} is damaged or unverified "
@@ -204,7 +196,7 @@ class OnnxEngine:
             )
         export_onnx(self.net, path, size, dual=dual, iters=iters)
         with atomic_path(stamp) as tmp:
-            tmp.write_text(_sha256(path) + "\n")
+            tmp.write_text(file_sha256(path) + "\n")
         return path
 
     def _open_ort(self, path: Path):

@@ -15,7 +15,6 @@ disparity exactly.
 
 from __future__ import annotations
 
-import hashlib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Dict, Optional, Tuple
@@ -81,7 +80,7 @@ class RefineConfig:
     @classmethod
     def from_dict(cls, d: Dict[str, Any]) -> "RefineConfig":
         known = {k: v for k, v in d.items() if k in cls.__dataclass_fields__}
-        known.setdefault("disparity", "absolute")  # checkpoints from before the setting saw d itself
+        known.setdefault("disparity", "absolute")  # a record without the field: the network saw d itself
         if "dilations" in known:
             known["dilations"] = tuple(known["dilations"])
         return cls(**known)
@@ -174,14 +173,6 @@ class RefineNet(nn.Module):
         y = F.interpolate(y, size=f.shape[-2:], mode="bilinear", align_corners=False)
         y = F.leaky_relu(self.join(torch.cat([f, y], dim=1)), 0.2)
         return d + self.out(y)
-
-
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def load_refine(path: "str | Path") -> Tuple[RefineNet, Dict[str, Any]]:

@@ -50,7 +50,7 @@ class CacheConfig:
     # e1 = b + U(-ev_range, ev_range) about the scene's 18 % exposure b; |e2 - e1| = U(gap) EV, either sign.
     ev_range: float = 2.0
     gap: Tuple[float, float] = (0.5, 3.0)
-    max_disp: int = 128
+    max_disp: int = SGMConfig.max_disp  # the matcher's own default range
     seed: int = 0
 
     def __post_init__(self) -> None:
