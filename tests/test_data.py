@@ -532,7 +532,8 @@ def test_sigint_stops_a_rendering_pool_promptly_and_quietly(tmp_path):
     import sys
     import time
 
-    cmd = [sys.executable, "-m", "dualexpo.cli", "dataset", "generate", "--split", "train", "--videos", "60"]
+    # Enough videos that the run is still rendering when the signal comes, however fast the machine.
+    cmd = [sys.executable, "-m", "dualexpo.cli", "dataset", "generate", "--split", "train", "--videos", "400"]
     cmd += ["--frames", "12", "--size", "192x64", "--workers", "2", "--out", str(tmp_path), "--no-progress"]
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     root = tmp_path / "train"
@@ -553,7 +554,7 @@ def test_sigint_stops_a_rendering_pool_promptly_and_quietly(tmp_path):
     assert p.returncode == 130, (p.returncode, err)
     assert waited < 5.0, f"took {waited:.1f} s to stop"
     assert "Traceback" not in err and err.strip().count("\n") == 0, err
-    assert 1 <= finished < 60
+    assert 1 <= finished < 400
 
 
 def test_the_worlds_default_size_is_one_setting_for_the_api_and_the_cli(tmp_path):
