@@ -535,7 +535,16 @@ def test_sigint_stops_a_rendering_pool_promptly_and_quietly(tmp_path):
     # Enough videos that the run is still rendering when the signal comes, however fast the machine.
     cmd = [sys.executable, "-m", "dualexpo.cli", "dataset", "generate", "--split", "train", "--videos", "400"]
     cmd += ["--frames", "12", "--size", "192x64", "--workers", "2", "--out", str(tmp_path), "--no-progress"]
-    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    # The run starts with SIGINT at its default even where this test's own process ignores it (a
+    # background job of a non-interactive shell does; a program keeps an ignored SIGINT ignored).
+    p = subprocess.Popen(
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     root = tmp_path / "train"
     try:
         t0 = time.monotonic()
